@@ -1,0 +1,3 @@
+from ddmpc.adapters.cli import main
+
+raise SystemExit(main())

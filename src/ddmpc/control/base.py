@@ -1,0 +1,169 @@
+"""The controller contract shared by every ddmpc controller.
+
+A controller is built once (solver set up, buffers allocated), then called once per
+control tick with :meth:`Controller.step`. It returns wheel-speed commands and a
+:class:`StepRecord`. A solver that fails, returns non-finite numbers or overruns its
+time budget never raises out of :meth:`step`: the controller falls back to the next
+input of its previous plan (clipped to the limits) or, when there is none, to a stop,
+and the record says why. Only contract misuse (wrong shapes) raises.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from ddmpc.model import RobotParams, clip_wheels
+from ddmpc.reference import RefWindow
+
+__all__ = ["SolveStatus", "StepRecord", "Solution", "Controller"]
+
+log = logging.getLogger(__name__)
+
+
+class SolveStatus(enum.IntEnum):
+    """Outcome of one controller step."""
+
+    OK = 0            #: solved to tolerance
+    MAX_ITER = 1      #: iteration limit hit; the solution was still usable and applied
+    INFEASIBLE = 2    #: solver reported infeasibility; fallback applied
+    FAILED = 3        #: solver raised or reported an error; fallback applied
+    NAN = 4           #: solver returned non-finite numbers; fallback applied
+    TIMEOUT = 5       #: the time budget was exceeded; fallback applied
+
+    @property
+    def is_fallback(self) -> bool:
+        return self in (SolveStatus.INFEASIBLE, SolveStatus.FAILED, SolveStatus.NAN, SolveStatus.TIMEOUT)
+
+
+@dataclass(frozen=True, slots=True)
+class StepRecord:
+    """What happened in one controller step.
+
+    status : :class:`SolveStatus`.
+    solve_time_s : wall time of the whole controller step (s).
+    iterations : solver iterations (QP or NLP), 0 where not applicable.
+    predicted : ``(N+1, 3)`` predicted states, or None.
+    message : why a fallback happened, else empty.
+    """
+
+    status: SolveStatus
+    solve_time_s: float
+    iterations: int
+    predicted: np.ndarray | None
+    message: str = ""
+
+
+@dataclass
+class Solution:
+    """What a controller's ``_solve`` returns: an input plan and optional prediction.
+
+    inputs : ``(M, 2)`` wheel speeds (m/s) for the next M steps, M >= 1.
+    predicted : ``(N+1, 3)`` predicted states or None.
+    status : OK, MAX_ITER, INFEASIBLE or FAILED as reported by the solver.
+    iterations : solver iterations.
+    """
+
+    inputs: np.ndarray
+    predicted: np.ndarray | None
+    status: SolveStatus = SolveStatus.OK
+    iterations: int = 0
+    message: str = ""
+
+
+class Controller(ABC):
+    """Base class of every controller: the fallback logic lives here, once.
+
+    Subclasses implement :meth:`_solve` (and :meth:`_reset` if they keep a warm start).
+    """
+
+    #: registry name, e.g. 'lmpc'
+    name: str = "controller"
+
+    def __init__(self, robot: RobotParams, dt_s: float, horizon: int,
+                 time_budget_s: float = math.inf) -> None:
+        if not (isinstance(horizon, int) and horizon >= 1):
+            raise ValueError(f"controller.horizon: must be an integer >= 1, got {horizon!r}")
+        if not (math.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"dt_s: must be > 0, got {dt_s!r}")
+        if not time_budget_s > 0:
+            raise ValueError(f"controller.time_budget_s: must be > 0, got {time_budget_s!r}")
+        self.robot = robot
+        self.dt_s = float(dt_s)
+        self.horizon = int(horizon)
+        self.time_budget_s = float(time_budget_s)
+        self._plan = np.zeros((0, 2))
+        self._last_u = np.zeros(2)
+
+    # --- public contract --------------------------------------------------------------
+    def reset(self) -> None:
+        """Clear warm starts and the previous plan."""
+        self._plan = np.zeros((0, 2))
+        self._last_u = np.zeros(2)
+        self._reset()
+
+    def step(self, state: np.ndarray, ref: RefWindow) -> tuple[np.ndarray, StepRecord]:
+        """Compute the wheel-speed command ``(2,)`` [v_left_mps, v_right_mps] for ``state``.
+
+        state : ``(3,)`` measured ``[x_m, y_m, theta_rad]``.
+        ref : reference window with ``states`` ``(N+1, 3)`` and ``wheels`` ``(N, 2)``.
+        """
+        state = np.asarray(state, dtype=float)
+        if state.shape != (3,):
+            raise ValueError(f"state: must have shape (3,), got {state.shape}")
+        if ref.states.shape != (self.horizon + 1, 3) or ref.wheels.shape != (self.horizon, 2):
+            raise ValueError(f"ref: must have states ({self.horizon + 1}, 3) and wheels ({self.horizon}, 2), "
+                             f"got {ref.states.shape} and {ref.wheels.shape}")
+        t0 = time.perf_counter()
+        try:
+            if not np.all(np.isfinite(state)):
+                raise FloatingPointError("non-finite state")
+            sol = self._solve(state, ref)
+            status, message = sol.status, sol.message
+            if not np.all(np.isfinite(sol.inputs)) or (
+                    sol.predicted is not None and not np.all(np.isfinite(sol.predicted))):
+                status, message = SolveStatus.NAN, "solver returned non-finite values"
+        except Exception as exc:  # a failing solver must not stop the control loop
+            sol, status, message = None, SolveStatus.FAILED, f"{type(exc).__name__}: {exc}"
+        elapsed = time.perf_counter() - t0
+        if sol is not None and not status.is_fallback and elapsed > self.time_budget_s:
+            status = SolveStatus.TIMEOUT
+            message = f"step took {elapsed * 1e3:.3f} ms > budget {self.time_budget_s * 1e3:.3f} ms"
+        if status.is_fallback or sol is None:
+            u = self._fallback_command()
+            predicted = None
+            log.debug("%s fallback: %s", self.name, message)
+        else:
+            self._plan = np.array(sol.inputs[1:], dtype=float)
+            u = clip_wheels(sol.inputs[0], self.robot)
+            predicted = sol.predicted
+        self._last_u = u
+        return u, StepRecord(status, time.perf_counter() - t0, sol.iterations if sol else 0,
+                             predicted, message)
+
+    @property
+    def last_command(self) -> np.ndarray:
+        """The wheel speeds returned by the last :meth:`step` (m/s)."""
+        return self._last_u.copy()
+
+    # --- subclass hooks ---------------------------------------------------------------
+    @abstractmethod
+    def _solve(self, state: np.ndarray, ref: RefWindow) -> Solution:
+        """Solve one step. May raise; may return a failed status."""
+
+    def _reset(self) -> None:
+        """Clear subclass warm starts."""
+
+    def _fallback_command(self) -> np.ndarray:
+        """Next input of the previous plan, or a stop ramped within the acceleration limit."""
+        if len(self._plan):
+            u, self._plan = self._plan[0], self._plan[1:]
+            return clip_wheels(u, self.robot)
+        max_change = self.robot.max_wheel_accel_mps2 * self.dt_s
+        return self._last_u - np.clip(self._last_u, -max_change, max_change)

@@ -1,0 +1,227 @@
+"""Linear MPC in the lifted (condensed) form of the classic MPC tutorial.
+
+Each step the model is linearised about the reference window, giving the error dynamics
+``e_{k+1} = A_k e_k + B_k du_k + c_k`` with ``e = x - x_ref`` (heading wrapped),
+``du = u - u_ref`` and ``c_k`` the model's residual along the reference. Stacking the
+horizon gives the lifted prediction
+
+    E = O e_0 + M dU + w,
+
+with ``E = [e_1 .. e_f]`` over the prediction horizon ``f`` and ``dU = [du_0 .. du_{v-1}]``
+over the control horizon ``v`` (``du`` held constant after ``v``). The cost is
+
+    E' W4 E + dDelta' W3 dDelta + dU' R dU,
+
+with W4 the tracking weight, W3 the input-change weight and R the weight on u - u_ref.
+The unconstrained problem has the closed form ``dU = -H^{-1} g``; the constrained one
+adds wheel-speed bounds and input-change (acceleration) bounds and goes to a dense QP
+solver.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve, solve_triangular
+
+from ddmpc.control.base import Controller, Solution, SolveStatus
+from ddmpc.control.qp import make_qp_solver
+from ddmpc.control.weights import MpcWeights
+from ddmpc.model import RobotParams, discrete_jacobians, discrete_step, wrap_angle
+from ddmpc.reference import RefWindow
+
+__all__ = ["LmpcConfig", "LinearMpc", "lifted_matrices", "error_dynamics"]
+
+
+@dataclass(frozen=True)
+class LmpcConfig:
+    """Configuration of :class:`LinearMpc`.
+
+    horizon : prediction horizon f (steps), >= 1.
+    control_horizon : control horizon v (steps), 1 <= v <= f; 0 means v = f.
+    dt_s : control period (s).
+    weights : :class:`MpcWeights`.
+    constrained : solve the QP with bounds (True) or the closed form (False).
+    qp_solver : 'daqp' (dense active set, default: measured fastest here) or 'osqp'.
+    integrator : 'rk4' or 'euler', the discretisation that is linearised.
+    time_budget_s : a step slower than this falls back to the previous plan.
+    """
+
+    horizon: int
+    dt_s: float
+    control_horizon: int = 0
+    weights: MpcWeights = field(default_factory=MpcWeights)
+    constrained: bool = True
+    qp_solver: str = "daqp"
+    integrator: str = "rk4"
+    time_budget_s: float = math.inf
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 1000):
+            raise ValueError(f"controller.horizon: must be an integer in [1, 1000], got {self.horizon!r}")
+        v = self.control_horizon
+        if not (isinstance(v, int) and 0 <= v <= self.horizon):
+            raise ValueError(f"controller.control_horizon: must be an integer in [1, horizon={self.horizon}] "
+                             f"(0 = horizon), got {v!r}")
+        if self.integrator not in ("rk4", "euler"):
+            raise ValueError(f"controller.integrator: must be 'rk4' or 'euler', got {self.integrator!r}")
+
+    @property
+    def v(self) -> int:
+        return self.control_horizon or self.horizon
+
+
+def error_dynamics(ref: RefWindow, dt_s: float, wheel_base_m: float, integrator: str = "rk4",
+                   horizon: int | None = None):
+    """Linearise the discrete model about ``ref``.
+
+    Returns ``A`` ``(f, 3, 3)``, ``B`` ``(f, 3, 2)`` and ``c`` ``(f, 3)`` such that
+    ``e_{k+1} ~= A_k e_k + B_k du_k + c_k``; ``c_k`` is the model's step from the
+    reference point minus the next reference point (heading wrapped).
+    """
+    f = horizon or len(ref.wheels)
+    xr, ur = ref.states[: f + 1], ref.wheels[:f]
+    a, b = discrete_jacobians(xr[:-1], ur, dt_s, wheel_base_m, integrator)
+    c = discrete_step(xr[:-1], ur, dt_s, wheel_base_m, integrator) - xr[1:]
+    c[:, 2] = wrap_angle(c[:, 2])
+    return a, b, c
+
+
+def lifted_matrices(a: np.ndarray, b: np.ndarray, control_horizon: int, c: np.ndarray | None = None):
+    """Lifted prediction matrices of a linear time-varying system.
+
+    For ``x_{k+1} = A_k x_k + B_k u_k (+ c_k)`` with ``a`` ``(f, n, n)``, ``b`` ``(f, n, m)``,
+    returns ``O`` ``(f n, n)``, ``M`` ``(f n, v m)`` and ``w`` ``(f n,)`` such that
+    ``[x_1 .. x_f] = O x_0 + M [u_0 .. u_{v-1}] + w``, inputs after ``v`` held at ``u_{v-1}``.
+    """
+    f, n, m = b.shape
+    v = control_horizon
+    # (I - S) X = [A_0 x0; 0..] + blkdiag(B) U + c, with S the block sub-diagonal of A_1..A_{f-1}:
+    # one triangular solve gives all of O, M and w at once.
+    lower = np.eye(f * n)
+    for k in range(1, f):
+        lower[k * n:(k + 1) * n, (k - 1) * n:k * n] = -a[k]
+    rhs = np.zeros((f * n, n + f * m + 1))
+    rhs[:n, :n] = a[0]
+    for k in range(f):
+        rhs[k * n:(k + 1) * n, n + k * m:n + (k + 1) * m] = b[k]
+    if c is not None:
+        rhs[:, -1] = c.reshape(-1)
+    sol = solve_triangular(lower, rhs, lower=True, unit_diagonal=True, check_finite=False)
+    o = sol[:, :n]
+    m_full = sol[:, n:n + f * m]
+    mm = m_full[:, : v * m].copy()
+    if v < f:
+        mm[:, (v - 1) * m:] += m_full[:, v * m:].reshape(f * n, f - v, m).sum(axis=1)
+    return o, mm, sol[:, -1]
+
+
+class LinearMpc(Controller):
+    """Lifted linear MPC (names ``lmpc`` and ``lmpc-unconstrained``)."""
+
+    # Linearised about a reference at rest, the unicycle cannot move sideways: no point goals.
+    supports_point_tracking = False
+
+    def __init__(self, robot: RobotParams, config: LmpcConfig) -> None:
+        super().__init__(robot, config.dt_s, config.horizon, config.time_budget_s)
+        self.config = config
+        self.name = "lmpc" if config.constrained else "lmpc-unconstrained"
+        f, v = config.horizon, config.v
+        self._f, self._v = f, v
+        w = config.weights
+        self._w4 = np.concatenate([np.tile(w.q, f - 1), w.q_e])
+        # Expansion T: full dU (2f) from the control-horizon dU (2v).
+        t = np.zeros((2 * f, 2 * v))
+        for k in range(f):
+            j = min(k, v - 1)
+            t[2 * k:2 * k + 2, 2 * j:2 * j + 2] = np.eye(2)
+        # Differencing D: Delta_k = u_k - u_{k-1}.
+        d = np.eye(2 * f) - np.eye(2 * f, k=-2)
+        w3 = np.tile(w.r_delta, f)
+        r = np.tile(w.r, f)
+        # The input part of the Hessian does not depend on the linearisation: build it once.
+        self._h_input = 2.0 * t.T @ (d.T @ (w3[:, None] * d) + np.diag(r)) @ t
+        self._g_delta = 2.0 * t.T @ d.T * w3  # (2v, 2f): times the Delta at dU = 0
+        self._t = t
+        # Rate rows: Delta_k for k < v in terms of z, bounds shifted by the reference's change.
+        self._a_rate = (d @ t)[: 2 * v]
+        self._rate_max = robot.max_wheel_accel_mps2 * config.dt_s
+        self._twist_rows, self._twist_limits = self._twist_constraint_rows(robot, v)
+        m = len(self._a_rate) + len(self._twist_rows)
+        self._a = np.vstack([self._a_rate, self._twist_rows]) if len(self._twist_rows) else self._a_rate
+        self.qp = make_qp_solver(config.qp_solver, 2 * v, m) if config.constrained else None
+        self._delta0 = np.zeros(2 * f)
+
+    @staticmethod
+    def _twist_constraint_rows(robot: RobotParams, v: int) -> tuple[np.ndarray, np.ndarray]:
+        """Rows bounding v and omega over the control horizon, where they are tighter than the
+        wheel bound (otherwise they could never be active), and their limits."""
+        rows, limits = [], []
+        wheel = robot.max_wheel_speed_mps
+        if robot.max_linear_speed_mps < wheel:
+            rows.append([0.5, 0.5])
+            limits.append(robot.max_linear_speed_mps)
+        if robot.max_angular_speed_radps * robot.wheel_base_m < 2 * wheel:
+            rows.append([-1.0 / robot.wheel_base_m, 1.0 / robot.wheel_base_m])
+            limits.append(robot.max_angular_speed_radps)
+        if not rows:
+            return np.zeros((0, 2 * v)), np.zeros(0)
+        return np.kron(np.eye(v), np.array(rows)), np.tile(limits, v)
+
+    def _reset(self):
+        if self.qp is not None:
+            self.qp.reset()
+
+    def condensed_qp(self, state: np.ndarray, ref: RefWindow):
+        """The condensed problem of this step: ``H``, ``g`` and the pieces for prediction.
+
+        Returns ``(H (2v, 2v), g (2v,), O, M, w, e0)``.
+        """
+        cfg, f = self.config, self._f
+        a, b, c = error_dynamics(ref, cfg.dt_s, self.robot.wheel_base_m, cfg.integrator, f)
+        e0 = state - ref.states[0]
+        e0[2] = wrap_angle(e0[2])
+        o, mm, w = lifted_matrices(a, b, self._v, c)
+        free = o @ e0 + w
+        mw = mm.T * self._w4
+        h = 2.0 * (mw @ mm) + self._h_input
+        ur = ref.wheels[:f]
+        delta0 = self._delta0
+        delta0[:2] = ur[0] - self.last_command
+        delta0[2:] = (ur[1:] - ur[:-1]).reshape(-1)
+        g = 2.0 * (mw @ free) + self._g_delta @ delta0
+        return h, g, o, mm, w, e0
+
+    def _solve(self, state, ref):
+        f, v = self._f, self._v
+        h, g, o, mm, w, e0 = self.condensed_qp(state, ref)
+        ur = ref.wheels[:f]
+        iterations, status = 0, SolveStatus.OK
+        if self.qp is None:
+            z = cho_solve(cho_factor(h, check_finite=False), -g, check_finite=False)
+        else:
+            umax = self.robot.max_wheel_speed_mps
+            lb_z = (-umax - ur[:v]).reshape(-1)
+            ub_z = (umax - ur[:v]).reshape(-1)
+            # du is held after v, so the last block must keep every tail input in bounds.
+            tail = ur[v - 1:]
+            lb_z[-2:] = -umax - tail.min(axis=0)
+            ub_z[-2:] = np.maximum(umax - tail.max(axis=0), lb_z[-2:])
+            delta0 = self._delta0[: 2 * v]
+            lb_a = -self._rate_max - delta0
+            ub_a = self._rate_max - delta0
+            if len(self._twist_rows):
+                twist_ref = self._twist_rows @ ur[:v].reshape(-1)
+                lim = self._twist_limits
+                lb_a = np.concatenate([lb_a, -lim - twist_ref])
+                ub_a = np.concatenate([ub_a, lim - twist_ref])
+            res = self.qp.solve(h, g, self._a, lb_a, ub_a, lb_z, ub_z)
+            z, status, iterations = res.z, res.status, res.iterations
+        du = (self._t @ z).reshape(f, 2)
+        inputs = ur + du
+        predicted = np.empty((f + 1, 3))
+        predicted[0] = state
+        predicted[1:] = ref.states[1:f + 1] + (o @ e0 + mm @ z + w).reshape(f, 3)
+        return Solution(inputs, predicted, status, iterations)

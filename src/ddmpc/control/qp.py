@@ -1,0 +1,153 @@
+"""Small QP solvers behind one interface, for the condensed MPC problems.
+
+Every solver solves::
+
+    minimise   0.5 z' H z + g' z
+    subject to lb_z <= z <= ub_z          (box on the variables)
+               lb_a <= A z <= ub_a        (general rows)
+
+with a fixed size given at construction, so set-up happens once and each step
+only passes new numbers (OSQP's set-up/update/solve life cycle).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from ddmpc.control.base import SolveStatus
+
+__all__ = ["QpResult", "QpSolver", "DaqpSolver", "OsqpSolver", "make_qp_solver", "QP_SOLVERS"]
+
+
+@dataclass
+class QpResult:
+    """Solution ``z`` ``(n,)``, a :class:`SolveStatus` and the iteration count."""
+
+    z: np.ndarray
+    status: SolveStatus
+    iterations: int
+
+
+class QpSolver(ABC):
+    """A QP of ``n`` variables and ``m`` general rows, set up once."""
+
+    name = "qp"
+
+    def __init__(self, n: int, m: int) -> None:
+        self.n, self.m = n, m
+
+    @abstractmethod
+    def solve(self, h, g, a, lb_a, ub_a, lb_z, ub_z) -> QpResult:
+        """Solve; ``h`` ``(n, n)`` symmetric positive definite, ``a`` ``(m, n)``."""
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+
+
+class DaqpSolver(QpSolver):
+    """DAQP, a dual active-set solver for small dense QPs, warm-started from the last active set."""
+
+    name = "daqp"
+
+    def __init__(self, n: int, m: int) -> None:
+        super().__init__(n, m)
+        import daqp  # imported here so a missing optional solver fails only when chosen
+
+        self._daqp = daqp
+        self._upper = np.empty(n + m)
+        self._lower = np.empty(n + m)
+        self._a = np.zeros((m, n))
+        self._sense = np.zeros(n + m, dtype=np.int32)
+
+    def solve(self, h, g, a, lb_a, ub_a, lb_z, ub_z):
+        n = self.n
+        self._upper[:n], self._upper[n:] = ub_z, ub_a
+        self._lower[:n], self._lower[n:] = lb_z, lb_a
+        if self.m:
+            self._a[:] = a
+        x, _, exitflag, info = self._daqp.solve(h, g, self._a, self._upper, self._lower, self._sense)
+        # exitflag 1 optimal, 2 soft-optimal; -1 infeasible; others are errors
+        if exitflag in (1, 2):
+            status = SolveStatus.OK
+        elif exitflag == -1:
+            status = SolveStatus.INFEASIBLE
+        elif exitflag == -4:
+            status = SolveStatus.MAX_ITER
+        else:
+            status = SolveStatus.FAILED
+        return QpResult(np.asarray(x, dtype=float), status, int(info["iterations"]))
+
+
+class OsqpSolver(QpSolver):
+    """OSQP on the dense condensed problem: set up on the first call, then update and warm-solve."""
+
+    name = "osqp"
+
+    def __init__(self, n: int, m: int, eps: float = 1e-7) -> None:
+        super().__init__(n, m)
+        import osqp
+        import scipy.sparse as sp
+
+        self._osqp, self._sp, self._eps = osqp, sp, eps
+        self._prob = None
+        self._triu = np.triu_indices(n)
+        self._a_full = np.zeros((n + m, n))
+        self._a_full[:n] = np.eye(n)
+        self._l = np.empty(n + m)
+        self._u = np.empty(n + m)
+
+    def reset(self):
+        self._prob = None
+
+    def solve(self, h, g, a, lb_a, ub_a, lb_z, ub_z):
+        n = self.n
+        if self.m:
+            self._a_full[n:] = a
+        self._l[:n], self._l[n:] = lb_z, lb_a
+        self._u[:n], self._u[n:] = ub_z, ub_a
+        sp = self._sp
+        # Dense sparsity pattern, so updates never change the structure.
+        if self._prob is None:
+            p = sp.csc_matrix((np.ones(len(self._triu[0])), self._triu), shape=(n, n))
+            p.sort_indices()
+            a_pat = sp.csc_matrix(np.ones_like(self._a_full))
+            self._p_order = (p.indices, np.repeat(np.arange(n), np.diff(p.indptr)))
+            self._a_order = (a_pat.indices, np.repeat(np.arange(n), np.diff(a_pat.indptr)))
+            p = sp.csc_matrix((np.asarray(h)[self._p_order], p.indices, p.indptr), shape=(n, n))
+            a_mat = sp.csc_matrix((self._a_full[self._a_order], a_pat.indices, a_pat.indptr),
+                                  shape=self._a_full.shape)
+            self._prob = self._osqp.OSQP()
+            self._prob.setup(p, np.asarray(g, dtype=float), a_mat, self._l, self._u, verbose=False,
+                             eps_abs=self._eps, eps_rel=self._eps, polishing=False, warm_starting=True,
+                             max_iter=4000)
+        else:
+            self._prob.update(Px=np.asarray(h)[self._p_order], Ax=self._a_full[self._a_order],
+                              q=np.asarray(g, dtype=float), l=self._l, u=self._u)
+        res = self._prob.solve(raise_error=False)
+        sv = res.info.status_val
+        st = self._osqp.SolverStatus
+        if sv in (st.OSQP_SOLVED, st.OSQP_SOLVED_INACCURATE):
+            status = SolveStatus.OK
+        elif sv == st.OSQP_MAX_ITER_REACHED:
+            status = SolveStatus.MAX_ITER
+        elif sv in (st.OSQP_PRIMAL_INFEASIBLE, st.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
+            status = SolveStatus.INFEASIBLE
+        else:
+            status = SolveStatus.FAILED
+        x = res.x if res.x is not None else np.full(n, np.nan)
+        return QpResult(np.asarray(x, dtype=float), status, int(res.info.iter))
+
+
+QP_SOLVERS = {"daqp": DaqpSolver, "osqp": OsqpSolver}
+
+
+def make_qp_solver(name: str, n: int, m: int) -> QpSolver:
+    """Build the QP solver called ``name`` ('daqp' or 'osqp')."""
+    try:
+        cls = QP_SOLVERS[name]
+    except KeyError:
+        raise ValueError(f"controller.qp_solver: must be one of {', '.join(QP_SOLVERS)}, got {name!r}") from None
+    return cls(n, m)

@@ -1,0 +1,48 @@
+"""Quadratic MPC weights, shared by the linear and nonlinear controllers."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["MpcWeights"]
+
+
+def _check(name: str, values, size: int) -> tuple[float, ...]:
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.shape != (size,):
+        raise ValueError(f"controller.weights.{name}: must be {size} numbers, got {list(np.atleast_1d(values))}")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"controller.weights.{name}: must be finite and >= 0, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class MpcWeights:
+    """Diagonal weights of the tracking cost.
+
+    q : ``(3,)`` on the state error ``[x_m, y_m, theta_rad]`` at stages 1..N-1 (the tutorial's W4).
+    r : ``(2,)`` on ``u - u_ref`` (wheel speeds, m/s).
+    r_delta : ``(2,)`` on the input change ``u_k - u_{k-1}`` (the tutorial's W3).
+    q_e : ``(3,)`` on the terminal state error (stage N); defaults to ``q``.
+    """
+
+    q: tuple[float, float, float] = (10.0, 10.0, 1.0)
+    r: tuple[float, float] = (0.1, 0.1)
+    r_delta: tuple[float, float] = (0.0, 0.0)
+    q_e: tuple[float, float, float] | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "q", _check("q", self.q, 3))
+        object.__setattr__(self, "r", _check("r", self.r, 2))
+        object.__setattr__(self, "r_delta", _check("r_delta", self.r_delta, 2))
+        object.__setattr__(self, "q_e", _check("q_e", self.q if self.q_e is None else self.q_e, 3))
+        if sum(self.r) + sum(self.r_delta) <= 0 and not math.isinf(sum(self.q)):
+            # With no input cost at all the condensed Hessian can be singular.
+            object.__setattr__(self, "r", (1e-6, 1e-6))
+
+    def as_vector(self) -> np.ndarray:
+        """``(11,)`` = q, r, r_delta, q_e: the runtime weight parameter of the NMPC."""
+        return np.array([*self.q, *self.r, *self.r_delta, *self.q_e])

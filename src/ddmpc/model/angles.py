@@ -1,0 +1,24 @@
+"""Angle helpers. Every heading comparison in ddmpc goes through :func:`wrap_angle`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["wrap_angle", "align_angles"]
+
+
+def wrap_angle(angle_rad):
+    """Wrap an angle (scalar or array, rad) to the half-open interval [-pi, pi)."""
+    return (np.asarray(angle_rad) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def align_angles(angles_rad: np.ndarray, to_rad: float) -> np.ndarray:
+    """Unwrap a heading sequence and shift it by a multiple of 2 pi so its first
+    element lies within pi of ``to_rad``.
+
+    Controllers that predict absolute headings compare them against a reference
+    window; aligning the window to the measured heading keeps the error small
+    where the reference crosses +-pi (a three-lap circle, for example).
+    """
+    unwrapped = np.unwrap(np.asarray(angles_rad, dtype=float))
+    return unwrapped + (to_rad + wrap_angle(unwrapped[0] - to_rad) - unwrapped[0])

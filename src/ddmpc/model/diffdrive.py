@@ -1,0 +1,251 @@
+"""Differential-drive kinematics: parameters, presets, dynamics, discretisation, Jacobians.
+
+State ``x`` is ``(3,)`` = ``[x_m, y_m, theta_rad]``; input ``u`` is ``(2,)`` =
+``[v_left_mps, v_right_mps]`` (wheel rim speeds). ``v = (v_l + v_r) / 2`` and
+``omega = (v_r - v_l) / L`` with ``L`` the wheel base (track width).
+
+Every function here is pure and works on plain numpy arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+__all__ = [
+    "RobotParams",
+    "PRESETS",
+    "preset",
+    "wheels_to_twist",
+    "twist_to_wheels",
+    "wheel_speeds_to_rates",
+    "wheel_rates_to_speeds",
+    "continuous_dynamics",
+    "euler_step",
+    "rk4_step",
+    "euler_jacobians",
+    "rk4_jacobians",
+    "discrete_step",
+    "discrete_jacobians",
+    "clip_wheels",
+]
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Geometry and limits of a differential-drive robot.
+
+    Attributes
+    ----------
+    name : preset name or a free label.
+    wheel_base_m : distance between the wheel contact points, L (m), > 0.
+    wheel_radius_m : wheel radius (m), > 0; only used for wheel angular rates.
+    max_wheel_speed_mps : bound on |v_left| and |v_right| (m/s), > 0.
+    max_wheel_accel_mps2 : bound on |d v_wheel / dt| (m/s^2), > 0.
+    max_linear_speed_mps : optional bound on |v| (m/s); ``inf`` means only the wheel bound.
+    max_angular_speed_radps : optional bound on |omega| (rad/s); ``inf`` means none.
+    footprint_radius_m : radius of a circle covering the robot (m), used for collision checks.
+    """
+
+    name: str
+    wheel_base_m: float
+    wheel_radius_m: float
+    max_wheel_speed_mps: float
+    max_wheel_accel_mps2: float
+    max_linear_speed_mps: float = math.inf
+    max_angular_speed_radps: float = math.inf
+    footprint_radius_m: float = 0.1
+
+    def __post_init__(self) -> None:
+        for field in ("wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps",
+                      "max_wheel_accel_mps2", "max_linear_speed_mps",
+                      "max_angular_speed_radps", "footprint_radius_m"):
+            value = getattr(self, field)
+            if not isinstance(value, (int, float)) or math.isnan(value) or value <= 0:
+                raise ValueError(f"robot.{field}: must be a number > 0, got {value!r}")
+        for field in ("wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps",
+                      "max_wheel_accel_mps2", "footprint_radius_m"):
+            if math.isinf(getattr(self, field)):
+                raise ValueError(f"robot.{field}: must be finite, got inf")
+
+    @property
+    def max_wheel_rate_radps(self) -> float:
+        """Largest wheel angular rate (rad/s)."""
+        return self.max_wheel_speed_mps / self.wheel_radius_m
+
+    def scaled(self, wheel_base_scale: float = 1.0, wheel_radius_scale: float = 1.0) -> RobotParams:
+        """The same robot with its geometry scaled (model-mismatch studies)."""
+        return replace(self, wheel_base_m=self.wheel_base_m * wheel_base_scale,
+                       wheel_radius_m=self.wheel_radius_m * wheel_radius_scale)
+
+
+# TurtleBot3 figures are ROBOTIS' e-manual specifications; the Jackal's are Clearpath's;
+# the TIAGo base follows Sood et al. 2022's benchmark specification.
+PRESETS: dict[str, RobotParams] = {
+    "burger": RobotParams("burger", wheel_base_m=0.160, wheel_radius_m=0.033,
+                          max_wheel_speed_mps=0.22, max_wheel_accel_mps2=2.0,
+                          max_linear_speed_mps=0.22, max_angular_speed_radps=2.84,
+                          footprint_radius_m=0.105),
+    "waffle": RobotParams("waffle", wheel_base_m=0.287, wheel_radius_m=0.033,
+                          max_wheel_speed_mps=0.26, max_wheel_accel_mps2=2.0,
+                          max_linear_speed_mps=0.26, max_angular_speed_radps=1.82,
+                          footprint_radius_m=0.22),
+    "jackal": RobotParams("jackal", wheel_base_m=0.376, wheel_radius_m=0.098,
+                          max_wheel_speed_mps=2.0, max_wheel_accel_mps2=4.0,
+                          max_linear_speed_mps=2.0, max_angular_speed_radps=4.0,
+                          footprint_radius_m=0.335),
+    "tiago": RobotParams("tiago", wheel_base_m=0.4044, wheel_radius_m=0.0985,
+                         max_wheel_speed_mps=1.0, max_wheel_accel_mps2=2.0,
+                         max_linear_speed_mps=1.0, max_angular_speed_radps=2.0,
+                         footprint_radius_m=0.27),
+}
+
+
+def preset(name: str) -> RobotParams:
+    """Return the preset called ``name`` (see :data:`PRESETS`)."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"robot: unknown preset {name!r}, allowed: {', '.join(PRESETS)}") from None
+
+
+# --- conversions ------------------------------------------------------------------------
+
+def wheels_to_twist(u, wheel_base_m: float) -> np.ndarray:
+    """Wheel speeds ``(..., 2)`` [v_l, v_r] (m/s) -> twist ``(..., 2)`` [v_mps, omega_radps]."""
+    u = np.asarray(u, dtype=float)
+    v = 0.5 * (u[..., 0] + u[..., 1])
+    omega = (u[..., 1] - u[..., 0]) / wheel_base_m
+    return np.stack([v, omega], axis=-1)
+
+
+def twist_to_wheels(twist, wheel_base_m: float) -> np.ndarray:
+    """Twist ``(..., 2)`` [v_mps, omega_radps] -> wheel speeds ``(..., 2)`` [v_l, v_r] (m/s)."""
+    twist = np.asarray(twist, dtype=float)
+    half = 0.5 * wheel_base_m * twist[..., 1]
+    return np.stack([twist[..., 0] - half, twist[..., 0] + half], axis=-1)
+
+
+def wheel_speeds_to_rates(u, wheel_radius_m: float) -> np.ndarray:
+    """Wheel rim speeds (m/s) -> wheel angular rates (rad/s)."""
+    return np.asarray(u, dtype=float) / wheel_radius_m
+
+
+def wheel_rates_to_speeds(rates, wheel_radius_m: float) -> np.ndarray:
+    """Wheel angular rates (rad/s) -> wheel rim speeds (m/s)."""
+    return np.asarray(rates, dtype=float) * wheel_radius_m
+
+
+def clip_wheels(u, robot: RobotParams) -> np.ndarray:
+    """Clip wheel speeds to the wheel bound, then scale to respect the optional v/omega bounds."""
+    u = np.clip(np.asarray(u, dtype=float), -robot.max_wheel_speed_mps, robot.max_wheel_speed_mps)
+    if math.isinf(robot.max_linear_speed_mps) and math.isinf(robot.max_angular_speed_radps):
+        return u
+    v, omega = wheels_to_twist(u, robot.wheel_base_m)
+    v = float(np.clip(v, -robot.max_linear_speed_mps, robot.max_linear_speed_mps))
+    omega = float(np.clip(omega, -robot.max_angular_speed_radps, robot.max_angular_speed_radps))
+    return twist_to_wheels([v, omega], robot.wheel_base_m)
+
+
+# --- dynamics ---------------------------------------------------------------------------
+# All dynamics functions broadcast over leading batch dimensions: ``x`` may be ``(..., 3)``
+# and ``u`` ``(..., 2)``, so a whole horizon is linearised in one call.
+
+def continuous_dynamics(x, u, wheel_base_m: float) -> np.ndarray:
+    """State derivative ``(..., 3)`` [x_dot_mps, y_dot_mps, theta_dot_radps] of the unicycle."""
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    v = 0.5 * (u[..., 0] + u[..., 1])
+    omega = (u[..., 1] - u[..., 0]) / wheel_base_m
+    return np.stack([v * np.cos(x[..., 2]), v * np.sin(x[..., 2]), omega], axis=-1)
+
+
+def euler_step(x, u, dt_s: float, wheel_base_m: float) -> np.ndarray:
+    """One explicit-Euler step of length ``dt_s``."""
+    return np.asarray(x, dtype=float) + dt_s * continuous_dynamics(x, u, wheel_base_m)
+
+
+def rk4_step(x, u, dt_s: float, wheel_base_m: float) -> np.ndarray:
+    """One classical Runge-Kutta-4 step of length ``dt_s`` with ``u`` held constant."""
+    x = np.asarray(x, dtype=float)
+    k1 = continuous_dynamics(x, u, wheel_base_m)
+    k2 = continuous_dynamics(x + 0.5 * dt_s * k1, u, wheel_base_m)
+    k3 = continuous_dynamics(x + 0.5 * dt_s * k2, u, wheel_base_m)
+    k4 = continuous_dynamics(x + dt_s * k3, u, wheel_base_m)
+    return x + dt_s / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _continuous_jacobians(x, u, wheel_base_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobians of :func:`continuous_dynamics`: ``(..., 3, 3)`` in x and ``(..., 3, 2)`` in u."""
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    v = 0.5 * (u[..., 0] + u[..., 1])
+    c, s = np.cos(x[..., 2]), np.sin(x[..., 2])
+    a = np.zeros(batch + (3, 3))
+    a[..., 0, 2] = -v * s
+    a[..., 1, 2] = v * c
+    b = np.zeros(batch + (3, 2))
+    b[..., 0, :] = 0.5 * c[..., None]
+    b[..., 1, :] = 0.5 * s[..., None]
+    b[..., 2, 0] = -1.0 / wheel_base_m
+    b[..., 2, 1] = 1.0 / wheel_base_m
+    return a, b
+
+
+def euler_jacobians(x, u, dt_s: float, wheel_base_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic Jacobians (A ``(..., 3, 3)``, B ``(..., 3, 2)``) of :func:`euler_step`."""
+    a, b = _continuous_jacobians(x, u, wheel_base_m)
+    return np.eye(3) + dt_s * a, dt_s * b
+
+
+def rk4_jacobians(x, u, dt_s: float, wheel_base_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic Jacobians (A ``(..., 3, 3)``, B ``(..., 3, 2)``) of :func:`rk4_step`.
+
+    Obtained by differentiating each RK4 stage with the chain rule:
+    ``dk_i = J_x(z_i) dz_i + J_u(z_i) du`` with ``z_i`` the stage argument.
+    """
+    x = np.asarray(x, dtype=float)
+    h = dt_s
+    k1 = continuous_dynamics(x, u, wheel_base_m)
+    z2 = x + 0.5 * h * k1
+    k2 = continuous_dynamics(z2, u, wheel_base_m)
+    z3 = x + 0.5 * h * k2
+    k3 = continuous_dynamics(z3, u, wheel_base_m)
+    z4 = x + h * k3
+    eye = np.eye(3)
+    a1, b1 = _continuous_jacobians(x, u, wheel_base_m)
+    a2, b2 = _continuous_jacobians(z2, u, wheel_base_m)
+    a3, b3 = _continuous_jacobians(z3, u, wheel_base_m)
+    a4, b4 = _continuous_jacobians(z4, u, wheel_base_m)
+    dk2x = a2 @ (eye + 0.5 * h * a1)
+    dk2u = a2 @ (0.5 * h * b1) + b2
+    dk3x = a3 @ (eye + 0.5 * h * dk2x)
+    dk3u = a3 @ (0.5 * h * dk2u) + b3
+    dk4x = a4 @ (eye + h * dk3x)
+    dk4u = a4 @ (h * dk3u) + b4
+    a = eye + h / 6.0 * (a1 + 2.0 * dk2x + 2.0 * dk3x + dk4x)
+    b = h / 6.0 * (b1 + 2.0 * dk2u + 2.0 * dk3u + dk4u)
+    return a, b
+
+
+_STEPS = {"euler": euler_step, "rk4": rk4_step}
+_JACOBIANS = {"euler": euler_jacobians, "rk4": rk4_jacobians}
+
+
+def discrete_step(x, u, dt_s: float, wheel_base_m: float, method: str = "rk4") -> np.ndarray:
+    """Discrete step by ``method`` ('euler' or 'rk4')."""
+    try:
+        return _STEPS[method](x, u, dt_s, wheel_base_m)
+    except KeyError:
+        raise ValueError(f"integrator: must be 'euler' or 'rk4', got {method!r}") from None
+
+
+def discrete_jacobians(x, u, dt_s: float, wheel_base_m: float, method: str = "rk4"):
+    """Jacobians (A, B) of :func:`discrete_step` for ``method`` ('euler' or 'rk4')."""
+    try:
+        return _JACOBIANS[method](x, u, dt_s, wheel_base_m)
+    except KeyError:
+        raise ValueError(f"integrator: must be 'euler' or 'rk4', got {method!r}") from None

@@ -1,0 +1,154 @@
+"""Closed-loop simulation: plant, tracking mode and controller, every step recorded.
+
+:class:`ClosedLoop` has a Gymnasium-style life cycle: ``reset(seed=)`` returns the first
+observation and ``step()`` advances one control period and returns
+``(observation, terminated, truncated, info)``. :meth:`ClosedLoop.run` drives it to the
+end and returns a :class:`RunResult` of plain arrays.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ddmpc.control.base import Controller
+from ddmpc.model import RobotParams
+from ddmpc.reference import PathTable, TrackingMode
+from ddmpc.sim.plant import KinematicPlant, PlantConfig
+
+__all__ = ["ClosedLoop", "RunResult"]
+
+
+@dataclass
+class RunResult:
+    """Everything recorded in a run; arrays have one row per control step ``n``.
+
+    t_s ``(n,)``; states ``(n+1, 3)`` true poses (row 0 the start); measured ``(n, 3)``;
+    reference ``(n, 3)`` first row of each reference window; reference_time ``(n, 3)``
+    time-indexed reference or None; commands ``(n, 2)`` controller wheel speeds (m/s);
+    wheels ``(n, 2)`` achieved wheel speeds; predicted ``(n, N+1, 3)`` (NaN where none);
+    status ``(n,)`` :class:`SolveStatus` codes; solve_time_s, step_time_s ``(n,)``;
+    iterations ``(n,)``; messages: non-empty fallback reasons by step.
+    """
+
+    robot: RobotParams
+    dt_s: float
+    controller: str
+    t_s: np.ndarray
+    states: np.ndarray
+    measured: np.ndarray
+    reference: np.ndarray
+    reference_time: np.ndarray | None
+    commands: np.ndarray
+    wheels: np.ndarray
+    predicted: np.ndarray
+    status: np.ndarray
+    solve_time_s: np.ndarray
+    step_time_s: np.ndarray
+    iterations: np.ndarray
+    path: PathTable | None
+    goal: np.ndarray | None = None
+    finished: bool = False
+    messages: dict[int, str] = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return len(self.t_s)
+
+
+class ClosedLoop:
+    """A controller driving a plant along a tracking mode for ``duration_s``."""
+
+    def __init__(self, robot: RobotParams, controller: Controller, tracking: TrackingMode,
+                 initial_state, duration_s: float, plant: PlantConfig | None = None,
+                 stop_when_finished: bool = True) -> None:
+        self.robot = robot
+        self.controller = controller
+        self.tracking = tracking
+        self.dt_s = controller.dt_s
+        self.initial_state = np.asarray(initial_state, dtype=float)
+        if self.initial_state.shape != (3,) or not np.all(np.isfinite(self.initial_state)):
+            raise ValueError(f"initial_state: must be three finite numbers [x_m, y_m, theta_rad], got {initial_state!r}")
+        self.n_steps = int(round(duration_s / self.dt_s))
+        if self.n_steps < 1:
+            raise ValueError(f"duration_s: must be at least one control period ({self.dt_s} s), got {duration_s!r}")
+        self.plant = KinematicPlant(robot, plant or PlantConfig(), self.dt_s)
+        self.stop_when_finished = stop_when_finished
+        self._k = -1
+
+    def reset(self, seed: int | None = 0):
+        """Start a run; returns ``(observation (3,), info)``."""
+        self.controller.reset()
+        self.tracking.reset()
+        self._obs = self.plant.reset(self.initial_state, seed)
+        n, h = self.n_steps, self.controller.horizon
+        self._rec = {
+            "t_s": np.zeros(n), "states": np.zeros((n + 1, 3)), "measured": np.zeros((n, 3)),
+            "reference": np.zeros((n, 3)), "commands": np.zeros((n, 2)), "wheels": np.zeros((n, 2)),
+            "predicted": np.full((n, h + 1, 3), np.nan), "status": np.zeros(n, dtype=int),
+            "solve_time_s": np.zeros(n), "step_time_s": np.zeros(n), "iterations": np.zeros(n, dtype=int),
+        }
+        self._rec["states"][0] = self.plant.state
+        self._messages: dict[int, str] = {}
+        self._k = 0
+        self._finished = False
+        return self._obs.copy(), {"state": self.plant.state.copy()}
+
+    def step(self):
+        """One control period. Returns ``(observation, terminated, truncated, info)``."""
+        if self._k < 0:
+            raise RuntimeError("ClosedLoop.step() called before reset()")
+        if self._k >= self.n_steps:
+            raise RuntimeError("ClosedLoop.step() called after the run ended; call reset()")
+        k, rec = self._k, self._rec
+        t = k * self.dt_s
+        t0 = time.perf_counter()
+        window = self.tracking.window(t, self._obs, self.controller.horizon, self.dt_s)
+        u, record = self.controller.step(self._obs, window)
+        step_time = time.perf_counter() - t0
+        wheels = self.plant.apply(u)
+        rec["t_s"][k] = t
+        rec["measured"][k] = self._obs
+        rec["reference"][k] = window.states[0]
+        rec["commands"][k] = u
+        rec["wheels"][k] = wheels
+        if record.predicted is not None:
+            rec["predicted"][k] = record.predicted
+        rec["status"][k] = int(record.status)
+        rec["solve_time_s"][k] = record.solve_time_s
+        rec["step_time_s"][k] = step_time
+        rec["iterations"][k] = record.iterations
+        rec["states"][k + 1] = self.plant.state
+        if record.message:
+            self._messages[k] = record.message
+        self._obs = self.plant.measure()
+        self._k += 1
+        self._finished = self.tracking.finished(t + self.dt_s, self.plant.state)
+        terminated = self._finished and self.stop_when_finished
+        truncated = self._k >= self.n_steps
+        return self._obs.copy(), terminated, truncated, {"state": self.plant.state.copy(), "record": record}
+
+    def result(self) -> RunResult:
+        """The run so far as a :class:`RunResult`."""
+        n = self._k
+        rec = {key: (val[: n + 1] if key == "states" else val[:n]) for key, val in self._rec.items()}
+        ref_time = self.tracking.at_time(rec["t_s"]) if n else None
+        return RunResult(robot=self.robot, dt_s=self.dt_s, controller=self.controller.name,
+                         reference_time=ref_time, path=self.tracking.path,
+                         goal=getattr(self.tracking, "goal", None), finished=self._finished,
+                         messages=dict(self._messages), **rec)
+
+    def run(self, seed: int | None = 0, progress=None) -> RunResult:
+        """Reset and run to the end; ``progress`` is an optional callable taking no argument
+        called once per step (a progress bar's ``update``)."""
+        self.reset(seed)
+        while True:
+            _, terminated, truncated, _ = self.step()
+            if progress is not None:
+                progress()
+            if terminated or truncated:
+                break
+        return self.result()
+

@@ -1,0 +1,89 @@
+"""Every registered controller passes the same contract checks (in the spirit of check_env)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ddmpc.control.base import SolveStatus
+from ddmpc.control.registry import CONTROLLERS, build_controller
+from ddmpc.model import preset
+from ddmpc.reference import RefWindow, SineReference, TrajectoryTracking
+
+BURGER = preset("burger")
+NAMES = sorted(CONTROLLERS)
+
+
+def window(horizon, state=np.array([0.0, -0.1, 0.0])):
+    return TrajectoryTracking(SineReference(0.15, 0.5, 1.0, 30.0), BURGER.wheel_base_m).window(0.0, state, horizon, 0.1)
+
+
+@pytest.fixture(params=NAMES)
+def controller(request):
+    return build_controller({"type": request.param, "horizon": 10}, BURGER, 0.1)
+
+
+def test_step_returns_bounded_wheel_speeds_and_a_record(controller):
+    u, rec = controller.step(np.array([0.0, -0.1, 0.0]), window(10))
+    assert u.shape == (2,) and np.all(np.isfinite(u))
+    assert np.all(np.abs(u) <= BURGER.max_wheel_speed_mps + 1e-9)
+    assert rec.status in (SolveStatus.OK, SolveStatus.MAX_ITER)
+    assert rec.solve_time_s > 0
+    if rec.predicted is not None:
+        assert rec.predicted.shape == (11, 3)
+
+
+def test_wrong_shapes_raise(controller):
+    with pytest.raises(ValueError, match="state"):
+        controller.step(np.zeros(2), window(10))
+    with pytest.raises(ValueError, match="ref"):
+        controller.step(np.zeros(3), window(5))
+
+
+def test_solver_exception_gives_a_safe_command_and_a_status(controller, monkeypatch):
+    controller.step(np.array([0.0, -0.1, 0.0]), window(10))          # builds a previous plan
+
+    def boom(*_a, **_k):
+        raise RuntimeError("injected")
+
+    monkeypatch.setattr(controller, "_solve", boom)
+    u, rec = controller.step(np.array([0.0, -0.1, 0.0]), window(10))
+    assert rec.status == SolveStatus.FAILED and "injected" in rec.message
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= BURGER.max_wheel_speed_mps)
+
+
+def test_nan_solution_gives_fallback(controller, monkeypatch):
+    real = controller._solve
+
+    def nan_solve(state, ref):
+        sol = real(state, ref)
+        sol.inputs = sol.inputs * np.nan
+        return sol
+
+    monkeypatch.setattr(controller, "_solve", nan_solve)
+    u, rec = controller.step(np.array([0.0, -0.1, 0.0]), window(10))
+    assert rec.status == SolveStatus.NAN
+    assert np.all(np.isfinite(u))
+
+
+def test_non_finite_state_gives_fallback(controller):
+    u, rec = controller.step(np.array([np.nan, 0.0, 0.0]), window(10))
+    assert rec.status.is_fallback and np.all(np.isfinite(u))
+
+
+def test_impossible_time_budget_gives_timeout(controller):
+    c = build_controller({"type": controller.name, "horizon": 10, "time_budget_s": 1e-9}, BURGER, 0.1)
+    # Repeated fallbacks without a plan ramp to a stop within the acceleration limit.
+    c._last_u = np.array([0.2, 0.2])
+    u, rec = c.step(np.array([0.0, -0.1, 0.0]), window(10))
+    assert rec.status == SolveStatus.TIMEOUT
+    assert np.all(np.abs(u) < 0.2) and np.all(np.abs(u - 0.2) <= BURGER.max_wheel_accel_mps2 * 0.1 + 1e-12)
+
+
+def test_step_reuses_the_solver_and_reset_clears_the_plan(controller):
+    solver = getattr(controller, "qp", None) or getattr(controller, "solver", None)
+    for k in range(30):
+        controller.step(np.array([0.01 * k, -0.1, 0.0]), window(10, np.array([0.01 * k, -0.1, 0.0])))
+    assert (getattr(controller, "qp", None) or getattr(controller, "solver", None)) is solver
+    controller.reset()
+    assert np.all(controller.last_command == 0)

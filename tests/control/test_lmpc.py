@@ -1,0 +1,127 @@
+import math
+
+import numpy as np
+import pytest
+
+from ddmpc.control.lmpc import LinearMpc, LmpcConfig, error_dynamics, lifted_matrices
+from ddmpc.control.weights import MpcWeights
+from ddmpc.metrics import compute_metrics
+from ddmpc.model import preset
+from ddmpc.reference import CircleReference, SineReference, TrajectoryTracking
+from ddmpc.sim import ClosedLoop
+
+BURGER = preset("burger")
+W = MpcWeights(q=(10, 10, 1), r=(0.1, 0.1))
+
+
+def make(constrained=True, solver="daqp", horizon=20, control_horizon=0, weights=W):
+    return LinearMpc(BURGER, LmpcConfig(horizon=horizon, dt_s=0.1, control_horizon=control_horizon,
+                                        weights=weights, constrained=constrained, qp_solver=solver))
+
+
+def sine_loop(controller, duration=30.0):
+    ref = SineReference(0.15, 0.5, 1.0, duration)
+    return ClosedLoop(BURGER, controller, TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -0.2, 0], duration)
+
+
+@pytest.mark.parametrize("v", [1, 4, 10])
+def test_lifted_prediction_matches_a_rollout_of_the_linear_model(v):
+    rng = np.random.default_rng(1)
+    f = 10
+    a = np.eye(3) + 0.1 * rng.normal(size=(f, 3, 3))
+    b = rng.normal(size=(f, 3, 2))
+    c = rng.normal(size=(f, 3))
+    x0 = rng.normal(size=3)
+    u = rng.normal(size=(v, 2))
+    o, m, w = lifted_matrices(a, b, v, c)
+    x, rollout = x0, []
+    for k in range(f):
+        x = a[k] @ x + b[k] @ u[min(k, v - 1)] + c[k]
+        rollout.append(x)
+    np.testing.assert_allclose(o @ x0 + m @ u.reshape(-1) + w, np.concatenate(rollout), atol=1e-10)
+
+
+def test_closed_form_equals_qp_when_no_bound_is_active():
+    window = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, 30.0), BURGER.wheel_base_m).window(
+        5.0, np.array([0.76, 0.34, 0.4]), 20, 0.1)
+    state = np.array([0.76, 0.34, 0.4])
+    free, qp, osqp = make(False), make(True, "daqp"), make(True, "osqp")
+    for c in (free, qp, osqp):   # same previous command for the input-change term
+        c._last_u = window.wheels[0].copy()
+    u_free, _ = free.step(state, window)
+    u_qp, rec = qp.step(state, window)
+    u_osqp, _ = osqp.step(state, window)
+    assert np.all(np.abs(free._plan) < BURGER.max_wheel_speed_mps)   # really unconstrained
+    np.testing.assert_allclose(u_free, u_qp, atol=1e-8)
+    np.testing.assert_allclose(u_free, u_osqp, atol=1e-5)
+
+
+def test_osqp_agrees_with_the_cvxpy_reference_formulation():
+    pytest.importorskip("cvxpy")
+    from ddmpc.control.cvxpy_reference import solve_lmpc_with_cvxpy
+
+    weights = MpcWeights(q=(10, 10, 1), r=(0.1, 0.1), r_delta=(1.0, 1.0))
+    mpc = make(True, "osqp", horizon=15, control_horizon=8, weights=weights)
+    ref = TrajectoryTracking(SineReference(0.2, 0.5, 1.5, 30.0), BURGER.wheel_base_m)
+    state = np.array([0.0, -0.4, 0.6])            # far off: bounds become active
+    window = ref.window(0.0, state, 15, 0.1)
+    plan_cvx = solve_lmpc_with_cvxpy(mpc, state, window)
+    h, g, *_ = mpc.condensed_qp(state, window)
+    u, rec = mpc.step(state, window)
+    plan = np.vstack([u, mpc._plan])
+    assert np.any(np.abs(np.abs(plan) - BURGER.max_wheel_speed_mps) < 1e-6), "a bound should be active"
+    np.testing.assert_allclose(plan, plan_cvx, atol=2e-4)
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_constrained_runs_never_exceed_the_wheel_bounds(solver):
+    ref = SineReference(0.2, 0.5, 1.5, 25.0)   # faster than the wheels allow at the crests
+    c = make(True, solver)
+    run = ClosedLoop(BURGER, c, TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -0.2, 0], 25.0).run()
+    assert np.max(np.abs(run.commands)) <= BURGER.max_wheel_speed_mps + 1e-6
+    assert np.max(np.abs(np.diff(run.commands, axis=0))) <= BURGER.max_wheel_accel_mps2 * 0.1 + 1e-6
+    # and the bound is actually reached, so the test would notice a missing constraint
+    assert np.max(np.abs(run.commands)) > BURGER.max_wheel_speed_mps - 1e-3
+    assert compute_metrics(run)["solver_failures"] == 0
+
+
+@pytest.mark.parametrize("constrained", [True, False])
+def test_sine_is_tracked_below_1cm_after_20s(constrained):
+    run = sine_loop(make(constrained)).run()
+    err = np.hypot(*(run.states[:-1, :2] - run.reference_time[:, :2]).T)
+    assert err[0] == pytest.approx(0.2, abs=1e-9)
+    assert err[run.t_s >= 20.0].max() < 0.01
+
+
+def test_three_lap_circle_without_heading_spin():
+    ref = CircleReference([0, 0], 1.0, 0.15, laps=3)
+    run = ClosedLoop(BURGER, make(True), TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -1.1, 0.0],
+                     ref.duration_s).run()
+    heading = np.unwrap(run.states[:, 2])
+    # three laps counter-clockwise: about +6 pi, and never a turn the other way
+    assert heading[-1] - heading[0] == pytest.approx(6 * math.pi, abs=0.3)
+    assert np.min(np.diff(heading)) > -0.05
+    m = compute_metrics(run)
+    assert m["rms_cross_track_error_m"] < 0.02
+
+
+def test_control_horizon_shorter_than_prediction_still_tracks():
+    run = sine_loop(make(True, control_horizon=5)).run()
+    assert compute_metrics(run)["rms_cross_track_error_m"] < 0.06
+
+
+def test_error_dynamics_residual_is_small_on_a_consistent_reference():
+    window = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, 30.0), 0.16).window(3.0, np.zeros(3), 20, 0.1)
+    _, _, c = error_dynamics(window, 0.1, 0.16)
+    assert np.abs(c).max() < 1e-3
+
+
+def test_config_errors_name_the_field():
+    with pytest.raises(ValueError, match="controller.horizon"):
+        LmpcConfig(horizon=0, dt_s=0.1)
+    with pytest.raises(ValueError, match="controller.control_horizon"):
+        LmpcConfig(horizon=5, dt_s=0.1, control_horizon=9)
+    with pytest.raises(ValueError, match="controller.weights.q"):
+        MpcWeights(q=(1, -1, 1))
+    with pytest.raises(ValueError, match="controller.qp_solver"):
+        LinearMpc(BURGER, LmpcConfig(horizon=5, dt_s=0.1, qp_solver="gurobi"))

@@ -1,0 +1,101 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ddmpc.model import (PRESETS, RobotParams, align_angles, discrete_jacobians, discrete_step, preset,
+                         rk4_step, twist_to_wheels, wheel_rates_to_speeds, wheel_speeds_to_rates,
+                         wheels_to_twist, wrap_angle)
+
+finite = st.floats(-50, 50, allow_nan=False)
+
+
+@pytest.mark.parametrize("method", ["euler", "rk4"])
+def test_jacobians_match_finite_differences(method):
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = rng.uniform([-2, -2, -4], [2, 2, 4])
+        u = rng.uniform(-0.5, 0.5, 2)
+        a, b = discrete_jacobians(x, u, 0.1, 0.16, method)
+        eps = 1e-6
+        a_fd = np.column_stack([(discrete_step(x + eps * e, u, 0.1, 0.16, method)
+                                 - discrete_step(x - eps * e, u, 0.1, 0.16, method)) / (2 * eps) for e in np.eye(3)])
+        b_fd = np.column_stack([(discrete_step(x, u + eps * e, 0.1, 0.16, method)
+                                 - discrete_step(x, u - eps * e, 0.1, 0.16, method)) / (2 * eps) for e in np.eye(2)])
+        np.testing.assert_allclose(a, a_fd, atol=1e-8)
+        np.testing.assert_allclose(b, b_fd, atol=1e-8)
+
+
+def test_jacobians_broadcast_over_a_horizon():
+    rng = np.random.default_rng(4)
+    x, u = rng.normal(size=(7, 3)), rng.normal(size=(7, 2))
+    a, b = discrete_jacobians(x, u, 0.1, 0.2, "rk4")
+    a3, b3 = discrete_jacobians(x[3], u[3], 0.1, 0.2, "rk4")
+    np.testing.assert_allclose(a[3], a3)
+    np.testing.assert_allclose(b[3], b3)
+
+
+def test_rk4_matches_exact_arc_for_constant_twist():
+    v, omega, dt, wheel_base = 0.2, 0.8, 0.1, 0.16
+    u = twist_to_wheels([v, omega], wheel_base)
+    x = np.array([0.3, -0.1, 0.5])
+    t_total, n = 5.0, 50
+    for _ in range(n):
+        x = rk4_step(x, u, t_total / n, wheel_base)
+    th0, th1 = 0.5, 0.5 + omega * t_total
+    exact = np.array([0.3 + v / omega * (math.sin(th1) - math.sin(th0)),
+                      -0.1 - v / omega * (math.cos(th1) - math.cos(th0)), th1])
+    np.testing.assert_allclose(x, exact, atol=1e-7)
+    # Euler at the same step is visibly worse: the test can tell the two apart.
+    xe = np.array([0.3, -0.1, 0.5])
+    for _ in range(n):
+        xe = discrete_step(xe, u, t_total / n, wheel_base, "euler")
+    assert np.linalg.norm(xe[:2] - exact[:2]) > 1e-3
+
+
+@given(finite, finite)
+def test_twist_wheel_round_trip(v, omega):
+    w = twist_to_wheels([v, omega], 0.287)
+    np.testing.assert_allclose(wheels_to_twist(w, 0.287), [v, omega], atol=1e-9)
+    np.testing.assert_allclose(wheel_rates_to_speeds(wheel_speeds_to_rates(w, 0.033), 0.033), w, atol=1e-9)
+
+
+def test_wheel_definitions():
+    v, omega = wheels_to_twist([0.1, 0.3], 0.16)
+    assert v == pytest.approx(0.2) and omega == pytest.approx(0.2 / 0.16)
+
+
+@settings(max_examples=300)
+@given(st.floats(-1e6, 1e6, allow_nan=False))
+def test_wrap_angle_range_and_equivalence(a):
+    w = float(wrap_angle(a))
+    assert -math.pi <= w < math.pi
+    assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-6) and math.isclose(math.sin(w), math.sin(a), abs_tol=1e-6)
+
+
+def test_align_angles_keeps_first_within_pi_of_target():
+    seq = np.array([3.1, -3.1, -3.0])  # crosses +-pi
+    out = align_angles(seq, to_rad=-9.4)
+    assert abs(out[0] - (-9.4)) <= math.pi
+    assert np.all(np.abs(np.diff(out)) < 0.2)
+
+
+def test_presets_have_the_published_figures():
+    assert preset("burger").wheel_base_m == 0.160 and preset("burger").max_wheel_speed_mps == 0.22
+    assert preset("burger").max_angular_speed_radps == 2.84
+    assert preset("waffle").wheel_base_m == 0.287 and preset("waffle").max_wheel_speed_mps == 0.26
+    assert preset("jackal").wheel_radius_m == 0.098 and preset("jackal").max_wheel_speed_mps == 2.0
+    assert preset("tiago").wheel_base_m == 0.4044
+    assert set(PRESETS) >= {"burger", "waffle", "jackal", "tiago"}
+
+
+def test_bad_robot_parameters_name_the_field():
+    with pytest.raises(ValueError, match="robot.wheel_base_m"):
+        RobotParams("x", wheel_base_m=-1, wheel_radius_m=0.03, max_wheel_speed_mps=1, max_wheel_accel_mps2=1)
+    with pytest.raises(ValueError, match="robot.max_wheel_speed_mps"):
+        RobotParams("x", wheel_base_m=0.2, wheel_radius_m=0.03, max_wheel_speed_mps=float("nan"),
+                    max_wheel_accel_mps2=1)
+    with pytest.raises(ValueError, match="unknown preset"):
+        preset("roomba")

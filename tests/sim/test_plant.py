@@ -1,0 +1,53 @@
+import numpy as np
+import pytest
+
+from ddmpc.model import preset
+from ddmpc.sim import KinematicPlant, PlantConfig
+
+BURGER = preset("burger")
+
+
+def test_delay_shifts_commands_by_k_steps():
+    plant = KinematicPlant(BURGER, PlantConfig(delay_steps=2, accel_limit=False), 0.1)
+    plant.reset([0, 0, 0])
+    achieved = [plant.apply([0.1, 0.1])[0] for _ in range(4)]
+    assert achieved == [0.0, 0.0, 0.1, 0.1]
+
+
+def test_saturation_and_acceleration_limit():
+    plant = KinematicPlant(BURGER, PlantConfig(), 0.1)
+    plant.reset([0, 0, 0])
+    w = plant.apply([1.0, -1.0])
+    np.testing.assert_allclose(w, [0.2, -0.2])           # 2 m/s^2 for 0.1 s
+    for _ in range(5):
+        w = plant.apply([1.0, -1.0])
+    np.testing.assert_allclose(w, [0.22, -0.22])         # saturated
+
+
+def test_noise_is_seeded():
+    cfg = PlantConfig(measurement_noise_std=(0.01, 0.01, 0.01), process_noise_std=(0.001, 0.001, 0.0))
+    runs = []
+    for seed in (5, 5, 6):
+        plant = KinematicPlant(BURGER, cfg, 0.1)
+        plant.reset([0, 0, 0], seed=seed)
+        runs.append([np.r_[plant.apply([0.1, 0.12]), plant.measure()] for _ in range(10)])
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.allclose(runs[0], runs[2])
+
+
+def test_geometry_mismatch_changes_the_turn_rate():
+    turn = {}
+    for scale in (1.0, 1.1):
+        plant = KinematicPlant(BURGER, PlantConfig(wheel_base_scale=scale, accel_limit=False), 0.1)
+        plant.reset([0, 0, 0])
+        for _ in range(10):
+            plant.apply([-0.05, 0.05])
+        turn[scale] = plant.state[2]
+    assert turn[1.1] == pytest.approx(turn[1.0] / 1.1, rel=1e-9)
+
+
+def test_bad_plant_config_names_the_field():
+    with pytest.raises(ValueError, match="plant.delay_steps"):
+        PlantConfig(delay_steps=-1)
+    with pytest.raises(ValueError, match="plant.measurement_noise_std"):
+        PlantConfig(measurement_noise_std=(0.0, float("nan"), 0.0))

@@ -1,0 +1,109 @@
+"""The command line: runs, writes the promised keys, and rejects bad input with exit code 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from ddmpc.adapters.cli import main
+
+REQUIRED_KEYS = {"rms_cross_track_error_m", "max_cross_track_error_m", "rms_tracking_error_m",
+                 "final_position_error_m", "max_abs_wheel_speed_mps", "wheel_speed_violations",
+                 "step_time_ms", "solve_time_ms", "solver_failures", "steps", "rms_linear_jerk",
+                 "rms_angular_jerk"}
+
+
+def test_run_writes_metrics_plot_and_animation(tmp_path, capsys):
+    out = tmp_path / "m.json"
+    rc = main(["run", "sine", "--duration", "3", "--json", str(out), "--plot", str(tmp_path / "p.png"),
+               "--animate", str(tmp_path / "a.gif")])
+    assert rc == 0
+    metrics = json.loads(out.read_text())
+    assert REQUIRED_KEYS <= set(metrics)
+    assert set(metrics["step_time_ms"]) == {"median", "p95", "max"}
+    assert metrics["steps"] == 30
+    assert (tmp_path / "p.png").stat().st_size > 10_000
+    assert (tmp_path / "a.gif").read_bytes()[:3] == b"GIF"
+    assert "RMS cross-track error" in capsys.readouterr().out
+
+
+def test_options_override_the_scenario(tmp_path):
+    out = tmp_path / "m.json"
+    assert main(["run", "sine", "--controller", "lmpc-unconstrained", "--horizon", "7", "--dt", "0.05",
+                 "--duration", "1", "--robot", "waffle", "--json", str(out), "--quiet"]) == 0
+    m = json.loads(out.read_text())
+    assert m["controller"] == "lmpc-unconstrained" and m["steps"] == 20 and m["robot"] == "waffle"
+
+
+def test_list_shows_scenarios_controllers_robots(capsys):
+    assert main(["list"]) == 0
+    text = capsys.readouterr().out
+    for word in ("sine", "circle", "lmpc", "lmpc-unconstrained", "burger", "jackal"):
+        assert word in text
+
+
+BAD_FILES = {
+    "negative amplitude": ("reference: {type: sine, amplitude_m: -1}\n", "reference.amplitude_m: must be > 0, got -1"),
+    "unknown key": ("dt_s: 0.1\nwheels: 3\n", "scenario.wheels: unknown key"),
+    "unknown reference": ("reference: {type: spiral}\n", "reference.type: must be one of"),
+    "zero horizon": ("controller: {horizon: 0}\nreference: {type: sine}\n", "controller.horizon: must be >= 1"),
+    "huge horizon": ("controller: {horizon: 100000}\nreference: {type: sine}\n", "controller.horizon: must be <= 1000"),
+    "nan dt": ("dt_s: .nan\nreference: {type: sine}\n", "dt_s: must be finite"),
+    "string dt": ("dt_s: fast\nreference: {type: sine}\n", "dt_s: must be a number"),
+    "short state": ("initial_state: [0, 0]\nreference: {type: sine}\n", "initial_state: must have 3 numbers"),
+    "bad robot": ("robot: roomba\nreference: {type: sine}\n", "robot: unknown preset 'roomba'"),
+    "negative wheel base": ("robot: {wheel_base_m: -0.1}\nreference: {type: sine}\n", "robot.wheel_base_m: must be > 0"),
+    "bad weights": ("controller: {weights: {q: [1, 2]}}\nreference: {type: sine}\n", "controller.weights.q: must have 3 numbers"),
+    "bad controller": ("controller: {type: magic}\nreference: {type: sine}\n", "controller.type: must be one of"),
+    "bad plant": ("plant: {delay_steps: -2}\nreference: {type: sine}\n", "plant.delay_steps: must be >= 0"),
+    "point needs goal": ("tracking: {mode: point}\n", "tracking.goal: required"),
+    "lmpc point": ("tracking: {mode: point, goal: [1, 1, 0]}\n", "tracking.mode: 'point' needs a nonlinear"),
+    "missing csv": ("reference: {type: csv, file: nowhere.csv}\n", "reference.file: cannot read"),
+    "waypoints short": ("reference: {type: waypoints, points: [[0, 0]]}\n", "reference.points"),
+    "not a mapping": ("- 1\n- 2\n", "scenario: must be a mapping"),
+    "bad yaml": ("reference: {type: sine\n", "scenario: not valid YAML"),
+    "empty": ("", "is empty"),
+    "duration shorter than dt": ("duration_s: 0.01\nreference: {type: sine}\n", "duration_s: must be at least dt_s"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_bad_scenario_file_exits_2_naming_the_field(case, tmp_path, capsys):
+    text, expected = BAD_FILES[case]
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    assert main(["run", str(f), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err
+    assert "\n" not in err and "Traceback" not in err
+
+
+def test_binary_junk_exits_2(tmp_path, capsys):
+    f = tmp_path / "junk.yaml"
+    f.write_bytes(bytes(range(256)) * 4)
+    assert main(["run", str(f), "--quiet"]) == 2
+    assert "scenario:" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["run", "sine", "--horizon", "0"], "--horizon: must be in [1, 1000]"),
+    (["run", "sine", "--dt", "-1"], "--dt: must be a finite number > 0"),
+    (["run", "sine", "--dt", "nan"], "--dt: must be a finite number > 0"),
+    (["run", "sine", "--controller", "magic"], "--controller: invalid choice"),
+    (["run", "no-such-scenario"], "scenario: 'no-such-scenario' is neither a built-in"),
+    (["run", "sine", "--seed", "-3"], "--seed: must be >= 0"),
+])
+def test_bad_options_exit_2(argv, expected, capsys):
+    with pytest.raises(SystemExit) as exc:
+        rc = main(argv)
+        raise SystemExit(rc)
+    assert exc.value.code == 2
+    assert expected in capsys.readouterr().err
+
+
+def test_console_entry_point_runs_as_a_module():
+    proc = subprocess.run([sys.executable, "-m", "ddmpc", "run", "sine", "--duration", "1", "--quiet",
+                           "--json", "-"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["steps"] == 10
