@@ -125,3 +125,15 @@ def test_config_errors_name_the_field():
         MpcWeights(q=(1, -1, 1))
     with pytest.raises(ValueError, match="controller.qp_solver"):
         LinearMpc(BURGER, LmpcConfig(horizon=5, dt_s=0.1, qp_solver="gurobi"))
+
+
+@pytest.mark.parametrize("v", [1, 7, 20])
+def test_closed_form_unicycle_lifting_equals_the_general_one(v):
+    from ddmpc.control.lmpc import unicycle_lifted_matrices
+
+    window = TrajectoryTracking(CircleReference([0, 0], 1.0, 0.2, laps=2), 0.16).window(
+        3.0, np.zeros(3), 20, 0.1)
+    a, b, c = error_dynamics(window, 0.1, 0.16)
+    c = c + np.random.default_rng(2).normal(scale=0.01, size=c.shape)   # exercise the offset term
+    for general, structured in zip(lifted_matrices(a, b, v, c), unicycle_lifted_matrices(a, b, v, c)):
+        np.testing.assert_allclose(structured, general, atol=1e-12)

@@ -20,6 +20,7 @@ solver.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -29,10 +30,10 @@ from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from ddmpc.control.base import Controller, Solution, SolveStatus
 from ddmpc.control.qp import make_qp_solver
 from ddmpc.control.weights import MpcWeights
-from ddmpc.model import RobotParams, discrete_jacobians, discrete_step, wrap_angle
+from ddmpc.model import RobotParams, discrete_linearize, wrap_angle
 from ddmpc.reference import RefWindow
 
-__all__ = ["LmpcConfig", "LinearMpc", "lifted_matrices", "error_dynamics"]
+__all__ = ["LmpcConfig", "LinearMpc", "lifted_matrices", "unicycle_lifted_matrices", "error_dynamics"]
 
 
 @dataclass(frozen=True)
@@ -83,8 +84,8 @@ def error_dynamics(ref: RefWindow, dt_s: float, wheel_base_m: float, integrator:
     """
     f = horizon or len(ref.wheels)
     xr, ur = ref.states[: f + 1], ref.wheels[:f]
-    a, b = discrete_jacobians(xr[:-1], ur, dt_s, wheel_base_m, integrator)
-    c = discrete_step(xr[:-1], ur, dt_s, wheel_base_m, integrator) - xr[1:]
+    x_next, a, b = discrete_linearize(xr[:-1], ur, dt_s, wheel_base_m, integrator)
+    c = x_next - xr[1:]
     c[:, 2] = wrap_angle(c[:, 2])
     return a, b, c
 
@@ -116,6 +117,43 @@ def lifted_matrices(a: np.ndarray, b: np.ndarray, control_horizon: int, c: np.nd
     if v < f:
         mm[:, (v - 1) * m:] += m_full[:, v * m:].reshape(f * n, f - v, m).sum(axis=1)
     return o, mm, sol[:, -1]
+
+
+@functools.lru_cache(maxsize=16)
+def _causal_mask(f: int) -> np.ndarray:
+    mask = np.tri(f)[:, None, :, None]
+    mask.setflags(write=False)
+    return mask
+
+
+def unicycle_lifted_matrices(a: np.ndarray, b: np.ndarray, control_horizon: int, c: np.ndarray):
+    """:func:`lifted_matrices` for the unicycle's Jacobians, in closed form.
+
+    The unicycle's ``A_k`` is the identity plus a third column ``g_k`` with ``g_k[2] = 0``
+    (the heading rate does not depend on the position), and such matrices multiply by
+    adding their columns: ``A_i ... A_j = I + (g_i + ... + g_j) e_3'``. So every block of
+    the lifted matrices follows from prefix sums, with no products and no solve:
+    ``M[i, j] = B_j + (G_{i+1} - G_{j+1}) B_j[2]`` for ``j <= i``.
+    """
+    f = b.shape[0]
+    v = control_horizon
+    d = np.cumsum(a[:, :, 2], axis=0)                  # G_{k+1}, (f, 3); heading entry fixed below
+    d[:, 2] = 0.0
+    b2 = b[:, 2, :]                                    # (f, 2)
+    # M[i, :, j, :] = (B_j - G_{j+1} B_j[2]) + G_{i+1} B_j[2], masked to j <= i
+    part_j = b.transpose(1, 0, 2) - d.T[:, :, None] * b2[None, :, :]      # (3, f, 2)
+    m4 = part_j[None] + d[:, :, None, None] * b2[None, None, :, :]       # (f, 3, f, 2)
+    m4 *= _causal_mask(f)
+    m_full = m4.reshape(3 * f, 2 * f)
+    mm = m_full[:, : 2 * v].copy() if v < f else m_full
+    if v < f:
+        mm[:, 2 * (v - 1):] += m4[:, :, v:, :].sum(axis=2).reshape(3 * f, 2)
+    o = np.zeros((f, 3, 3))
+    o[:, 0, 0] = o[:, 1, 1] = o[:, 2, 2] = 1.0
+    o[:, :, 2] += d
+    c_heading = c[:, 2]
+    w = np.cumsum(c, axis=0) + d * np.cumsum(c_heading)[:, None] - np.cumsum(d * c_heading[:, None], axis=0)
+    return o.reshape(3 * f, 3), mm, w.reshape(-1)
 
 
 class LinearMpc(Controller):
@@ -183,7 +221,7 @@ class LinearMpc(Controller):
         a, b, c = error_dynamics(ref, cfg.dt_s, self.robot.wheel_base_m, cfg.integrator, f)
         e0 = state - ref.states[0]
         e0[2] = wrap_angle(e0[2])
-        o, mm, w = lifted_matrices(a, b, self._v, c)
+        o, mm, w = unicycle_lifted_matrices(a, b, self._v, c)
         free = o @ e0 + w
         mw = mm.T * self._w4
         h = 2.0 * (mw @ mm) + self._h_input

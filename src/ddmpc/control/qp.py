@@ -48,7 +48,12 @@ class QpSolver(ABC):
 
 
 class DaqpSolver(QpSolver):
-    """DAQP, a dual active-set solver for small dense QPs, warm-started from the last active set."""
+    """DAQP, a dual active-set solver for small dense QPs.
+
+    One ``daqp.Model`` workspace is set up on the first call; later calls ``update`` the
+    numbers and solve warm from the previous active set (the MPC's active set moves little
+    from one step to the next: about 1.5 iterations a step on the fast sine, against 35 cold).
+    """
 
     name = "daqp"
 
@@ -57,28 +62,40 @@ class DaqpSolver(QpSolver):
         import daqp  # imported here so a missing optional solver fails only when chosen
 
         self._daqp = daqp
+        self._model = None
         self._upper = np.empty(n + m)
         self._lower = np.empty(n + m)
         self._a = np.zeros((m, n))
-        self._sense = np.zeros(n + m, dtype=np.int32)
+
+    def reset(self):
+        self._model = None
 
     def solve(self, h, g, a, lb_a, ub_a, lb_z, ub_z):
         n = self.n
         self._upper[:n], self._upper[n:] = ub_z, ub_a
         self._lower[:n], self._lower[n:] = lb_z, lb_a
-        if self.m:
-            self._a[:] = a
-        x, _, exitflag, info = self._daqp.solve(h, g, self._a, self._upper, self._lower, self._sense)
-        # exitflag 1 optimal, 2 soft-optimal; -1 infeasible; others are errors
+        h = np.ascontiguousarray(h, dtype=float)
+        g = np.ascontiguousarray(g, dtype=float)
+        if self._model is None or (self.m and not np.array_equal(a, self._a)):
+            if self.m:
+                self._a[:] = a
+            self._model = self._daqp.Model()
+            self._model.setup(h, g, self._a, self._upper, self._lower, np.zeros(n + self.m, dtype=np.int32))
+        else:
+            self._model.update(H=h, f=g, bupper=self._upper, blower=self._lower)
+        x, _, exitflag, info = self._model.solve()
+        # exitflag 1 optimal, 2 soft-optimal; -1 infeasible; -4 iteration limit; others are errors
         if exitflag in (1, 2):
             status = SolveStatus.OK
         elif exitflag == -1:
             status = SolveStatus.INFEASIBLE
+            self._model = None  # an infeasible working set is no warm start
         elif exitflag == -4:
             status = SolveStatus.MAX_ITER
         else:
             status = SolveStatus.FAILED
-        return QpResult(np.asarray(x, dtype=float), status, int(info["iterations"]))
+            self._model = None
+        return QpResult(np.array(x, dtype=float), status, int(info["iterations"]))
 
 
 class OsqpSolver(QpSolver):

@@ -29,6 +29,9 @@ __all__ = [
     "rk4_jacobians",
     "discrete_step",
     "discrete_jacobians",
+    "discrete_linearize",
+    "rk4_linearize",
+    "euler_linearize",
     "clip_wheels",
 ]
 
@@ -74,6 +77,13 @@ class RobotParams:
     def max_wheel_rate_radps(self) -> float:
         """Largest wheel angular rate (rad/s)."""
         return self.max_wheel_speed_mps / self.wheel_radius_m
+
+    @property
+    def twist_limits_tighter(self) -> bool:
+        """True when the v or omega bound can bind before the wheel bound does."""
+        wheel = self.max_wheel_speed_mps
+        return (self.max_linear_speed_mps < wheel
+                or self.max_angular_speed_radps * self.wheel_base_m < 2.0 * wheel)
 
     def scaled(self, wheel_base_scale: float = 1.0, wheel_radius_scale: float = 1.0) -> RobotParams:
         """The same robot with its geometry scaled (model-mismatch studies)."""
@@ -139,9 +149,9 @@ def wheel_rates_to_speeds(rates, wheel_radius_m: float) -> np.ndarray:
 
 
 def clip_wheels(u, robot: RobotParams) -> np.ndarray:
-    """Clip wheel speeds to the wheel bound, then scale to respect the optional v/omega bounds."""
+    """Clip wheel speeds to the wheel bound, then clip v and omega to their optional bounds."""
     u = np.clip(np.asarray(u, dtype=float), -robot.max_wheel_speed_mps, robot.max_wheel_speed_mps)
-    if math.isinf(robot.max_linear_speed_mps) and math.isinf(robot.max_angular_speed_radps):
+    if not robot.twist_limits_tighter:
         return u
     v, omega = wheels_to_twist(u, robot.wheel_base_m)
     v = float(np.clip(v, -robot.max_linear_speed_mps, robot.max_linear_speed_mps))
@@ -168,13 +178,26 @@ def euler_step(x, u, dt_s: float, wheel_base_m: float) -> np.ndarray:
 
 
 def rk4_step(x, u, dt_s: float, wheel_base_m: float) -> np.ndarray:
-    """One classical Runge-Kutta-4 step of length ``dt_s`` with ``u`` held constant."""
+    """One classical Runge-Kutta-4 step of length ``dt_s`` with ``u`` held constant.
+
+    The unicycle's heading rate does not depend on the state, so the stage headings are
+    exactly ``theta``, ``theta + h omega / 2`` and ``theta + h omega`` and the RK4 step
+    reduces to Simpson's rule on ``(v cos theta, v sin theta)``: the same numbers as the
+    textbook four-stage evaluation, in fewer operations.
+    """
     x = np.asarray(x, dtype=float)
-    k1 = continuous_dynamics(x, u, wheel_base_m)
-    k2 = continuous_dynamics(x + 0.5 * dt_s * k1, u, wheel_base_m)
-    k3 = continuous_dynamics(x + 0.5 * dt_s * k2, u, wheel_base_m)
-    k4 = continuous_dynamics(x + dt_s * k3, u, wheel_base_m)
-    return x + dt_s / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    u = np.asarray(u, dtype=float)
+    v = 0.5 * (u[..., 0] + u[..., 1])
+    omega = (u[..., 1] - u[..., 0]) / wheel_base_m
+    th0 = x[..., 2]
+    thm = th0 + 0.5 * dt_s * omega
+    th1 = th0 + dt_s * omega
+    k = dt_s / 6.0 * v
+    out = np.broadcast_to(x, np.broadcast_shapes(x.shape, u.shape[:-1] + (3,))).copy()
+    out[..., 0] += k * (np.cos(th0) + 4.0 * np.cos(thm) + np.cos(th1))
+    out[..., 1] += k * (np.sin(th0) + 4.0 * np.sin(thm) + np.sin(th1))
+    out[..., 2] += dt_s * omega
+    return out
 
 
 def _continuous_jacobians(x, u, wheel_base_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -201,38 +224,67 @@ def euler_jacobians(x, u, dt_s: float, wheel_base_m: float) -> tuple[np.ndarray,
     return np.eye(3) + dt_s * a, dt_s * b
 
 
-def rk4_jacobians(x, u, dt_s: float, wheel_base_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Analytic Jacobians (A ``(..., 3, 3)``, B ``(..., 3, 2)``) of :func:`rk4_step`.
+def rk4_linearize(x, u, dt_s: float, wheel_base_m: float):
+    """The RK4 step and its analytic Jacobians at once: ``(x_next, A, B)``.
 
-    Obtained by differentiating each RK4 stage with the chain rule:
-    ``dk_i = J_x(z_i) dz_i + J_u(z_i) du`` with ``z_i`` the stage argument.
+    For the unicycle the heading rate does not depend on the state, so the four RK4 stage
+    headings are ``theta``, ``theta + h omega / 2`` (twice) and ``theta + h omega`` exactly,
+    and an RK4 step is Simpson's rule on ``(v cos, v sin)``. Differentiating that closed
+    form is exact, shares the trigonometry with the step itself, and costs a handful of
+    vector operations for a whole horizon.
     """
     x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
     h = dt_s
-    k1 = continuous_dynamics(x, u, wheel_base_m)
-    z2 = x + 0.5 * h * k1
-    k2 = continuous_dynamics(z2, u, wheel_base_m)
-    z3 = x + 0.5 * h * k2
-    k3 = continuous_dynamics(z3, u, wheel_base_m)
-    z4 = x + h * k3
-    eye = np.eye(3)
-    a1, b1 = _continuous_jacobians(x, u, wheel_base_m)
-    a2, b2 = _continuous_jacobians(z2, u, wheel_base_m)
-    a3, b3 = _continuous_jacobians(z3, u, wheel_base_m)
-    a4, b4 = _continuous_jacobians(z4, u, wheel_base_m)
-    dk2x = a2 @ (eye + 0.5 * h * a1)
-    dk2u = a2 @ (0.5 * h * b1) + b2
-    dk3x = a3 @ (eye + 0.5 * h * dk2x)
-    dk3u = a3 @ (0.5 * h * dk2u) + b3
-    dk4x = a4 @ (eye + h * dk3x)
-    dk4u = a4 @ (h * dk3u) + b4
-    a = eye + h / 6.0 * (a1 + 2.0 * dk2x + 2.0 * dk3x + dk4x)
-    b = h / 6.0 * (b1 + 2.0 * dk2u + 2.0 * dk3u + dk4u)
+    v = 0.5 * (u[..., 0] + u[..., 1])
+    omega = (u[..., 1] - u[..., 0]) / wheel_base_m
+    th0 = x[..., 2]
+    thm = th0 + 0.5 * h * omega
+    th1 = th0 + h * omega
+    c0, cm, c1 = np.cos(th0), np.cos(thm), np.cos(th1)
+    s0, sm, s1 = np.sin(th0), np.sin(thm), np.sin(th1)
+    k = h / 6.0
+    sum_c = c0 + 4.0 * cm + c1          # x_next = x + k v sum_c
+    sum_s = s0 + 4.0 * sm + s1          # y_next = y + k v sum_s
+    batch = np.broadcast_shapes(th0.shape, v.shape)
+    x_next = np.broadcast_to(x, batch + (3,)).copy()
+    kv = k * v
+    x_next[..., 0] += kv * sum_c
+    x_next[..., 1] += kv * sum_s
+    x_next[..., 2] += h * omega
+    a = np.zeros(batch + (3, 3))
+    a[..., 0, 0] = a[..., 1, 1] = a[..., 2, 2] = 1.0
+    a[..., 0, 2] = -kv * sum_s
+    a[..., 1, 2] = kv * sum_c
+    # d/d omega of the sums: the stage headings move by h/2 and h per unit omega
+    dsum_c = kv * -(2.0 * h * sm + h * s1)
+    dsum_s = kv * (2.0 * h * cm + h * c1)
+    b = np.empty(batch + (3, 2))
+    inv_l = 1.0 / wheel_base_m
+    b[..., 0, 0] = 0.5 * k * sum_c - inv_l * dsum_c
+    b[..., 0, 1] = 0.5 * k * sum_c + inv_l * dsum_c
+    b[..., 1, 0] = 0.5 * k * sum_s - inv_l * dsum_s
+    b[..., 1, 1] = 0.5 * k * sum_s + inv_l * dsum_s
+    b[..., 2, 0] = -h * inv_l
+    b[..., 2, 1] = h * inv_l
+    return x_next, a, b
+
+
+def rk4_jacobians(x, u, dt_s: float, wheel_base_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic Jacobians (A ``(..., 3, 3)``, B ``(..., 3, 2)``) of :func:`rk4_step`."""
+    _, a, b = rk4_linearize(x, u, dt_s, wheel_base_m)
     return a, b
+
+
+def euler_linearize(x, u, dt_s: float, wheel_base_m: float):
+    """The Euler step and its Jacobians at once: ``(x_next, A, B)``."""
+    a, b = euler_jacobians(x, u, dt_s, wheel_base_m)
+    return euler_step(x, u, dt_s, wheel_base_m), a, b
 
 
 _STEPS = {"euler": euler_step, "rk4": rk4_step}
 _JACOBIANS = {"euler": euler_jacobians, "rk4": rk4_jacobians}
+_LINEARIZE = {"euler": euler_linearize, "rk4": rk4_linearize}
 
 
 def discrete_step(x, u, dt_s: float, wheel_base_m: float, method: str = "rk4") -> np.ndarray:
@@ -247,5 +299,13 @@ def discrete_jacobians(x, u, dt_s: float, wheel_base_m: float, method: str = "rk
     """Jacobians (A, B) of :func:`discrete_step` for ``method`` ('euler' or 'rk4')."""
     try:
         return _JACOBIANS[method](x, u, dt_s, wheel_base_m)
+    except KeyError:
+        raise ValueError(f"integrator: must be 'euler' or 'rk4', got {method!r}") from None
+
+
+def discrete_linearize(x, u, dt_s: float, wheel_base_m: float, method: str = "rk4"):
+    """``(x_next, A, B)`` of :func:`discrete_step` for ``method`` ('euler' or 'rk4')."""
+    try:
+        return _LINEARIZE[method](x, u, dt_s, wheel_base_m)
     except KeyError:
         raise ValueError(f"integrator: must be 'euler' or 'rk4', got {method!r}") from None
