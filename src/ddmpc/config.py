@@ -87,7 +87,7 @@ _ROBOT_KEYS = {"preset", "wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps"
                "max_linear_speed_mps", "max_angular_speed_radps", "footprint_radius_m"}
 _TRACKING_KEYS = {"mode", "speed_mps", "goal", "position_tolerance_m", "heading_tolerance_rad"}
 _CONTROLLER_KEYS = {"type", "horizon", "control_horizon", "weights", "qp_solver", "integrator",
-                    "time_budget_s", "shooting", "lookahead_m", "max_iter", "warm_start"}
+                    "time_budget_s", "lookahead_m", "max_iter", "warm_start"}
 _WEIGHT_KEYS = {"q", "r", "r_delta", "q_e"}
 _PLANT_KEYS = {"substeps", "measurement_noise_std", "process_noise_std", "delay_steps",
                "wheel_base_scale", "wheel_radius_scale", "accel_limit"}

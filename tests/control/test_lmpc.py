@@ -66,7 +66,6 @@ def test_osqp_agrees_with_the_cvxpy_reference_formulation():
     state = np.array([0.0, -0.4, 0.6])            # far off: bounds become active
     window = ref.window(0.0, state, 15, 0.1)
     plan_cvx = solve_lmpc_with_cvxpy(mpc, state, window)
-    h, g, *_ = mpc.condensed_qp(state, window)
     u, rec = mpc.step(state, window)
     plan = np.vstack([u, mpc._plan])
     assert np.any(np.abs(np.abs(plan) - BURGER.max_wheel_speed_mps) < 1e-6), "a bound should be active"

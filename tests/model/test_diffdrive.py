@@ -99,3 +99,16 @@ def test_bad_robot_parameters_name_the_field():
                     max_wheel_accel_mps2=1)
     with pytest.raises(ValueError, match="unknown preset"):
         preset("roomba")
+
+
+@pytest.mark.parametrize("method", ["euler", "rk4"])
+def test_vectorised_rollout_equals_stepping(method):
+    from ddmpc.model import rollout
+
+    rng = np.random.default_rng(7)
+    u = rng.uniform(-0.3, 0.3, size=(40, 2))
+    x = np.array([0.2, -0.4, 3.0])
+    states = [x]
+    for k in range(40):
+        states.append(discrete_step(states[-1], u[k], 0.1, 0.16, method))
+    np.testing.assert_allclose(rollout(x, u, 0.1, 0.16, method), np.array(states), atol=1e-12)

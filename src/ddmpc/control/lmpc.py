@@ -29,7 +29,7 @@ from scipy.linalg import cho_factor, cho_solve, solve_triangular
 
 from ddmpc.control.base import Controller, Solution, SolveStatus
 from ddmpc.control.qp import make_qp_solver
-from ddmpc.control.weights import MpcWeights
+from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.model import RobotParams, discrete_linearize, wrap_angle
 from ddmpc.reference import RefWindow
 
@@ -168,21 +168,16 @@ class LinearMpc(Controller):
         self.name = "lmpc" if config.constrained else "lmpc-unconstrained"
         f, v = config.horizon, config.v
         self._f, self._v = f, v
-        w = config.weights
-        self._w4 = np.concatenate([np.tile(w.q, f - 1), w.q_e])
         # Expansion T: full dU (2f) from the control-horizon dU (2v).
         t = np.zeros((2 * f, 2 * v))
         for k in range(f):
             j = min(k, v - 1)
             t[2 * k:2 * k + 2, 2 * j:2 * j + 2] = np.eye(2)
-        # Differencing D: Delta_k = u_k - u_{k-1}.
-        d = np.eye(2 * f) - np.eye(2 * f, k=-2)
-        w3 = np.tile(w.r_delta, f)
-        r = np.tile(w.r, f)
-        # The input part of the Hessian does not depend on the linearisation: build it once.
-        self._h_input = 2.0 * t.T @ (d.T @ (w3[:, None] * d) + np.diag(r)) @ t
-        self._g_delta = 2.0 * t.T @ d.T * w3  # (2v, 2f): times the Delta at dU = 0
         self._t = t
+        # Differencing D: Delta_k = u_k - u_{k-1}.
+        self._d = np.eye(2 * f) - np.eye(2 * f, k=-2)
+        self.set_weights(config.weights)
+        d = self._d
         # Rate rows: Delta_k for k < v in terms of z, bounds shifted by the reference's change.
         self._a_rate = (d @ t)[: 2 * v]
         self._rate_max = robot.max_wheel_accel_mps2 * config.dt_s
@@ -208,58 +203,95 @@ class LinearMpc(Controller):
             return np.zeros((0, 2 * v)), np.zeros(0)
         return np.kron(np.eye(v), np.array(rows)), np.tile(limits, v)
 
+    def set_weights(self, weights: MpcWeights | StageWeights) -> None:
+        """Change the weights from the next step on (adaptive weights); nothing is rebuilt,
+        only the input part of the Hessian (a few small products) is recomputed."""
+        sw = weights if isinstance(weights, StageWeights) else StageWeights.from_weights(weights, self._f)
+        sw.check(self._f)
+        t, d = self._t, self._d
+        self._w4 = sw.q.reshape(-1)
+        w3 = sw.r_delta.reshape(-1)
+        r = sw.r.reshape(-1)
+        # The input part of the Hessian does not depend on the linearisation.
+        self._h_input = 2.0 * t.T @ (d.T @ (w3[:, None] * d) + np.diag(r)) @ t
+        self._g_delta = 2.0 * t.T @ d.T * w3   # (2v, 2f): times the input change at dU = 0
+        self._g_r = 2.0 * t.T * r              # (2v, 2f): times u_lin - u_ref
+        self._stage_weights = sw
+
     def _reset(self):
         if self.qp is not None:
             self.qp.reset()
 
-    def condensed_qp(self, state: np.ndarray, ref: RefWindow):
-        """The condensed problem of this step: ``H``, ``g`` and the pieces for prediction.
+    def condensed_qp(self, state: np.ndarray, ref: RefWindow, lin_states: np.ndarray | None = None,
+                     lin_inputs: np.ndarray | None = None):
+        """The condensed problem of this step in ``z``, the input deviation from the
+        linearisation inputs over the control horizon.
 
-        Returns ``(H (2v, 2v), g (2v,), O, M, w, e0)``.
+        The model is linearised about ``lin_states`` ``(f+1, 3)`` / ``lin_inputs`` ``(f, 2)``;
+        by default about the reference itself (the tutorial's LMPC). The real-time NMPC passes
+        the rollout of its previous plan instead.
+
+        Returns ``(H (2v, 2v), g (2v,), prediction)`` where ``prediction(z)`` gives the
+        predicted states ``(f+1, 3)`` and the inputs ``(f, 2)`` for a solution ``z``.
         """
         cfg, f = self.config, self._f
-        a, b, c = error_dynamics(ref, cfg.dt_s, self.robot.wheel_base_m, cfg.integrator, f)
-        e0 = state - ref.states[0]
-        e0[2] = wrap_angle(e0[2])
+        xl = ref.states[: f + 1] if lin_states is None else lin_states
+        ul = ref.wheels[:f] if lin_inputs is None else lin_inputs
+        a, b, c = error_dynamics(RefWindow(xl, ul), cfg.dt_s, self.robot.wheel_base_m, cfg.integrator, f)
+        dx0 = state - xl[0]
+        dx0[2] = wrap_angle(dx0[2])
         o, mm, w = unicycle_lifted_matrices(a, b, self._v, c)
-        free = o @ e0 + w
-        mw = mm.T * self._w4
+        lin_err = (xl[1:] - ref.states[1:f + 1])
+        lin_err[:, 2] = wrap_angle(lin_err[:, 2])
+        drift = o @ dx0 + w
+        free = lin_err.reshape(-1) + drift
+        w4 = self._w4 if ref.state_weight_scale is None else self._w4 * np.tile(ref.state_weight_scale, f)
+        mw = mm.T * w4
         h = 2.0 * (mw @ mm) + self._h_input
-        ur = ref.wheels[:f]
         delta0 = self._delta0
-        delta0[:2] = ur[0] - self.last_command
-        delta0[2:] = (ur[1:] - ur[:-1]).reshape(-1)
+        delta0[:2] = ul[0] - self.last_command
+        delta0[2:] = (ul[1:] - ul[:-1]).reshape(-1)
         g = 2.0 * (mw @ free) + self._g_delta @ delta0
-        return h, g, o, mm, w, e0
+        if lin_inputs is not None:
+            g += self._g_r @ (ul - ref.wheels[:f]).reshape(-1)
+
+        def prediction(z):
+            predicted = np.empty((f + 1, 3))
+            predicted[0] = state
+            predicted[1:] = xl[1:] + (drift + mm @ z).reshape(f, 3)
+            return predicted, ul + (self._t @ z).reshape(f, 2)
+
+        return h, g, prediction
+
+    def _linearisation_point(self, state: np.ndarray, ref: RefWindow):
+        """``(states, inputs)`` to linearise about, or ``(None, None)`` for the reference."""
+        return None, None
 
     def _solve(self, state, ref):
         f, v = self._f, self._v
-        h, g, o, mm, w, e0 = self.condensed_qp(state, ref)
-        ur = ref.wheels[:f]
+        xl, ul = self._linearisation_point(state, ref)
+        h, g, prediction = self.condensed_qp(state, ref, xl, ul)
+        u_lin = ref.wheels[:f] if ul is None else ul
         iterations, status = 0, SolveStatus.OK
         if self.qp is None:
             z = cho_solve(cho_factor(h, check_finite=False), -g, check_finite=False)
         else:
             umax = self.robot.max_wheel_speed_mps
-            lb_z = (-umax - ur[:v]).reshape(-1)
-            ub_z = (umax - ur[:v]).reshape(-1)
-            # du is held after v, so the last block must keep every tail input in bounds.
-            tail = ur[v - 1:]
+            lb_z = (-umax - u_lin[:v]).reshape(-1)
+            ub_z = (umax - u_lin[:v]).reshape(-1)
+            # z is held after v, so the last block must keep every tail input in bounds.
+            tail = u_lin[v - 1:]
             lb_z[-2:] = -umax - tail.min(axis=0)
             ub_z[-2:] = np.maximum(umax - tail.max(axis=0), lb_z[-2:])
             delta0 = self._delta0[: 2 * v]
             lb_a = -self._rate_max - delta0
             ub_a = self._rate_max - delta0
             if len(self._twist_rows):
-                twist_ref = self._twist_rows @ ur[:v].reshape(-1)
+                twist_lin = self._twist_rows @ u_lin[:v].reshape(-1)
                 lim = self._twist_limits
-                lb_a = np.concatenate([lb_a, -lim - twist_ref])
-                ub_a = np.concatenate([ub_a, lim - twist_ref])
+                lb_a = np.concatenate([lb_a, -lim - twist_lin])
+                ub_a = np.concatenate([ub_a, lim - twist_lin])
             res = self.qp.solve(h, g, self._a, lb_a, ub_a, lb_z, ub_z)
             z, status, iterations = res.z, res.status, res.iterations
-        du = (self._t @ z).reshape(f, 2)
-        inputs = ur + du
-        predicted = np.empty((f + 1, 3))
-        predicted[0] = state
-        predicted[1:] = ref.states[1:f + 1] + (o @ e0 + mm @ z + w).reshape(f, 3)
+        predicted, inputs = prediction(z)
         return Solution(inputs, predicted, status, iterations)

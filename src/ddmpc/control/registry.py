@@ -6,6 +6,9 @@ from collections.abc import Callable
 
 from ddmpc.control.base import Controller
 from ddmpc.control.lmpc import LinearMpc, LmpcConfig
+from ddmpc.control.nmpc import NmpcConfig, NonlinearMpc
+from ddmpc.control.pure_pursuit import PurePursuitConfig, RegulatedPurePursuit
+from ddmpc.control.rti import RealTimeNmpc
 from ddmpc.control.weights import MpcWeights
 from ddmpc.model import RobotParams
 
@@ -16,21 +19,40 @@ def _weights(spec: dict) -> MpcWeights:
     return MpcWeights(**spec.get("weights", {}))
 
 
-def _lmpc(spec: dict, robot: RobotParams, dt_s: float, constrained: bool) -> Controller:
-    cfg = LmpcConfig(horizon=spec.get("horizon", 20), dt_s=dt_s,
-                     control_horizon=spec.get("control_horizon", 0), weights=_weights(spec),
-                     constrained=constrained, qp_solver=spec.get("qp_solver", "daqp"),
-                     integrator=spec.get("integrator", "rk4"),
+def _lmpc_config(spec: dict, dt_s: float, constrained: bool = True) -> LmpcConfig:
+    return LmpcConfig(horizon=spec.get("horizon", 20), dt_s=dt_s,
+                      control_horizon=spec.get("control_horizon", 0), weights=_weights(spec),
+                      constrained=constrained, qp_solver=spec.get("qp_solver", "daqp"),
+                      integrator=spec.get("integrator", "rk4"),
+                      time_budget_s=spec.get("time_budget_s", float("inf")))
+
+
+def _nmpc(spec: dict, robot: RobotParams, dt_s: float, shooting: str) -> Controller:
+    cfg = NmpcConfig(horizon=spec.get("horizon", 20), dt_s=dt_s, weights=_weights(spec), shooting=shooting,
+                     integrator=spec.get("integrator", "rk4"), max_iter=spec.get("max_iter", 100),
+                     warm_start=spec.get("warm_start", True),
                      time_budget_s=spec.get("time_budget_s", float("inf")))
-    return LinearMpc(robot, cfg)
+    return NonlinearMpc(robot, cfg)
 
 
 #: name -> (description, factory(spec, robot, dt_s))
 CONTROLLERS: dict[str, tuple[str, Callable[[dict, RobotParams, float], Controller]]] = {
     "lmpc": ("lifted linear MPC, constrained QP (wheel speed and acceleration bounds)",
-             lambda spec, robot, dt: _lmpc(spec, robot, dt, constrained=True)),
+             lambda spec, robot, dt: LinearMpc(robot, _lmpc_config(spec, dt))),
     "lmpc-unconstrained": ("lifted linear MPC, closed-form solution, output clipped",
-                           lambda spec, robot, dt: _lmpc(spec, robot, dt, constrained=False)),
+                           lambda spec, robot, dt: LinearMpc(robot, _lmpc_config(spec, dt, constrained=False))),
+    "nmpc-ms": ("nonlinear MPC, CasADi multiple shooting + IPOPT, warm-started",
+                lambda spec, robot, dt: _nmpc(spec, robot, dt, "multiple")),
+    "nmpc-ss": ("nonlinear MPC, CasADi single shooting + IPOPT, warm-started",
+                lambda spec, robot, dt: _nmpc(spec, robot, dt, "single")),
+    "nmpc-rti": ("real-time NMPC: one linearisation + one dense QP per step (real-time iteration)",
+                 lambda spec, robot, dt: RealTimeNmpc(robot, _lmpc_config(spec, dt))),
+    "pure-pursuit": ("regulated pure pursuit (Nav2-style), the non-MPC baseline",
+                     lambda spec, robot, dt: RegulatedPurePursuit(robot, PurePursuitConfig(
+                         horizon=spec.get("horizon", 20), dt_s=dt,
+                         time_budget_s=spec.get("time_budget_s", float("inf")),
+                         **({"max_lookahead_m": spec["lookahead_m"], "min_lookahead_m": min(0.15, spec["lookahead_m"])}
+                            if "lookahead_m" in spec else {})))),
 }
 
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MpcWeights"]
+__all__ = ["MpcWeights", "StageWeights"]
 
 
 def _check(name: str, values, size: int) -> tuple[float, ...]:
@@ -46,3 +46,30 @@ class MpcWeights:
     def as_vector(self) -> np.ndarray:
         """``(11,)`` = q, r, r_delta, q_e: the runtime weight parameter of the NMPC."""
         return np.array([*self.q, *self.r, *self.r_delta, *self.q_e])
+
+
+@dataclass(frozen=True)
+class StageWeights:
+    """Stage-wise weights over a horizon of N steps.
+
+    q : ``(N, 3)`` on the state error at stages 1..N (row N-1 is the terminal weight).
+    r : ``(N, 2)`` on ``u_k - u_ref_k`` for inputs 0..N-1.
+    r_delta : ``(N, 2)`` on ``u_k - u_{k-1}``.
+    """
+
+    q: np.ndarray
+    r: np.ndarray
+    r_delta: np.ndarray
+
+    @classmethod
+    def from_weights(cls, weights: MpcWeights, horizon: int) -> StageWeights:
+        q = np.tile(weights.q, (horizon, 1))
+        q[-1] = weights.q_e
+        return cls(q, np.tile(weights.r, (horizon, 1)), np.tile(weights.r_delta, (horizon, 1)))
+
+    def check(self, horizon: int) -> None:
+        """Raise a ValueError naming the field if a shape or value is wrong."""
+        for name, arr, cols in (("q", self.q, 3), ("r", self.r, 2), ("r_delta", self.r_delta, 2)):
+            arr = np.asarray(arr, dtype=float)
+            if arr.shape != (horizon, cols) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ValueError(f"controller.weights.{name}: must be ({horizon}, {cols}) finite values >= 0")

@@ -30,6 +30,7 @@ __all__ = [
     "discrete_step",
     "discrete_jacobians",
     "discrete_linearize",
+    "rollout",
     "rk4_linearize",
     "euler_linearize",
     "clip_wheels",
@@ -309,3 +310,33 @@ def discrete_linearize(x, u, dt_s: float, wheel_base_m: float, method: str = "rk
         return _LINEARIZE[method](x, u, dt_s, wheel_base_m)
     except KeyError:
         raise ValueError(f"integrator: must be 'euler' or 'rk4', got {method!r}") from None
+
+
+def rollout(x0, inputs, dt_s: float, wheel_base_m: float, method: str = "rk4") -> np.ndarray:
+    """States ``(n+1, 3)`` from ``x0`` ``(3,)`` under ``inputs`` ``(n, 2)``, without a Python loop.
+
+    The unicycle's headings are a cumulative sum of ``omega dt``, and with the headings
+    known each position step is explicit, so a whole rollout is a few cumulative sums.
+    """
+    x0 = np.asarray(x0, dtype=float)
+    u = np.asarray(inputs, dtype=float)
+    n = len(u)
+    v = 0.5 * (u[:, 0] + u[:, 1])
+    omega = (u[:, 1] - u[:, 0]) / wheel_base_m
+    out = np.empty((n + 1, 3))
+    out[0] = x0
+    theta = out[:, 2]
+    theta[1:] = x0[2] + np.cumsum(dt_s * omega)
+    th0 = theta[:-1]
+    if method == "euler":
+        dx, dy = dt_s * v * np.cos(th0), dt_s * v * np.sin(th0)
+    elif method == "rk4":
+        thm = th0 + 0.5 * dt_s * omega
+        k = dt_s / 6.0 * v
+        dx = k * (np.cos(th0) + 4.0 * np.cos(thm) + np.cos(theta[1:]))
+        dy = k * (np.sin(th0) + 4.0 * np.sin(thm) + np.sin(theta[1:]))
+    else:
+        raise ValueError(f"integrator: must be 'euler' or 'rk4', got {method!r}")
+    out[1:, 0] = x0[0] + np.cumsum(dx)
+    out[1:, 1] = x0[1] + np.cumsum(dy)
+    return out

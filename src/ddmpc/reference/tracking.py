@@ -30,11 +30,14 @@ class RefWindow:
              headings are unwrapped and aligned to the measured heading.
     wheels : ``(N, 2)`` feed-forward wheel speeds ``[v_left_mps, v_right_mps]``.
     is_goal : True when the window is a single pose to stop at (point tracking).
+    state_weight_scale : optional ``(3,)`` factors on the controller's state weights for
+        this window (point tracking switches the heading weight off while approaching).
     """
 
     states: np.ndarray
     wheels: np.ndarray
     is_goal: bool = False
+    state_weight_scale: np.ndarray | None = None
 
 
 class TrackingMode:
@@ -124,7 +127,18 @@ class PathTracking(TrackingMode):
 
 
 class PointTracking(TrackingMode):
-    """Reach the pose ``goal`` ``(3,)`` and stop there."""
+    """Reach the pose ``goal`` ``(3,)`` and stop there.
+
+    A quadratic cost on the full pose makes a unicycle MPC stop a few centimetres short
+    of a goal it would have to reach sideways: the manoeuvre costs more than the error.
+    So the approach runs in two phases, switched through the window's weight scale:
+    drive to the position with the heading weight off, then, within half the position
+    tolerance, turn in place to the goal heading (turning in place does not move the
+    centre). The phase switches back only if the robot drifts beyond the tolerance.
+    """
+
+    _APPROACH = np.array([1.0, 1.0, 0.0])
+    _ALIGN = np.array([1.0, 1.0, 1.0])
 
     def __init__(self, goal, position_tolerance_m: float = 0.02,
                  heading_tolerance_rad: float = math.radians(3.0)) -> None:
@@ -133,12 +147,23 @@ class PointTracking(TrackingMode):
             raise ValueError(f"tracking.goal: must be three finite numbers [x, y, theta], got {goal!r}")
         self.position_tolerance_m = position_tolerance_m
         self.heading_tolerance_rad = heading_tolerance_rad
+        self._aligning = False
+
+    def reset(self):
+        self._aligning = False
 
     def window(self, t_s, state, horizon, dt_s):
+        dist = math.hypot(state[0] - self.goal[0], state[1] - self.goal[1])
+        if dist < 0.5 * self.position_tolerance_m:
+            self._aligning = True
+        elif dist > self.position_tolerance_m:
+            self._aligning = False
         states = np.tile(self.goal, (horizon + 1, 1))
         states[:, 2] = float(state[2]) + wrap_angle(self.goal[2] - float(state[2]))
-        return RefWindow(states, np.zeros((horizon, 2)), is_goal=True)
+        scale = self._ALIGN if self._aligning else self._APPROACH
+        return RefWindow(states, np.zeros((horizon, 2)), is_goal=True, state_weight_scale=scale)
 
     def finished(self, t_s, state):
+        # Half the heading tolerance: the wheels still coast a little while they ramp down.
         return (math.hypot(state[0] - self.goal[0], state[1] - self.goal[1]) < self.position_tolerance_m
-                and abs(wrap_angle(state[2] - self.goal[2])) < self.heading_tolerance_rad)
+                and abs(wrap_angle(state[2] - self.goal[2])) < 0.5 * self.heading_tolerance_rad)

@@ -107,6 +107,8 @@ class ClosedLoop:
         t0 = time.perf_counter()
         window = self.tracking.window(t, self._obs, self.controller.horizon, self.dt_s)
         u, record = self.controller.step(self._obs, window)
+        if self._finished:
+            u = np.zeros(2)  # goal reached: hold still (Nav2's goal checker does the same)
         step_time = time.perf_counter() - t0
         wheels = self.plant.apply(u)
         rec["t_s"][k] = t
@@ -125,7 +127,7 @@ class ClosedLoop:
             self._messages[k] = record.message
         self._obs = self.plant.measure()
         self._k += 1
-        self._finished = self.tracking.finished(t + self.dt_s, self.plant.state)
+        self._finished = self._finished or self.tracking.finished(t + self.dt_s, self._obs)
         terminated = self._finished and self.stop_when_finished
         truncated = self._k >= self.n_steps
         return self._obs.copy(), terminated, truncated, {"state": self.plant.state.copy(), "record": record}

@@ -1,0 +1,106 @@
+import math
+
+import numpy as np
+import pytest
+
+from ddmpc.control.nmpc import NmpcConfig, NonlinearMpc
+from ddmpc.control.registry import build_controller
+from ddmpc.control.weights import MpcWeights, StageWeights
+from ddmpc.metrics import compute_metrics
+from ddmpc.model import preset, wheels_to_twist, wrap_angle
+from ddmpc.reference import (CircleReference, PointTracking, SineReference, TrajectoryTracking)
+from ddmpc.sim import ClosedLoop
+
+BURGER = preset("burger")
+W = MpcWeights(q=(10, 10, 1), r=(0.1, 0.1))
+SPEC = {"horizon": 20, "weights": {"q": [10, 10, 1], "r": [0.1, 0.1]}}
+
+
+def nmpc(shooting="multiple", **kw):
+    return NonlinearMpc(BURGER, NmpcConfig(horizon=20, dt_s=0.1, weights=W, shooting=shooting, **kw))
+
+
+def sine_window(state, t=0.0, speed=0.15, freq=1.0):
+    return TrajectoryTracking(SineReference(speed, 0.5, freq, 30.0), BURGER.wheel_base_m).window(t, state, 20, 0.1)
+
+
+def test_single_and_multiple_shooting_agree():
+    state = np.array([0.0, -0.2, 0.3])
+    w = sine_window(state)
+    ms, ss = nmpc("multiple"), nmpc("single")
+    u_ms, rec_ms = ms.step(state, w)
+    u_ss, rec_ss = ss.step(state, w)
+    np.testing.assert_allclose(u_ms, u_ss, atol=1e-5)
+    np.testing.assert_allclose(rec_ms.predicted, rec_ss.predicted, atol=1e-4)
+
+
+def test_bounds_are_respected_on_the_fast_sine():
+    c = nmpc()
+    ref = SineReference(0.2, 0.5, 1.5, 15.0)
+    run = ClosedLoop(BURGER, c, TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -0.2, 0], 15.0).run()
+    assert np.max(np.abs(run.commands)) <= BURGER.max_wheel_speed_mps + 1e-6
+    assert np.max(np.abs(run.commands)) > BURGER.max_wheel_speed_mps - 1e-3   # the bound binds
+    assert np.max(np.abs(np.diff(run.commands, axis=0))) <= BURGER.max_wheel_accel_mps2 * 0.1 + 1e-6
+
+
+def test_warm_start_lowers_iterations():
+    iters = {}
+    for warm in (True, False):
+        c = nmpc(warm_start=warm)
+        ref = SineReference(0.15, 0.5, 1.0, 10.0)
+        run = ClosedLoop(BURGER, c, TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -0.2, 0], 10.0).run()
+        iters[warm] = run.iterations[1:].mean()
+    assert iters[True] < 0.9 * iters[False]
+
+
+def test_weights_change_at_run_time_without_rebuild():
+    c = nmpc()
+    solver = c.solver
+    state = np.array([0.0, -0.2, 0.0])
+    _, rec1 = c.step(state, sine_window(state))
+    c.reset()
+    c.set_weights(MpcWeights(q=(100, 100, 0.1), r=(0.01, 0.01)))
+    _, rec2 = c.step(state, sine_window(state))
+    sw = StageWeights.from_weights(W, 20)
+    sw.q[:10] *= 0.1                                        # stage-wise
+    c.set_weights(sw)
+    c.step(state, sine_window(state))
+    assert c.build_count == 1 and c.solver is solver
+    assert np.abs(rec1.predicted - rec2.predicted).max() > 1e-3   # and the new weights took effect
+    with pytest.raises(ValueError, match="controller.weights.q"):
+        c.set_weights(StageWeights(np.ones((5, 3)), np.ones((20, 2)), np.ones((20, 2))))
+
+
+@pytest.mark.parametrize("name", ["nmpc-ms", "nmpc-rti"])
+@pytest.mark.parametrize("goal", [[1.0, 0.5, 1.57], [0.5, -0.5, 3.0], [-0.5, 0.3, 0.0]])
+def test_point_tracking_reaches_the_goal_and_stops(name, goal):
+    c = build_controller({"type": name, **SPEC}, BURGER, 0.1)
+    run = ClosedLoop(BURGER, c, PointTracking(goal), [0, 0, 0], 40.0, stop_when_finished=False).run()
+    assert run.finished
+    assert np.hypot(*(run.states[-1, :2] - goal[:2])) < 0.02
+    assert abs(wrap_angle(run.states[-1, 2] - goal[2])) < math.radians(3)
+    omega = wheels_to_twist(run.commands[-10:], BURGER.wheel_base_m)[:, 1]
+    nonzero = omega[np.abs(omega) > 1e-9]
+    assert np.count_nonzero(np.diff(np.sign(nonzero))) == 0
+    assert np.all(run.commands[-5:] == 0)
+
+
+TASKS = {
+    "sine": (SineReference(0.15, 0.5, 1.0, 30.0), [0, -0.2, 0], 30.0),
+    "sine-fast": (SineReference(0.2, 0.5, 1.5, 25.0), [0, -0.2, 0], 25.0),
+    "circle": (CircleReference([0, 0], 1.0, 0.15, laps=3), [0, -1.1, 0], 125.0),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_real_time_nmpc_keeps_the_converged_accuracy(task):
+    ref, x0, duration = TASKS[task]
+    rms = {}
+    for name in ("nmpc-ms", "nmpc-rti"):
+        c = build_controller({"type": name, **SPEC}, BURGER, 0.1)
+        run = ClosedLoop(BURGER, c, TrajectoryTracking(ref, BURGER.wheel_base_m), x0, duration).run()
+        m = compute_metrics(run)
+        assert m["solver_failures"] == 0
+        rms[name] = m["rms_tracking_error_m"]
+    assert rms["nmpc-rti"] <= 1.02 * rms["nmpc-ms"], rms
