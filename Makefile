@@ -24,6 +24,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
+	$(VENV)/bin/ddmpc bench tracking --json out/bench-tracking.json
 	$(VENV)/bin/ddmpc bench lmpc --json out/bench-lmpc.json
 
 clean:

@@ -7,7 +7,7 @@ from ddmpc.control.lmpc import LinearMpc, LmpcConfig, error_dynamics, lifted_mat
 from ddmpc.control.weights import MpcWeights
 from ddmpc.metrics import compute_metrics
 from ddmpc.model import preset
-from ddmpc.reference import CircleReference, SineReference, TrajectoryTracking
+from ddmpc.reference import CircleReference, RefWindow, SineReference, TrajectoryTracking
 from ddmpc.sim import ClosedLoop
 
 BURGER = preset("burger")
@@ -126,13 +126,31 @@ def test_config_errors_name_the_field():
         LinearMpc(BURGER, LmpcConfig(horizon=5, dt_s=0.1, qp_solver="gurobi"))
 
 
-@pytest.mark.parametrize("v", [1, 7, 20])
-def test_closed_form_unicycle_lifting_equals_the_general_one(v):
-    from ddmpc.control.lmpc import unicycle_lifted_matrices
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_compiled_condensing_equals_the_lifted_form(integrator):
+    """The numba condensing gives exactly the H and g of the tutorial's O, M construction."""
+    f = 12
+    weights = MpcWeights(q=(10, 20, 1), r=(0.1, 0.2), r_delta=(0.3, 0.5), q_e=(30, 30, 3))
+    mpc = LinearMpc(BURGER, LmpcConfig(horizon=f, dt_s=0.1, weights=weights, integrator=integrator))
+    window = TrajectoryTracking(CircleReference([0, 0], 1.0, 0.2, laps=2), 0.16).window(3.0, np.zeros(3), f, 0.1)
+    rng = np.random.default_rng(2)
+    xl = window.states + rng.normal(scale=0.02, size=(f + 1, 3))      # linearise off the reference
+    ul = window.wheels + rng.normal(scale=0.02, size=(f, 2))
+    state = xl[0] + [0.01, -0.02, 0.03]
+    mpc._last_u = np.array([0.1, 0.12])
+    h, g = mpc.condensed_qp(state, window, xl, ul)
 
-    window = TrajectoryTracking(CircleReference([0, 0], 1.0, 0.2, laps=2), 0.16).window(
-        3.0, np.zeros(3), 20, 0.1)
-    a, b, c = error_dynamics(window, 0.1, 0.16)
-    c = c + np.random.default_rng(2).normal(scale=0.01, size=c.shape)   # exercise the offset term
-    for general, structured in zip(lifted_matrices(a, b, v, c), unicycle_lifted_matrices(a, b, v, c)):
-        np.testing.assert_allclose(structured, general, atol=1e-12)
+    a, b, c = error_dynamics(RefWindow(xl, ul), 0.1, 0.16, integrator)
+    o, m, w = lifted_matrices(a, b, f, c)
+    dx0 = state - xl[0]
+    lin_err = xl[1:] - window.states[1:]
+    r0 = lin_err.reshape(-1) + o @ dx0 + w               # stage errors at z = 0
+    w4 = np.concatenate([np.tile(weights.q, f - 1), weights.q_e])
+    d = np.eye(2 * f) - np.eye(2 * f, k=-2)
+    w3, rr = np.tile(weights.r_delta, f), np.tile(weights.r, f)
+    delta0 = d @ ul.reshape(-1)
+    delta0[:2] -= mpc.last_command
+    h_ref = 2 * (m.T @ (w4[:, None] * m) + d.T @ (w3[:, None] * d) + np.diag(rr))
+    g_ref = 2 * (m.T @ (w4 * r0) + d.T @ (w3 * delta0) + rr * (ul - window.wheels).reshape(-1))
+    np.testing.assert_allclose(h, h_ref, atol=1e-10)
+    np.testing.assert_allclose(g, g_ref, atol=1e-10)

@@ -74,9 +74,8 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list scenarios, controllers and robots")
 
     bench = sub.add_parser("bench", help="benchmarks")
-    bench.add_argument("suite", choices=["lmpc"], help="benchmark suite")
+    bench.add_argument("suite", choices=["tracking", "lmpc"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
-    bench.add_argument("--repeats", type=_positive_int, default=3, help="repeats per case")
     return parser
 
 
@@ -217,7 +216,7 @@ def _cmd_list(_args) -> int:
 def _cmd_bench(args) -> int:
     from ddmpc.bench import run_bench
 
-    results = run_bench(args.suite, repeats=args.repeats)
+    results = run_bench(args.suite)
     if args.json:
         _write(args.json, json.dumps(_json_ready(results), indent=2))
     return 0

@@ -122,12 +122,12 @@ class Controller(ABC):
                              f"got {ref.states.shape} and {ref.wheels.shape}")
         t0 = time.perf_counter()
         try:
-            if not np.all(np.isfinite(state)):
+            if not np.isfinite(state).all():
                 raise FloatingPointError("non-finite state")
             sol = self._solve(state, ref)
             status, message = sol.status, sol.message
-            if not np.all(np.isfinite(sol.inputs)) or (
-                    sol.predicted is not None and not np.all(np.isfinite(sol.predicted))):
+            if not np.isfinite(sol.inputs).all() or (
+                    sol.predicted is not None and not np.isfinite(sol.predicted).all()):
                 status, message = SolveStatus.NAN, "solver returned non-finite values"
         except Exception as exc:  # a failing solver must not stop the control loop
             sol, status, message = None, SolveStatus.FAILED, f"{type(exc).__name__}: {exc}"

@@ -20,7 +20,6 @@ solver.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 
@@ -28,12 +27,13 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 
 from ddmpc.control.base import Controller, Solution, SolveStatus
+from ddmpc.control.condensing import Workspace, condense, predict
 from ddmpc.control.qp import make_qp_solver
 from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.model import RobotParams, discrete_linearize, wrap_angle
 from ddmpc.reference import RefWindow
 
-__all__ = ["LmpcConfig", "LinearMpc", "lifted_matrices", "unicycle_lifted_matrices", "error_dynamics"]
+__all__ = ["LmpcConfig", "LinearMpc", "lifted_matrices", "error_dynamics"]
 
 
 @dataclass(frozen=True)
@@ -119,43 +119,6 @@ def lifted_matrices(a: np.ndarray, b: np.ndarray, control_horizon: int, c: np.nd
     return o, mm, sol[:, -1]
 
 
-@functools.lru_cache(maxsize=16)
-def _causal_mask(f: int) -> np.ndarray:
-    mask = np.tri(f)[:, None, :, None]
-    mask.setflags(write=False)
-    return mask
-
-
-def unicycle_lifted_matrices(a: np.ndarray, b: np.ndarray, control_horizon: int, c: np.ndarray):
-    """:func:`lifted_matrices` for the unicycle's Jacobians, in closed form.
-
-    The unicycle's ``A_k`` is the identity plus a third column ``g_k`` with ``g_k[2] = 0``
-    (the heading rate does not depend on the position), and such matrices multiply by
-    adding their columns: ``A_i ... A_j = I + (g_i + ... + g_j) e_3'``. So every block of
-    the lifted matrices follows from prefix sums, with no products and no solve:
-    ``M[i, j] = B_j + (G_{i+1} - G_{j+1}) B_j[2]`` for ``j <= i``.
-    """
-    f = b.shape[0]
-    v = control_horizon
-    d = np.cumsum(a[:, :, 2], axis=0)                  # G_{k+1}, (f, 3); heading entry fixed below
-    d[:, 2] = 0.0
-    b2 = b[:, 2, :]                                    # (f, 2)
-    # M[i, :, j, :] = (B_j - G_{j+1} B_j[2]) + G_{i+1} B_j[2], masked to j <= i
-    part_j = b.transpose(1, 0, 2) - d.T[:, :, None] * b2[None, :, :]      # (3, f, 2)
-    m4 = part_j[None] + d[:, :, None, None] * b2[None, None, :, :]       # (f, 3, f, 2)
-    m4 *= _causal_mask(f)
-    m_full = m4.reshape(3 * f, 2 * f)
-    mm = m_full[:, : 2 * v].copy() if v < f else m_full
-    if v < f:
-        mm[:, 2 * (v - 1):] += m4[:, :, v:, :].sum(axis=2).reshape(3 * f, 2)
-    o = np.zeros((f, 3, 3))
-    o[:, 0, 0] = o[:, 1, 1] = o[:, 2, 2] = 1.0
-    o[:, :, 2] += d
-    c_heading = c[:, 2]
-    w = np.cumsum(c, axis=0) + d * np.cumsum(c_heading)[:, None] - np.cumsum(d * c_heading[:, None], axis=0)
-    return o.reshape(3 * f, 3), mm, w.reshape(-1)
-
-
 class LinearMpc(Controller):
     """Lifted linear MPC (names ``lmpc`` and ``lmpc-unconstrained``)."""
 
@@ -182,10 +145,9 @@ class LinearMpc(Controller):
         self._a_rate = (d @ t)[: 2 * v]
         self._rate_max = robot.max_wheel_accel_mps2 * config.dt_s
         self._twist_rows, self._twist_limits = self._twist_constraint_rows(robot, v)
-        m = len(self._a_rate) + len(self._twist_rows)
-        self._a = np.vstack([self._a_rate, self._twist_rows]) if len(self._twist_rows) else self._a_rate
-        self.qp = make_qp_solver(config.qp_solver, 2 * v, m) if config.constrained else None
-        self._delta0 = np.zeros(2 * f)
+        rows = np.vstack([self._a_rate, self._twist_rows]) if len(self._twist_rows) else self._a_rate
+        self.qp = make_qp_solver(config.qp_solver, 2 * v, rows) if config.constrained else None
+        self.ws = Workspace(f)
 
     @staticmethod
     def _twist_constraint_rows(robot: RobotParams, v: int) -> tuple[np.ndarray, np.ndarray]:
@@ -204,19 +166,11 @@ class LinearMpc(Controller):
         return np.kron(np.eye(v), np.array(rows)), np.tile(limits, v)
 
     def set_weights(self, weights: MpcWeights | StageWeights) -> None:
-        """Change the weights from the next step on (adaptive weights); nothing is rebuilt,
-        only the input part of the Hessian (a few small products) is recomputed."""
+        """Change the weights from the next step on (adaptive weights): they enter the
+        condensing as numbers, so nothing is rebuilt."""
         sw = weights if isinstance(weights, StageWeights) else StageWeights.from_weights(weights, self._f)
         sw.check(self._f)
-        t, d = self._t, self._d
-        self._w4 = sw.q.reshape(-1)
-        w3 = sw.r_delta.reshape(-1)
-        r = sw.r.reshape(-1)
-        # The input part of the Hessian does not depend on the linearisation.
-        self._h_input = 2.0 * t.T @ (d.T @ (w3[:, None] * d) + np.diag(r)) @ t
-        self._g_delta = 2.0 * t.T @ d.T * w3   # (2v, 2f): times the input change at dU = 0
-        self._g_r = 2.0 * t.T * r              # (2v, 2f): times u_lin - u_ref
-        self._stage_weights = sw
+        self._stage_weights = StageWeights(*(np.ascontiguousarray(x, dtype=float) for x in (sw.q, sw.r, sw.r_delta)))
 
     def _reset(self):
         if self.qp is not None:
@@ -224,74 +178,54 @@ class LinearMpc(Controller):
 
     def condensed_qp(self, state: np.ndarray, ref: RefWindow, lin_states: np.ndarray | None = None,
                      lin_inputs: np.ndarray | None = None):
-        """The condensed problem of this step in ``z``, the input deviation from the
-        linearisation inputs over the control horizon.
+        """Condense this step's problem into the dense QP in ``z = u - u_lin`` over the full
+        prediction horizon, linearising about ``lin_states`` ``(f+1, 3)`` / ``lin_inputs``
+        ``(f, 2)`` (by default the reference itself: the tutorial's LMPC; the real-time
+        NMPC passes the rollout of its previous plan).
 
-        The model is linearised about ``lin_states`` ``(f+1, 3)`` / ``lin_inputs`` ``(f, 2)``;
-        by default about the reference itself (the tutorial's LMPC). The real-time NMPC passes
-        the rollout of its previous plan instead.
-
-        Returns ``(H (2v, 2v), g (2v,), prediction)`` where ``prediction(z)`` gives the
-        predicted states ``(f+1, 3)`` and the inputs ``(f, 2)`` for a solution ``z``.
+        Fills the workspace ``self.ws`` (``h``, ``g``, bounds) and returns ``(h, g)``; it
+        equals ``2 (M' W4 M + ...)`` built from :func:`lifted_matrices`, which a test checks.
         """
-        cfg, f = self.config, self._f
+        cfg, f, ws = self.config, self._f, self.ws
         xl = ref.states[: f + 1] if lin_states is None else lin_states
         ul = ref.wheels[:f] if lin_inputs is None else lin_inputs
-        a, b, c = error_dynamics(RefWindow(xl, ul), cfg.dt_s, self.robot.wheel_base_m, cfg.integrator, f)
-        dx0 = state - xl[0]
-        dx0[2] = wrap_angle(dx0[2])
-        o, mm, w = unicycle_lifted_matrices(a, b, self._v, c)
-        lin_err = (xl[1:] - ref.states[1:f + 1])
-        lin_err[:, 2] = wrap_angle(lin_err[:, 2])
-        drift = o @ dx0 + w
-        free = lin_err.reshape(-1) + drift
-        w4 = self._w4 if ref.state_weight_scale is None else self._w4 * np.tile(ref.state_weight_scale, f)
-        mw = mm.T * w4
-        h = 2.0 * (mw @ mm) + self._h_input
-        delta0 = self._delta0
-        delta0[:2] = ul[0] - self.last_command
-        delta0[2:] = (ul[1:] - ul[:-1]).reshape(-1)
-        g = 2.0 * (mw @ free) + self._g_delta @ delta0
-        if lin_inputs is not None:
-            g += self._g_r @ (ul - ref.wheels[:f]).reshape(-1)
-
-        def prediction(z):
-            predicted = np.empty((f + 1, 3))
-            predicted[0] = state
-            predicted[1:] = xl[1:] + (drift + mm @ z).reshape(f, 3)
-            return predicted, ul + (self._t @ z).reshape(f, 2)
-
-        return h, g, prediction
+        sw = self._stage_weights
+        q = sw.q if ref.state_weight_scale is None else sw.q * ref.state_weight_scale
+        condense(xl, ul, ref.states, ref.wheels, state, self._last_u, q, sw.r, sw.r_delta, cfg.dt_s,
+                 1.0 / self.robot.wheel_base_m, cfg.integrator == "rk4", self.robot.max_wheel_speed_mps,
+                 self._rate_max, ws.h, ws.g, ws.lbz, ws.ubz, ws.lba, ws.uba, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec)
+        return ws.h, ws.g
 
     def _linearisation_point(self, state: np.ndarray, ref: RefWindow):
         """``(states, inputs)`` to linearise about, or ``(None, None)`` for the reference."""
         return None, None
 
     def _solve(self, state, ref):
-        f, v = self._f, self._v
+        f, v, ws = self._f, self._v, self.ws
         xl, ul = self._linearisation_point(state, ref)
-        h, g, prediction = self.condensed_qp(state, ref, xl, ul)
-        u_lin = ref.wheels[:f] if ul is None else ul
+        h, g = self.condensed_qp(state, ref, xl, ul)
+        xl = ref.states[: f + 1] if xl is None else xl
+        ul = ref.wheels[:f] if ul is None else ul
+        lbz, ubz, lba, uba = ws.lbz, ws.ubz, ws.lba, ws.uba
+        if v < f:
+            # z is held after v: condense the tail onto the last control block.
+            t = self._t
+            h, g = t.T @ h @ t, t.T @ g
+            lbz = np.concatenate([lbz[: 2 * v - 2], lbz[2 * v - 2:].reshape(-1, 2).max(axis=0)])
+            ubz = np.concatenate([ubz[: 2 * v - 2], ubz[2 * v - 2:].reshape(-1, 2).min(axis=0)])
+            ubz = np.maximum(ubz, lbz)
+            lba, uba = lba[: 2 * v], uba[: 2 * v]
         iterations, status = 0, SolveStatus.OK
         if self.qp is None:
             z = cho_solve(cho_factor(h, check_finite=False), -g, check_finite=False)
         else:
-            umax = self.robot.max_wheel_speed_mps
-            lb_z = (-umax - u_lin[:v]).reshape(-1)
-            ub_z = (umax - u_lin[:v]).reshape(-1)
-            # z is held after v, so the last block must keep every tail input in bounds.
-            tail = u_lin[v - 1:]
-            lb_z[-2:] = -umax - tail.min(axis=0)
-            ub_z[-2:] = np.maximum(umax - tail.max(axis=0), lb_z[-2:])
-            delta0 = self._delta0[: 2 * v]
-            lb_a = -self._rate_max - delta0
-            ub_a = self._rate_max - delta0
             if len(self._twist_rows):
-                twist_lin = self._twist_rows @ u_lin[:v].reshape(-1)
-                lim = self._twist_limits
-                lb_a = np.concatenate([lb_a, -lim - twist_lin])
-                ub_a = np.concatenate([ub_a, lim - twist_lin])
-            res = self.qp.solve(h, g, self._a, lb_a, ub_a, lb_z, ub_z)
+                twist_lin = self._twist_rows @ ul[:v].reshape(-1)
+                lba = np.concatenate([lba, -self._twist_limits - twist_lin])
+                uba = np.concatenate([uba, self._twist_limits - twist_lin])
+            res = self.qp.solve(h, g, lba, uba, lbz, ubz)
             z, status, iterations = res.z, res.status, res.iterations
-        predicted, inputs = prediction(z)
-        return Solution(inputs, predicted, status, iterations)
+        if v < f:
+            z = self._t @ z
+        predict(z, state, xl, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec, ws.pred)
+        return Solution(ul + z.reshape(f, 2), ws.pred.copy(), status, iterations)

@@ -6,8 +6,9 @@ Every solver solves::
     subject to lb_z <= z <= ub_z          (box on the variables)
                lb_a <= A z <= ub_a        (general rows)
 
-with a fixed size given at construction, so set-up happens once and each step
-only passes new numbers (OSQP's set-up/update/solve life cycle).
+with the size and the constraint matrix ``A`` fixed at construction (in ddmpc's MPCs the
+rows are input changes, whose coefficients never change), so set-up happens once and each
+step only passes new numbers (OSQP's set-up/update/solve life cycle).
 """
 
 from __future__ import annotations
@@ -32,16 +33,17 @@ class QpResult:
 
 
 class QpSolver(ABC):
-    """A QP of ``n`` variables and ``m`` general rows, set up once."""
+    """A QP of ``n`` variables and the fixed general rows ``a`` ``(m, n)``, set up once."""
 
     name = "qp"
 
-    def __init__(self, n: int, m: int) -> None:
-        self.n, self.m = n, m
+    def __init__(self, n: int, a: np.ndarray) -> None:
+        self.n, self.m = n, a.shape[0]
+        self.a = np.ascontiguousarray(a, dtype=float)
 
     @abstractmethod
-    def solve(self, h, g, a, lb_a, ub_a, lb_z, ub_z) -> QpResult:
-        """Solve; ``h`` ``(n, n)`` symmetric positive definite, ``a`` ``(m, n)``."""
+    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z) -> QpResult:
+        """Solve; ``h`` ``(n, n)`` symmetric positive definite."""
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -57,30 +59,27 @@ class DaqpSolver(QpSolver):
 
     name = "daqp"
 
-    def __init__(self, n: int, m: int) -> None:
-        super().__init__(n, m)
+    def __init__(self, n: int, a: np.ndarray) -> None:
+        super().__init__(n, a)
         import daqp  # imported here so a missing optional solver fails only when chosen
 
         self._daqp = daqp
         self._model = None
-        self._upper = np.empty(n + m)
-        self._lower = np.empty(n + m)
-        self._a = np.zeros((m, n))
+        self._upper = np.empty(n + self.m)
+        self._lower = np.empty(n + self.m)
+        self._sense = np.zeros(n + self.m, dtype=np.int32)
 
     def reset(self):
         self._model = None
 
-    def solve(self, h, g, a, lb_a, ub_a, lb_z, ub_z):
+    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z):
         n = self.n
         self._upper[:n], self._upper[n:] = ub_z, ub_a
         self._lower[:n], self._lower[n:] = lb_z, lb_a
-        h = np.ascontiguousarray(h, dtype=float)
-        g = np.ascontiguousarray(g, dtype=float)
-        if self._model is None or (self.m and not np.array_equal(a, self._a)):
-            if self.m:
-                self._a[:] = a
+        if self._model is None:
             self._model = self._daqp.Model()
-            self._model.setup(h, g, self._a, self._upper, self._lower, np.zeros(n + self.m, dtype=np.int32))
+            self._sense[:] = 0
+            self._model.setup(h, g, self.a, self._upper, self._lower, self._sense)
         else:
             self._model.update(H=h, f=g, bupper=self._upper, blower=self._lower)
         x, _, exitflag, info = self._model.solve()
@@ -103,26 +102,23 @@ class OsqpSolver(QpSolver):
 
     name = "osqp"
 
-    def __init__(self, n: int, m: int, eps: float = 1e-7) -> None:
-        super().__init__(n, m)
+    def __init__(self, n: int, a: np.ndarray, eps: float = 1e-7) -> None:
+        super().__init__(n, a)
         import osqp
         import scipy.sparse as sp
 
         self._osqp, self._sp, self._eps = osqp, sp, eps
         self._prob = None
         self._triu = np.triu_indices(n)
-        self._a_full = np.zeros((n + m, n))
-        self._a_full[:n] = np.eye(n)
-        self._l = np.empty(n + m)
-        self._u = np.empty(n + m)
+        self._a_full = np.vstack([np.eye(n), self.a])
+        self._l = np.empty(n + self.m)
+        self._u = np.empty(n + self.m)
 
     def reset(self):
         self._prob = None
 
-    def solve(self, h, g, a, lb_a, ub_a, lb_z, ub_z):
+    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z):
         n = self.n
-        if self.m:
-            self._a_full[n:] = a
         self._l[:n], self._l[n:] = lb_z, lb_a
         self._u[:n], self._u[n:] = ub_z, ub_a
         sp = self._sp
@@ -141,8 +137,7 @@ class OsqpSolver(QpSolver):
                              eps_abs=self._eps, eps_rel=self._eps, polishing=False, warm_starting=True,
                              max_iter=4000)
         else:
-            self._prob.update(Px=np.asarray(h)[self._p_order], Ax=self._a_full[self._a_order],
-                              q=np.asarray(g, dtype=float), l=self._l, u=self._u)
+            self._prob.update(Px=np.asarray(h)[self._p_order], q=np.asarray(g, dtype=float), l=self._l, u=self._u)
         res = self._prob.solve(raise_error=False)
         sv = res.info.status_val
         st = self._osqp.SolverStatus
@@ -161,10 +156,10 @@ class OsqpSolver(QpSolver):
 QP_SOLVERS = {"daqp": DaqpSolver, "osqp": OsqpSolver}
 
 
-def make_qp_solver(name: str, n: int, m: int) -> QpSolver:
-    """Build the QP solver called ``name`` ('daqp' or 'osqp')."""
+def make_qp_solver(name: str, n: int, a: np.ndarray) -> QpSolver:
+    """Build the QP solver called ``name`` ('daqp' or 'osqp') for ``n`` variables and rows ``a``."""
     try:
         cls = QP_SOLVERS[name]
     except KeyError:
         raise ValueError(f"controller.qp_solver: must be one of {', '.join(QP_SOLVERS)}, got {name!r}") from None
-    return cls(n, m)
+    return cls(n, a)

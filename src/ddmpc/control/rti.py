@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ddmpc.control.condensing import shift_and_rollout
 from ddmpc.control.lmpc import LinearMpc, LmpcConfig
-from ddmpc.model import RobotParams, clip_wheels, rollout
+from ddmpc.model import RobotParams
 from ddmpc.reference import RefWindow
 
 __all__ = ["RealTimeNmpc"]
@@ -35,6 +36,8 @@ class RealTimeNmpc(LinearMpc):
         super().__init__(robot, config)
         self.name = "nmpc-rti"
         self._guess: np.ndarray | None = None
+        self._lin_u = np.zeros((config.horizon, 2))
+        self._lin_x = np.zeros((config.horizon + 1, 3))
 
     def _reset(self):
         super()._reset()
@@ -42,11 +45,13 @@ class RealTimeNmpc(LinearMpc):
 
     def _linearisation_point(self, state: np.ndarray, ref: RefWindow):
         if self._guess is None:
-            # First step: the feed-forward is the best guess there is.
-            guess = np.array([clip_wheels(u, self.robot) for u in ref.wheels])
-        else:
-            guess = np.vstack([self._guess[1:], self._guess[-1:]])
-        return rollout(state, guess, self.dt_s, self.robot.wheel_base_m, self.config.integrator), guess
+            # First step: the feed-forward (within the wheel bound) is the best guess there is;
+            # prepend it so that the shift below keeps all of it.
+            ff = np.clip(ref.wheels, -self.robot.max_wheel_speed_mps, self.robot.max_wheel_speed_mps)
+            self._guess = np.vstack([ff[:1], ff[:-1]])
+        shift_and_rollout(self._guess, state, self.dt_s, 1.0 / self.robot.wheel_base_m,
+                          self.config.integrator == "rk4", self._lin_u, self._lin_x)
+        return self._lin_x, self._lin_u
 
     def _solve(self, state, ref):
         sol = super()._solve(state, ref)

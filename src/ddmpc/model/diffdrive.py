@@ -151,7 +151,7 @@ def wheel_rates_to_speeds(rates, wheel_radius_m: float) -> np.ndarray:
 
 def clip_wheels(u, robot: RobotParams) -> np.ndarray:
     """Clip wheel speeds to the wheel bound, then clip v and omega to their optional bounds."""
-    u = np.clip(np.asarray(u, dtype=float), -robot.max_wheel_speed_mps, robot.max_wheel_speed_mps)
+    u = np.asarray(u, dtype=float).clip(-robot.max_wheel_speed_mps, robot.max_wheel_speed_mps)
     if not robot.twist_limits_tighter:
         return u
     v, omega = wheels_to_twist(u, robot.wheel_base_m)

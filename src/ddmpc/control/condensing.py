@@ -1,0 +1,259 @@
+"""Compiled condensing of the unicycle's linearised tracking problem (numba).
+
+The lifted matrices of :mod:`ddmpc.control.lmpc` are never formed here. The unicycle's
+Jacobians ``A_k = I + g_k e_3'`` multiply by adding columns, so the lifted prediction is
+
+    M[i, j] = P_j + D_i b_j            (j <= i),    P_j = B_j - D_j b_j,
+
+with ``D_i = g_0 + ... + g_i`` (prefix sums) and ``b_j = B_j[2, :]``. Each block of the
+Hessian ``M' W M`` then needs only suffix sums of ``W``, ``W D`` and ``D' W D`` over the
+stages after it, and the gradient and the prediction need prefix/suffix sums: O(N) work
+for everything but the Hessian fill, which is O(N^2) with a small constant, and no
+temporaries. One call linearises the RK4 (or Euler) model along a trajectory and returns
+the dense QP of the step; a second maps a QP solution back to predicted states.
+
+Both functions are compiled once by numba and cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__ = ["condense", "predict", "Workspace"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+@nb.njit(cache=True, inline="always")
+def _wrap(a):
+    return a - _TWO_PI * math.floor((a + math.pi) / _TWO_PI)
+
+
+@nb.njit(cache=True)
+def condense(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
+             h, g, lbz, ubz, lba, uba, p_mat, b2, d_vec, f_vec):
+    """Linearise along ``(xl (f+1,3), ul (f,2))`` and condense the tracking QP in
+    ``z = u - ul`` ``(2f,)``.
+
+    Writes ``h`` ``(2f,2f)``, ``g`` ``(2f,)``, the variable bounds ``lbz``/``ubz`` (wheel
+    speeds) and the rate-row bounds ``lba``/``uba`` (rows ``z_k - z_{k-1}``), and keeps
+    ``p_mat (f,3,2)``, ``b2 (f,2)``, ``d_vec (f,3)``, ``f_vec (f,3)`` for :func:`predict`.
+    """
+    f = ul.shape[0]
+    res = np.empty((f, 3))          # r_i: error at stage i+1 for z = 0
+    dx0 = x0[0] - xl[0, 0]
+    dy0 = x0[1] - xl[0, 1]
+    dth0 = _wrap(x0[2] - xl[0, 2])
+    dx = 0.0
+    dy = 0.0
+    cx = 0.0
+    cy = 0.0
+    sc = 0.0
+    dscx = 0.0
+    dscy = 0.0
+    for k in range(f):
+        v = 0.5 * (ul[k, 0] + ul[k, 1])
+        w = (ul[k, 1] - ul[k, 0]) * inv_l
+        th0 = xl[k, 2]
+        if rk4:
+            thm = th0 + 0.5 * dt * w
+            th1 = th0 + dt * w
+            c0 = math.cos(th0)
+            cm = math.cos(thm)
+            c1 = math.cos(th1)
+            s0 = math.sin(th0)
+            sm = math.sin(thm)
+            s1 = math.sin(th1)
+            kk = dt / 6.0
+            kv = kk * v
+            sum_c = c0 + 4.0 * cm + c1
+            sum_s = s0 + 4.0 * sm + s1
+            nx = xl[k, 0] + kv * sum_c
+            ny = xl[k, 1] + kv * sum_s
+            gx = -kv * sum_s
+            gy = kv * sum_c
+            dsc = -kv * (2.0 * dt * sm + dt * s1)
+            dss = kv * (2.0 * dt * cm + dt * c1)
+            b00 = 0.5 * kk * sum_c - inv_l * dsc
+            b01 = 0.5 * kk * sum_c + inv_l * dsc
+            b10 = 0.5 * kk * sum_s - inv_l * dss
+            b11 = 0.5 * kk * sum_s + inv_l * dss
+        else:
+            c0 = math.cos(th0)
+            s0 = math.sin(th0)
+            nx = xl[k, 0] + dt * v * c0
+            ny = xl[k, 1] + dt * v * s0
+            gx = -dt * v * s0
+            gy = dt * v * c0
+            b00 = b01 = 0.5 * dt * c0
+            b10 = b11 = 0.5 * dt * s0
+        nth = th0 + dt * w
+        b20 = -dt * inv_l
+        b21 = dt * inv_l
+        ccx = nx - xl[k + 1, 0]
+        ccy = ny - xl[k + 1, 1]
+        cth = _wrap(nth - xl[k + 1, 2])
+        dx += gx
+        dy += gy
+        d_vec[k, 0] = dx
+        d_vec[k, 1] = dy
+        d_vec[k, 2] = 0.0
+        b2[k, 0] = b20
+        b2[k, 1] = b21
+        p_mat[k, 0, 0] = b00 - dx * b20
+        p_mat[k, 0, 1] = b01 - dx * b21
+        p_mat[k, 1, 0] = b10 - dy * b20
+        p_mat[k, 1, 1] = b11 - dy * b21
+        p_mat[k, 2, 0] = b20
+        p_mat[k, 2, 1] = b21
+        cx += ccx
+        cy += ccy
+        sc += cth
+        dscx += dx * cth
+        dscy += dy * cth
+        fx = dx0 + dx * dth0 + cx + dx * sc - dscx
+        fy = dy0 + dy * dth0 + cy + dy * sc - dscy
+        fth = dth0 + sc
+        f_vec[k, 0] = fx
+        f_vec[k, 1] = fy
+        f_vec[k, 2] = fth
+        res[k, 0] = xl[k + 1, 0] - xr[k + 1, 0] + fx
+        res[k, 1] = xl[k + 1, 1] - xr[k + 1, 1] + fy
+        res[k, 2] = _wrap(xl[k + 1, 2] - xr[k + 1, 2]) + fth
+
+    # Backward pass: suffix sums, gradient of the state cost.
+    sw = np.empty((f, 3))
+    swd = np.empty((f, 3))
+    sdwd = np.empty(f)
+    acc_w = np.zeros(3)
+    acc_wd = np.zeros(3)
+    acc_dwd = 0.0
+    acc_wr = np.zeros(3)
+    acc_dwr = 0.0
+    for k in range(f - 1, -1, -1):
+        for i in range(3):
+            qk = q[k, i]
+            acc_w[i] += qk
+            acc_wd[i] += qk * d_vec[k, i]
+            acc_dwd += qk * d_vec[k, i] * d_vec[k, i]
+            acc_wr[i] += qk * res[k, i]
+            acc_dwr += d_vec[k, i] * qk * res[k, i]
+            sw[k, i] = acc_w[i]
+            swd[k, i] = acc_wd[i]
+        sdwd[k] = acc_dwd
+        for a in range(2):
+            val = b2[k, a] * acc_dwr
+            for i in range(3):
+                val += p_mat[k, i, a] * acc_wr[i]
+            g[2 * k + a] = 2.0 * val
+
+    # Hessian of the state cost: block (j, l), l >= j, uses the suffix sums at l.
+    for j in range(f):
+        for l in range(j, f):
+            for a in range(2):
+                pws = 0.0   # P_j[:, a]' SWD_l
+                for i in range(3):
+                    pws += p_mat[j, i, a] * swd[l, i]
+                for b in range(2):
+                    val = 0.0
+                    wsp = 0.0   # SWD_l' P_l[:, b]
+                    for i in range(3):
+                        val += p_mat[j, i, a] * sw[l, i] * p_mat[l, i, b]
+                        wsp += swd[l, i] * p_mat[l, i, b]
+                    val += pws * b2[l, b] + b2[j, a] * wsp + b2[j, a] * b2[l, b] * sdwd[l]
+                    h[2 * j + a, 2 * l + b] = 2.0 * val
+                    h[2 * l + b, 2 * j + a] = 2.0 * val
+
+    # Input terms: R on u - u_ref, Rd on the input change; bounds.
+    for k in range(f):
+        for a in range(2):
+            ia = 2 * k + a
+            delta = ul[k, a] - (u_prev[a] if k == 0 else ul[k - 1, a])
+            h[ia, ia] += 2.0 * (r[k, a] + rd[k, a])
+            g[ia] += 2.0 * (r[k, a] * (ul[k, a] - ur[k, a]) + rd[k, a] * delta)
+            if k + 1 < f:
+                h[ia, ia] += 2.0 * rd[k + 1, a]
+                h[ia, ia + 2] -= 2.0 * rd[k + 1, a]
+                h[ia + 2, ia] -= 2.0 * rd[k + 1, a]
+                g[ia] -= 2.0 * rd[k + 1, a] * (ul[k + 1, a] - ul[k, a])
+            lbz[ia] = -umax - ul[k, a]
+            ubz[ia] = umax - ul[k, a]
+            lba[ia] = -rate - delta
+            uba[ia] = rate - delta
+
+
+@nb.njit(cache=True)
+def predict(z, x0, xl, p_mat, b2, d_vec, f_vec, out):
+    """Predicted states ``out`` ``(f+1, 3)`` for the QP solution ``z`` ``(2f,)``."""
+    f = p_mat.shape[0]
+    out[0, 0] = x0[0]
+    out[0, 1] = x0[1]
+    out[0, 2] = x0[2]
+    acc0 = 0.0
+    acc1 = 0.0
+    acc2 = 0.0
+    acc_b = 0.0
+    for i in range(f):
+        z0 = z[2 * i]
+        z1 = z[2 * i + 1]
+        acc0 += p_mat[i, 0, 0] * z0 + p_mat[i, 0, 1] * z1
+        acc1 += p_mat[i, 1, 0] * z0 + p_mat[i, 1, 1] * z1
+        acc2 += p_mat[i, 2, 0] * z0 + p_mat[i, 2, 1] * z1
+        acc_b += b2[i, 0] * z0 + b2[i, 1] * z1
+        out[i + 1, 0] = xl[i + 1, 0] + f_vec[i, 0] + acc0 + d_vec[i, 0] * acc_b
+        out[i + 1, 1] = xl[i + 1, 1] + f_vec[i, 1] + acc1 + d_vec[i, 1] * acc_b
+        out[i + 1, 2] = xl[i + 1, 2] + f_vec[i, 2] + acc2
+
+
+class Workspace:
+    """Preallocated arrays for :func:`condense` and :func:`predict` at horizon ``f``."""
+
+    def __init__(self, f: int) -> None:
+        n = 2 * f
+        self.h = np.zeros((n, n))
+        self.g = np.zeros(n)
+        self.lbz = np.zeros(n)
+        self.ubz = np.zeros(n)
+        self.lba = np.zeros(n)
+        self.uba = np.zeros(n)
+        self.p_mat = np.zeros((f, 3, 2))
+        self.b2 = np.zeros((f, 2))
+        self.d_vec = np.zeros((f, 3))
+        self.f_vec = np.zeros((f, 3))
+        self.pred = np.zeros((f + 1, 3))
+
+
+@nb.njit(cache=True)
+def shift_and_rollout(plan, x0, dt, inv_l, rk4, out_u, out_x):
+    """Shift ``plan`` ``(f, 2)`` one step (repeating its last input) into ``out_u`` and roll
+    the model out from ``x0`` under it into ``out_x`` ``(f+1, 3)``: the real-time
+    iteration's linearisation point."""
+    f = plan.shape[0]
+    for k in range(f - 1):
+        out_u[k, 0] = plan[k + 1, 0]
+        out_u[k, 1] = plan[k + 1, 1]
+    out_u[f - 1, 0] = plan[f - 1, 0]
+    out_u[f - 1, 1] = plan[f - 1, 1]
+    x, y, th = x0[0], x0[1], x0[2]
+    out_x[0, 0] = x
+    out_x[0, 1] = y
+    out_x[0, 2] = th
+    for k in range(f):
+        v = 0.5 * (out_u[k, 0] + out_u[k, 1])
+        w = (out_u[k, 1] - out_u[k, 0]) * inv_l
+        if rk4:
+            thm = th + 0.5 * dt * w
+            th1 = th + dt * w
+            kv = dt / 6.0 * v
+            x += kv * (math.cos(th) + 4.0 * math.cos(thm) + math.cos(th1))
+            y += kv * (math.sin(th) + 4.0 * math.sin(thm) + math.sin(th1))
+        else:
+            x += dt * v * math.cos(th)
+            y += dt * v * math.sin(th)
+        th += dt * w
+        out_x[k + 1, 0] = x
+        out_x[k + 1, 1] = y
+        out_x[k + 1, 2] = th
