@@ -194,7 +194,7 @@ def _controller(spec: Any) -> dict:
         sizes = {"q": 3, "r": 2, "r_delta": 2, "q_e": 3}
         out["weights"] = {k: _vector(v, f"controller.weights.{k}", sizes[k], nonneg=True) for k, v in w.items()}
     if "qp_solver" in spec:
-        out["qp_solver"] = _choice(spec["qp_solver"], "controller.qp_solver", ["daqp", "osqp"])
+        out["qp_solver"] = _choice(spec["qp_solver"], "controller.qp_solver", ["auto", "daqp", "osqp", "riccati"])
     if "integrator" in spec:
         out["integrator"] = _choice(spec["integrator"], "controller.integrator", ["rk4", "euler"])
     if "time_budget_s" in spec:

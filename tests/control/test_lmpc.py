@@ -3,6 +3,7 @@ import math
 import numpy as np
 import pytest
 
+from ddmpc.control.base import SolveStatus
 from ddmpc.control.lmpc import LinearMpc, LmpcConfig, error_dynamics, lifted_matrices
 from ddmpc.control.weights import MpcWeights
 from ddmpc.metrics import compute_metrics
@@ -154,3 +155,37 @@ def test_compiled_condensing_equals_the_lifted_form(integrator):
     g_ref = 2 * (m.T @ (w4 * r0) + d.T @ (w3 * delta0) + rr * (ul - window.wheels).reshape(-1))
     np.testing.assert_allclose(h, h_ref, atol=1e-10)
     np.testing.assert_allclose(g, g_ref, atol=1e-10)
+
+
+@pytest.mark.parametrize("horizon", [5, 20, 45])
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_riccati_interior_point_agrees_with_the_dense_qp(horizon, integrator):
+    weights = MpcWeights(q=(10, 10, 1), r=(0.1, 0.1), r_delta=(0.05, 0.05))
+    ref = TrajectoryTracking(SineReference(0.2, 0.5, 1.5, 30.0), BURGER.wheel_base_m)
+    state = np.array([0.0, -0.4, 0.6])              # far off: wheel and rate bounds active
+    plans = {}
+    for solver in ("daqp", "riccati"):
+        mpc = LinearMpc(BURGER, LmpcConfig(horizon=horizon, dt_s=0.1, weights=weights, qp_solver=solver,
+                                           integrator=integrator))
+        assert mpc.qp_solver == solver
+        mpc._last_u = np.array([0.05, 0.1])
+        u, rec = mpc.step(state, ref.window(0.0, state, horizon, 0.1))
+        assert rec.status == SolveStatus.OK
+        plans[solver] = (np.vstack([u, mpc._plan]), rec.predicted)
+    plan = plans["daqp"][0]
+    assert np.any(np.abs(np.abs(plan) - BURGER.max_wheel_speed_mps) < 1e-6), "a wheel bound should be active"
+    np.testing.assert_allclose(plans["riccati"][0], plan, atol=1e-6)
+    np.testing.assert_allclose(plans["riccati"][1], plans["daqp"][1], atol=1e-6)
+
+
+def test_auto_solver_picks_by_horizon_and_riccati_runs_closed_loop():
+    assert make(True, "auto", horizon=20).qp_solver == "daqp"
+    long = make(True, "auto", horizon=60)
+    assert long.qp_solver == "riccati"
+    run = ClosedLoop(BURGER, long, TrajectoryTracking(SineReference(0.2, 0.5, 1.5, 10.0), BURGER.wheel_base_m),
+                     [0, -0.2, 0], 10.0).run()
+    assert np.max(np.abs(run.commands)) <= BURGER.max_wheel_speed_mps + 1e-6
+    assert np.max(np.abs(np.diff(run.commands, axis=0))) <= BURGER.max_wheel_accel_mps2 * 0.1 + 1e-6
+    assert compute_metrics(run)["solver_failures"] == 0
+    with pytest.raises(ValueError, match="controller.qp_solver"):
+        make(True, "riccati", horizon=20, control_horizon=5)

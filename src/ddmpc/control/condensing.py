@@ -22,7 +22,7 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["condense", "predict", "Workspace"]
+__all__ = ["linearise", "condense", "predict", "shift_and_rollout", "Workspace"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -33,27 +33,14 @@ def _wrap(a):
 
 
 @nb.njit(cache=True)
-def condense(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
-             h, g, lbz, ubz, lba, uba, p_mat, b2, d_vec, f_vec):
-    """Linearise along ``(xl (f+1,3), ul (f,2))`` and condense the tracking QP in
-    ``z = u - ul`` ``(2f,)``.
+def linearise(xl, ul, dt, inv_l, rk4, g_col, b_mat, c_vec):
+    """Linearise the discrete unicycle along ``(xl (f+1,3), ul (f,2))``.
 
-    Writes ``h`` ``(2f,2f)``, ``g`` ``(2f,)``, the variable bounds ``lbz``/``ubz`` (wheel
-    speeds) and the rate-row bounds ``lba``/``uba`` (rows ``z_k - z_{k-1}``), and keeps
-    ``p_mat (f,3,2)``, ``b2 (f,2)``, ``d_vec (f,3)``, ``f_vec (f,3)`` for :func:`predict`.
+    Writes ``g_col`` ``(f, 2)`` (the x and y entries of A_k's third column: ``A_k = I + g e_3'``),
+    ``b_mat`` ``(f, 3, 2)`` (B_k) and ``c_vec`` ``(f, 3)``, the model's step from each
+    linearisation point minus the next one (heading wrapped).
     """
     f = ul.shape[0]
-    res = np.empty((f, 3))          # r_i: error at stage i+1 for z = 0
-    dx0 = x0[0] - xl[0, 0]
-    dy0 = x0[1] - xl[0, 1]
-    dth0 = _wrap(x0[2] - xl[0, 2])
-    dx = 0.0
-    dy = 0.0
-    cx = 0.0
-    cy = 0.0
-    sc = 0.0
-    dscx = 0.0
-    dscy = 0.0
     for k in range(f):
         v = 0.5 * (ul[k, 0] + ul[k, 1])
         w = (ul[k, 1] - ul[k, 0]) * inv_l
@@ -73,44 +60,75 @@ def condense(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
             sum_s = s0 + 4.0 * sm + s1
             nx = xl[k, 0] + kv * sum_c
             ny = xl[k, 1] + kv * sum_s
-            gx = -kv * sum_s
-            gy = kv * sum_c
+            g_col[k, 0] = -kv * sum_s
+            g_col[k, 1] = kv * sum_c
             dsc = -kv * (2.0 * dt * sm + dt * s1)
             dss = kv * (2.0 * dt * cm + dt * c1)
-            b00 = 0.5 * kk * sum_c - inv_l * dsc
-            b01 = 0.5 * kk * sum_c + inv_l * dsc
-            b10 = 0.5 * kk * sum_s - inv_l * dss
-            b11 = 0.5 * kk * sum_s + inv_l * dss
+            b_mat[k, 0, 0] = 0.5 * kk * sum_c - inv_l * dsc
+            b_mat[k, 0, 1] = 0.5 * kk * sum_c + inv_l * dsc
+            b_mat[k, 1, 0] = 0.5 * kk * sum_s - inv_l * dss
+            b_mat[k, 1, 1] = 0.5 * kk * sum_s + inv_l * dss
         else:
             c0 = math.cos(th0)
             s0 = math.sin(th0)
             nx = xl[k, 0] + dt * v * c0
             ny = xl[k, 1] + dt * v * s0
-            gx = -dt * v * s0
-            gy = dt * v * c0
-            b00 = b01 = 0.5 * dt * c0
-            b10 = b11 = 0.5 * dt * s0
-        nth = th0 + dt * w
-        b20 = -dt * inv_l
-        b21 = dt * inv_l
-        ccx = nx - xl[k + 1, 0]
-        ccy = ny - xl[k + 1, 1]
-        cth = _wrap(nth - xl[k + 1, 2])
-        dx += gx
-        dy += gy
+            g_col[k, 0] = -dt * v * s0
+            g_col[k, 1] = dt * v * c0
+            b_mat[k, 0, 0] = b_mat[k, 0, 1] = 0.5 * dt * c0
+            b_mat[k, 1, 0] = b_mat[k, 1, 1] = 0.5 * dt * s0
+        b_mat[k, 2, 0] = -dt * inv_l
+        b_mat[k, 2, 1] = dt * inv_l
+        c_vec[k, 0] = nx - xl[k + 1, 0]
+        c_vec[k, 1] = ny - xl[k + 1, 1]
+        c_vec[k, 2] = _wrap(th0 + dt * w - xl[k + 1, 2])
+
+
+@nb.njit(cache=True)
+def condense(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
+             h, g, lbz, ubz, lba, uba, p_mat, b2, d_vec, f_vec):
+    """Linearise along ``(xl (f+1,3), ul (f,2))`` and condense the tracking QP in
+    ``z = u - ul`` ``(2f,)``.
+
+    Writes ``h`` ``(2f,2f)``, ``g`` ``(2f,)``, the variable bounds ``lbz``/``ubz`` (wheel
+    speeds) and the rate-row bounds ``lba``/``uba`` (rows ``z_k - z_{k-1}``), and keeps
+    ``p_mat (f,3,2)``, ``b2 (f,2)``, ``d_vec (f,3)``, ``f_vec (f,3)`` for :func:`predict`.
+    """
+    f = ul.shape[0]
+    g_col = np.empty((f, 2))
+    b_mat = np.empty((f, 3, 2))
+    c_vec = np.empty((f, 3))
+    linearise(xl, ul, dt, inv_l, rk4, g_col, b_mat, c_vec)
+    res = np.empty((f, 3))          # r_i: error at stage i+1 for z = 0
+    dx0 = x0[0] - xl[0, 0]
+    dy0 = x0[1] - xl[0, 1]
+    dth0 = _wrap(x0[2] - xl[0, 2])
+    dx = 0.0
+    dy = 0.0
+    cx = 0.0
+    cy = 0.0
+    sc = 0.0
+    dscx = 0.0
+    dscy = 0.0
+    for k in range(f):
+        dx += g_col[k, 0]
+        dy += g_col[k, 1]
         d_vec[k, 0] = dx
         d_vec[k, 1] = dy
         d_vec[k, 2] = 0.0
+        b20 = b_mat[k, 2, 0]
+        b21 = b_mat[k, 2, 1]
         b2[k, 0] = b20
         b2[k, 1] = b21
-        p_mat[k, 0, 0] = b00 - dx * b20
-        p_mat[k, 0, 1] = b01 - dx * b21
-        p_mat[k, 1, 0] = b10 - dy * b20
-        p_mat[k, 1, 1] = b11 - dy * b21
+        p_mat[k, 0, 0] = b_mat[k, 0, 0] - dx * b20
+        p_mat[k, 0, 1] = b_mat[k, 0, 1] - dx * b21
+        p_mat[k, 1, 0] = b_mat[k, 1, 0] - dy * b20
+        p_mat[k, 1, 1] = b_mat[k, 1, 1] - dy * b21
         p_mat[k, 2, 0] = b20
         p_mat[k, 2, 1] = b21
-        cx += ccx
-        cy += ccy
+        cth = c_vec[k, 2]
+        cx += c_vec[k, 0]
+        cy += c_vec[k, 1]
         sc += cth
         dscx += dx * cth
         dscy += dy * cth

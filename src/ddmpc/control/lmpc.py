@@ -29,11 +29,16 @@ from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from ddmpc.control.base import Controller, Solution, SolveStatus
 from ddmpc.control.condensing import Workspace, condense, predict
 from ddmpc.control.qp import make_qp_solver
+from ddmpc.control.riccati import solve_tracking_qp
 from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.model import RobotParams, discrete_linearize, wrap_angle
 from ddmpc.reference import RefWindow
 
-__all__ = ["LmpcConfig", "LinearMpc", "lifted_matrices", "error_dynamics"]
+__all__ = ["LmpcConfig", "LinearMpc", "lifted_matrices", "error_dynamics", "QP_SOLVER_NAMES"]
+
+QP_SOLVER_NAMES = ("auto", "daqp", "osqp", "riccati")
+#: above this horizon 'auto' uses the Riccati interior-point solver (measured crossover)
+RICCATI_FROM_HORIZON = 31
 
 
 @dataclass(frozen=True)
@@ -45,7 +50,10 @@ class LmpcConfig:
     dt_s : control period (s).
     weights : :class:`MpcWeights`.
     constrained : solve the QP with bounds (True) or the closed form (False).
-    qp_solver : 'daqp' (dense active set, default: measured fastest here) or 'osqp'.
+    qp_solver : 'auto' (default), 'daqp', 'osqp' or 'riccati'. 'daqp' and 'osqp' solve the
+        condensed dense QP; 'riccati' is ddmpc's stage-wise interior-point solver, whose cost
+        grows linearly with the horizon. 'auto' picks DAQP up to N = 30 and the Riccati
+        solver beyond, where it measured faster (``ddmpc bench lmpc``).
     integrator : 'rk4' or 'euler', the discretisation that is linearised.
     time_budget_s : a step slower than this falls back to the previous plan.
     """
@@ -55,7 +63,7 @@ class LmpcConfig:
     control_horizon: int = 0
     weights: MpcWeights = field(default_factory=MpcWeights)
     constrained: bool = True
-    qp_solver: str = "daqp"
+    qp_solver: str = "auto"
     integrator: str = "rk4"
     time_budget_s: float = math.inf
 
@@ -68,6 +76,9 @@ class LmpcConfig:
                              f"(0 = horizon), got {v!r}")
         if self.integrator not in ("rk4", "euler"):
             raise ValueError(f"controller.integrator: must be 'rk4' or 'euler', got {self.integrator!r}")
+        if self.qp_solver not in QP_SOLVER_NAMES:
+            raise ValueError(f"controller.qp_solver: must be one of {', '.join(QP_SOLVER_NAMES)}, "
+                             f"got {self.qp_solver!r}")
 
     @property
     def v(self) -> int:
@@ -146,7 +157,17 @@ class LinearMpc(Controller):
         self._rate_max = robot.max_wheel_accel_mps2 * config.dt_s
         self._twist_rows, self._twist_limits = self._twist_constraint_rows(robot, v)
         rows = np.vstack([self._a_rate, self._twist_rows]) if len(self._twist_rows) else self._a_rate
-        self.qp = make_qp_solver(config.qp_solver, 2 * v, rows) if config.constrained else None
+        solver = config.qp_solver
+        riccati_ok = v == f and not len(self._twist_rows)
+        if solver == "auto":
+            solver = "riccati" if (riccati_ok and f >= RICCATI_FROM_HORIZON) else "daqp"
+        if solver == "riccati" and not riccati_ok:
+            raise ValueError("controller.qp_solver: 'riccati' needs control_horizon = horizon and no linear/"
+                             "angular speed limit tighter than the wheels; use 'daqp'")
+        self.qp_solver = solver if config.constrained else "closed-form"
+        self.qp = (make_qp_solver(solver, 2 * v, rows)
+                   if config.constrained and solver != "riccati" else None)
+        self._z = np.zeros((f, 2))
         self.ws = Workspace(f)
 
     @staticmethod
@@ -203,6 +224,8 @@ class LinearMpc(Controller):
     def _solve(self, state, ref):
         f, v, ws = self._f, self._v, self.ws
         xl, ul = self._linearisation_point(state, ref)
+        if self.qp_solver == "riccati":
+            return self._solve_riccati(state, ref, xl, ul)
         h, g = self.condensed_qp(state, ref, xl, ul)
         xl = ref.states[: f + 1] if xl is None else xl
         ul = ref.wheels[:f] if ul is None else ul
@@ -216,7 +239,7 @@ class LinearMpc(Controller):
             ubz = np.maximum(ubz, lbz)
             lba, uba = lba[: 2 * v], uba[: 2 * v]
         iterations, status = 0, SolveStatus.OK
-        if self.qp is None:
+        if not self.config.constrained:
             z = cho_solve(cho_factor(h, check_finite=False), -g, check_finite=False)
         else:
             if len(self._twist_rows):
@@ -229,3 +252,16 @@ class LinearMpc(Controller):
             z = self._t @ z
         predict(z, state, xl, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec, ws.pred)
         return Solution(ul + z.reshape(f, 2), ws.pred.copy(), status, iterations)
+
+    def _solve_riccati(self, state, ref, xl, ul):
+        cfg, f, ws = self.config, self._f, self.ws
+        xl = ref.states[: f + 1] if xl is None else xl
+        ul = ref.wheels[:f] if ul is None else ul
+        sw = self._stage_weights
+        q = sw.q if ref.state_weight_scale is None else sw.q * ref.state_weight_scale
+        code, iterations = solve_tracking_qp(
+            xl, ul, ref.states, ref.wheels, state, self._last_u, q, sw.r, sw.r_delta, cfg.dt_s,
+            1.0 / self.robot.wheel_base_m, cfg.integrator == "rk4", self.robot.max_wheel_speed_mps,
+            self._rate_max, self._z, ws.pred)
+        status = (SolveStatus.OK, SolveStatus.MAX_ITER, SolveStatus.FAILED)[code]
+        return Solution(ul + self._z, ws.pred.copy(), status, int(iterations))

@@ -22,7 +22,7 @@ def _weights(spec: dict) -> MpcWeights:
 def _lmpc_config(spec: dict, dt_s: float, constrained: bool = True) -> LmpcConfig:
     return LmpcConfig(horizon=spec.get("horizon", 20), dt_s=dt_s,
                       control_horizon=spec.get("control_horizon", 0), weights=_weights(spec),
-                      constrained=constrained, qp_solver=spec.get("qp_solver", "daqp"),
+                      constrained=constrained, qp_solver=spec.get("qp_solver", "auto"),
                       integrator=spec.get("integrator", "rk4"),
                       time_budget_s=spec.get("time_budget_s", float("inf")))
 
