@@ -1,0 +1,262 @@
+"""Occupancy grids: loading (ASCII, PNG, NumPy, BARN JSON), a seeded random generator,
+inflation and clearance queries.
+
+Convention: ``occupied[i, j]`` is the cell in column ``i`` (x) and row ``j`` (y), cell
+``(0, 0)`` is the bottom-left one and its centre is at ``origin_m + (0.5, 0.5) * cell_size_m``.
+In an ASCII map the first line is the top row.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+__all__ = ["OccupancyGrid", "MapError", "load_map", "from_ascii", "from_array", "from_png",
+           "load_barn", "random_grid", "BarnWorld"]
+
+
+class MapError(ValueError):
+    """A map cannot be read or used; the message says why."""
+
+
+@dataclass
+class OccupancyGrid:
+    """A 2-D occupancy grid.
+
+    occupied : ``(nx, ny)`` bool, True where a cell is an obstacle.
+    cell_size_m : edge of a cell (m).
+    origin_m : ``(2,)`` world position of the lower-left corner of cell (0, 0).
+    start_cell, goal_cell : optional ``(i, j)`` cells given by the map.
+    circles : optional ``(k, 3)`` exact obstacle circles ``[x_m, y_m, r_m]`` (BARN worlds), used
+        for collision checks and MPC constraints instead of the rasterised cells.
+    """
+
+    occupied: np.ndarray
+    cell_size_m: float = 1.0
+    origin_m: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    start_cell: tuple[int, int] | None = None
+    goal_cell: tuple[int, int] | None = None
+    circles: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.occupied = np.asarray(self.occupied, dtype=bool)
+        if self.occupied.ndim != 2 or min(self.occupied.shape) < 1:
+            raise MapError(f"map: must be a non-empty 2-D grid, got shape {self.occupied.shape}")
+        if not (math.isfinite(self.cell_size_m) and self.cell_size_m > 0):
+            raise MapError(f"map.cell_size_m: must be > 0, got {self.cell_size_m!r}")
+        self.origin_m = np.asarray(self.origin_m, dtype=float)
+        self._clearance: np.ndarray | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.occupied.shape
+
+    def cell_center(self, cell) -> np.ndarray:
+        """World position (m) of the centre of ``cell`` ``(i, j)`` (or an ``(n, 2)`` array of cells)."""
+        return self.origin_m + (np.asarray(cell, dtype=float) + 0.5) * self.cell_size_m
+
+    def cell_of(self, xy) -> tuple[int, int]:
+        """The cell containing world point ``xy`` (m)."""
+        ij = np.floor((np.asarray(xy, dtype=float) - self.origin_m) / self.cell_size_m).astype(int)
+        return int(ij[0]), int(ij[1])
+
+    def inside(self, cell) -> bool:
+        i, j = cell
+        return 0 <= i < self.shape[0] and 0 <= j < self.shape[1]
+
+    def is_free(self, cell) -> bool:
+        return self.inside(cell) and not self.occupied[cell[0], cell[1]]
+
+    def inflated(self, radius_m: float) -> np.ndarray:
+        """Cells whose centre lies within ``radius_m`` of an obstacle cell or circle (or of the
+        map border), as a bool array like ``occupied``."""
+        return self.clearance_grid() < radius_m
+
+    def clearance_grid(self) -> np.ndarray:
+        """Distance (m) from each cell centre to the nearest obstacle (cell boundary or circle),
+        the map border counting as an obstacle."""
+        if self._clearance is None:
+            padded = np.pad(~self.occupied, 1, constant_values=False)
+            # distance between centres, minus half a cell: to the obstacle cell's boundary
+            dist = ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * self.cell_size_m - 0.5 * self.cell_size_m
+            dist = np.maximum(dist, 0.0)
+            if self.circles is not None and len(self.circles):
+                centers = self.cell_center(np.stack(np.meshgrid(np.arange(self.shape[0]), np.arange(self.shape[1]),
+                                                                indexing="ij"), axis=-1))
+                for cx, cy, r in self.circles:
+                    d = np.hypot(centers[..., 0] - cx, centers[..., 1] - cy) - r
+                    dist = np.minimum(dist, np.maximum(d, 0.0))
+            self._clearance = dist
+        return self._clearance
+
+    def clearance_at(self, xy) -> np.ndarray:
+        """Distance (m) from points ``xy`` ``(n, 2)`` to the nearest obstacle: exact for circles
+        and for cell obstacles (distance to the nearest occupied square)."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        best = np.full(len(xy), np.inf)
+        occ = np.argwhere(self.occupied)
+        if len(occ):
+            lo = self.origin_m + occ * self.cell_size_m
+            hi = lo + self.cell_size_m
+            # distance from each point to each square; chunk to bound memory
+            for start in range(0, len(xy), 256):
+                p = xy[start:start + 256, None, :]
+                d = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+                best[start:start + 256] = np.min(np.hypot(d[..., 0], d[..., 1]), axis=1)
+        if self.circles is not None and len(self.circles):
+            c = self.circles
+            d = np.hypot(xy[:, None, 0] - c[None, :, 0], xy[:, None, 1] - c[None, :, 1]) - c[None, :, 2]
+            best = np.minimum(best, d.min(axis=1))
+        return best
+
+    def obstacle_circles(self) -> np.ndarray:
+        """Obstacles as circles ``(k, 3)`` for the MPC: the exact ones where given, otherwise one
+        circle per occupied cell (centre, radius = half the cell diagonal)."""
+        if self.circles is not None:
+            return np.asarray(self.circles, dtype=float)
+        occ = np.argwhere(self.occupied)
+        centers = self.cell_center(occ) if len(occ) else np.zeros((0, 2))
+        return np.column_stack([centers, np.full(len(centers), self.cell_size_m * math.sqrt(0.5))])
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` of the grid (m)."""
+        x0, y0 = self.origin_m
+        return (x0, x0 + self.shape[0] * self.cell_size_m, y0, y0 + self.shape[1] * self.cell_size_m)
+
+
+def from_ascii(text: str, cell_size_m: float = 1.0) -> OccupancyGrid:
+    """Parse an ASCII map: ``#`` obstacle, ``.`` free, ``S`` start, ``G`` goal; first line = top row."""
+    lines = [ln.rstrip("\r") for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        raise MapError("map: the ASCII map is empty")
+    width = len(lines[0])
+    if any(len(ln) != width for ln in lines):
+        raise MapError("map: every line of an ASCII map must have the same length")
+    ny = len(lines)
+    occ = np.zeros((width, ny), dtype=bool)
+    start = goal = None
+    for row, line in enumerate(lines):
+        j = ny - 1 - row
+        for i, ch in enumerate(line):
+            if ch == "#":
+                occ[i, j] = True
+            elif ch == "S":
+                start = (i, j)
+            elif ch == "G":
+                goal = (i, j)
+            elif ch != ".":
+                raise MapError(f"map: line {row + 1}, column {i + 1}: unknown character {ch!r} (allowed: # . S G)")
+    return OccupancyGrid(occ, cell_size_m, start_cell=start, goal_cell=goal)
+
+
+def from_array(array, cell_size_m: float = 1.0, origin_m=(0.0, 0.0)) -> OccupancyGrid:
+    """A grid from an array indexed ``[i, j]`` (x, y); nonzero means occupied."""
+    arr = np.asarray(array)
+    if arr.ndim != 2:
+        raise MapError(f"map: an array map must be 2-D, got shape {arr.shape}")
+    return OccupancyGrid(arr != 0, cell_size_m, np.asarray(origin_m, dtype=float))
+
+
+def from_png(path, cell_size_m: float = 1.0, threshold: int = 128) -> OccupancyGrid:
+    """A grid from an image: dark pixels (below ``threshold``) are obstacles; top row = top."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(path).convert("L"))
+    return OccupancyGrid((img < threshold)[::-1].T.copy(), cell_size_m)
+
+
+@dataclass(frozen=True)
+class BarnWorld:
+    """One BARN world: the grid (with exact circles), the start pose, the goal and the
+    benchmark's reference path."""
+
+    grid: OccupancyGrid
+    start_pose: np.ndarray
+    goal_xy: np.ndarray
+    path_xy: np.ndarray
+    goal_tolerance_m: float
+    time_limit_s: float
+    index: int
+
+
+def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
+    """World ``world`` of a BARN-format JSON file, rasterised at ``resolution_m``."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        radius = float(data["cylinder_radius"])
+        worlds = data["worlds"]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise MapError(f"map: {str(path)!r} is not a BARN-format JSON file ({type(exc).__name__})") from None
+    if str(world) not in worlds:
+        raise MapError(f"--world: must be one of the file's worlds ({min(map(int, worlds))}..{max(map(int, worlds))}), "
+                       f"got {world}")
+    w = worlds[str(world)]
+    obstacles = np.asarray(w["obstacles"], dtype=float).reshape(-1, 2)
+    start = np.asarray(data["start_pose"], dtype=float)
+    goal = np.asarray(data["goal"], dtype=float)
+    pts = np.vstack([obstacles, start[None, :2], goal[None, :]])
+    lo = np.floor(pts.min(axis=0) - 1.0)
+    hi = np.ceil(pts.max(axis=0) + 1.0)
+    n = np.ceil((hi - lo) / resolution_m).astype(int)
+    centers = lo + (np.stack(np.meshgrid(np.arange(n[0]), np.arange(n[1]), indexing="ij"), axis=-1) + 0.5) * resolution_m
+    occ = np.zeros(tuple(n), dtype=bool)
+    for cx, cy in obstacles:
+        occ |= np.hypot(centers[..., 0] - cx, centers[..., 1] - cy) <= radius + 0.5 * resolution_m
+    circles = np.column_stack([obstacles, np.full(len(obstacles), radius)])
+    grid = OccupancyGrid(occ, resolution_m, lo, circles=circles)
+    grid.start_cell = grid.cell_of(start[:2])
+    grid.goal_cell = grid.cell_of(goal)
+    path_xy = np.vstack([start[None, :2], np.asarray(w["path"], dtype=float).reshape(-1, 2), goal[None, :]])
+    return BarnWorld(grid, start, goal, path_xy, float(data.get("goal_tolerance", 1.0)),
+                     float(data.get("time_limit_s", 100.0)), int(world))
+
+
+def random_grid(n: int, k: int, seed: int, start=(0, 0), goal=None, connectivity: int = 4,
+                cell_size_m: float = 1.0, max_tries: int = 1000) -> OccupancyGrid:
+    """A seeded ``n x n`` grid with ``k`` random obstacle cells; start and goal are free and
+    connected (redrawn until they are)."""
+    from ddmpc.planning.search import PlanningError, astar
+
+    goal = (n - 1, n - 1) if goal is None else tuple(goal)
+    if not 0 <= k <= n * n - 2:
+        raise MapError(f"obstacles: must be in [0, {n * n - 2}], got {k}")
+    rng = np.random.default_rng(seed)
+    cells = [(i, j) for i in range(n) for j in range(n) if (i, j) not in (tuple(start), goal)]
+    for _ in range(max_tries):
+        occ = np.zeros((n, n), dtype=bool)
+        for idx in rng.choice(len(cells), size=k, replace=False):
+            occ[cells[idx]] = True
+        grid = OccupancyGrid(occ, cell_size_m, start_cell=tuple(start), goal_cell=goal)
+        try:
+            astar(grid.occupied, tuple(start), goal, connectivity=connectivity)
+            return grid
+        except PlanningError:
+            continue
+    raise MapError(f"map: no connected {n}x{n} grid with {k} obstacles found in {max_tries} draws")
+
+
+def load_map(path, cell_size_m: float = 1.0, world: int | None = None):
+    """Load ``path`` by its extension: ``.txt``/``.map`` ASCII, ``.png`` image, ``.npy`` array,
+    ``.json`` BARN file (needs ``world``; returns a :class:`BarnWorld`)."""
+    p = Path(path)
+    if not p.exists():
+        raise MapError(f"--map: no such file {str(p)!r}")
+    suffix = p.suffix.lower()
+    try:
+        if suffix == ".json":
+            return load_barn(p, 0 if world is None else world)
+        if suffix == ".png":
+            return from_png(p, cell_size_m)
+        if suffix == ".npy":
+            return from_array(np.load(p, allow_pickle=False), cell_size_m)
+        return from_ascii(p.read_text(encoding="utf-8"), cell_size_m)
+    except MapError:
+        raise
+    except (UnicodeDecodeError, ValueError, OSError) as exc:
+        raise MapError(f"--map: cannot read {str(p)!r} as a {suffix or 'text'} map ({type(exc).__name__})") from None

@@ -1,0 +1,141 @@
+"""From a grid path to a drivable reference: corners, variable waypoint resolution and
+the speed profile that goes with it.
+
+* :func:`corners` - the polyline's vertices where the heading changes.
+* :func:`variable_resolution` - waypoints dense through turns, sparse on straights.
+* :func:`polyline_path` - a :class:`~ddmpc.reference.PathTable` through waypoints (segment
+  headings; a heading step at each corner).
+* :func:`speed_profile` - the reference speed along the path: slow through sharp corners
+  and near obstacles, a stop at the goal, within an acceleration limit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ddmpc.reference import PathTable
+
+__all__ = ["corners", "turn_angles", "variable_resolution", "uniform_resolution", "polyline_path",
+           "speed_profile"]
+
+
+def corners(points_m: np.ndarray, min_turn_rad: float = math.radians(1.0)) -> np.ndarray:
+    """Vertices ``(k, 2)`` of the polyline ``points_m`` where the heading turns by more than
+    ``min_turn_rad`` (plus both ends): collinear intermediate points are dropped."""
+    pts = np.asarray(points_m, dtype=float)
+    keep = [0]
+    for i in range(1, len(pts) - 1):
+        a = pts[i] - pts[keep[-1]]
+        b = pts[i + 1] - pts[i]
+        if np.hypot(*a) < 1e-12 or np.hypot(*b) < 1e-12:
+            continue
+        turn = abs(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b))
+        if turn > min_turn_rad:
+            keep.append(i)
+    keep.append(len(pts) - 1)
+    return pts[keep]
+
+
+def turn_angles(vertices_m: np.ndarray) -> np.ndarray:
+    """Unsigned heading change (rad) at each vertex ``(k,)``; zero at both ends."""
+    v = np.asarray(vertices_m, dtype=float)
+    out = np.zeros(len(v))
+    for i in range(1, len(v) - 1):
+        a, b = v[i] - v[i - 1], v[i + 1] - v[i]
+        out[i] = abs(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b))
+    return out
+
+
+def uniform_resolution(vertices_m: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Waypoints every ``spacing_m`` along the polyline, every vertex kept."""
+    v = np.asarray(vertices_m, dtype=float)
+    out = [v[0]]
+    for a, b in zip(v[:-1], v[1:]):
+        n = max(1, int(math.ceil(np.hypot(*(b - a)) / spacing_m - 1e-9)))
+        out.extend(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.array(out)
+
+
+def variable_resolution(vertices_m: np.ndarray, dense_m: float = 0.1, sparse_m: float = 0.5,
+                        turn_zone_m: float = 0.5):
+    """Waypoints dense (``dense_m``) within ``turn_zone_m`` of a turn, sparse (``sparse_m``)
+    on straights; every vertex (every turn) is kept.
+
+    Returns ``(waypoints (m, 2), in_turn (m,) bool)``.
+    """
+    v = np.asarray(vertices_m, dtype=float)
+    turning = turn_angles(v) > math.radians(1.0)
+    pts, flags = [v[0]], [bool(turning[0])]
+    for i, (a, b) in enumerate(zip(v[:-1], v[1:])):
+        length = float(np.hypot(*(b - a)))
+        d = (b - a) / length
+        zone_a = turn_zone_m if turning[i] else 0.0
+        zone_b = turn_zone_m if turning[i + 1] else 0.0
+        s_marks = [0.0]
+        s = 0.0
+        while s < length - 1e-9:
+            in_zone = s < zone_a - 1e-9 or s >= length - zone_b - 1e-9
+            step = dense_m if in_zone else sparse_m
+            # do not jump over the start of a turn zone
+            if not in_zone and s + step > length - zone_b:
+                step = max(length - zone_b - s, 1e-6)
+            s = min(s + step, length)
+            s_marks.append(s)
+        for s in s_marks[1:]:
+            pts.append(a + d * s)
+            flags.append(bool(s < zone_a or s > length - zone_b - 1e-9))
+    return np.array(pts), np.array(flags)
+
+
+def polyline_path(waypoints_m: np.ndarray, spacing_m: float = 0.01) -> PathTable:
+    """A dense :class:`PathTable` along the polyline: headings of the segments (a step at
+    each corner, unwrapped), zero curvature on the straight pieces."""
+    w = np.asarray(waypoints_m, dtype=float)
+    seg = np.diff(w, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    keep = lengths > 1e-9
+    seg, lengths = seg[keep], lengths[keep]
+    starts = np.vstack([w[:1], w[1:][keep]])[:-1] if keep.all() else None
+    if starts is None:
+        pts = [w[0]]
+        for p in w[1:]:
+            if np.hypot(*(p - pts[-1])) > 1e-9:
+                pts.append(p)
+        return polyline_path(np.array(pts), spacing_m)
+    headings = np.unwrap(np.arctan2(seg[:, 1], seg[:, 0]))
+    s_vertices = np.concatenate([[0.0], np.cumsum(lengths)])
+    n = max(2, int(math.ceil(s_vertices[-1] / spacing_m)) + 1)
+    s = np.linspace(0.0, s_vertices[-1], n)
+    xy = np.column_stack([np.interp(s, s_vertices, w[:, 0]), np.interp(s, s_vertices, w[:, 1])])
+    idx = np.clip(np.searchsorted(s_vertices, s, side="right") - 1, 0, len(seg) - 1)
+    return PathTable(s, xy, headings[idx], np.zeros(n))
+
+
+def speed_profile(path: PathTable, v_max_mps: float, accel_mps2: float, corner_s_m=(),
+                  corner_speed_mps: float | None = None, clearance_m: np.ndarray | None = None,
+                  slow_clearance_m: float = 0.0, min_speed_mps: float = 0.05) -> np.ndarray:
+    """Reference speed ``(n,)`` (m/s) along ``path``.
+
+    ``v_max`` everywhere, capped to ``corner_speed_mps`` at the arc lengths ``corner_s_m``,
+    scaled down linearly where the clearance falls below ``slow_clearance_m``, zero at the
+    end; then limited so that ``|dv/dt| <= accel_mps2`` both ways (v dv/ds = a).
+    """
+    s = path.s_m
+    v = np.full(len(s), float(v_max_mps))
+    if corner_speed_mps is not None:
+        for sc in corner_s_m:
+            v[np.argmin(np.abs(s - sc))] = min(v_max_mps, corner_speed_mps)
+    if clearance_m is not None and slow_clearance_m > 0:
+        scale = np.clip(clearance_m / slow_clearance_m, 0.3, 1.0)
+        v = np.minimum(v, np.maximum(v_max_mps * scale, min_speed_mps))
+    v[-1] = 0.0
+    ds = np.diff(s)
+    for i in range(len(s) - 2, -1, -1):          # decelerate into each limit
+        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * accel_mps2 * ds[i]))
+    v[0] = min(v[0], max(min_speed_mps, v[0]))
+    for i in range(1, len(s)):                    # accelerate out of each limit
+        v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * accel_mps2 * ds[i - 1]))
+    v[:-1] = np.maximum(v[:-1], min_speed_mps)
+    return v
