@@ -56,6 +56,10 @@ class LmpcConfig:
         solver beyond, where it measured faster (``ddmpc bench lmpc``).
     integrator : 'rk4' or 'euler', the discretisation that is linearised.
     time_budget_s : a step slower than this falls back to the previous plan.
+    obstacle_rows : add soft, linearised obstacle-distance rows to the dense QP (one per stage
+        and footprint circle, against the obstacle circle nearest to the linearisation point);
+        obstacles are given with ``set_obstacles``. Needs the dense solver (DAQP).
+    footprint_offsets_m : body-frame centres of the circles covering the robot.
     """
 
     horizon: int
@@ -66,6 +70,8 @@ class LmpcConfig:
     qp_solver: str = "auto"
     integrator: str = "rk4"
     time_budget_s: float = math.inf
+    obstacle_rows: bool = False
+    footprint_offsets_m: tuple = ((0.0, 0.0),)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 1000):
@@ -158,15 +164,21 @@ class LinearMpc(Controller):
         self._twist_rows, self._twist_limits = self._twist_constraint_rows(robot, v)
         rows = np.vstack([self._a_rate, self._twist_rows]) if len(self._twist_rows) else self._a_rate
         solver = config.qp_solver
-        riccati_ok = v == f and not len(self._twist_rows)
+        riccati_ok = v == f and not len(self._twist_rows) and not config.obstacle_rows
         if solver == "auto":
             solver = "riccati" if (riccati_ok and f >= RICCATI_FROM_HORIZON) else "daqp"
         if solver == "riccati" and not riccati_ok:
             raise ValueError("controller.qp_solver: 'riccati' needs control_horizon = horizon and no linear/"
                              "angular speed limit tighter than the wheels; use 'daqp'")
         self.qp_solver = solver if config.constrained else "closed-form"
-        self.qp = (make_qp_solver(solver, 2 * v, rows)
+        if config.obstacle_rows and (solver != "daqp" or v != f or not config.constrained):
+            raise ValueError("controller.qp_solver: obstacle rows need the constrained DAQP solver over "
+                             "the full horizon")
+        self._offsets = np.asarray(config.footprint_offsets_m, dtype=float).reshape(-1, 2)
+        n_soft = f * len(self._offsets) if config.obstacle_rows else 0
+        self.qp = (make_qp_solver(solver, 2 * v, rows, n_soft)
                    if config.constrained and solver != "riccati" else None)
+        self._obstacles = np.zeros((0, 3))
         self._z = np.zeros((f, 2))
         self.ws = Workspace(f)
 
@@ -192,6 +204,48 @@ class LinearMpc(Controller):
         sw = weights if isinstance(weights, StageWeights) else StageWeights.from_weights(weights, self._f)
         sw.check(self._f)
         self._stage_weights = StageWeights(*(np.ascontiguousarray(x, dtype=float) for x in (sw.q, sw.r, sw.r_delta)))
+
+    def set_obstacles(self, circles: np.ndarray) -> None:
+        """Obstacle circles ``(k, 3)`` ``[x_m, y_m, radius_m]``, radii already grown by the
+        footprint circles' radius and the margin (needs ``obstacle_rows``)."""
+        if not self.config.obstacle_rows:
+            raise ValueError("controller.obstacle_rows: this controller was built without obstacle rows")
+        self._obstacles = np.asarray(circles, dtype=float).reshape(-1, 3)
+
+    def _obstacle_rows(self, xl: np.ndarray):
+        """Soft rows ``n' dp_{i+1} >= r - d`` linearised at the linearisation trajectory:
+        returns ``(a (f*c, 2f), lb (f*c,))``; rows with no obstacle nearby are left inactive."""
+        f, ws = self._f, self.ws
+        offsets = self._offsets
+        c = len(offsets)
+        rows = np.zeros((f * c, 2 * f))
+        lb = np.full(f * c, -1e20)
+        if not len(self._obstacles):
+            return rows, lb
+        th = xl[1:, 2]
+        cos, sin = np.cos(th), np.sin(th)
+        tril = np.tri(f)[:, :, None]
+        for m, (ox, oy) in enumerate(offsets):
+            px = xl[1:, 0] + cos * ox - sin * oy
+            py = xl[1:, 1] + sin * ox + cos * oy
+            dx = px[:, None] - self._obstacles[None, :, 0]
+            dy = py[:, None] - self._obstacles[None, :, 1]
+            dist = np.hypot(dx, dy)
+            nearest = np.argmin(dist - self._obstacles[None, :, 2], axis=1)
+            idx = np.arange(f)
+            d = np.maximum(dist[idx, nearest], 1e-6)
+            n = np.column_stack([dx[idx, nearest], dy[idx, nearest]]) / d[:, None]
+            r = self._obstacles[nearest, 2]
+            # d p_j / d theta for the offset circle
+            jx = -sin * ox - cos * oy
+            jy = cos * ox - sin * oy
+            head = n[:, 0] * (ws.d_vec[:, 0] + jx) + n[:, 1] * (ws.d_vec[:, 1] + jy)
+            coef = (np.einsum("ia,jab->ijb", n, ws.p_mat[:, :2, :]) + head[:, None, None] * ws.b2[None]) * tril
+            rows[m::c] = coef.reshape(f, 2 * f)
+            free = n[:, 0] * ws.f_vec[:, 0] + n[:, 1] * ws.f_vec[:, 1] + (n[:, 0] * jx + n[:, 1] * jy) * ws.f_vec[:, 2]
+            active = d - r < 1.5      # only obstacles within reach of the horizon
+            lb[m::c] = np.where(active, r - d - free, -1e20)
+        return rows, lb
 
     def _reset(self):
         if self.qp is not None:
@@ -246,7 +300,11 @@ class LinearMpc(Controller):
                 twist_lin = self._twist_rows @ ul[:v].reshape(-1)
                 lba = np.concatenate([lba, -self._twist_limits - twist_lin])
                 uba = np.concatenate([uba, self._twist_limits - twist_lin])
-            res = self.qp.solve(h, g, lba, uba, lbz, ubz)
+            if self.config.obstacle_rows:
+                soft_a, soft_lb = self._obstacle_rows(xl)
+                res = self.qp.solve(h, g, lba, uba, lbz, ubz, soft_a, soft_lb)
+            else:
+                res = self.qp.solve(h, g, lba, uba, lbz, ubz)
             z, status, iterations = res.z, res.status, res.iterations
         if v < f:
             z = self._t @ z

@@ -46,6 +46,9 @@ class NmpcConfig:
     warm_start : start from the shifted previous solution (primal and dual).
     tol : IPOPT tolerance.
     n_obstacles : number of obstacle circles passed as parameters (0 = none).
+    footprint_offsets_m : centres ``(c, 2)`` in the body frame of the circles that cover the
+        robot (one circle at the centre for a round robot, a few along a rectangle); each must
+        keep clear of every obstacle circle.
     obstacle_penalty : exact-penalty weight rho on the obstacle slacks.
     time_budget_s : a step slower than this falls back (IPOPT's wall-time limit is set too).
     """
@@ -59,6 +62,7 @@ class NmpcConfig:
     warm_start: bool = True
     tol: float = 1e-8
     n_obstacles: int = 0
+    footprint_offsets_m: tuple = ((0.0, 0.0),)
     obstacle_penalty: float = 1e3
     time_budget_s: float = math.inf
 
@@ -155,12 +159,15 @@ class NonlinearMpc(Controller):
                 g.append(ca.vertcat(0.5 * (uk[0] + uk[1]), (uk[1] - uk[0]) / robot.wheel_base_m))
                 lbg += [-robot.max_linear_speed_mps, -robot.max_angular_speed_radps]
                 ubg += [robot.max_linear_speed_mps, robot.max_angular_speed_radps]
+            xk = states[k + 1]
             for j in range(n_obs):
-                pos = states[k + 1][:2]
-                d2 = ca.sumsqr(pos - obs[:2, j])
-                g.append(d2 - obs[2, j] ** 2 + slack[j, k])
-                lbg.append(0.0)
-                ubg.append(ca.inf)
+                for ox, oy in cfg.footprint_offsets_m:
+                    pos = ca.vertcat(xk[0] + ca.cos(xk[2]) * ox - ca.sin(xk[2]) * oy,
+                                     xk[1] + ca.sin(xk[2]) * ox + ca.cos(xk[2]) * oy)
+                    d2 = ca.sumsqr(pos - obs[:2, j])
+                    g.append(d2 - obs[2, j] ** 2 + slack[j, k])
+                    lbg.append(0.0)
+                    ubg.append(ca.inf)
                 cost += cfg.obstacle_penalty * slack[j, k]
 
         parts = [ca.vec(u)]
@@ -202,8 +209,9 @@ class NonlinearMpc(Controller):
         self._stage_weights = weights
 
     def set_obstacles(self, circles: np.ndarray) -> None:
-        """Obstacle circles ``(k, 3)`` of ``[x_m, y_m, radius_m]`` (radius already inflated by the
-        robot's); at most ``n_obstacles`` are used, the rest are parked far away."""
+        """Obstacle circles ``(k, 3)`` of ``[x_m, y_m, radius_m]``, the radius already grown by the
+        footprint circles' radius and the safety margin; at most ``n_obstacles`` are used (pass
+        the nearest first), the rest are parked far away. Takes effect at the next step."""
         circles = np.asarray(circles, dtype=float).reshape(-1, 3)
         n = self.config.n_obstacles
         self._obstacles = np.tile([1e6, 1e6, 0.0], (n, 1))

@@ -33,17 +33,20 @@ class QpResult:
 
 
 class QpSolver(ABC):
-    """A QP of ``n`` variables and the fixed general rows ``a`` ``(m, n)``, set up once."""
+    """A QP of ``n`` variables and the fixed general rows ``a`` ``(m, n)``, set up once;
+    optionally ``n_soft`` further rows whose coefficients change every call and which may be
+    violated at a cost (soft constraints, lower bounds only)."""
 
     name = "qp"
 
-    def __init__(self, n: int, a: np.ndarray) -> None:
+    def __init__(self, n: int, a: np.ndarray, n_soft: int = 0) -> None:
         self.n, self.m = n, a.shape[0]
         self.a = np.ascontiguousarray(a, dtype=float)
+        self.n_soft = n_soft
 
     @abstractmethod
-    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z) -> QpResult:
-        """Solve; ``h`` ``(n, n)`` symmetric positive definite."""
+    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z, soft_a=None, soft_lb=None) -> QpResult:
+        """Solve; ``h`` ``(n, n)`` symmetric positive definite; ``soft_a`` ``(n_soft, n)``."""
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -59,27 +62,35 @@ class DaqpSolver(QpSolver):
 
     name = "daqp"
 
-    def __init__(self, n: int, a: np.ndarray) -> None:
-        super().__init__(n, a)
+    def __init__(self, n: int, a: np.ndarray, n_soft: int = 0) -> None:
+        super().__init__(n, a, n_soft)
         import daqp  # imported here so a missing optional solver fails only when chosen
 
         self._daqp = daqp
         self._model = None
-        self._upper = np.empty(n + self.m)
-        self._lower = np.empty(n + self.m)
-        self._sense = np.zeros(n + self.m, dtype=np.int32)
+        rows = n + self.m + n_soft
+        self._upper = np.full(rows, 1e20)
+        self._lower = np.empty(rows)
+        self._sense = np.zeros(rows, dtype=np.int32)
+        self._a_all = np.vstack([self.a, np.zeros((n_soft, n))])
 
     def reset(self):
         self._model = None
 
-    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z):
-        n = self.n
-        self._upper[:n], self._upper[n:] = ub_z, ub_a
-        self._lower[:n], self._lower[n:] = lb_z, lb_a
+    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z, soft_a=None, soft_lb=None):
+        n, m = self.n, self.m
+        self._upper[:n], self._upper[n:n + m] = ub_z, ub_a
+        self._lower[:n], self._lower[n:n + m] = lb_z, lb_a
+        if self.n_soft:
+            self._a_all[m:] = soft_a
+            self._lower[n + m:] = soft_lb
         if self._model is None:
             self._model = self._daqp.Model()
             self._sense[:] = 0
-            self._model.setup(h, g, self.a, self._upper, self._lower, self._sense)
+            self._sense[n + m:] = 8          # DAQP's soft constraints
+            self._model.setup(h, g, self._a_all, self._upper, self._lower, self._sense)
+        elif self.n_soft:
+            self._model.update(H=h, f=g, A=self._a_all, bupper=self._upper, blower=self._lower)
         else:
             self._model.update(H=h, f=g, bupper=self._upper, blower=self._lower)
         x, _, exitflag, info = self._model.solve()
@@ -102,7 +113,9 @@ class OsqpSolver(QpSolver):
 
     name = "osqp"
 
-    def __init__(self, n: int, a: np.ndarray, eps: float = 1e-7) -> None:
+    def __init__(self, n: int, a: np.ndarray, n_soft: int = 0, eps: float = 1e-7) -> None:
+        if n_soft:
+            raise ValueError("controller.qp_solver: soft obstacle rows need 'daqp'")
         super().__init__(n, a)
         import osqp
         import scipy.sparse as sp
@@ -117,7 +130,7 @@ class OsqpSolver(QpSolver):
     def reset(self):
         self._prob = None
 
-    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z):
+    def solve(self, h, g, lb_a, ub_a, lb_z, ub_z, soft_a=None, soft_lb=None):
         n = self.n
         self._l[:n], self._l[n:] = lb_z, lb_a
         self._u[:n], self._u[n:] = ub_z, ub_a
@@ -156,10 +169,11 @@ class OsqpSolver(QpSolver):
 QP_SOLVERS = {"daqp": DaqpSolver, "osqp": OsqpSolver}
 
 
-def make_qp_solver(name: str, n: int, a: np.ndarray) -> QpSolver:
-    """Build the QP solver called ``name`` ('daqp' or 'osqp') for ``n`` variables and rows ``a``."""
+def make_qp_solver(name: str, n: int, a: np.ndarray, n_soft: int = 0) -> QpSolver:
+    """Build the QP solver called ``name`` ('daqp' or 'osqp') for ``n`` variables, rows ``a``
+    and ``n_soft`` soft rows."""
     try:
         cls = QP_SOLVERS[name]
     except KeyError:
         raise ValueError(f"controller.qp_solver: must be one of {', '.join(QP_SOLVERS)}, got {name!r}") from None
-    return cls(n, a)
+    return cls(n, a, n_soft)

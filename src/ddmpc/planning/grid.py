@@ -95,10 +95,12 @@ class OccupancyGrid:
         return self._clearance
 
     def clearance_at(self, xy) -> np.ndarray:
-        """Distance (m) from points ``xy`` ``(n, 2)`` to the nearest obstacle: exact for circles
-        and for cell obstacles (distance to the nearest occupied square)."""
+        """Distance (m) from points ``xy`` ``(n, 2)`` to the nearest obstacle: exact for circles,
+        for cell obstacles (distance to the nearest occupied square) and for the map border
+        (outside the map counts as an obstacle; negative outside)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
-        best = np.full(len(xy), np.inf)
+        x0, x1, y0, y1 = self.extent_m
+        best = np.minimum.reduce([xy[:, 0] - x0, x1 - xy[:, 0], xy[:, 1] - y0, y1 - xy[:, 1]])
         occ = np.argwhere(self.occupied)
         if len(occ):
             lo = self.origin_m + occ * self.cell_size_m
@@ -115,13 +117,17 @@ class OccupancyGrid:
         return best
 
     def obstacle_circles(self) -> np.ndarray:
-        """Obstacles as circles ``(k, 3)`` for the MPC: the exact ones where given, otherwise one
-        circle per occupied cell (centre, radius = half the cell diagonal)."""
+        """Obstacles as circles ``(k, 3)`` for the MPC: the exact ones where given, otherwise four
+        circles per occupied cell, one on each quarter, whose union covers the square (one
+        circle round the whole square would close the free cells beside it)."""
         if self.circles is not None:
             return np.asarray(self.circles, dtype=float)
         occ = np.argwhere(self.occupied)
-        centers = self.cell_center(occ) if len(occ) else np.zeros((0, 2))
-        return np.column_stack([centers, np.full(len(centers), self.cell_size_m * math.sqrt(0.5))])
+        if not len(occ):
+            return np.zeros((0, 3))
+        quarter = np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]]) * self.cell_size_m
+        centers = (self.cell_center(occ)[:, None, :] + quarter[None]).reshape(-1, 2)
+        return np.column_stack([centers, np.full(len(centers), self.cell_size_m * math.sqrt(2) / 4)])
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:

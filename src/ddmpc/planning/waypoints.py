@@ -18,7 +18,7 @@ import numpy as np
 from ddmpc.reference import PathTable
 
 __all__ = ["corners", "turn_angles", "variable_resolution", "uniform_resolution", "polyline_path",
-           "speed_profile"]
+           "rounded_path", "speed_profile"]
 
 
 def corners(points_m: np.ndarray, min_turn_rad: float = math.radians(1.0)) -> np.ndarray:
@@ -113,17 +113,82 @@ def polyline_path(waypoints_m: np.ndarray, spacing_m: float = 0.01) -> PathTable
     return PathTable(s, xy, headings[idx], np.zeros(n))
 
 
+def rounded_path(vertices_m: np.ndarray, radii_m, spacing_m: float = 0.01) -> PathTable:
+    """A :class:`PathTable` along the polyline with each interior vertex ``i`` replaced by a
+    circular arc of radius ``radii_m[i]`` tangent to both segments (0 keeps the sharp corner).
+
+    The arc's tangent points lie ``R tan(phi / 2)`` before and after the vertex (shrunk to fit
+    half of each adjacent segment) and its midpoint ``R (1 / cos(phi / 2) - 1)`` inside the
+    corner. Curvature is ``+-1/R`` on the arcs: the controllers' angular feed-forward.
+    """
+    v = np.asarray(vertices_m, dtype=float)
+    radii = np.broadcast_to(np.asarray(radii_m, dtype=float), (len(v),))
+    pieces_xy, pieces_th, pieces_k = [], [], []
+    cursor = v[0]
+    for i in range(1, len(v)):
+        end = v[i]
+        arc = None
+        if i < len(v) - 1 and radii[i] > 0:
+            a, b = v[i] - v[i - 1], v[i + 1] - v[i]
+            la, lb = np.hypot(*a), np.hypot(*b)
+            phi = math.atan2(a[0] * b[1] - a[1] * b[0], a @ b)     # signed turn
+            if abs(phi) > 1e-3:
+                tan_len = min(radii[i] * math.tan(abs(phi) / 2), 0.5 * la, 0.5 * lb)
+                radius = tan_len / math.tan(abs(phi) / 2)
+                ua, ub = a / la, b / lb
+                p_in, p_out = v[i] - ua * tan_len, v[i] + ub * tan_len
+                normal = np.array([-ua[1], ua[0]]) * math.copysign(1.0, phi)
+                center = p_in + normal * radius
+                arc = (p_in, p_out, center, radius, phi)
+                end = p_in
+        seg = end - cursor
+        length = np.hypot(*seg)
+        if length > 1e-9:
+            n = max(1, int(math.ceil(length / spacing_m)))
+            t = np.arange(n) / n
+            pieces_xy.append(cursor + seg * t[:, None])
+            pieces_th.append(np.full(n, math.atan2(seg[1], seg[0])))
+            pieces_k.append(np.zeros(n))
+        if arc is not None:
+            p_in, p_out, center, radius, phi = arc
+            n = max(2, int(math.ceil(abs(phi) * radius / spacing_m)))
+            start_ang = math.atan2(p_in[1] - center[1], p_in[0] - center[0])
+            ang = start_ang + phi * np.arange(n) / n
+            pieces_xy.append(center + radius * np.column_stack([np.cos(ang), np.sin(ang)]))
+            heading0 = math.atan2(*(v[i] - v[i - 1])[::-1])
+            pieces_th.append(heading0 + phi * np.arange(n) / n)
+            pieces_k.append(np.full(n, math.copysign(1.0 / radius, phi)))
+            cursor = p_out
+        else:
+            cursor = end
+    last = v[-1] - v[-2]
+    pieces_xy.append(v[-1:])
+    pieces_th.append(np.array([math.atan2(last[1], last[0])]))
+    pieces_k.append(np.zeros(1))
+    xy = np.vstack(pieces_xy)
+    theta = np.unwrap(np.concatenate(pieces_th))
+    kappa = np.concatenate(pieces_k)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    keep = np.concatenate([[True], np.diff(s) > 1e-12])
+    return PathTable(s[keep], xy[keep], theta[keep], kappa[keep])
+
+
 def speed_profile(path: PathTable, v_max_mps: float, accel_mps2: float, corner_s_m=(),
                   corner_speed_mps: float | None = None, clearance_m: np.ndarray | None = None,
-                  slow_clearance_m: float = 0.0, min_speed_mps: float = 0.05) -> np.ndarray:
+                  slow_clearance_m: float = 0.0, min_speed_mps: float = 0.05,
+                  max_omega_radps: float | None = None) -> np.ndarray:
     """Reference speed ``(n,)`` (m/s) along ``path``.
 
     ``v_max`` everywhere, capped to ``corner_speed_mps`` at the arc lengths ``corner_s_m``,
-    scaled down linearly where the clearance falls below ``slow_clearance_m``, zero at the
-    end; then limited so that ``|dv/dt| <= accel_mps2`` both ways (v dv/ds = a).
+    to ``max_omega / |curvature|`` on curved pieces, scaled down linearly where the clearance
+    falls below ``slow_clearance_m``, zero at the end; then limited so that
+    ``|dv/dt| <= accel_mps2`` both ways (v dv/ds = a).
     """
     s = path.s_m
     v = np.full(len(s), float(v_max_mps))
+    if max_omega_radps is not None:
+        curved = np.abs(path.curvature_inv_m) > 1e-9
+        v[curved] = np.minimum(v[curved], max_omega_radps / np.abs(path.curvature_inv_m[curved]))
     if corner_speed_mps is not None:
         for sc in corner_s_m:
             v[np.argmin(np.abs(s - sc))] = min(v_max_mps, corner_speed_mps)

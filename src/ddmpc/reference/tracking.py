@@ -80,21 +80,31 @@ class TrajectoryTracking(TrackingMode):
 
 
 class PathTracking(TrackingMode):
-    """Follow the geometric path of ``reference`` at ``speed_mps``.
+    """Follow the geometric path of ``reference`` (a :class:`Reference` or a
+    :class:`PathTable`) at ``speed_mps``.
 
     The projection is searched forward from the last one, within ``search_ahead_m``,
     so a path that crosses itself (a figure eight) is followed in order.
+
+    Optional, for navigation:
+
+    ``speed_profile_mps`` ``(n,)``, optional: the reference speed at each sample of the path
+    (replaces the constant ``speed_mps``); the window's points then advance by ``v(s) dt``.
     """
 
-    def __init__(self, reference: Reference, speed_mps: float, wheel_base_m: float,
-                 search_ahead_m: float = 1.0, goal_tolerance_m: float = 0.05) -> None:
+    def __init__(self, reference: Reference | PathTable, speed_mps: float, wheel_base_m: float,
+                 search_ahead_m: float = 1.0, goal_tolerance_m: float = 0.05,
+                 speed_profile_mps: np.ndarray | None = None) -> None:
         if not math.isfinite(speed_mps) or speed_mps <= 0:
             raise ValueError(f"tracking.speed_mps: must be > 0, got {speed_mps!r}")
-        self.path = reference.to_path()
+        self.path = reference if isinstance(reference, PathTable) else reference.to_path()
         self.speed_mps = float(speed_mps)
         self.wheel_base_m = wheel_base_m
         self.search_ahead_m = search_ahead_m
         self.goal_tolerance_m = goal_tolerance_m
+        if speed_profile_mps is not None and len(speed_profile_mps) != len(self.path.s_m):
+            raise ValueError("tracking.speed_profile_mps: needs one speed per path sample")
+        self.speed_profile_mps = speed_profile_mps
         self._index = 0
 
     def reset(self):
@@ -110,12 +120,27 @@ class PathTracking(TrackingMode):
         self._index += int(np.argmin(d2))
         return float(p.s_m[self._index])
 
+    def _arc_lengths(self, s0: float, horizon: int, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Arc lengths ``(N+1,)`` of the window and the feed-forward speed ``(N,)``."""
+        length = self.path.length_m
+        if self.speed_profile_mps is None:
+            s = s0 + self.speed_mps * dt_s * np.arange(horizon + 1)
+            speed = np.full(horizon, self.speed_mps)
+        else:
+            s = np.empty(horizon + 1)
+            speed = np.empty(horizon)
+            s[0] = s0
+            for k in range(horizon):
+                speed[k] = float(np.interp(s[k], self.path.s_m, self.speed_profile_mps))
+                s[k + 1] = s[k] + speed[k] * dt_s
+        speed = np.where(s[:-1] < length, speed, 0.0)
+        return s, speed
+
     def window(self, t_s, state, horizon, dt_s):
         s0 = self.project(np.asarray(state[:2], dtype=float))
-        s = s0 + self.speed_mps * dt_s * np.arange(horizon + 1)
+        s, speed = self._arc_lengths(s0, horizon, dt_s)
         xy, theta, kappa = self.path.at(s)
         # Past the end the reference stands still at the final pose.
-        speed = np.where(s[:-1] < self.path.length_m, self.speed_mps, 0.0)
         twist = np.column_stack([speed, speed * kappa[:-1]])
         theta = align_angles(theta, float(state[2]))
         return RefWindow(np.column_stack([xy, theta]), twist_to_wheels(twist, self.wheel_base_m))

@@ -51,6 +51,7 @@ class RunResult:
     path: PathTable | None
     goal: np.ndarray | None = None
     finished: bool = False
+    collided: bool = False
     messages: dict[int, str] = field(default_factory=dict)
 
     @property
@@ -63,7 +64,11 @@ class ClosedLoop:
 
     def __init__(self, robot: RobotParams, controller: Controller, tracking: TrackingMode,
                  initial_state, duration_s: float, plant: PlantConfig | None = None,
-                 stop_when_finished: bool = True) -> None:
+                 stop_when_finished: bool = True, supervisors=(), collision=None) -> None:
+        """``supervisors``: callables ``(t_s, observation, window, controller)`` run before each
+        controller step (adaptive weights, obstacle selection: they may call the controller's
+        ``set_weights`` / ``set_obstacles``). ``collision``: a callable ``(state) -> bool`` on the
+        true state after each step; a collision ends the run."""
         self.robot = robot
         self.controller = controller
         self.tracking = tracking
@@ -76,6 +81,8 @@ class ClosedLoop:
             raise ValueError(f"duration_s: must be at least one control period ({self.dt_s} s), got {duration_s!r}")
         self.plant = KinematicPlant(robot, plant or PlantConfig(), self.dt_s)
         self.stop_when_finished = stop_when_finished
+        self.supervisors = tuple(supervisors)
+        self.collision = collision
         self._k = -1
 
     def reset(self, seed: int | None = 0):
@@ -94,6 +101,7 @@ class ClosedLoop:
         self._messages: dict[int, str] = {}
         self._k = 0
         self._finished = False
+        self._collided = False
         return self._obs.copy(), {"state": self.plant.state.copy()}
 
     def step(self):
@@ -106,6 +114,8 @@ class ClosedLoop:
         t = k * self.dt_s
         t0 = time.perf_counter()
         window = self.tracking.window(t, self._obs, self.controller.horizon, self.dt_s)
+        for supervise in self.supervisors:
+            supervise(t, self._obs, window, self.controller)
         u, record = self.controller.step(self._obs, window)
         if self._finished:
             u = np.zeros(2)  # goal reached: hold still (Nav2's goal checker does the same)
@@ -128,7 +138,9 @@ class ClosedLoop:
         self._obs = self.plant.measure()
         self._k += 1
         self._finished = self._finished or self.tracking.finished(t + self.dt_s, self._obs)
-        terminated = self._finished and self.stop_when_finished
+        if self.collision is not None and self.collision(self.plant.state):
+            self._collided = True
+        terminated = (self._finished and self.stop_when_finished) or self._collided
         truncated = self._k >= self.n_steps
         return self._obs.copy(), terminated, truncated, {"state": self.plant.state.copy(), "record": record}
 
@@ -140,6 +152,7 @@ class ClosedLoop:
         return RunResult(robot=self.robot, dt_s=self.dt_s, controller=self.controller.name,
                          reference_time=ref_time, path=self.tracking.path,
                          goal=getattr(self.tracking, "goal", None), finished=self._finished,
+                         collided=self._collided,
                          messages=dict(self._messages), **rec)
 
     def run(self, seed: int | None = 0, progress=None) -> RunResult:

@@ -1,0 +1,90 @@
+"""Robot footprints as circles: one circle for a round robot, a few for a rectangle."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Footprint"]
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """Circles covering the robot: body-frame centres ``offsets_m`` ``(c, 2)`` and a common
+    ``radius_m`` (what the MPC keeps clear); for a rectangle also its ``length_m`` and
+    ``width_m``, which the collision check uses exactly."""
+
+    offsets_m: tuple
+    radius_m: float
+    length_m: float = 0.0
+    width_m: float = 0.0
+
+    @classmethod
+    def circle(cls, radius_m: float) -> Footprint:
+        return cls(((0.0, 0.0),), float(radius_m))
+
+    @classmethod
+    def rectangle(cls, length_m: float, width_m: float, n_circles: int = 3) -> Footprint:
+        """``n_circles`` equal circles along the length whose union covers the rectangle."""
+        if n_circles < 1:
+            raise ValueError("footprint.n_circles: must be >= 1")
+        piece = length_m / n_circles
+        xs = -0.5 * length_m + piece * (np.arange(n_circles) + 0.5)
+        radius = math.hypot(0.5 * piece, 0.5 * width_m)
+        return cls(tuple((float(x), 0.0) for x in xs), radius, float(length_m), float(width_m))
+
+    @property
+    def inscribed_radius_m(self) -> float:
+        """Half the width for a rectangle, the radius for a circle."""
+        return 0.5 * self.width_m if self.width_m else self.radius_m
+
+    def clearance(self, pose, grid) -> float:
+        """Distance (m) from the robot's body at ``pose`` to the nearest obstacle of ``grid``
+        (negative when they overlap): exact for a circle robot, and for a rectangle robot
+        among circle obstacles; a rectangle among square cells is checked by sampling its
+        outline every 2 cm."""
+        if not self.width_m:
+            return float(np.min(grid.clearance_at(self.centers(pose))) - self.radius_m)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        hl, hw = 0.5 * self.length_m, 0.5 * self.width_m
+        best = math.inf
+        if grid.circles is not None and len(grid.circles):
+            rel = grid.circles[:, :2] - pose[:2]
+            bx = c * rel[:, 0] + s * rel[:, 1]
+            by = -s * rel[:, 0] + c * rel[:, 1]
+            dx = np.maximum(np.abs(bx) - hl, 0.0)
+            dy = np.maximum(np.abs(by) - hw, 0.0)
+            inside = (np.abs(bx) <= hl) & (np.abs(by) <= hw)
+            d = np.where(inside, -np.minimum(hl - np.abs(bx), hw - np.abs(by)), np.hypot(dx, dy))
+            best = float(np.min(d - grid.circles[:, 2]))
+        if grid.occupied.any() and grid.circles is None:
+            n = max(4, int(2 * (self.length_m + self.width_m) / 0.02))
+            t = np.linspace(0, 1, n, endpoint=False)
+            per = 2 * (self.length_m + self.width_m)
+            u = t * per
+            pts = np.where(u[:, None] < self.length_m, np.column_stack([u - hl, np.full(n, -hw)]),
+                  np.where(u[:, None] < self.length_m + self.width_m,
+                           np.column_stack([np.full(n, hl), u - self.length_m - hw]),
+                  np.where(u[:, None] < 2 * self.length_m + self.width_m,
+                           np.column_stack([hl - (u - self.length_m - self.width_m), np.full(n, hw)]),
+                           np.column_stack([np.full(n, -hl), hw - (u - 2 * self.length_m - self.width_m)]))))
+            world = np.column_stack([pose[0] + c * pts[:, 0] - s * pts[:, 1], pose[1] + s * pts[:, 0] + c * pts[:, 1]])
+            best = min(best, float(np.min(grid.clearance_at(world))))
+        x0, x1, y0, y1 = grid.extent_m
+        corners = np.array([[hl, hw], [hl, -hw], [-hl, hw], [-hl, -hw]])
+        wx = pose[0] + c * corners[:, 0] - s * corners[:, 1]
+        wy = pose[1] + s * corners[:, 0] + c * corners[:, 1]
+        border = min(np.min(wx - x0), np.min(x1 - wx), np.min(wy - y0), np.min(y1 - wy))
+        return min(best, float(border))
+
+    @property
+    def bounding_radius_m(self) -> float:
+        return max(math.hypot(*o) for o in self.offsets_m) + self.radius_m
+
+    def centers(self, pose) -> np.ndarray:
+        """World centres ``(c, 2)`` of the circles at ``pose`` ``(3,)``."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        o = np.asarray(self.offsets_m, dtype=float)
+        return np.column_stack([pose[0] + c * o[:, 0] - s * o[:, 1], pose[1] + s * o[:, 0] + c * o[:, 1]])

@@ -1,0 +1,349 @@
+"""Navigation in a grid world: plan with A*, shape the reference (the "hacks"), drive it
+with an MPC that avoids the obstacles, check the footprint against the map.
+
+The three hacks of Sood et al. 2022, as ddmpc implements them (each can be switched off):
+
+* ``resolution`` - variable waypoint resolution: waypoints dense through turns and sparse on
+  straights, and the reference's speed follows: fast on the sparse straights, slow in the
+  dense turns (the reference window spans a fixed number of steps, so its reach shrinks in
+  the turns and the MPC stops looking round the corner early).
+* ``corrective`` - corrective turns: a look-ahead tracker given a sharp grid corner chooses
+  its own cut, as deep as its horizon and speed make it, and near a wall that is a collision.
+  Instead each corner is replaced by an arc whose depth inside the corner is bounded by the
+  clearance there (the arc's midpoint keeps ``footprint + margin`` from every obstacle), the
+  arc's curvature becomes angular feed-forward, and the reference speed on the arc is capped
+  so the turn rate stays within half the robot's limit. The robot turns on a path known to be
+  safe, without stopping or turning in place.
+* ``adaptive`` - adaptive weights: from the window ahead, the heading weight goes up on
+  straights (the robot holds its course between sparse waypoints) and the position weight up
+  in turns; and the reference speed goes down where the clearance is small. The weights reach
+  the controller as runtime parameters (``set_weights``), never by a rebuild.
+
+Without any hack the reference runs at a constant cruise speed through uniform waypoints.
+Obstacle avoidance in the MPC (soft distance constraints to the nearest obstacle circles) is
+a separate switch, ``obstacle_avoidance``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ddmpc.control.lmpc import LinearMpc, LmpcConfig
+from ddmpc.control.nmpc import NmpcConfig, NonlinearMpc
+from ddmpc.control.rti import RealTimeNmpc
+from ddmpc.control.weights import MpcWeights, StageWeights
+from ddmpc.metrics import cross_track_errors_m, jerk, summary_stats_ms
+from ddmpc.model import RobotParams, wheels_to_twist
+from ddmpc.navigation.footprint import Footprint
+from ddmpc.planning import (OccupancyGrid, PlanningError, astar, corners, polyline_path, rounded_path,
+                            shortcut, speed_profile, turn_angles, uniform_resolution, variable_resolution)
+from ddmpc.reference import PathTracking
+from ddmpc.sim import ClosedLoop, PlantConfig, RunResult
+
+__all__ = ["HACKS", "NavConfig", "NavPlan", "NavResult", "plan_route", "navigate", "parse_hacks"]
+
+HACKS = ("resolution", "corrective", "adaptive")
+NAV_CONTROLLERS = ("nmpc-rti", "nmpc-ms", "lmpc", "pure-pursuit")
+
+
+def parse_hacks(text: str) -> tuple[str, ...]:
+    """``'all'``, ``'none'`` or a comma list of :data:`HACKS`."""
+    text = text.strip().lower()
+    if text == "all":
+        return HACKS
+    if text in ("none", ""):
+        return ()
+    names = tuple(h.strip() for h in text.split(","))
+    for h in names:
+        if h not in HACKS:
+            raise ValueError(f"--hacks: unknown hack {h!r}; allowed: {', '.join(HACKS)}, all, none")
+    return names
+
+
+@dataclass(frozen=True)
+class NavConfig:
+    """How to navigate. Speeds default to fractions of the robot's top speed."""
+
+    controller: str = "nmpc-rti"
+    horizon: int = 20
+    dt_s: float = 0.1
+    hacks: tuple[str, ...] = HACKS
+    cruise_fraction: float = 0.5          #: constant reference speed without 'resolution' (x v_max)
+    straight_fraction: float = 0.9        #: speed on straights with 'resolution'
+    corner_fraction: float = 0.3          #: speed at corners with 'resolution'
+    accel_fraction: float = 0.25          #: reference acceleration (x the wheel acceleration limit)
+    uniform_spacing_m: float = 0.25
+    dense_spacing_m: float = 0.1
+    sparse_spacing_m: float = 0.5
+    turn_zone_m: float = 0.6
+    corner_radius_m: float = 0.3          #: largest arc radius of a corrective turn
+    turn_rate_fraction: float = 0.5       #: speed cap on arcs: omega <= this x the robot's limit
+    slow_clearance_m: float = 0.2         #: 'adaptive' slows down below this clearance
+    weights: MpcWeights = field(default_factory=lambda: MpcWeights(q=(10, 10, 1), r=(0.1, 0.1),
+                                                                   r_delta=(0.05, 0.05)))
+    straight_heading_gain: float = 8.0    #: 'adaptive': heading weight x this on straights
+    turn_position_gain: float = 3.0       #: 'adaptive': position weight x this in turns
+    obstacle_avoidance: bool = True
+    safety_margin_m: float = 0.05
+    inflation_margin_m: float = 0.05
+    connectivity: int = 8
+    shortcut: bool = False
+    goal_tolerance_m: float = 0.1
+    time_limit_s: float = 120.0
+    n_obstacles: int = 6                  #: obstacle circles passed to the NLP (nmpc-ms)
+    footprint: Footprint | None = None    #: default: a circle of the robot's footprint radius
+    plant: PlantConfig = field(default_factory=PlantConfig)
+
+    def __post_init__(self) -> None:
+        if self.controller not in NAV_CONTROLLERS:
+            raise ValueError(f"--controller: must be one of {', '.join(NAV_CONTROLLERS)} for navigation, "
+                             f"got {self.controller!r}")
+        for h in self.hacks:
+            if h not in HACKS:
+                raise ValueError(f"--hacks: unknown hack {h!r}; allowed: {', '.join(HACKS)}")
+
+
+@dataclass
+class NavPlan:
+    """The planned route: ``cells`` from A*, ``vertices`` (corners), ``waypoints`` kept,
+    ``path`` the reference, ``speed_mps`` along it, ``corner_radii_m`` of the corrective turns."""
+
+    cells: list
+    vertices: np.ndarray
+    waypoints: np.ndarray
+    path: object
+    speed_mps: np.ndarray
+    corner_radii_m: np.ndarray
+
+
+@dataclass
+class NavResult:
+    run: RunResult
+    plan: NavPlan
+    metrics: dict
+
+
+def _footprint(robot: RobotParams, cfg: NavConfig) -> Footprint:
+    return cfg.footprint or Footprint.circle(robot.footprint_radius_m)
+
+
+def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: NavConfig) -> NavPlan:
+    """A* on the grid inflated by the footprint's inscribed radius and the margin (the MPC keeps
+    the whole footprint clear, so a long robot may still plan through a gap it fits through
+    lengthwise), then the reference."""
+    fp = _footprint(robot, cfg)
+    blocked = grid.inflated(fp.inscribed_radius_m + cfg.inflation_margin_m)
+    start_cell, goal_cell = grid.cell_of(start_xy), grid.cell_of(goal_xy)
+    for name, c in (("start", start_cell), ("goal", goal_cell)):
+        if not grid.inside(c):
+            raise PlanningError(f"{name}: {tuple(np.round((start_xy if name == 'start' else goal_xy), 3))} "
+                                "is outside the map")
+        if grid.occupied[c]:
+            raise PlanningError(f"{name}: cell {c} is an obstacle")
+    blocked = blocked.copy()
+    blocked[start_cell] = blocked[goal_cell] = False   # the robot is there already / must get there
+    cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)
+    if cfg.shortcut:
+        cells = shortcut(blocked, cells)
+    pts = grid.cell_center(np.array(cells, dtype=float))
+    pts[0], pts[-1] = start_xy, goal_xy
+    vertices = corners(pts)
+    if "resolution" in cfg.hacks:
+        waypoints, _ = variable_resolution(vertices, cfg.dense_spacing_m, cfg.sparse_spacing_m, cfg.turn_zone_m)
+    else:
+        waypoints = uniform_resolution(vertices, cfg.uniform_spacing_m)
+    angles = turn_angles(vertices)
+    radii = np.zeros(len(vertices))
+    if "corrective" in cfg.hacks:
+        radii = corner_radii(grid, vertices, angles, fp.bounding_radius_m + cfg.safety_margin_m,
+                             cfg.corner_radius_m)
+        path = rounded_path(vertices, radii)
+    else:
+        path = polyline_path(waypoints)
+    vertex_s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(vertices, axis=0).T))])
+    vmax = robot.max_wheel_speed_mps
+    accel = cfg.accel_fraction * robot.max_wheel_accel_mps2
+    clearance = None
+    if "adaptive" in cfg.hacks:
+        clearance = grid.clearance_at(path.xy_m) - fp.bounding_radius_m
+    slow = cfg.slow_clearance_m if clearance is not None else 0.0
+    omega = cfg.turn_rate_fraction * robot.max_angular_speed_radps if "corrective" in cfg.hacks else None
+    if "resolution" in cfg.hacks:
+        # dense waypoints mark the turns: the reference slows there and runs on the straights
+        turns = _arc_length_of(path, vertices[angles > math.radians(10)])
+        speed = speed_profile(path, cfg.straight_fraction * vmax, accel, corner_s_m=turns,
+                              corner_speed_mps=cfg.corner_fraction * vmax, clearance_m=clearance,
+                              slow_clearance_m=slow, max_omega_radps=omega)
+    else:
+        speed = speed_profile(path, cfg.cruise_fraction * vmax, accel, clearance_m=clearance,
+                              slow_clearance_m=slow, max_omega_radps=omega)
+    return NavPlan(cells, vertices, waypoints, path, speed, radii)
+
+
+def _arc_length_of(path, points: np.ndarray) -> np.ndarray:
+    """Arc length of the path sample nearest to each point (the arcs' midpoints for rounded corners)."""
+    if not len(points):
+        return np.zeros(0)
+    d = np.hypot(path.xy_m[None, :, 0] - points[:, None, 0], path.xy_m[None, :, 1] - points[:, None, 1])
+    return path.s_m[np.argmin(d, axis=1)]
+
+
+def corner_radii(grid: OccupancyGrid, vertices: np.ndarray, angles: np.ndarray, keep_clear_m: float,
+                 max_radius_m: float) -> np.ndarray:
+    """Largest arc radius (<= ``max_radius_m``) at each vertex whose arc keeps ``keep_clear_m``
+    from every obstacle: the arc's midpoint lies ``R (1/cos(phi/2) - 1)`` inside the vertex,
+    and the whole arc is checked against the map (halving R until it fits)."""
+    radii = np.zeros(len(vertices))
+    for i in range(1, len(vertices) - 1):
+        if angles[i] < 1e-3:
+            continue
+        r = max_radius_m
+        while r > 0.02:
+            arc = rounded_path(vertices[i - 1:i + 2], [0.0, r, 0.0], spacing_m=0.02)
+            if np.min(grid.clearance_at(arc.xy_m)) >= keep_clear_m:
+                break
+            r *= 0.5
+        radii[i] = r if r > 0.02 else 0.0
+    return radii
+
+
+def _build_controller(robot: RobotParams, cfg: NavConfig, fp: Footprint):
+    if cfg.controller == "nmpc-ms":
+        return NonlinearMpc(robot, NmpcConfig(
+            horizon=cfg.horizon, dt_s=cfg.dt_s, weights=cfg.weights, max_iter=50,
+            n_obstacles=cfg.n_obstacles if cfg.obstacle_avoidance else 0, footprint_offsets_m=fp.offsets_m))
+    if cfg.controller == "pure-pursuit":
+        from ddmpc.control.pure_pursuit import PurePursuitConfig, RegulatedPurePursuit
+
+        return RegulatedPurePursuit(robot, PurePursuitConfig(horizon=cfg.horizon, dt_s=cfg.dt_s))
+    lcfg = LmpcConfig(horizon=cfg.horizon, dt_s=cfg.dt_s, weights=cfg.weights, qp_solver="daqp",
+                      obstacle_rows=cfg.obstacle_avoidance, footprint_offsets_m=fp.offsets_m)
+    return RealTimeNmpc(robot, lcfg) if cfg.controller == "nmpc-rti" else LinearMpc(robot, lcfg)
+
+
+class AdaptiveWeights:
+    """The 'adaptive' hack: weights from the window ahead, passed at run time.
+
+    The turn in the window (the spread of its reference headings) blends two weight sets:
+    on a straight the heading weight is raised (the robot holds its course between sparse
+    waypoints); through a turn the position weight and the input-change weight are raised
+    (stay on the path, turn smoothly). Blending, rather than switching, keeps the weights
+    from jumping, which would show up as jerk.
+    """
+
+    def __init__(self, base: MpcWeights, horizon: int, heading_gain: float, position_gain: float,
+                 full_turn_rad: float = 1.0, smooth_gain: float = 4.0) -> None:
+        q, r, rd = np.array(base.q), np.array(base.r), np.array(base.r_delta)
+        self._straight = (q * [1.0, 1.0, heading_gain], r, rd)
+        self._turn = (q * [position_gain, position_gain, 1.0], r, rd * smooth_gain + 1e-3)
+        self.horizon = horizon
+        self.full_turn_rad = full_turn_rad
+        self.changes = 0
+
+    def weights_for(self, turn_rad: float) -> StageWeights:
+        a = min(1.0, turn_rad / self.full_turn_rad)
+        q, r, rd = (s * (1 - a) + t * a for s, t in zip(self._straight, self._turn))
+        return StageWeights(np.tile(q, (self.horizon, 1)), np.tile(r, (self.horizon, 1)),
+                            np.tile(rd, (self.horizon, 1)))
+
+    def __call__(self, t_s, obs, window, controller) -> None:
+        controller.set_weights(self.weights_for(float(np.ptp(window.states[:, 2]))))
+        self.changes += 1
+
+
+class ObstacleSelector:
+    """Pass the obstacle circles within reach of the horizon to the controller, nearest first."""
+
+    def __init__(self, circles: np.ndarray, fp: Footprint, margin_m: float, reach_m: float, limit: int | None):
+        self.circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+        self.grow = fp.radius_m + margin_m
+        self.reach = reach_m
+        self.limit = limit
+
+    def __call__(self, t_s, obs, window, controller) -> None:
+        if not len(self.circles):
+            return
+        d = np.hypot(self.circles[:, 0] - obs[0], self.circles[:, 1] - obs[1]) - self.circles[:, 2]
+        order = np.argsort(d)
+        order = order[d[order] < self.reach]
+        if self.limit is not None:
+            order = order[: self.limit]
+        chosen = self.circles[order].copy()
+        chosen[:, 2] += self.grow
+        controller.set_obstacles(chosen)
+
+
+def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig,
+             seed: int = 0, optimal_path_m: float | None = None, goal_tolerance_m: float | None = None) -> NavResult:
+    """Plan and drive from ``start_pose`` ``(3,)`` to ``goal_xy`` ``(2,)``; returns the run, the
+    plan and the navigation metrics (``barn_score`` when ``optimal_path_m`` is given)."""
+    start_pose = np.asarray(start_pose, dtype=float)
+    goal_xy = np.asarray(goal_xy, dtype=float)
+    fp = _footprint(robot, cfg)
+    t_plan = time.perf_counter()
+    plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
+    plan_time = time.perf_counter() - t_plan
+    tol = cfg.goal_tolerance_m if goal_tolerance_m is None else goal_tolerance_m
+    tracking = PathTracking(plan.path, float(np.max(plan.speed_mps)), robot.wheel_base_m,
+                            goal_tolerance_m=tol, speed_profile_mps=plan.speed_mps)
+    controller = _build_controller(robot, cfg, fp)
+    supervisors = []
+    adaptive = None
+    if "adaptive" in cfg.hacks and hasattr(controller, "set_weights"):
+        adaptive = AdaptiveWeights(cfg.weights, cfg.horizon, cfg.straight_heading_gain, cfg.turn_position_gain)
+        supervisors.append(adaptive)
+    if cfg.obstacle_avoidance and hasattr(controller, "set_obstacles"):
+        reach = robot.max_wheel_speed_mps * cfg.horizon * cfg.dt_s + fp.bounding_radius_m + 0.5
+        limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
+        supervisors.append(ObstacleSelector(grid.obstacle_circles(), fp, cfg.safety_margin_m, reach, limit))
+
+    def collided(state) -> bool:
+        return fp.clearance(state, grid) < 0.0
+
+    loop = ClosedLoop(robot, controller, tracking, start_pose, cfg.time_limit_s, cfg.plant,
+                      supervisors=supervisors, collision=collided)
+    run = loop.run(seed=seed)
+    metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m)
+    metrics["plan_time_ms"] = plan_time * 1e3
+    metrics["weight_changes"] = adaptive.changes if adaptive else 0
+    return NavResult(run, plan, metrics)
+
+
+def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprint, cfg: NavConfig,
+                optimal_path_m: float | None = None) -> dict:
+    """The navigation metrics of a run (keys carry units)."""
+    xy = run.states[:, :2]
+    steps = run.steps
+    duration = steps * run.dt_s
+    success = bool(run.finished and not run.collided)
+    timed_out = bool(not run.finished and not run.collided)
+    driven = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+    clear = np.array([fp.clearance(s, grid) for s in run.states])
+    twist = wheels_to_twist(run.commands, run.robot.wheel_base_m)
+    cte = cross_track_errors_m(xy[1:], plan.vertices)          # to the planned grid path
+    ref_err = cross_track_errors_m(xy[1:], plan.path.xy_m)     # to the (possibly rounded) reference
+    m = {
+        "success": success, "collided": bool(run.collided), "timed_out": timed_out,
+        "time_to_goal_s": duration if success else None,
+        "path_length_m": driven, "planned_length_m": float(plan.path.length_m),
+        "rms_cross_track_error_m": float(np.sqrt(np.mean(cte ** 2))) if len(cte) else 0.0,
+        "max_cross_track_error_m": float(cte.max()) if len(cte) else 0.0,
+        "rms_reference_error_m": float(np.sqrt(np.mean(ref_err ** 2))) if len(ref_err) else 0.0,
+        "min_clearance_m": float(clear.min()),
+        "rms_linear_jerk": float(np.sqrt(np.mean(jerk(twist[:, 0], run.dt_s) ** 2))) if steps > 2 else 0.0,
+        "rms_angular_jerk": float(np.sqrt(np.mean(jerk(twist[:, 1], run.dt_s) ** 2))) if steps > 2 else 0.0,
+        "mean_speed_mps": driven / duration if duration > 0 else 0.0,
+        "step_time_ms": summary_stats_ms(run.step_time_s),
+        "control_frequency_hz": float(1.0 / np.mean(run.step_time_s)) if steps else 0.0,
+        "solver_failures": int(sum(1 for s in run.status if s >= 2)),
+        "steps": steps, "waypoints": int(len(plan.waypoints)), "rounded_corners": int(np.count_nonzero(plan.corner_radii_m)),
+        "controller": run.controller, "hacks": list(cfg.hacks),
+    }
+    if optimal_path_m is not None:
+        optimal = optimal_path_m / 2.0
+        m["barn_score"] = float(success * optimal / np.clip(duration, 2 * optimal, 8 * optimal))
+    return m
