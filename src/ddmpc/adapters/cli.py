@@ -42,6 +42,20 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _floats(count: int):
+    def parse(text: str) -> list[float]:
+        parts = text.split(",")
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {count} comma-separated numbers, got {text!r}") from None
+        if len(values) != count or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"must be {count} comma-separated finite numbers, got {text!r}")
+        return values
+
+    return parse
+
+
 def _seed(text: str) -> int:
     try:
         value = int(text)
@@ -73,8 +87,29 @@ def _build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("list", help="list scenarios, controllers and robots")
 
+    nav = sub.add_parser("navigate", help="plan and drive through a map (ASCII, PNG, .npy or BARN JSON)")
+    nav.add_argument("--map", required=True, metavar="FILE", help="map file")
+    nav.add_argument("--world", type=_seed, help="world index of a BARN-format file")
+    nav.add_argument("--cell-size", type=_positive_float, default=1.0, metavar="M",
+                     help="cell size of ASCII/PNG/.npy maps (m, default 1)")
+    nav.add_argument("--start", type=_floats(3), metavar="X,Y,THETA", help="start pose (default: the map's)")
+    nav.add_argument("--goal", type=_floats(2), metavar="X,Y", help="goal position (default: the map's)")
+    nav.add_argument("--robot", choices=list(PRESETS), help="robot preset (default: jackal for BARN, else burger)")
+    nav.add_argument("--controller", default="nmpc-rti", choices=["nmpc-rti", "nmpc-ms", "lmpc", "pure-pursuit"])
+    nav.add_argument("--hacks", default="all", metavar="LIST|all|none",
+                     help="comma list of resolution, corrective, adaptive (default all)")
+    nav.add_argument("--no-obstacle-avoidance", action="store_true", help="drop the MPC's obstacle constraints")
+    nav.add_argument("--dt", type=_positive_float, help="control period (s)")
+    nav.add_argument("--horizon", type=_positive_int, default=20, help="prediction horizon N")
+    nav.add_argument("--time-limit", type=_positive_float, help="give up after this long (s)")
+    nav.add_argument("--seed", type=_seed, default=0)
+    nav.add_argument("--plot", metavar="FILE")
+    nav.add_argument("--animate", metavar="FILE")
+    nav.add_argument("--json", metavar="FILE", help="write the metrics as JSON ('-' for stdout)")
+    nav.add_argument("--quiet", action="store_true")
+
     bench = sub.add_parser("bench", help="benchmarks")
-    bench.add_argument("suite", choices=["tracking", "lmpc"], help="benchmark suite")
+    bench.add_argument("suite", choices=["tracking", "lmpc", "nav"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
     return parser
 
@@ -213,6 +248,83 @@ def _cmd_list(_args) -> int:
     return 0
 
 
+def _cmd_navigate(args) -> int:
+    import dataclasses
+
+    import numpy as np
+
+    from ddmpc.model import preset
+    from ddmpc.navigation import Footprint, NavConfig, navigate, parse_hacks
+    from ddmpc.planning import BarnWorld, MapError, PlanningError, load_map
+
+    try:
+        loaded = load_map(args.map, cell_size_m=args.cell_size, world=args.world)
+        hacks = parse_hacks(args.hacks)
+    except (MapError, ValueError) as exc:
+        raise ConfigError(str(exc)) from None
+    barn = isinstance(loaded, BarnWorld)
+    grid = loaded.grid if barn else loaded
+    robot = preset(args.robot or ("jackal" if barn else "burger"))
+    if args.start is not None:
+        start = np.array(args.start)
+    elif barn:
+        start = loaded.start_pose
+    elif grid.start_cell is not None:
+        start = np.array([*grid.cell_center(grid.start_cell), 0.0])
+    else:
+        raise ConfigError("--start: required, the map marks no start cell 'S'")
+    if args.goal is not None:
+        goal = np.array(args.goal)
+    elif barn:
+        goal = loaded.goal_xy
+    elif grid.goal_cell is not None:
+        goal = grid.cell_center(grid.goal_cell)
+    else:
+        raise ConfigError("--goal: required, the map marks no goal cell 'G'")
+    footprint = Footprint.rectangle(0.508, 0.430, 3) if robot.name == "jackal" else None
+    cfg = NavConfig(controller=args.controller, hacks=hacks, horizon=args.horizon,
+                    dt_s=args.dt or (0.05 if robot.max_wheel_speed_mps > 1.0 else 0.1),
+                    obstacle_avoidance=not args.no_obstacle_avoidance, footprint=footprint,
+                    time_limit_s=args.time_limit or (loaded.time_limit_s if barn else 0.0),
+                    inflation_margin_m=0.02 if barn else 0.05)
+    optimal = float(np.sum(np.hypot(*np.diff(loaded.path_xy, axis=0).T))) if barn else None
+    try:
+        result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal,
+                          goal_tolerance_m=loaded.goal_tolerance_m if barn else None)
+    except PlanningError as exc:
+        raise ConfigError(str(exc)) from None
+    metrics = result.metrics
+    if not args.quiet:
+        rows = [("map", args.map + (f" world {args.world}" if barn else "")), ("robot", robot.name),
+                ("controller", args.controller), ("hacks", "+".join(hacks) or "none"),
+                ("result", "success" if metrics["success"] else ("COLLISION" if metrics["collided"] else "timeout")),
+                ("time", f"{metrics['steps'] * cfg.dt_s:.2f} s"),
+                ("path length", f"{metrics['path_length_m']:.2f} m"),
+                ("RMS cross-track (to plan)", f"{metrics['rms_cross_track_error_m'] * 100:.2f} cm"),
+                ("min clearance", f"{metrics['min_clearance_m'] * 100:.1f} cm"),
+                ("RMS angular jerk", f"{metrics['rms_angular_jerk']:.2f} rad/s^3"),
+                ("step time median", f"{metrics['step_time_ms']['median']:.3f} ms")]
+        if "barn_score" in metrics:
+            rows.append(("BARN score", f"{metrics['barn_score']:.3f}"))
+        width = max(len(r[0]) for r in rows)
+        for label, value in rows:
+            print(f"  {label:<{width}}  {value}")
+    if args.json:
+        text = json.dumps(_json_ready(metrics), indent=2, allow_nan=False)
+        print(text) if args.json == "-" else _write(args.json, text)
+    if args.plot:
+        from ddmpc.adapters.plots import plot_navigation
+
+        _ensure_parent(args.plot)
+        plot_navigation(result, grid).savefig(args.plot, dpi=120)
+    if args.animate:
+        from ddmpc.adapters.plots import animate_run
+
+        _ensure_parent(args.animate)
+        animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate)
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from ddmpc.bench import run_bench
 
@@ -226,7 +338,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"run": _cmd_run, "list": _cmd_list, "bench": _cmd_bench}[args.command](args)
+        return {"run": _cmd_run, "list": _cmd_list, "bench": _cmd_bench,
+                "navigate": _cmd_navigate}[args.command](args)
     except ConfigError as exc:
         sys.stderr.write(f"ddmpc: error: {exc}\n")
         return 2

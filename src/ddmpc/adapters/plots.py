@@ -14,7 +14,7 @@ from matplotlib import animation  # noqa: E402
 from ddmpc.metrics import cross_track_errors_m  # noqa: E402
 from ddmpc.model import wrap_angle  # noqa: E402
 
-__all__ = ["plot_run", "animate_run"]
+__all__ = ["plot_run", "animate_run", "plot_navigation"]
 
 
 def plot_run(run, title: str = ""):
@@ -111,3 +111,39 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300) -> None:
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
     anim.save(path, writer=animation.PillowWriter(fps=fps))
     plt.close(fig)
+
+
+def plot_navigation(result, grid, title: str = ""):
+    """The map, the planned path, the waypoints kept, the reference and the driven path."""
+    from matplotlib.patches import Circle, Rectangle
+
+    fig, ax = plt.subplots(figsize=(8, 8), constrained_layout=True)
+    x0, x1, y0, y1 = grid.extent_m
+    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="k", lw=1))
+    if grid.circles is not None:
+        for cx, cy, r in grid.circles:
+            ax.add_patch(Circle((cx, cy), r, color="0.3"))
+    else:
+        for i, j in np.argwhere(grid.occupied):
+            ax.add_patch(Rectangle(grid.origin_m + np.array([i, j]) * grid.cell_size_m, grid.cell_size_m,
+                                   grid.cell_size_m, color="0.3"))
+    plan, run = result.plan, result.run
+    ax.plot(plan.vertices[:, 0], plan.vertices[:, 1], "k--", lw=1, label="planned path (A*)")
+    ax.plot(plan.waypoints[:, 0], plan.waypoints[:, 1], "o", color="C2", ms=3, label="waypoints kept")
+    ax.plot(plan.path.xy_m[:, 0], plan.path.xy_m[:, 1], color="C1", lw=1, label="reference")
+    colour = "C3" if run.collided else "C0"
+    ax.plot(run.states[:, 0], run.states[:, 1], color=colour, lw=2,
+            label="driven" + (" (collided)" if run.collided else ""))
+    ax.plot(*run.states[0, :2], "o", color="C0", ms=8, label="start")
+    ax.plot(*plan.vertices[-1], "*", color="k", ms=14, label="goal")
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    m = result.metrics
+    status = "success" if m["success"] else ("collision" if m["collided"] else "timeout")
+    ax.set_title(title or f"{m['controller']}, hacks: {'+'.join(m['hacks']) or 'none'} - {status}, "
+                          f"{m['steps'] * run.dt_s:.1f} s")
+    ax.legend(loc="upper left", fontsize=8)
+    return fig

@@ -167,7 +167,7 @@ def bench_lmpc(horizons=HORIZONS, duration_s: float = 30.0) -> dict:
 
 
 def run_bench(suite: str) -> dict:
-    """Run the named suite ('tracking' or 'lmpc'), print its tables, return the results."""
+    """Run the named suite ('tracking', 'lmpc' or 'nav'), print its tables, return the results."""
     start = time.perf_counter()
     info = machine_info()
     print(f"machine: {info['cpu']}, Python {info['python']}, numpy {info['numpy']}, CasADi {info['casadi']}")
@@ -175,6 +175,10 @@ def run_bench(suite: str) -> dict:
         results = bench_tracking()
     elif suite == "lmpc":
         results = bench_lmpc()
+    elif suite == "nav":
+        from ddmpc.bench.nav import run_nav_bench
+
+        results = run_nav_bench()
     else:
         raise ValueError(f"bench: unknown suite {suite!r}")
     print(f"\n({time.perf_counter() - start:.0f} s)")

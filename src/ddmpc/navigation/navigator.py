@@ -93,7 +93,7 @@ class NavConfig:
     connectivity: int = 8
     shortcut: bool = False
     goal_tolerance_m: float = 0.1
-    time_limit_s: float = 120.0
+    time_limit_s: float = 0.0             #: 0: three times the planned length at cruise speed, + 20 s
     n_obstacles: int = 6                  #: obstacle circles passed to the NLP (nmpc-ms)
     footprint: Footprint | None = None    #: default: a circle of the robot's footprint radius
     plant: PlantConfig = field(default_factory=PlantConfig)
@@ -122,9 +122,12 @@ class NavPlan:
 
 @dataclass
 class NavResult:
+    """A navigation run: the closed-loop record, the plan, the metrics and the controller."""
+
     run: RunResult
     plan: NavPlan
     metrics: dict
+    controller: object = None
 
 
 def _footprint(robot: RobotParams, cfg: NavConfig) -> Footprint:
@@ -140,8 +143,8 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
     start_cell, goal_cell = grid.cell_of(start_xy), grid.cell_of(goal_xy)
     for name, c in (("start", start_cell), ("goal", goal_cell)):
         if not grid.inside(c):
-            raise PlanningError(f"{name}: {tuple(np.round((start_xy if name == 'start' else goal_xy), 3))} "
-                                "is outside the map")
+            x, y = (start_xy if name == "start" else goal_xy)[:2]
+            raise PlanningError(f"{name}: ({x:g}, {y:g}) is outside the map")
         if grid.occupied[c]:
             raise PlanningError(f"{name}: cell {c} is an obstacle")
     blocked = blocked.copy()
@@ -171,16 +174,23 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
     if "adaptive" in cfg.hacks:
         clearance = grid.clearance_at(path.xy_m) - fp.bounding_radius_m
     slow = cfg.slow_clearance_m if clearance is not None else 0.0
-    omega = cfg.turn_rate_fraction * robot.max_angular_speed_radps if "corrective" in cfg.hacks else None
+    turning = angles > math.radians(10)
+    corner_s = _arc_length_of(path, vertices[turning])
+    corner_v = np.full(len(corner_s), np.inf)
+    omega = None
     if "resolution" in cfg.hacks:
         # dense waypoints mark the turns: the reference slows there and runs on the straights
-        turns = _arc_length_of(path, vertices[angles > math.radians(10)])
-        speed = speed_profile(path, cfg.straight_fraction * vmax, accel, corner_s_m=turns,
-                              corner_speed_mps=cfg.corner_fraction * vmax, clearance_m=clearance,
-                              slow_clearance_m=slow, max_omega_radps=omega)
+        top = cfg.straight_fraction * vmax
+        corner_v[:] = cfg.corner_fraction * vmax
     else:
-        speed = speed_profile(path, cfg.cruise_fraction * vmax, accel, clearance_m=clearance,
-                              slow_clearance_m=slow, max_omega_radps=omega)
+        top = cfg.cruise_fraction * vmax
+    if "corrective" in cfg.hacks:
+        # slow into each corner so that the turn rate stays within the cap on its arc
+        # (a corner too tight for any arc is taken as an arc of 0.1 m: nearly on the spot)
+        omega = cfg.turn_rate_fraction * robot.max_angular_speed_radps
+        corner_v = np.minimum(corner_v, omega * np.maximum(radii[turning], 0.1))
+    speed = speed_profile(path, top, accel, corner_s_m=corner_s, corner_speed_mps=corner_v,
+                          clearance_m=clearance, slow_clearance_m=slow, max_omega_radps=omega)
     return NavPlan(cells, vertices, waypoints, path, speed, radii)
 
 
@@ -304,13 +314,14 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     def collided(state) -> bool:
         return fp.clearance(state, grid) < 0.0
 
-    loop = ClosedLoop(robot, controller, tracking, start_pose, cfg.time_limit_s, cfg.plant,
+    limit = cfg.time_limit_s or 3.0 * plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps) + 20.0
+    loop = ClosedLoop(robot, controller, tracking, start_pose, limit, cfg.plant,
                       supervisors=supervisors, collision=collided)
     run = loop.run(seed=seed)
     metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m)
     metrics["plan_time_ms"] = plan_time * 1e3
     metrics["weight_changes"] = adaptive.changes if adaptive else 0
-    return NavResult(run, plan, metrics)
+    return NavResult(run, plan, metrics, controller)
 
 
 def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprint, cfg: NavConfig,

@@ -179,7 +179,8 @@ def speed_profile(path: PathTable, v_max_mps: float, accel_mps2: float, corner_s
                   max_omega_radps: float | None = None) -> np.ndarray:
     """Reference speed ``(n,)`` (m/s) along ``path``.
 
-    ``v_max`` everywhere, capped to ``corner_speed_mps`` at the arc lengths ``corner_s_m``,
+    ``v_max`` everywhere, capped to ``corner_speed_mps`` (one value, or one per corner) at the
+    arc lengths ``corner_s_m``,
     to ``max_omega / |curvature|`` on curved pieces, scaled down linearly where the clearance
     falls below ``slow_clearance_m``, zero at the end; then limited so that
     ``|dv/dt| <= accel_mps2`` both ways (v dv/ds = a).
@@ -190,8 +191,10 @@ def speed_profile(path: PathTable, v_max_mps: float, accel_mps2: float, corner_s
         curved = np.abs(path.curvature_inv_m) > 1e-9
         v[curved] = np.minimum(v[curved], max_omega_radps / np.abs(path.curvature_inv_m[curved]))
     if corner_speed_mps is not None:
-        for sc in corner_s_m:
-            v[np.argmin(np.abs(s - sc))] = min(v_max_mps, corner_speed_mps)
+        caps = np.broadcast_to(np.asarray(corner_speed_mps, dtype=float), (len(corner_s_m),))
+        for sc, cap in zip(corner_s_m, caps):
+            i = np.argmin(np.abs(s - sc))
+            v[i] = min(v[i], v_max_mps, cap)
     if clearance_m is not None and slow_clearance_m > 0:
         scale = np.clip(clearance_m / slow_clearance_m, 0.3, 1.0)
         v = np.minimum(v, np.maximum(v_max_mps * scale, min_speed_mps))

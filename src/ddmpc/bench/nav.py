@@ -1,0 +1,132 @@
+"""Navigation benchmarks: the Sood et al. 2022 grid worlds (ablation of the hacks) and BARN.
+
+Both read their data from ``../shared`` where needed and skip with a message where it is
+absent; the Sood worlds are generated here (seeded), so that suite always runs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ddmpc.model import preset
+from ddmpc.navigation import HACKS, Footprint, NavConfig, navigate
+from ddmpc.planning import load_barn, random_grid
+
+__all__ = ["sood_worlds", "bench_sood", "bench_barn", "default_barn_file", "run_nav_bench"]
+
+SHORT = {"resolution": "AR", "corrective": "TC", "adaptive": "AW"}
+
+
+def default_barn_file() -> Path | None:
+    """``../shared/datasets/barn/barn_0-149.json`` next to the project, if present."""
+    here = Path(__file__).resolve()
+    for root in [Path.cwd(), *here.parents]:
+        candidate = root.parent / "shared" / "datasets" / "barn" / "barn_0-149.json"
+        if candidate.exists():
+            return candidate
+    return None
+
+
+def sood_worlds(n_worlds: int = 10, seed0: int = 0):
+    """The Sood setting: 10 x 10 cells of 1 m centred on the origin, 25-35 random obstacle
+    cells (seeded), start cell (0, 0) facing +x, goal cell (9, 9), connected 4-way."""
+    worlds = []
+    for seed in range(seed0, seed0 + n_worlds):
+        rng = np.random.default_rng(seed)
+        grid = random_grid(10, int(rng.integers(25, 36)), seed=seed, connectivity=4)
+        grid.origin_m = np.array([-5.0, -5.0])
+        worlds.append((seed, grid))
+    return worlds
+
+
+def _row(label, results):
+    keys = ("rms_cross_track_error_m", "rms_linear_jerk", "rms_angular_jerk", "control_frequency_hz",
+            "min_clearance_m")
+    ok = [m for m in results if m["success"]]
+    row = {"hacks": label, "runs": len(results), "success": len(ok), "collisions": sum(m["collided"] for m in results),
+           "timeouts": sum(m["timed_out"] for m in results)}
+    for k in keys:
+        vals = [m[k] for m in results]
+        row[k] = float(np.min(vals)) if k == "min_clearance_m" else float(np.mean(vals))
+    row["traversal_time_s"] = float(np.mean([m["time_to_goal_s"] for m in ok])) if ok else float("nan")
+    row["step_time_ms_median"] = float(np.median([m["step_time_ms"]["median"] for m in results]))
+    return row
+
+
+def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0.1) -> dict:
+    """Ablation over every combination of the three hacks on the Sood worlds (TIAGo base)."""
+    robot = preset("tiago")
+    worlds = sood_worlds(n_worlds)
+    rows = []
+    for n in range(len(HACKS) + 1):
+        for combo in itertools.combinations(HACKS, n):
+            cfg = NavConfig(controller=controller, hacks=combo, connectivity=4, dt_s=dt_s, time_limit_s=200.0)
+            results = [navigate(grid, [-4.5, -4.5, 0.0], [4.5, 4.5], robot, cfg, seed=seed).metrics
+                       for seed, grid in worlds]
+            label = "+".join(SHORT[h] for h in combo) or "none"
+            rows.append(_row(label, results))
+            print(f"  sood {label:<10} done", file=sys.stderr, flush=True)
+    print("\n### Sood et al. 2022 setting: 10 worlds, TIAGo base, "
+          f"{controller}, dt {dt_s} s, N 20 (AR variable resolution, TC corrective turns, AW adaptive weights)\n")
+    print("| hacks | success | collisions | RMS cross-track (m) | traversal time (s) | RMS lin. jerk (m/s^3) "
+          "| RMS ang. jerk (rad/s^3) | min clearance (m) | control rate (Hz) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['hacks']} | {r['success']}/{r['runs']} | {r['collisions']} | {r['rms_cross_track_error_m']:.4f} | "
+              f"{r['traversal_time_s']:.1f} | {r['rms_linear_jerk']:.2f} | {r['rms_angular_jerk']:.2f} | "
+              f"{r['min_clearance_m']:.3f} | {r['control_frequency_hz']:.0f} |")
+    return {"sood": rows}
+
+
+def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05) -> dict:
+    """Every BARN world with the Jackal and the known map."""
+    path = barn_file or default_barn_file()
+    if path is None:
+        print("\n(BARN skipped: ../shared/datasets/barn/barn_0-149.json not found)")
+        return {"barn": None}
+    robot = preset("jackal")
+    fp = Footprint.rectangle(0.508, 0.430, 3)
+    indices = list(range(150)) if worlds is None else list(worlds)
+    results = []
+    for w in indices:
+        b = load_barn(path, w)
+        optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
+        cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=fp, time_limit_s=b.time_limit_s,
+                        inflation_margin_m=0.02)
+        m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal,
+                     goal_tolerance_m=b.goal_tolerance_m).metrics
+        m["world"] = w
+        results.append(m)
+    n = len(results)
+    summary = {
+        "worlds": n, "success_rate": sum(m["success"] for m in results) / n,
+        "collisions": sum(m["collided"] for m in results), "timeouts": sum(m["timed_out"] for m in results),
+        "mean_barn_score": float(np.mean([m["barn_score"] for m in results])),
+        "mean_time_s": float(np.mean([m["time_to_goal_s"] for m in results if m["success"]] or [np.nan])),
+        "min_clearance_m": float(np.min([m["min_clearance_m"] for m in results])),
+        "step_time_ms_median": float(np.median([m["step_time_ms"]["median"] for m in results])),
+    }
+    print(f"\n### BARN: {n} worlds, Jackal (0.508 x 0.430 m, 2 m/s), known map, {controller}, dt {dt_s} s\n")
+    print("| worlds | success | collisions | timeouts | mean BARN score (max 0.5) | mean time (s) | min clearance (m) "
+          "| step median (ms) |")
+    print("|---|---|---|---|---|---|---|---|")
+    print(f"| {n} | {summary['success_rate']:.1%} | {summary['collisions']} | {summary['timeouts']} | "
+          f"{summary['mean_barn_score']:.3f} | {summary['mean_time_s']:.1f} | {summary['min_clearance_m']:.3f} | "
+          f"{summary['step_time_ms_median']:.2f} |")
+    failed = [m["world"] for m in results if not m["success"]]
+    if failed:
+        print(f"\nfailed worlds: {failed}")
+    return {"barn": summary, "barn_runs": results}
+
+
+def run_nav_bench(controller: str = "nmpc-rti") -> dict:
+    start = time.perf_counter()
+    out = bench_sood(controller)
+    out.update(bench_barn(controller))
+    print(f"\n({time.perf_counter() - start:.0f} s)")
+    return out

@@ -1,0 +1,159 @@
+import json
+
+import numpy as np
+import pytest
+
+from ddmpc.adapters.cli import main
+from ddmpc.control.lmpc import LmpcConfig
+from ddmpc.control.rti import RealTimeNmpc
+from ddmpc.model import preset
+from ddmpc.navigation import Footprint, NavConfig, navigate, parse_hacks
+from ddmpc.planning import from_ascii, load_barn
+from ddmpc.reference import LineReference, PathTracking
+from ddmpc.sim import ClosedLoop
+
+from tests.conftest import BARN_FILE
+
+L_CORRIDOR = """
+##########
+#S.......#
+########.#
+########.#
+########.#
+########G#
+##########
+"""
+
+
+def test_corrective_turns_keep_clear_where_plain_tracking_does_not():
+    """A fast robot (Jackal speeds) in an L corridor 0.8 m wide: with the corner as a sharp
+    grid corner the tracker swings wide and comes closer than 8 cm to the wall; the corrective
+    turn (a clearance-bounded arc, slowed into) keeps 8 cm. The MPC's own obstacle constraints
+    are off in both runs: this is about the reference."""
+    robot = preset("jackal")
+    grid = from_ascii(L_CORRIDOR, cell_size_m=0.8)
+    start = [*grid.cell_center(grid.start_cell), 0.0]
+    goal = grid.cell_center(grid.goal_cell)
+    margin = 0.08
+    clearance = {}
+    for hacks in ((), ("corrective",)):
+        cfg = NavConfig(hacks=hacks, obstacle_avoidance=False, cruise_fraction=0.9, inflation_margin_m=0.0,
+                        dt_s=0.05, footprint=Footprint.circle(0.3))
+        m = navigate(grid, start, goal, robot, cfg).metrics
+        assert m["success"]
+        clearance[hacks] = m["min_clearance_m"]
+    assert clearance[()] < margin, clearance
+    assert clearance[("corrective",)] >= margin, clearance
+
+
+def test_collision_is_detected_and_ends_the_run():
+    robot = preset("burger")
+    grid = from_ascii("""
+..........
+....#.....
+..........
+""", cell_size_m=0.5)
+    fp = Footprint.circle(robot.footprint_radius_m)
+    ref = LineReference([0.1, 0.75], 0.0, 0.2, 4.5)         # straight through the obstacle
+    ctrl = RealTimeNmpc(robot, LmpcConfig(horizon=20, dt_s=0.1))
+    loop = ClosedLoop(robot, ctrl, PathTracking(ref, 0.2, robot.wheel_base_m), [0.1, 0.75, 0.0], 40.0,
+                      collision=lambda s: fp.clearance(s, grid) < 0)
+    run = loop.run()
+    assert run.collided and not run.finished
+    assert run.states[-1, 0] < 2.0 + robot.footprint_radius_m   # stopped at the obstacle (x in [2, 2.5])
+    assert fp.clearance(run.states[-1], grid) < 0
+
+
+def test_rectangle_footprint_clearance_is_exact_for_circles():
+    grid = from_ascii("....\n....\n", cell_size_m=1.0)
+    grid.occupied[:] = False
+    grid.circles = np.array([[2.0, 1.0, 0.1]])
+    fp = Footprint.rectangle(0.5, 0.4)
+    assert fp.clearance([1.0, 1.0, 0.0], grid) == pytest.approx(2.0 - 1.0 - 0.25 - 0.1)
+    assert fp.clearance([2.0, 0.5, 0.0], grid) == pytest.approx(0.5 - 0.2 - 0.1)
+    assert len(fp.offsets_m) == 3 and fp.radius_m >= 0.2
+
+
+def test_adaptive_weights_reach_the_nlp_without_rebuild():
+    robot = preset("burger")
+    grid = from_ascii("""
+#######
+#S....#
+#####.#
+#####G#
+#######
+""", cell_size_m=0.6)
+    cfg = NavConfig(controller="nmpc-ms", hacks=("adaptive",), obstacle_avoidance=True)
+    result = navigate(grid, [*grid.cell_center(grid.start_cell), 0.0], grid.cell_center(grid.goal_cell), robot, cfg)
+    assert result.metrics["success"]
+    assert result.metrics["weight_changes"] == result.metrics["steps"]   # set every step ...
+    assert result.controller.build_count == 1                           # ... and never rebuilt
+    assert not np.allclose(result.controller._stage_weights.q[0], [10, 10, 1])
+
+
+def test_adaptive_weights_policy_changes_the_weights():
+    from ddmpc.control.weights import MpcWeights
+    from ddmpc.navigation.navigator import AdaptiveWeights
+
+    policy = AdaptiveWeights(MpcWeights(q=(10, 10, 1), r=(0.1, 0.1), r_delta=(0.05, 0.05)), 20, 8.0, 3.0)
+    straight, turn = policy.weights_for(0.0), policy.weights_for(2.0)
+    assert straight.q[0, 2] == pytest.approx(8.0) and straight.q[0, 0] == pytest.approx(10.0)
+    assert turn.q[0, 0] == pytest.approx(30.0) and turn.r_delta[0, 0] > straight.r_delta[0, 0]
+    c = RealTimeNmpc(preset("burger"), LmpcConfig(horizon=20, dt_s=0.1))
+    qp = c.qp
+    c.set_weights(turn)
+    assert c.qp is qp and np.allclose(c._stage_weights.q, turn.q)
+
+
+def test_parse_hacks():
+    assert parse_hacks("all") == ("resolution", "corrective", "adaptive")
+    assert parse_hacks("none") == ()
+    assert parse_hacks("corrective,adaptive") == ("corrective", "adaptive")
+    with pytest.raises(ValueError, match="--hacks: unknown hack 'turbo'"):
+        parse_hacks("turbo")
+
+
+def test_navigate_cli_writes_the_metrics(tmp_path):
+    m = tmp_path / "map.txt"
+    m.write_text("#######\n#S....#\n#####.#\n#####G#\n#######\n")
+    out = tmp_path / "nav.json"
+    assert main(["navigate", "--map", str(m), "--cell-size", "0.5", "--json", str(out),
+                 "--plot", str(tmp_path / "nav.png"), "--quiet"]) == 0
+    metrics = json.loads(out.read_text())
+    for key in ("success", "collided", "timed_out", "time_to_goal_s", "path_length_m", "rms_cross_track_error_m",
+                "min_clearance_m", "rms_linear_jerk", "rms_angular_jerk", "mean_speed_mps", "step_time_ms"):
+        assert key in metrics
+    assert metrics["success"] and not metrics["collided"]
+    assert (tmp_path / "nav.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--map", "nowhere.txt"], "--map: no such file"),
+    (["--map", "MAP", "--hacks", "turbo"], "--hacks: unknown hack"),
+    (["--map", "MAP", "--goal", "9,9"], "goal: (9, 9) is outside the map"),
+    (["--map", "BLOCKED"], "cannot be reached"),
+    (["--map", "MAP", "--start", "1,2"], "--start: must be 3 comma-separated"),
+])
+def test_navigate_cli_bad_input_exits_2(argv, expected, tmp_path, capsys):
+    (tmp_path / "m.txt").write_text("#####\n#S.G#\n#####\n")
+    (tmp_path / "b.txt").write_text("#####\n#S#G#\n#####\n")
+    argv = [a.replace("MAP", str(tmp_path / "m.txt")).replace("BLOCKED", str(tmp_path / "b.txt")) for a in argv]
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["navigate", *argv, "--quiet"]))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err
+
+
+@pytest.mark.skipif(BARN_FILE is None, reason="../shared/datasets/barn not present")
+@pytest.mark.parametrize("world", [0, 57, 123])
+def test_barn_worlds_are_crossed_without_collision(world):
+    w = load_barn(BARN_FILE, world)
+    optimal = float(np.sum(np.hypot(*np.diff(w.path_xy, axis=0).T)))
+    cfg = NavConfig(dt_s=0.05, footprint=Footprint.rectangle(0.508, 0.430, 3), time_limit_s=w.time_limit_s,
+                    inflation_margin_m=0.02)
+    m = navigate(w.grid, w.start_pose, w.goal_xy, preset("jackal"), cfg, optimal_path_m=optimal,
+                 goal_tolerance_m=w.goal_tolerance_m).metrics
+    assert m["success"] and not m["collided"]
+    assert m["min_clearance_m"] > 0
+    assert 0.25 < m["barn_score"] <= 0.5

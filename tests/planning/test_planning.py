@@ -1,0 +1,158 @@
+import heapq
+import math
+
+import numpy as np
+import pytest
+
+from ddmpc.planning import (MapError, PlanningError, astar, corners, from_array, from_ascii, from_png,
+                            load_barn, random_grid, rounded_path, shortcut, speed_profile, polyline_path,
+                            variable_resolution)
+
+from tests.conftest import BARN_FILE
+
+
+def path_cost(path):
+    return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(path[:-1], path[1:]))
+
+
+def dijkstra_cost(blocked, start, goal, connectivity):
+    """Plain Dijkstra as the oracle (no heuristic)."""
+    moves = [(1, 0), (-1, 0), (0, 1), (0, -1)] + ([(1, 1), (1, -1), (-1, 1), (-1, -1)] if connectivity == 8 else [])
+    dist, heap = {start: 0.0}, [(0.0, start)]
+    while heap:
+        d, c = heapq.heappop(heap)
+        if c == goal:
+            return d
+        if d > dist[c]:
+            continue
+        for dx, dy in moves:
+            n = (c[0] + dx, c[1] + dy)
+            if not (0 <= n[0] < blocked.shape[0] and 0 <= n[1] < blocked.shape[1]) or blocked[n]:
+                continue
+            if dx and dy and (blocked[c[0] + dx, c[1]] or blocked[c[0], c[1] + dy]):
+                continue
+            nd = d + math.hypot(dx, dy)
+            if nd < dist.get(n, math.inf):
+                dist[n] = nd
+                heapq.heappush(heap, (nd, n))
+    return math.inf
+
+
+def test_ascii_map_orientation_start_goal():
+    g = from_ascii("S.#\n...\n#.G\n", cell_size_m=0.5)
+    assert g.shape == (3, 3)
+    assert g.start_cell == (0, 2) and g.goal_cell == (2, 0)      # first line is the top row
+    assert g.occupied[2, 2] and g.occupied[0, 0]
+    np.testing.assert_allclose(g.cell_center((0, 0)), [0.25, 0.25])
+    assert g.cell_of([0.3, 1.4]) == (0, 2)
+    with pytest.raises(MapError, match="unknown character"):
+        from_ascii("S.x\n")
+    with pytest.raises(MapError, match="same length"):
+        from_ascii("...\n..\n")
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+@pytest.mark.parametrize("seed", range(6))
+def test_astar_is_optimal(connectivity, seed):
+    g = random_grid(12, 40, seed=seed, connectivity=connectivity)
+    path = astar(g.occupied, (0, 0), (11, 11), connectivity=connectivity)
+    assert path[0] == (0, 0) and path[-1] == (11, 11)
+    assert all(not g.occupied[c] for c in path)
+    steps = {(b[0] - a[0], b[1] - a[1]) for a, b in zip(path[:-1], path[1:])}
+    assert all(abs(dx) + abs(dy) <= (1 if connectivity == 4 else 2) for dx, dy in steps)
+    assert path_cost(path) == pytest.approx(dijkstra_cost(g.occupied, (0, 0), (11, 11), connectivity))
+
+
+def test_astar_hand_made_detour():
+    g = from_ascii("""
+.....
+.###.
+.#G#.
+.#.#.
+S....
+""")
+    path = astar(g.occupied, g.start_cell, g.goal_cell, connectivity=4)
+    assert path == [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)]    # round the wall, up through the gap
+    assert path_cost(path) == 4
+
+
+def test_unreachable_goal_is_a_clear_error():
+    g = from_ascii("S.#.\n..#G\n")
+    with pytest.raises(PlanningError, match=r"goal: cell \(3, 0\) cannot be reached"):
+        astar(g.occupied, g.start_cell, g.goal_cell)
+    with pytest.raises(PlanningError, match="inside an"):
+        astar(g.occupied, g.start_cell, (2, 0))
+
+
+def test_no_diagonal_squeeze_between_blocked_corners():
+    g = from_ascii("S#\n#G\n")
+    with pytest.raises(PlanningError):
+        astar(g.occupied, g.start_cell, g.goal_cell, connectivity=8)
+
+
+def test_shortcut_keeps_line_of_sight():
+    g = from_ascii("S....\n.....\n....G\n")
+    path = astar(g.occupied, g.start_cell, g.goal_cell)
+    assert shortcut(g.occupied, path) == [g.start_cell, g.goal_cell]
+
+
+def test_random_grid_is_seeded_and_connected():
+    a, b, c = random_grid(10, 30, seed=4), random_grid(10, 30, seed=4), random_grid(10, 30, seed=5)
+    assert np.array_equal(a.occupied, b.occupied) and not np.array_equal(a.occupied, c.occupied)
+    assert a.occupied.sum() == 30 and not a.occupied[0, 0] and not a.occupied[9, 9]
+    astar(a.occupied, (0, 0), (9, 9))
+
+
+def test_png_and_array_maps(tmp_path):
+    from PIL import Image
+
+    img = np.full((4, 6), 255, dtype=np.uint8)
+    img[0, 5] = 0                                  # top-right pixel
+    Image.fromarray(img).save(tmp_path / "m.png")
+    g = from_png(tmp_path / "m.png", cell_size_m=0.1)
+    assert g.shape == (6, 4) and g.occupied[5, 3] and g.occupied.sum() == 1
+    h = from_array(np.eye(3), 0.2)
+    assert h.occupied[1, 1] and h.cell_size_m == 0.2
+
+
+def test_variable_resolution_keeps_every_turn_and_thins_straights():
+    vertices = np.array([[0, 0], [4, 0], [4, 3], [1, 3]], dtype=float)
+    dense, _ = variable_resolution(vertices, dense_m=0.1, sparse_m=0.1, turn_zone_m=0.5)
+    wp, in_turn = variable_resolution(vertices, dense_m=0.1, sparse_m=0.5, turn_zone_m=0.5)
+    for v in vertices:
+        assert np.min(np.hypot(*(wp - v).T)) < 1e-9              # every turn (and both ends) kept
+    assert len(wp) < 0.5 * len(dense)                           # points dropped
+    gaps = np.hypot(*np.diff(wp, axis=0).T)
+    assert gaps[in_turn[1:] & in_turn[:-1]].max() <= 0.1 + 1e-9  # dense in the turn zones
+    assert gaps.max() == pytest.approx(0.5)                      # sparse on the straights
+    np.testing.assert_allclose(corners(wp), vertices)            # and the geometry is unchanged
+
+
+def test_rounded_corner_is_tangent_with_curvature_feed_forward():
+    path = rounded_path(np.array([[0, 0], [2, 0], [2, 2]], dtype=float), [0, 0.5, 0])
+    assert path.theta_rad[-1] == pytest.approx(math.pi / 2, abs=1e-6)
+    assert np.max(np.abs(np.diff(path.theta_rad))) < 0.05        # no heading step
+    assert np.max(path.curvature_inv_m) == pytest.approx(2.0)
+    # the arc midpoint lies R (sqrt(2) - 1) inside the corner
+    depth = np.min(np.hypot(path.xy_m[:, 0] - 2, path.xy_m[:, 1]))
+    assert depth == pytest.approx(0.5 * (math.sqrt(2) - 1), abs=2e-3)
+
+
+def test_speed_profile_respects_limits():
+    path = polyline_path(np.array([[0, 0], [5, 0]], dtype=float))
+    v = speed_profile(path, 1.0, 0.5, corner_s_m=[2.5], corner_speed_mps=0.2)
+    assert v[-1] == 0 and v.max() <= 1.0
+    assert v[np.argmin(np.abs(path.s_m - 2.5))] == pytest.approx(0.2)
+    dv2 = np.abs(np.diff(v ** 2)) / np.diff(path.s_m)
+    assert dv2.max() <= 2 * 0.5 + 1e-6                           # |dv/dt| <= a
+
+
+@pytest.mark.skipif(BARN_FILE is None, reason="../shared/datasets/barn not present")
+def test_barn_loader():
+    w = load_barn(BARN_FILE, 3)
+    assert w.grid.circles.shape[1] == 3 and np.allclose(w.grid.circles[:, 2], 0.075)
+    np.testing.assert_allclose(w.start_pose, [-2, 3, 1.57])
+    np.testing.assert_allclose(w.goal_xy, [-2, 13])
+    assert w.grid.occupied[w.grid.cell_of(w.grid.circles[0, :2])]
+    with pytest.raises(MapError, match="--world"):
+        load_barn(BARN_FILE, 999)
