@@ -83,6 +83,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plot", metavar="FILE", help="write the summary figure (PNG, PDF, SVG)")
     run.add_argument("--animate", metavar="FILE", help="write an animated GIF of the run")
     run.add_argument("--json", metavar="FILE", help="write the metrics as JSON ('-' for stdout)")
+    run.add_argument("--bag", metavar="FILE.mcap", help="write odometry, commands, plan and predictions as a "
+                     "ROS 2 bag (MCAP; needs the 'bags' extra)")
     run.add_argument("--quiet", action="store_true", help="no table, no progress bar")
 
     sub.add_parser("list", help="list scenarios, controllers and robots")
@@ -206,6 +208,13 @@ def _cmd_run(args) -> int:
 
         _ensure_parent(args.animate)
         animate_run(result, args.animate)
+    if args.bag:
+        try:
+            from ddmpc.adapters.bag import write_run_bag
+        except ImportError:
+            raise ConfigError("--bag: needs the 'bags' extra (pip install 'ddmpc[bags]')") from None
+        _ensure_parent(args.bag)
+        write_run_bag(result, args.bag)
     return 0
 
 

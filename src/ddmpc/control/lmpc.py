@@ -205,6 +205,11 @@ class LinearMpc(Controller):
         sw.check(self._f)
         self._stage_weights = StageWeights(*(np.ascontiguousarray(x, dtype=float) for x in (sw.q, sw.r, sw.r_delta)))
 
+    @property
+    def stage_weights(self) -> StageWeights:
+        """The weights the next step will use."""
+        return self._stage_weights
+
     def set_obstacles(self, circles: np.ndarray) -> None:
         """Obstacle circles ``(k, 3)`` ``[x_m, y_m, radius_m]``, radii already grown by the
         footprint circles' radius and the margin (needs ``obstacle_rows``)."""

@@ -208,6 +208,11 @@ class NonlinearMpc(Controller):
         weights.check(self.horizon)
         self._stage_weights = weights
 
+    @property
+    def stage_weights(self) -> StageWeights:
+        """The weights the next step will use."""
+        return self._stage_weights
+
     def set_obstacles(self, circles: np.ndarray) -> None:
         """Obstacle circles ``(k, 3)`` of ``[x_m, y_m, radius_m]``, the radius already grown by the
         footprint circles' radius and the safety margin; at most ``n_obstacles`` are used (pass

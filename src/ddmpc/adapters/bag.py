@@ -1,0 +1,104 @@
+"""Runs as ROS 2 bags: an MCAP file of odometry, commands, plan and predicted paths.
+
+Written with Foxglove's ``mcap`` / ``mcap-ros2-support`` libraries; the message definitions
+come from ``rosbags``' ROS 2 Kilted type store, so ``ros2 bag``, Foxglove and ``rosbags`` all
+read the file (the round-trip test reads it back with ``rosbags``). Needs the ``bags`` extra;
+ROS itself is not needed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ddmpc.model import wheels_to_twist
+
+__all__ = ["BagWriter", "write_run_bag"]
+
+TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist", "geometry_msgs/msg/TwistStamped",
+         "nav_msgs/msg/Path")
+
+
+def _stamp(t_s: float) -> dict:
+    sec = int(math.floor(t_s))
+    return {"sec": sec, "nanosec": int(round((t_s - sec) * 1e9)) % 1_000_000_000}
+
+
+def _quat(yaw: float) -> dict:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * yaw), "w": math.cos(0.5 * yaw)}
+
+
+def _pose(x: float, y: float, yaw: float) -> dict:
+    return {"position": {"x": float(x), "y": float(y), "z": 0.0}, "orientation": _quat(float(yaw))}
+
+
+def _vec(x=0.0, y=0.0, z=0.0) -> dict:
+    return {"x": float(x), "y": float(y), "z": float(z)}
+
+
+class BagWriter:
+    """Write ROS 2 messages into one MCAP file; use as a context manager."""
+
+    def __init__(self, path: str, frame_id: str = "odom") -> None:
+        from mcap_ros2.writer import Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        self._file = open(path, "wb")
+        self._writer = Writer(self._file)
+        store = get_typestore(Stores.ROS2_KILTED)
+        self._schemas = {t: self._writer.register_msgdef(t, store.generate_msgdef(t, ros_version=2)[0]) for t in TYPES}
+        self.frame_id = frame_id
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._writer.finish()
+            self._file.close()
+            self._file = None
+
+    def _write(self, topic: str, msgtype: str, msg: dict, t_s: float) -> None:
+        ns = int(round(t_s * 1e9))
+        self._writer.write_message(topic, self._schemas[msgtype], msg, log_time=ns, publish_time=ns)
+
+    def odometry(self, t_s: float, state, v_mps: float, omega_radps: float, topic: str = "/odom",
+                 child_frame_id: str = "base_footprint") -> None:
+        cov = [0.0] * 36
+        self._write(topic, "nav_msgs/msg/Odometry", {
+            "header": {"stamp": _stamp(t_s), "frame_id": self.frame_id}, "child_frame_id": child_frame_id,
+            "pose": {"pose": _pose(*state), "covariance": cov},
+            "twist": {"twist": {"linear": _vec(v_mps), "angular": _vec(z=omega_radps)}, "covariance": cov}}, t_s)
+
+    def twist(self, t_s: float, v_mps: float, omega_radps: float, topic: str = "/cmd_vel") -> None:
+        self._write(topic, "geometry_msgs/msg/Twist", {"linear": _vec(v_mps), "angular": _vec(z=omega_radps)}, t_s)
+
+    def path(self, t_s: float, states, topic: str) -> None:
+        header = {"stamp": _stamp(t_s), "frame_id": self.frame_id}
+        poses = [{"header": header, "pose": _pose(*s)} for s in np.asarray(states, dtype=float)]
+        self._write(topic, "nav_msgs/msg/Path", {"header": header, "poses": poses}, t_s)
+
+
+def write_run_bag(run, path: str) -> int:
+    """Write a :class:`~ddmpc.sim.RunResult` as a bag; returns the number of messages."""
+    count = 0
+    with BagWriter(path) as bag:
+        if run.path is not None:
+            plan = np.column_stack([run.path.xy_m, run.path.theta_rad])[:: max(1, len(run.path.s_m) // 500)]
+            bag.path(0.0, plan, "/plan")
+            count += 1
+        twist = wheels_to_twist(run.commands, run.robot.wheel_base_m)
+        achieved = wheels_to_twist(run.wheels, run.robot.wheel_base_m)
+        for k in range(run.steps):
+            t = float(run.t_s[k])
+            bag.odometry(t, run.states[k], *(achieved[k - 1] if k else (0.0, 0.0)))
+            bag.twist(t, *twist[k])
+            count += 2
+            if np.all(np.isfinite(run.predicted[k])):
+                bag.path(t, run.predicted[k], "/ddmpc/predicted_path")
+                count += 1
+    return count

@@ -1,0 +1,273 @@
+"""``ddmpc-ros2-controller``: a ddmpc MPC as a ROS 2 node for TurtleBot3-class robots.
+
+Subscribes ``odom`` (nav_msgs/Odometry), ``plan`` (nav_msgs/Path: path tracking) and
+``goal_pose`` (geometry_msgs/PoseStamped: point tracking, or planning with A* when
+``map_file`` is set); publishes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with
+``cmd_vel_stamped``), ``~/predicted_path`` and ``~/reference_path`` (nav_msgs/Path) and
+``~/status`` (diagnostic_msgs/DiagnosticStatus). The controller (and its solver) is built
+once at start-up; the control loop runs on a timer at ``1 / dt_s``.
+
+Safety: stale odometry -> zero command and a throttled warning; goal reached -> zero
+command; solver failure -> the controller's safe command; NaN or wrong-frame messages are
+ignored with a warning; shutdown publishes a zero command. Weight parameters may be changed
+at run time (``ros2 param set``) and take effect at the next tick, without a rebuild.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from ddmpc.adapters.ros2.messages import (array_to_path, make_twist, path_to_array, pose_from_odometry,
+                                          yaw_from_quaternion)
+from ddmpc.adapters.ros2.params import declare
+from ddmpc.control.registry import CONTROLLERS, build_controller
+from ddmpc.control.weights import MpcWeights
+from ddmpc.model import PRESETS, preset, wheels_to_twist
+from ddmpc.planning import polyline_path
+from ddmpc.reference import PathTracking, PointTracking
+
+__all__ = ["ControllerNode", "main"]
+
+_WEIGHT_SIZES = {"weights.q": 3, "weights.r": 2, "weights.r_delta": 2}
+
+
+class ControllerNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("ddmpc_controller", **kwargs)
+        p = lambda *a, **k: declare(self, *a, **k)  # noqa: E731
+        robot_name = p("robot", "burger", f"robot preset: {', '.join(PRESETS)}", read_only=True)
+        if robot_name not in PRESETS:
+            raise ValueError(f"robot: unknown preset {robot_name!r}, allowed: {', '.join(PRESETS)}")
+        self.robot = preset(robot_name)
+        kind = p("controller", "nmpc-rti", f"controller: {', '.join(CONTROLLERS)}", read_only=True)
+        horizon = p("horizon", 20, "prediction horizon N (steps)", lo=1, hi=200, read_only=True)
+        self.dt_s = p("dt_s", 0.1, "control period (s)", lo=0.01, hi=1.0, read_only=True)
+        q = p("weights.q", [10.0, 10.0, 1.0], "state-error weights [x, y, theta] (runtime)")
+        r = p("weights.r", [0.1, 0.1], "weights on u - u_ref, wheel speeds (runtime)")
+        rd = p("weights.r_delta", [0.05, 0.05], "weights on input changes (runtime)")
+        self.speed_mps = p("reference_speed_mps", 0.15, "path-tracking reference speed (m/s)", lo=0.01, hi=5.0)
+        self.pos_tol = p("goal_position_tolerance_m", 0.02, "goal reached within this distance (m)", lo=0.001, hi=2.0)
+        self.yaw_tol = p("goal_heading_tolerance_rad", 0.0524, "goal reached within this heading error (rad)",
+                         lo=0.001, hi=math.pi)
+        self.odom_timeout_s = p("odom_timeout_s", 0.5, "odometry older than this stops the robot (s)", lo=0.05, hi=10.0)
+        self.frame_id = p("frame_id", "odom", "frame of odometry, plans and goals", read_only=True)
+        self.stamped = p("cmd_vel_stamped", False, "publish TwistStamped instead of Twist", read_only=True)
+        self.map_file = p("map_file", "", "optional ASCII/PNG/.npy map: goals are then planned with A*", read_only=True)
+        self.map_cell_m = p("map_cell_size_m", 0.05, "cell size of map_file (m)", lo=0.001, hi=10.0, read_only=True)
+        self.bag_path = p("bag_path", "", "if set, record odom, cmd_vel, plan and predictions to this MCAP file",
+                          read_only=True)
+        if kind not in CONTROLLERS:
+            raise ValueError(f"controller: unknown {kind!r}, allowed: {', '.join(CONTROLLERS)}")
+        weights = MpcWeights(q=tuple(q), r=tuple(r), r_delta=tuple(rd))
+        self.controller = build_controller({"type": kind, "horizon": horizon,
+                                            "weights": {"q": list(weights.q), "r": list(weights.r),
+                                                        "r_delta": list(weights.r_delta)}}, self.robot, self.dt_s)
+        self.weights = weights
+        self.grid = None
+        if self.map_file:
+            from ddmpc.planning import load_map
+
+            self.grid = load_map(self.map_file, cell_size_m=self.map_cell_m)
+        self.bag = None
+        if self.bag_path:
+            from ddmpc.adapters.bag import BagWriter
+
+            self.bag = BagWriter(self.bag_path, self.frame_id)
+
+        self.pub_cmd = self.create_publisher(TwistStamped if self.stamped else Twist, "cmd_vel", 10)
+        self.pub_pred = self.create_publisher(Path, "~/predicted_path", 10)
+        self.pub_ref = self.create_publisher(Path, "~/reference_path", 10)
+        self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", 10)
+        self.create_subscription(Odometry, "odom", self._on_odom, 10)
+        self.create_subscription(Path, "plan", self._on_plan, 10)
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
+        self.add_on_set_parameters_callback(self._on_parameters)
+        self.state: np.ndarray | None = None
+        self.last_odom_ns: int | None = None
+        self.mode = None
+        self.goal_reached = False
+        self.timer = self.create_timer(self.dt_s, self._tick)
+        self.get_logger().info(f"ddmpc controller: {self.controller.name} on {self.robot.name}, N={horizon}, "
+                               f"dt={self.dt_s} s, frame '{self.frame_id}'")
+
+    # --- inputs ------------------------------------------------------------------------
+    def _frame_ok(self, frame: str, what: str) -> bool:
+        if frame and frame != self.frame_id:
+            self.get_logger().warning(f"ignoring {what} in frame '{frame}' (expected '{self.frame_id}')",
+                                      throttle_duration_sec=2.0)
+            return False
+        return True
+
+    def _on_odom(self, msg: Odometry) -> None:
+        state = pose_from_odometry(msg)
+        if not np.all(np.isfinite(state)):
+            self.get_logger().warning("ignoring odometry with NaN/inf", throttle_duration_sec=2.0)
+            return
+        if not self._frame_ok(msg.header.frame_id, "odometry"):
+            return
+        self.state = state
+        self.last_odom_ns = self.get_clock().now().nanoseconds
+
+    def _on_plan(self, msg: Path) -> None:
+        if not self._frame_ok(msg.header.frame_id, "plan"):
+            return
+        pts = path_to_array(msg)[:, :2]
+        if len(pts) < 2 or not np.all(np.isfinite(pts)):
+            self.get_logger().warning("ignoring plan: needs at least two finite poses")
+            return
+        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
+        if keep.sum() < 2:
+            self.get_logger().warning("ignoring plan: all poses coincide")
+            return
+        path = polyline_path(pts[keep])
+        self._start(PathTracking(path, self.speed_mps, self.robot.wheel_base_m, goal_tolerance_m=self.pos_tol))
+        self.get_logger().info(f"new plan: {len(msg.poses)} poses, {path.length_m:.2f} m")
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        if not self._frame_ok(msg.header.frame_id, "goal"):
+            return
+        p = msg.pose
+        goal = np.array([p.position.x, p.position.y, yaw_from_quaternion(p.orientation)])
+        if not np.all(np.isfinite(goal)):
+            self.get_logger().warning("ignoring goal with NaN/inf")
+            return
+        if self.grid is not None and self.state is not None:
+            from ddmpc.navigation import NavConfig, plan_route
+            from ddmpc.planning import PlanningError
+
+            try:
+                plan = plan_route(self.grid, self.state[:2], goal[:2], self.robot, NavConfig(hacks=()))
+            except PlanningError as exc:
+                self.get_logger().error(f"goal rejected: {exc}")
+                return
+            self._start(PathTracking(plan.path, self.speed_mps, self.robot.wheel_base_m,
+                                     goal_tolerance_m=self.pos_tol, speed_profile_mps=plan.speed_mps))
+        else:
+            self._start(PointTracking(goal, self.pos_tol, self.yaw_tol))
+        self.get_logger().info(f"new goal: ({goal[0]:.2f}, {goal[1]:.2f}, {goal[2]:.2f})")
+
+    def _start(self, mode) -> None:
+        self.mode = mode
+        self.goal_reached = False
+        self.controller.reset()
+
+    def _on_parameters(self, params) -> SetParametersResult:
+        new = {"weights.q": list(self.weights.q), "weights.r": list(self.weights.r),
+               "weights.r_delta": list(self.weights.r_delta)}
+        for param in params:
+            if param.name in _WEIGHT_SIZES:
+                values = list(param.value) if param.value is not None else []
+                if len(values) != _WEIGHT_SIZES[param.name] or not all(math.isfinite(v) and v >= 0 for v in values):
+                    return SetParametersResult(successful=False, reason=f"{param.name}: must be "
+                                               f"{_WEIGHT_SIZES[param.name]} finite numbers >= 0")
+                new[param.name] = values
+            elif param.name == "reference_speed_mps":
+                self.speed_mps = float(param.value)
+            elif param.name == "goal_position_tolerance_m":
+                self.pos_tol = float(param.value)
+            elif param.name == "goal_heading_tolerance_rad":
+                self.yaw_tol = float(param.value)
+            elif param.name == "odom_timeout_s":
+                self.odom_timeout_s = float(param.value)
+        weights = MpcWeights(q=tuple(new["weights.q"]), r=tuple(new["weights.r"]), r_delta=tuple(new["weights.r_delta"]))
+        if weights != self.weights:
+            self.controller.set_weights(weights)     # a runtime parameter: no rebuild
+            self.weights = weights
+            self.get_logger().info(f"weights now q={weights.q} r={weights.r} r_delta={weights.r_delta}")
+        return SetParametersResult(successful=True)
+
+    # --- control loop ------------------------------------------------------------------
+    def _publish(self, v: float, omega: float) -> None:
+        stamp = self.get_clock().now().to_msg()
+        self.pub_cmd.publish(make_twist(v, omega, self.stamped, "base_footprint", stamp))
+        if self.bag is not None:
+            self.bag.twist(self.get_clock().now().nanoseconds * 1e-9, v, omega)
+
+    def _status(self, level: bytes, message: str, **values) -> None:
+        msg = DiagnosticStatus(level=level, name="ddmpc_controller", message=message)
+        sw = getattr(self.controller, "stage_weights", None)
+        if sw is not None:   # what the controller itself will use at its next step
+            values.update({"weights.q": sw.q[0].tolist(), "weights.r": sw.r[0].tolist(),
+                           "weights.r_delta": sw.r_delta[0].tolist()})
+        if hasattr(self.controller, "build_count"):
+            values["solver_builds"] = self.controller.build_count
+        msg.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        self.pub_status.publish(msg)
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self.last_odom_ns is None or (now - self.last_odom_ns) * 1e-9 > self.odom_timeout_s:
+            self._publish(0.0, 0.0)
+            if self.mode is not None or self.last_odom_ns is not None:
+                self.get_logger().warning("odometry is stale: stopping", throttle_duration_sec=2.0)
+            self._status(DiagnosticStatus.WARN, "stale odometry")
+            return
+        if self.mode is None:
+            self._publish(0.0, 0.0)
+            self._status(DiagnosticStatus.OK, "idle")
+            return
+        state = self.state
+        if self.mode.finished(0.0, state):
+            if not self.goal_reached:
+                self.get_logger().info("goal reached")
+            self.goal_reached = True
+            self._publish(0.0, 0.0)
+            self._status(DiagnosticStatus.OK, "goal reached")
+            return
+        window = self.mode.window(0.0, state, self.controller.horizon, self.dt_s)
+        u, record = self.controller.step(state, window)
+        v, omega = wheels_to_twist(u, self.robot.wheel_base_m)
+        self._publish(v, omega)
+        stamp = self.get_clock().now().to_msg()
+        if record.predicted is not None:
+            self.pub_pred.publish(array_to_path(record.predicted, self.frame_id, stamp))
+        self.pub_ref.publish(array_to_path(window.states, self.frame_id, stamp))
+        if self.bag is not None:
+            t = now * 1e-9
+            self.bag.odometry(t, state, v, omega)
+            if record.predicted is not None:
+                self.bag.path(t, record.predicted, "/ddmpc/predicted_path")
+        level = DiagnosticStatus.OK if not record.status.is_fallback else DiagnosticStatus.WARN
+        self._status(level, record.status.name, solve_time_ms=f"{record.solve_time_s * 1e3:.3f}",
+                     fallback_reason=record.message)
+
+    def stop(self) -> None:
+        """Publish a zero command and close the bag (called on shutdown)."""
+        try:
+            self._publish(0.0, 0.0)
+        finally:
+            if self.bag is not None:
+                self.bag.close()
+
+
+def main(argv=None) -> int:
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        sys.stderr.write(f"ddmpc-ros2-controller: error: {exc}\n")
+        return 2
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,19 @@
+"""Declaring ROS 2 parameters with descriptions and ranges, in one place for both nodes."""
+
+from __future__ import annotations
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+__all__ = ["declare"]
+
+
+def declare(node, name: str, default, description: str, *, lo=None, hi=None, read_only: bool = False):
+    """Declare ``name`` on ``node`` with a description, an optional range and read-only flag;
+    returns its value."""
+    desc = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None and isinstance(default, bool) is False:
+        if isinstance(default, int):
+            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        elif isinstance(default, float):
+            desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return node.declare_parameter(name, default, desc).value

@@ -1,0 +1,45 @@
+"""A run written as a ROS 2 MCAP bag (by the mcap libraries) and read back with rosbags."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mcap_ros2")
+rosbags = pytest.importorskip("rosbags")
+
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from ddmpc.adapters.cli import main  # noqa: E402
+from ddmpc.config import load_scenario  # noqa: E402
+from ddmpc.runner import run_scenario  # noqa: E402
+import dataclasses  # noqa: E402
+
+
+def test_run_bag_round_trip(tmp_path):
+    bag = tmp_path / "sine.mcap"
+    assert main(["run", "sine", "--duration", "4", "--bag", str(bag), "--quiet"]) == 0
+    run = run_scenario(dataclasses.replace(load_scenario("sine"), duration_s=4.0))
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        topics = {c.topic: c for c in reader.connections}
+        assert topics["/odom"].msgtype == "nav_msgs/msg/Odometry"
+        assert topics["/cmd_vel"].msgtype == "geometry_msgs/msg/Twist"
+        assert topics["/plan"].msgtype == "nav_msgs/msg/Path"
+        assert topics["/ddmpc/predicted_path"].msgtype == "nav_msgs/msg/Path"
+        odom, cmds = [], []
+        for conn, t_ns, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/odom":
+                q = msg.pose.pose.orientation
+                odom.append([msg.pose.pose.position.x, msg.pose.pose.position.y, 2 * np.arctan2(q.z, q.w)])
+                assert msg.header.frame_id == "odom"
+            elif conn.topic == "/cmd_vel":
+                cmds.append([msg.linear.x, msg.angular.z])
+            elif conn.topic == "/ddmpc/predicted_path":
+                assert len(msg.poses) == 21
+    assert len(odom) == run.steps == 40
+    np.testing.assert_allclose(np.array(odom), run.states[:-1], atol=1e-9)
+    from ddmpc.model import wheels_to_twist
+
+    np.testing.assert_allclose(np.array(cmds), wheels_to_twist(run.commands, run.robot.wheel_base_m), atol=1e-12)

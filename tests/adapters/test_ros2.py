@@ -1,0 +1,181 @@
+"""The ROS 2 nodes on a live graph: separate processes, a private domain, localhost discovery.
+
+Every process is started and ended by its own handle; every wait has a deadline, so a hung
+graph fails the test instead of hanging CI."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from nav_msgs.msg import Odometry, Path  # noqa: E402
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+
+from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
+from ddmpc.metrics import cross_track_errors_m  # noqa: E402
+
+pytestmark = pytest.mark.ros2
+
+
+def _domain() -> int:
+    return 10 + (os.getpid() * 7 + int(time.time() * 1000)) % 90
+
+
+@pytest.fixture
+def graph(tmp_path, monkeypatch):
+    """Start processes on a private domain; yields (start, probe); ends them all afterwards."""
+    domain = _domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    procs = []
+
+    def start(module: str, *ros_args: str):
+        log = open(tmp_path / f"{module.rsplit('.', 1)[-1]}-{len(procs)}.log", "w")
+        cmd = [sys.executable, "-m", module]
+        if ros_args:
+            cmd += ["--ros-args", *[a for kv in ros_args for a in ("-p", kv)]]
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
+        procs.append((proc, log))
+        return proc
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    probe = Probe(context)
+    try:
+        yield start, probe
+    finally:
+        probe.destroy_node()
+        rclpy.shutdown(context=context)
+        for proc, log in procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait(timeout=10)
+            log.close()
+
+
+class Probe(Node):
+    """The test's own node: publishes goals and plans, records odometry, commands, status."""
+
+    def __init__(self, context):
+        super().__init__("probe", context=context)
+        self.executor_ = rclpy.executors.SingleThreadedExecutor(context=context)
+        self.executor_.add_node(self)
+        self.odom, self.cmds, self.status = [], [], []
+        self.create_subscription(Odometry, "odom", lambda m: self.odom.append(
+            (time.monotonic(), m.pose.pose.position.x, m.pose.pose.position.y,
+             2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w))), 50)
+        self.create_subscription(Twist, "cmd_vel", lambda m: self.cmds.append(
+            (time.monotonic(), m.linear.x, m.angular.z)), 50)
+        self.create_subscription(DiagnosticStatus, "/ddmpc_controller/status",
+                                 lambda m: self.status.append({kv.key: kv.value for kv in m.values} | {"_": m.message}),
+                                 50)
+        self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
+        self.plan_pub = self.create_publisher(Path, "plan", 10)
+
+    def spin_until(self, predicate, timeout_s: float, what: str):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.executor_.spin_once(timeout_sec=0.05)
+            if predicate():
+                return
+        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+    def wait_for_graph(self):
+        self.spin_until(lambda: len(self.odom) > 5 and self.goal_pub.get_subscription_count() > 0
+                        and len(self.status) > 0, 30, "the sim and the controller to come up")
+
+
+def _send_goal(probe, x, y, yaw):
+    g = PoseStamped()
+    g.header.frame_id = "odom"
+    g.pose.position.x, g.pose.position.y = x, y
+    g.pose.orientation.z, g.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    probe.goal_pub.publish(g)
+
+
+def test_goal_is_reached_and_the_robot_stops(graph):
+    start, probe = graph
+    start("ddmpc.adapters.ros2.sim_node")
+    start("ddmpc.adapters.ros2.controller_node")
+    probe.wait_for_graph()
+    goal = (0.6, 0.3, 1.0)
+    _send_goal(probe, *goal)
+    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "goal reached", 60, "goal reached")
+    t_reached = time.monotonic()
+    probe.spin_until(lambda: time.monotonic() - t_reached > 1.5, 5, "a quiet second")
+    _, x, y, th = probe.odom[-1]
+    assert math.hypot(x - goal[0], y - goal[1]) < 0.03
+    assert abs(math.remainder(th - goal[2], 2 * math.pi)) < math.radians(4)
+    late = [c for c in probe.cmds if c[0] > t_reached + 0.3]
+    assert late and all(v == 0.0 and w == 0.0 for _, v, w in late)
+
+
+def test_path_is_tracked(graph):
+    start, probe = graph
+    start("ddmpc.adapters.ros2.sim_node")
+    start("ddmpc.adapters.ros2.controller_node", "reference_speed_mps:=0.15")
+    probe.wait_for_graph()
+    s = np.linspace(0, 1.5, 60)
+    pts = np.column_stack([s, 0.3 * np.sin(2.0 * s), np.zeros_like(s)])
+    probe.plan_pub.publish(array_to_path(pts, "odom", probe.get_clock().now().to_msg()))
+    t0 = time.monotonic()
+    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "goal reached", 60, "the end of the path")
+    xy = np.array([(x, y) for t, x, y, _ in probe.odom if t > t0 + 3.0])   # after the initial turn
+    cte = cross_track_errors_m(xy, pts[:, :2])
+    assert cte.max() < 0.05 and np.sqrt(np.mean(cte ** 2)) < 0.02
+
+
+def test_stale_odometry_stops_the_robot(graph):
+    start, probe = graph
+    sim = start("ddmpc.adapters.ros2.sim_node")
+    start("ddmpc.adapters.ros2.controller_node", "odom_timeout_s:=0.5")
+    probe.wait_for_graph()
+    _send_goal(probe, 3.0, 0.0, 0.0)                       # far away: the robot keeps driving
+    probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds), 20, "motion")
+    sim.send_signal(signal.SIGINT)                          # odometry stops
+    sim.wait(timeout=10)
+    t_stop = time.monotonic()
+    probe.spin_until(lambda: time.monotonic() - t_stop > 2.0, 5, "two seconds")
+    late = [c for c in probe.cmds if c[0] > t_stop + 0.5 + 0.3]
+    assert late and all(v == 0.0 and w == 0.0 for _, v, w in late)
+    assert probe.status[-1]["_"] == "stale odometry"
+
+
+def test_weight_parameter_changes_at_run_time_without_rebuild(graph):
+    start, probe = graph
+    start("ddmpc.adapters.ros2.sim_node")
+    start("ddmpc.adapters.ros2.controller_node", "controller:=nmpc-ms")
+    probe.wait_for_graph()
+    _send_goal(probe, 1.0, 0.0, 0.0)
+    probe.spin_until(lambda: probe.status and probe.status[-1].get("solver_builds") == "1", 20, "a solve")
+    client = probe.create_client(SetParameters, "/ddmpc_controller/set_parameters")
+    assert client.wait_for_service(timeout_sec=10)
+    param = Parameter(name="weights.q", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                                             double_array_value=[50.0, 50.0, 0.5]))
+    future = client.call_async(SetParameters.Request(parameters=[param]))
+    probe.spin_until(future.done, 10, "the parameter service")
+    assert future.result().results[0].successful
+    probe.spin_until(lambda: probe.status[-1].get("weights.q") == "[50.0, 50.0, 0.5]", 10, "the new weights in use")
+    assert probe.status[-1]["solver_builds"] == "1"
+    bad = Parameter(name="weights.q", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                                           double_array_value=[1.0, -1.0]))
+    future = client.call_async(SetParameters.Request(parameters=[bad]))
+    probe.spin_until(future.done, 10, "the parameter service")
+    assert not future.result().results[0].successful
+    assert "weights.q" in future.result().results[0].reason
