@@ -90,7 +90,7 @@ _CONTROLLER_KEYS = {"type", "horizon", "control_horizon", "weights", "qp_solver"
                     "time_budget_s", "lookahead_m", "max_iter", "warm_start"}
 _WEIGHT_KEYS = {"q", "r", "r_delta", "q_e"}
 _PLANT_KEYS = {"substeps", "measurement_noise_std", "process_noise_std", "delay_steps",
-               "wheel_base_scale", "wheel_radius_scale", "accel_limit"}
+               "wheel_base_scale", "wheel_radius_scale", "accel_limit", "model"}
 
 
 @dataclass(frozen=True)
@@ -223,6 +223,10 @@ def _plant(spec: Any) -> PlantConfig:
     for key in ("wheel_base_scale", "wheel_radius_scale"):
         if key in spec:
             kw[key] = _number(spec[key], f"plant.{key}", lo=0.1, hi=10.0)
+    if "model" in spec:
+        from ddmpc.sim.plant import PLANT_MODELS
+
+        kw["model"] = _choice(spec["model"], "plant.model", list(PLANT_MODELS))
     if "accel_limit" in spec:
         if not isinstance(spec["accel_limit"], bool):
             raise ConfigError(f"plant.accel_limit: must be true or false, got {spec['accel_limit']!r}")

@@ -150,8 +150,8 @@ def test_navigate_cli_bad_input_exits_2(argv, expected, tmp_path, capsys):
 def test_barn_worlds_are_crossed_without_collision(world):
     w = load_barn(BARN_FILE, world)
     optimal = float(np.sum(np.hypot(*np.diff(w.path_xy, axis=0).T)))
-    cfg = NavConfig(dt_s=0.05, footprint=Footprint.rectangle(0.508, 0.430, 3), time_limit_s=w.time_limit_s,
-                    inflation_margin_m=0.02)
+    cfg = NavConfig(dt_s=0.05, footprint=Footprint.for_robot(preset("jackal")), time_limit_s=w.time_limit_s,
+                    inflation_margin_m=0.02, safety_margin_m=0.02)
     m = navigate(w.grid, w.start_pose, w.goal_xy, preset("jackal"), cfg, optimal_path_m=optimal,
                  goal_tolerance_m=w.goal_tolerance_m).metrics
     assert m["success"] and not m["collided"]

@@ -80,6 +80,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--dt", type=_positive_float, help="control period (s)")
     run.add_argument("--duration", type=_positive_float, help="run length (s)")
     run.add_argument("--seed", type=_seed, help="seed for every random draw (noise)")
+    run.add_argument("--plant", choices=["kinematic", "mujoco"], help="simulated robot: kinematic or MuJoCo physics")
     run.add_argument("--plot", metavar="FILE", help="write the summary figure (PNG, PDF, SVG)")
     run.add_argument("--animate", metavar="FILE", help="write an animated GIF of the run")
     run.add_argument("--json", metavar="FILE", help="write the metrics as JSON ('-' for stdout)")
@@ -118,7 +119,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
 def _scenario_with_overrides(args):
     scenario = load_scenario(args.scenario)
-    if not any(getattr(args, k) is not None for k in ("controller", "robot", "horizon", "dt", "duration", "seed")):
+    if not any(getattr(args, k) is not None for k in ("controller", "robot", "horizon", "dt", "duration", "seed",
+                                                      "plant")):
         return scenario
     # Re-validate the merged mapping so overrides meet the same checks as the file.
     import yaml
@@ -140,6 +142,10 @@ def _scenario_with_overrides(args):
         data["duration_s"] = args.duration
     if args.seed is not None:
         data["seed"] = args.seed
+    if args.plant is not None:
+        if not isinstance(data.get("plant", {}), dict):
+            raise ConfigError("plant: must be a mapping")
+        data["plant"] = {**data.get("plant", {}), "model": args.plant}
     ref = data.get("reference")
     if isinstance(ref, dict) and ref.get("type") == "csv" and isinstance(ref.get("file"), str):
         ref["file"] = str((path.parent / ref["file"]).resolve())
@@ -290,12 +296,12 @@ def _cmd_navigate(args) -> int:
         goal = grid.cell_center(grid.goal_cell)
     else:
         raise ConfigError("--goal: required, the map marks no goal cell 'G'")
-    footprint = Footprint.rectangle(0.508, 0.430, 3) if robot.name == "jackal" else None
+    footprint = Footprint.for_robot(robot)
     cfg = NavConfig(controller=args.controller, hacks=hacks, horizon=args.horizon,
                     dt_s=args.dt or (0.05 if robot.max_wheel_speed_mps > 1.0 else 0.1),
                     obstacle_avoidance=not args.no_obstacle_avoidance, footprint=footprint,
                     time_limit_s=args.time_limit or (loaded.time_limit_s if barn else 0.0),
-                    inflation_margin_m=0.02 if barn else 0.05)
+                    inflation_margin_m=0.02 if barn else 0.05, safety_margin_m=0.02 if barn else 0.05)
     optimal = float(np.sum(np.hypot(*np.diff(loaded.path_xy, axis=0).T))) if barn else None
     try:
         result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal,

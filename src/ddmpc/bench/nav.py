@@ -90,14 +90,14 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
         print("\n(BARN skipped: ../shared/datasets/barn/barn_0-149.json not found)")
         return {"barn": None}
     robot = preset("jackal")
-    fp = Footprint.rectangle(0.508, 0.430, 3)
+    fp = Footprint.for_robot(robot)
     indices = list(range(150)) if worlds is None else list(worlds)
     results = []
     for w in indices:
         b = load_barn(path, w)
         optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
         cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=fp, time_limit_s=b.time_limit_s,
-                        inflation_margin_m=0.02)
+                        inflation_margin_m=0.02, safety_margin_m=0.02)
         m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal,
                      goal_tolerance_m=b.goal_tolerance_m).metrics
         m["world"] = w

@@ -35,6 +35,15 @@ class Footprint:
         radius = math.hypot(0.5 * piece, 0.5 * width_m)
         return cls(tuple((float(x), 0.0) for x in xs), radius, float(length_m), float(width_m))
 
+    @classmethod
+    def for_robot(cls, robot) -> Footprint:
+        """The footprint ddmpc uses for a preset: the Jackal's 0.508 x 0.430 m rectangle (five
+        circles: three left the MPC a wider robot than the planner and deadlocked it in BARN's
+        narrowest gaps), a circle of ``footprint_radius_m`` otherwise."""
+        if robot.name == "jackal":
+            return cls.rectangle(0.508, 0.430, 5)
+        return cls.circle(robot.footprint_radius_m)
+
     @property
     def inscribed_radius_m(self) -> float:
         """Half the width for a rectangle, the radius for a circle."""

@@ -16,7 +16,7 @@ import numpy as np
 from ddmpc.control.base import Controller
 from ddmpc.model import RobotParams
 from ddmpc.reference import PathTable, TrackingMode
-from ddmpc.sim.plant import KinematicPlant, PlantConfig
+from ddmpc.sim.plant import PlantConfig, make_plant
 
 __all__ = ["ClosedLoop", "RunResult"]
 
@@ -79,7 +79,7 @@ class ClosedLoop:
         self.n_steps = int(round(duration_s / self.dt_s))
         if self.n_steps < 1:
             raise ValueError(f"duration_s: must be at least one control period ({self.dt_s} s), got {duration_s!r}")
-        self.plant = KinematicPlant(robot, plant or PlantConfig(), self.dt_s)
+        self.plant = make_plant(robot, plant or PlantConfig(), self.dt_s)
         self.stop_when_finished = stop_when_finished
         self.supervisors = tuple(supervisors)
         self.collision = collision

@@ -9,6 +9,7 @@ the pose measurement. Every random draw comes from the generator seeded in :meth
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
 
@@ -16,7 +17,9 @@ import numpy as np
 
 from ddmpc.model import RobotParams, rk4_step, wrap_angle
 
-__all__ = ["PlantConfig", "KinematicPlant"]
+__all__ = ["PlantConfig", "Plant", "KinematicPlant", "make_plant", "PLANT_MODELS"]
+
+PLANT_MODELS = ("kinematic", "mujoco")
 
 
 def _triple(name: str, values) -> tuple[float, float, float]:
@@ -37,7 +40,9 @@ class PlantConfig:
     wheel_base_scale : plant wheel base = nominal x this (geometry mismatch), > 0.
     wheel_radius_scale : plant wheel radius = nominal x this; a wheel speed command is a
         wheel rate for the nominal radius, so the achieved rim speed scales with it, > 0.
-    accel_limit : apply the robot's wheel acceleration limit to the wheels.
+    accel_limit : apply the robot's wheel acceleration limit to the wheels (kinematic plant;
+        in the physics plant the motors' torque limit does this).
+    model : 'kinematic' (RK4 unicycle) or 'mujoco' (rigid-body physics, needs the mujoco extra).
     """
 
     substeps: int = 4
@@ -47,8 +52,11 @@ class PlantConfig:
     wheel_base_scale: float = 1.0
     wheel_radius_scale: float = 1.0
     accel_limit: bool = True
+    model: str = "kinematic"
 
     def __post_init__(self) -> None:
+        if self.model not in PLANT_MODELS:
+            raise ValueError(f"plant.model: must be one of {', '.join(PLANT_MODELS)}, got {self.model!r}")
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 1000):
             raise ValueError(f"plant.substeps: must be an integer in [1, 1000], got {self.substeps!r}")
         if not (isinstance(self.delay_steps, int) and 0 <= self.delay_steps <= 100):
@@ -61,8 +69,10 @@ class PlantConfig:
         object.__setattr__(self, "process_noise_std", _triple("process_noise_std", self.process_noise_std))
 
 
-class KinematicPlant:
-    """Kinematic differential-drive plant.
+class Plant(ABC):
+    """What every simulated robot shares: the command delay, saturation, the wheel-radius
+    mismatch, process and measurement noise, and the reset/apply/measure life cycle.
+    Subclasses integrate the motion (:meth:`_advance`).
 
     ``reset(state, seed)`` then ``apply(command)`` once per control step; ``measure()``
     returns the (noisy) pose the controller sees, ``state`` the true one.
@@ -74,16 +84,33 @@ class KinematicPlant:
         self.dt_s = dt_s
         self.wheel_base_m = robot.wheel_base_m * config.wheel_base_scale
         self._rng = np.random.default_rng(0)
-        self.state = np.zeros(3)
         self.wheels = np.zeros(2)
         self._queue: deque[np.ndarray] = deque()
+
+    @property
+    @abstractmethod
+    def state(self) -> np.ndarray:
+        """True pose ``(3,)`` ``[x_m, y_m, theta_rad]``."""
+
+    @abstractmethod
+    def _place(self, state: np.ndarray) -> None:
+        """Put the robot at ``state``, at rest."""
+
+    @abstractmethod
+    def _advance(self, target: np.ndarray) -> np.ndarray:
+        """Drive the wheels towards ``target`` rim speeds (m/s) for one control period; return
+        the rim speeds achieved."""
+
+    @abstractmethod
+    def _perturb(self, delta: np.ndarray) -> None:
+        """Add ``delta`` ``(3,)`` to the true pose (process noise)."""
 
     def reset(self, state, seed: int | None = 0) -> np.ndarray:
         """Place the robot at ``state`` ``(3,)`` at rest; returns the first measurement."""
         self._rng = np.random.default_rng(seed)
-        self.state = np.array(state, dtype=float)
         self.wheels = np.zeros(2)
         self._queue = deque(np.zeros(2) for _ in range(self.config.delay_steps))
+        self._place(np.array(state, dtype=float))
         return self.measure()
 
     def measure(self) -> np.ndarray:
@@ -101,21 +128,58 @@ class KinematicPlant:
         if not np.all(np.isfinite(cmd)):
             cmd = np.zeros(2)  # a broken command stops the wheels rather than poisoning the state
         self._queue.append(cmd)
-        target = self._queue.popleft()
-        target = target * self.config.wheel_radius_scale
+        target = self._queue.popleft() * self.config.wheel_radius_scale
         limit = self.robot.max_wheel_speed_mps * self.config.wheel_radius_scale
-        target = np.clip(target, -limit, limit)
+        self.wheels = self._advance(np.clip(target, -limit, limit))
+        std = self.config.process_noise_std
+        if any(std):
+            self._perturb(self._rng.normal(0.0, std))
+        return self.wheels.copy()
+
+
+class KinematicPlant(Plant):
+    """Kinematic differential-drive plant: RK4 substeps, the wheel acceleration limit."""
+
+    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float) -> None:
+        super().__init__(robot, config, dt_s)
+        self._state = np.zeros(3)
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._state
+
+    @state.setter
+    def state(self, value) -> None:
+        self._state = np.asarray(value, dtype=float)
+
+    def _place(self, state):
+        self._state = state
+
+    def _perturb(self, delta):
+        self._state = self._state + delta
+        self._state[2] = wrap_angle(self._state[2])
+
+    def _advance(self, target):
         n = self.config.substeps
         h = self.dt_s / n
         max_change = self.robot.max_wheel_accel_mps2 * h * self.config.wheel_radius_scale
+        wheels = self.wheels
+        state = self._state
         for _ in range(n):
             if self.config.accel_limit:
-                self.wheels = self.wheels + np.clip(target - self.wheels, -max_change, max_change)
+                wheels = wheels + np.clip(target - wheels, -max_change, max_change)
             else:
-                self.wheels = target
-            self.state = rk4_step(self.state, self.wheels, h, self.wheel_base_m)
-        std = self.config.process_noise_std
-        if any(std):
-            self.state = self.state + self._rng.normal(0.0, std)
-        self.state[2] = wrap_angle(self.state[2])
-        return self.wheels.copy()
+                wheels = target
+            state = rk4_step(state, wheels, h, self.wheel_base_m)
+        state[2] = wrap_angle(state[2])
+        self._state = state
+        return wheels
+
+
+def make_plant(robot: RobotParams, config: PlantConfig, dt_s: float) -> Plant:
+    """The plant named by ``config.model``."""
+    if config.model == "mujoco":
+        from ddmpc.sim.mujoco_plant import MujocoPlant
+
+        return MujocoPlant(robot, config, dt_s)
+    return KinematicPlant(robot, config, dt_s)

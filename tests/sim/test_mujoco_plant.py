@@ -1,0 +1,58 @@
+"""The MuJoCo plant against the unicycle, and a closed loop on it."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from ddmpc.config import load_scenario  # noqa: E402
+from ddmpc.metrics import compute_metrics  # noqa: E402
+from ddmpc.model import preset, twist_to_wheels  # noqa: E402
+from ddmpc.runner import run_scenario  # noqa: E402
+from ddmpc.sim import PlantConfig  # noqa: E402
+from ddmpc.sim.mujoco_plant import MujocoPlant  # noqa: E402
+
+BURGER = preset("burger")
+
+
+def steady_state(v, omega, settle=30, measure=20, dt=0.1):
+    plant = MujocoPlant(BURGER, PlantConfig(model="mujoco"), dt)
+    plant.reset([0.0, 0.0, 0.3])
+    u = twist_to_wheels([v, omega], BURGER.wheel_base_m)
+    for _ in range(settle):
+        plant.apply(u)
+    xs = [plant.state.copy()]
+    for _ in range(measure):
+        plant.apply(u)
+        xs.append(plant.state.copy())
+    xs = np.array(xs)
+    speed = np.sum(np.hypot(*np.diff(xs[:, :2], axis=0).T)) / (measure * dt)
+    rate = np.sum(np.diff(np.unwrap(xs[:, 2]))) / (measure * dt)
+    return speed, rate, plant
+
+
+def test_straight_line_matches_the_unicycle():
+    speed, rate, plant = steady_state(0.2, 0.0)
+    assert speed == pytest.approx(0.2, rel=0.02)
+    assert abs(rate) < 0.01
+    assert abs(plant.data.qpos[2] - BURGER.wheel_radius_m) < 0.002     # upright, on the floor
+
+
+@pytest.mark.parametrize("v, omega", [(0.1, 1.0), (0.0, 2.0), (0.15, -0.8)])
+def test_turn_matches_the_unicycle(v, omega):
+    speed, rate, _ = steady_state(v, omega)
+    assert rate == pytest.approx(omega, rel=0.02)
+    assert speed == pytest.approx(abs(v), abs=0.02 * max(abs(v), 0.05))
+
+
+@pytest.mark.parametrize("controller", ["lmpc", "nmpc-rti"])
+def test_closed_loop_on_physics_tracks_the_sine(controller):
+    scenario = load_scenario("sine")
+    scenario = dataclasses.replace(scenario, plant=PlantConfig(model="mujoco"),
+                                   controller={**scenario.controller, "type": controller})
+    m = compute_metrics(run_scenario(scenario))
+    assert m["solver_failures"] == 0
+    assert m["rms_cross_track_error_m"] < 0.05
+    assert m["final_position_error_m"] < 0.02
