@@ -26,6 +26,7 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
 	$(VENV)/bin/ddmpc bench tracking --json out/bench-tracking.json
 	$(VENV)/bin/ddmpc bench lmpc --json out/bench-lmpc.json
+	$(VENV)/bin/ddmpc bench nav --json out/bench-nav.json
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -87,10 +87,11 @@ _ROBOT_KEYS = {"preset", "wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps"
                "max_linear_speed_mps", "max_angular_speed_radps", "footprint_radius_m"}
 _TRACKING_KEYS = {"mode", "speed_mps", "goal", "position_tolerance_m", "heading_tolerance_rad"}
 _CONTROLLER_KEYS = {"type", "horizon", "control_horizon", "weights", "qp_solver", "integrator",
-                    "time_budget_s", "lookahead_m", "max_iter", "warm_start"}
+                    "time_budget_s", "lookahead_m", "max_iter", "warm_start", "delay_compensation_steps"}
 _WEIGHT_KEYS = {"q", "r", "r_delta", "q_e"}
 _PLANT_KEYS = {"substeps", "measurement_noise_std", "process_noise_std", "delay_steps",
-               "wheel_base_scale", "wheel_radius_scale", "accel_limit", "model"}
+               "wheel_base_scale", "wheel_radius_scale", "accel_limit", "model",
+               "wheel_slip_std", "stuck_wheel", "stuck_from_s", "stuck_until_s"}
 
 
 @dataclass(frozen=True)
@@ -199,6 +200,9 @@ def _controller(spec: Any) -> dict:
         out["integrator"] = _choice(spec["integrator"], "controller.integrator", ["rk4", "euler"])
     if "time_budget_s" in spec:
         out["time_budget_s"] = _number(spec["time_budget_s"], "controller.time_budget_s", lo=0.0, lo_open=True)
+    if "delay_compensation_steps" in spec:
+        out["delay_compensation_steps"] = _number(spec["delay_compensation_steps"],
+                                                  "controller.delay_compensation_steps", lo=0, hi=100, integer=True)
     if "lookahead_m" in spec:
         out["lookahead_m"] = _number(spec["lookahead_m"], "controller.lookahead_m", lo=0.0, lo_open=True)
     if "max_iter" in spec:
@@ -223,6 +227,13 @@ def _plant(spec: Any) -> PlantConfig:
     for key in ("wheel_base_scale", "wheel_radius_scale"):
         if key in spec:
             kw[key] = _number(spec[key], f"plant.{key}", lo=0.1, hi=10.0)
+    if "wheel_slip_std" in spec:
+        kw["wheel_slip_std"] = _number(spec["wheel_slip_std"], "plant.wheel_slip_std", lo=0.0, hi=1.0)
+    if "stuck_wheel" in spec:
+        kw["stuck_wheel"] = _choice(spec["stuck_wheel"], "plant.stuck_wheel", ["none", "left", "right"])
+    for key in ("stuck_from_s", "stuck_until_s"):
+        if key in spec:
+            kw[key] = _number(spec[key], f"plant.{key}", lo=0.0)
     if "model" in spec:
         from ddmpc.sim.plant import PLANT_MODELS
 

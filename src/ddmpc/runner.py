@@ -63,7 +63,8 @@ def build_loop(scenario: Scenario) -> ClosedLoop:
         raise ConfigError(f"tracking.mode: 'point' needs a nonlinear controller; {controller.name!r} linearises "
                           "about the reference, which is uncontrollable at rest")
     return ClosedLoop(scenario.robot, controller, tracking, np.array(scenario.initial_state),
-                      scenario.duration_s, scenario.plant)
+                      scenario.duration_s, scenario.plant,
+                      delay_compensation_steps=scenario.controller.get("delay_compensation_steps", 0))
 
 
 def run_scenario(scenario: Scenario, progress=None) -> RunResult:

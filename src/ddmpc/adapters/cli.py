@@ -111,6 +111,22 @@ def _build_parser() -> argparse.ArgumentParser:
     nav.add_argument("--json", metavar="FILE", help="write the metrics as JSON ('-' for stdout)")
     nav.add_argument("--quiet", action="store_true")
 
+    sw = sub.add_parser("sweep", help="Monte Carlo robustness sweep on Dask")
+    sw.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="built-in names or YAML files")
+    sw.add_argument("--controllers", default="nmpc-rti", metavar="LIST", help="comma list of controller names")
+    sw.add_argument("--perturb", default="default", metavar="SET",
+                    help="default, noise, slip, mismatch, delay, offset or none (see README)")
+    sw.add_argument("--runs", type=_positive_int, default=20, help="seeded runs per scenario and controller")
+    sw.add_argument("--seed", type=_seed, default=0, help="first perturbation seed")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler, e.g. tcp://127.0.0.1:8786 "
+                    "(default: a LocalCluster)")
+    sw.add_argument("--workers", type=_positive_int, default=2, help="LocalCluster worker processes")
+    sw.add_argument("--compensate-delay", type=int, default=1, choices=range(0, 11), metavar="STEPS",
+                    help="actuator delay the loop compensates (default 1)")
+    sw.add_argument("--out", metavar="FILE", help="results, one row per run (.csv or .parquet)")
+    sw.add_argument("--plot", metavar="FILE", help="error distributions per scenario and controller")
+    sw.add_argument("--quiet", action="store_true")
+
     bench = sub.add_parser("bench", help="benchmarks")
     bench.add_argument("suite", choices=["tracking", "lmpc", "nav"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
@@ -340,6 +356,47 @@ def _cmd_navigate(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from ddmpc.control.registry import CONTROLLERS
+    from ddmpc.evaluation.perturb import PERTURBATION_SETS
+
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ConfigError(f"--controllers: unknown {c!r}; allowed: {', '.join(CONTROLLERS)}")
+    if args.perturb not in PERTURBATION_SETS:
+        raise ConfigError(f"--perturb: must be one of {', '.join(PERTURBATION_SETS)}, got {args.perturb!r}")
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
+    try:
+        from ddmpc.evaluation.sweep import summarise, sweep, write_results
+    except ImportError:
+        raise ConfigError("sweep: needs the 'sweep' extra (pip install 'ddmpc[sweep]')") from None
+    for name in args.scenarios:
+        load_scenario(name)
+    try:
+        rows = sweep(args.scenarios, controllers, args.perturb, args.runs, args.scheduler, args.workers,
+                     progress=not args.quiet, seed0=args.seed, compensate_delay=args.compensate_delay)
+    except OSError as exc:
+        raise ConfigError(f"--scheduler: cannot reach {args.scheduler!r} ({exc})") from None
+    summary = summarise(rows)
+    if not args.quiet:
+        print("| scenario | controller | runs | success | RMS cross-track median / p95 / max (cm) | fallbacks |")
+        print("|---|---|---|---|---|---|")
+        for r in summary:
+            print(f"| {r['scenario']} | {r['controller']} | {r['runs']} | {r['success_rate']:.1%} | "
+                  f"{r['cte_median_m'] * 100:.2f} / {r['cte_p95_m'] * 100:.2f} / {r['cte_max_m'] * 100:.2f} | "
+                  f"{r['solver_failures']} |")
+    if args.out:
+        write_results(rows, args.out)
+    if args.plot:
+        from ddmpc.adapters.plots import plot_sweep
+
+        _ensure_parent(args.plot)
+        plot_sweep(rows).savefig(args.plot, dpi=120)
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from ddmpc.bench import run_bench
 
@@ -354,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return {"run": _cmd_run, "list": _cmd_list, "bench": _cmd_bench,
-                "navigate": _cmd_navigate}[args.command](args)
+                "navigate": _cmd_navigate, "sweep": _cmd_sweep}[args.command](args)
     except ConfigError as exc:
         sys.stderr.write(f"ddmpc: error: {exc}\n")
         return 2

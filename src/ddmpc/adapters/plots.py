@@ -14,7 +14,7 @@ from matplotlib import animation  # noqa: E402
 from ddmpc.metrics import cross_track_errors_m  # noqa: E402
 from ddmpc.model import wrap_angle  # noqa: E402
 
-__all__ = ["plot_run", "animate_run", "plot_navigation"]
+__all__ = ["plot_run", "animate_run", "plot_navigation", "plot_sweep"]
 
 
 def plot_run(run, title: str = ""):
@@ -146,4 +146,16 @@ def plot_navigation(result, grid, title: str = ""):
     ax.set_title(title or f"{m['controller']}, hacks: {'+'.join(m['hacks']) or 'none'} - {status}, "
                           f"{m['steps'] * run.dt_s:.1f} s")
     ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def plot_sweep(rows):
+    """Box plots of the RMS cross-track error per scenario and controller."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault(f"{r['scenario']}\n{r['controller']}", []).append(100 * r.get("rms_cross_track_error_m", np.nan))
+    fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(groups)), 4.5), constrained_layout=True)
+    ax.boxplot(list(groups.values()), tick_labels=list(groups.keys()))
+    ax.set_ylabel("RMS cross-track error (cm)")
+    ax.set_title(f"Monte Carlo sweep ({len(rows)} runs)")
     return fig

@@ -80,7 +80,8 @@ class NavConfig:
     dense_spacing_m: float = 0.1
     sparse_spacing_m: float = 0.5
     turn_zone_m: float = 0.6
-    corner_radius_m: float = 0.3          #: largest arc radius of a corrective turn
+    corner_depth_m: float = 0.124         #: deepest cut of a corrective arc inside its corner (0.3 m radius at 90 deg)
+    corner_radius_m: float = 2.0          #: largest arc radius of a corrective turn
     turn_rate_fraction: float = 0.5       #: speed cap on arcs: omega <= this x the robot's limit
     slow_clearance_m: float = 0.2         #: 'adaptive' slows down below this clearance
     weights: MpcWeights = field(default_factory=lambda: MpcWeights(q=(10, 10, 1), r=(0.1, 0.1),
@@ -163,7 +164,7 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
     radii = np.zeros(len(vertices))
     if "corrective" in cfg.hacks:
         radii = corner_radii(grid, vertices, angles, fp.bounding_radius_m + cfg.safety_margin_m,
-                             cfg.corner_radius_m)
+                             cfg.corner_radius_m, cfg.corner_depth_m)
         path = rounded_path(vertices, radii)
     else:
         path = polyline_path(waypoints)
@@ -185,10 +186,13 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
     else:
         top = cfg.cruise_fraction * vmax
     if "corrective" in cfg.hacks:
-        # slow into each corner so that the turn rate stays within the cap on its arc
-        # (a corner too tight for any arc is taken as an arc of 0.1 m: nearly on the spot)
+        # Slow into each corner so that the turn rate stays within the cap on its arc. Where no
+        # arc fits, the turn is sized as half the nominal arc for its angle (a slight jog still
+        # needs no slowing, a right angle does); the MPC's obstacle constraints keep the cut safe.
         omega = cfg.turn_rate_fraction * robot.max_angular_speed_radps
-        corner_v = np.minimum(corner_v, omega * np.maximum(radii[turning], 0.1))
+        phi = angles[turning]
+        nominal = np.minimum(cfg.corner_radius_m, cfg.corner_depth_m / (1.0 / np.cos(0.5 * phi) - 1.0))
+        corner_v = np.minimum(corner_v, omega * np.maximum(radii[turning], np.maximum(0.5 * nominal, 0.1)))
     speed = speed_profile(path, top, accel, corner_s_m=corner_s, corner_speed_mps=corner_v,
                           clearance_m=clearance, slow_clearance_m=slow, max_omega_radps=omega)
     return NavPlan(cells, vertices, waypoints, path, speed, radii)
@@ -203,15 +207,16 @@ def _arc_length_of(path, points: np.ndarray) -> np.ndarray:
 
 
 def corner_radii(grid: OccupancyGrid, vertices: np.ndarray, angles: np.ndarray, keep_clear_m: float,
-                 max_radius_m: float) -> np.ndarray:
-    """Largest arc radius (<= ``max_radius_m``) at each vertex whose arc keeps ``keep_clear_m``
-    from every obstacle: the arc's midpoint lies ``R (1/cos(phi/2) - 1)`` inside the vertex,
-    and the whole arc is checked against the map (halving R until it fits)."""
+                 max_radius_m: float, max_depth_m: float) -> np.ndarray:
+    """Arc radius at each vertex: the largest whose midpoint, ``R (1/cos(phi/2) - 1)`` inside
+    the vertex, is at most ``max_depth_m`` deep (so a slight jog gets a wide, fast arc and a
+    right angle a tight one), at most ``max_radius_m``, and whose whole arc keeps
+    ``keep_clear_m`` from every obstacle (checked against the map, halving R until it fits)."""
     radii = np.zeros(len(vertices))
     for i in range(1, len(vertices) - 1):
         if angles[i] < 1e-3:
             continue
-        r = max_radius_m
+        r = min(max_radius_m, max_depth_m / (1.0 / math.cos(0.5 * angles[i]) - 1.0))
         while r > 0.02:
             arc = rounded_path(vertices[i - 1:i + 2], [0.0, r, 0.0], spacing_m=0.02)
             if np.min(grid.clearance_at(arc.xy_m)) >= keep_clear_m:

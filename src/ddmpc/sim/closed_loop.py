@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ddmpc.control.base import Controller
-from ddmpc.model import RobotParams
+from ddmpc.model import RobotParams, rollout, wrap_angle
 from ddmpc.reference import PathTable, TrackingMode
 from ddmpc.sim.plant import PlantConfig, make_plant
 
@@ -64,11 +64,15 @@ class ClosedLoop:
 
     def __init__(self, robot: RobotParams, controller: Controller, tracking: TrackingMode,
                  initial_state, duration_s: float, plant: PlantConfig | None = None,
-                 stop_when_finished: bool = True, supervisors=(), collision=None) -> None:
+                 stop_when_finished: bool = True, supervisors=(), collision=None,
+                 delay_compensation_steps: int = 0) -> None:
         """``supervisors``: callables ``(t_s, observation, window, controller)`` run before each
         controller step (adaptive weights, obstacle selection: they may call the controller's
         ``set_weights`` / ``set_obstacles``). ``collision``: a callable ``(state) -> bool`` on the
-        true state after each step; a collision ends the run."""
+        true state after each step; a collision ends the run. ``delay_compensation_steps``: the
+        actuator delay the controller assumes; the measured pose is rolled forward through the
+        commands still in flight (nominal model) and the controller plans from there, for the
+        time its command will take effect (a Smith-predictor-style compensation)."""
         self.robot = robot
         self.controller = controller
         self.tracking = tracking
@@ -82,6 +86,9 @@ class ClosedLoop:
         self.plant = make_plant(robot, plant or PlantConfig(), self.dt_s)
         self.stop_when_finished = stop_when_finished
         self.supervisors = tuple(supervisors)
+        if not (isinstance(delay_compensation_steps, int) and 0 <= delay_compensation_steps <= 100):
+            raise ValueError("controller.delay_compensation_steps: must be an integer in [0, 100]")
+        self.delay_compensation_steps = delay_compensation_steps
         self.collision = collision
         self._k = -1
 
@@ -102,6 +109,7 @@ class ClosedLoop:
         self._k = 0
         self._finished = False
         self._collided = False
+        self._in_flight = np.zeros((self.delay_compensation_steps, 2))
         return self._obs.copy(), {"state": self.plant.state.copy()}
 
     def step(self):
@@ -113,14 +121,21 @@ class ClosedLoop:
         k, rec = self._k, self._rec
         t = k * self.dt_s
         t0 = time.perf_counter()
-        window = self.tracking.window(t, self._obs, self.controller.horizon, self.dt_s)
+        plan_from, t_plan = self._obs, t
+        if self.delay_compensation_steps:
+            plan_from = rollout(self._obs, self._in_flight, self.dt_s, self.robot.wheel_base_m)[-1]
+            plan_from[2] = wrap_angle(plan_from[2])
+            t_plan = t + self.delay_compensation_steps * self.dt_s
+        window = self.tracking.window(t_plan, plan_from, self.controller.horizon, self.dt_s)
         for supervise in self.supervisors:
-            supervise(t, self._obs, window, self.controller)
-        u, record = self.controller.step(self._obs, window)
+            supervise(t, plan_from, window, self.controller)
+        u, record = self.controller.step(plan_from, window)
         if self._finished:
             u = np.zeros(2)  # goal reached: hold still (Nav2's goal checker does the same)
         step_time = time.perf_counter() - t0
         wheels = self.plant.apply(u)
+        if self.delay_compensation_steps:
+            self._in_flight = np.vstack([self._in_flight[1:], u])
         rec["t_s"][k] = t
         rec["measured"][k] = self._obs
         rec["reference"][k] = window.states[0]

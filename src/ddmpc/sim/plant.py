@@ -43,6 +43,9 @@ class PlantConfig:
     accel_limit : apply the robot's wheel acceleration limit to the wheels (kinematic plant;
         in the physics plant the motors' torque limit does this).
     model : 'kinematic' (RK4 unicycle) or 'mujoco' (rigid-body physics, needs the mujoco extra).
+    wheel_slip_std : per step and wheel, the rim speed loses ``|N(0, std)|`` of itself (slip), >= 0.
+    stuck_wheel : fault injection: 'none', 'left' or 'right' wheel stuck at zero ...
+    stuck_from_s, stuck_until_s : ... between these times (s).
     """
 
     substeps: int = 4
@@ -53,8 +56,16 @@ class PlantConfig:
     wheel_radius_scale: float = 1.0
     accel_limit: bool = True
     model: str = "kinematic"
+    wheel_slip_std: float = 0.0
+    stuck_wheel: str = "none"
+    stuck_from_s: float = 0.0
+    stuck_until_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.stuck_wheel not in ("none", "left", "right"):
+            raise ValueError(f"plant.stuck_wheel: must be none, left or right, got {self.stuck_wheel!r}")
+        if not (isinstance(self.wheel_slip_std, (int, float)) and 0 <= self.wheel_slip_std <= 1):
+            raise ValueError(f"plant.wheel_slip_std: must be in [0, 1], got {self.wheel_slip_std!r}")
         if self.model not in PLANT_MODELS:
             raise ValueError(f"plant.model: must be one of {', '.join(PLANT_MODELS)}, got {self.model!r}")
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 1000):
@@ -86,6 +97,7 @@ class Plant(ABC):
         self._rng = np.random.default_rng(0)
         self.wheels = np.zeros(2)
         self._queue: deque[np.ndarray] = deque()
+        self._t_s = 0.0
 
     @property
     @abstractmethod
@@ -110,6 +122,7 @@ class Plant(ABC):
         self._rng = np.random.default_rng(seed)
         self.wheels = np.zeros(2)
         self._queue = deque(np.zeros(2) for _ in range(self.config.delay_steps))
+        self._t_s = 0.0
         self._place(np.array(state, dtype=float))
         return self.measure()
 
@@ -130,7 +143,16 @@ class Plant(ABC):
         self._queue.append(cmd)
         target = self._queue.popleft() * self.config.wheel_radius_scale
         limit = self.robot.max_wheel_speed_mps * self.config.wheel_radius_scale
-        self.wheels = self._advance(np.clip(target, -limit, limit))
+        target = np.clip(target, -limit, limit)
+        cfg = self.config
+        if cfg.wheel_slip_std:
+            target = target * (1.0 - np.minimum(np.abs(self._rng.normal(0.0, cfg.wheel_slip_std, 2)), 1.0))
+        if cfg.stuck_wheel != "none" and cfg.stuck_from_s <= self._t_s < cfg.stuck_until_s:
+            target = target.copy()
+            target[0 if cfg.stuck_wheel == "left" else 1] = 0.0
+            self.wheels[0 if cfg.stuck_wheel == "left" else 1] = 0.0
+        self.wheels = self._advance(target)
+        self._t_s += self.dt_s
         std = self.config.process_noise_std
         if any(std):
             self._perturb(self._rng.normal(0.0, std))

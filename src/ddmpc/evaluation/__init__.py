@@ -1,0 +1,1 @@
+"""Evaluation at scale: seeded perturbations, Monte Carlo sweeps on Dask, weight tuning."""

@@ -1,0 +1,73 @@
+"""Monte Carlo sweeps: seeded perturbations, a small sweep on a Dask LocalCluster, the CLI."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("distributed")
+
+from ddmpc.adapters.cli import main  # noqa: E402
+from ddmpc.config import load_scenario  # noqa: E402
+from ddmpc.evaluation.perturb import perturb  # noqa: E402
+from ddmpc.evaluation.sweep import run_one, sweep  # noqa: E402
+
+
+def test_perturbations_are_seeded_and_bounded():
+    base = load_scenario("sine")
+    a, da = perturb(base, "default", 3)
+    b, db = perturb(base, "default", 3)
+    c, dc = perturb(base, "default", 4)
+    assert da == db and da != dc
+    assert 0.9 <= a.plant.wheel_base_scale <= 1.1 and 0.9 <= a.plant.wheel_radius_scale <= 1.1
+    assert a.plant.delay_steps in (1, 2)
+    assert np.all(np.abs(np.subtract(a.initial_state, base.initial_state)) <= [0.1, 0.1, 0.2])
+    assert perturb(base, "none", 1)[0].plant == base.plant
+
+
+def test_delay_compensation_rescues_a_two_step_delay():
+    # seed 0 of 'delay' draws 2 steps
+    assert perturb(load_scenario("circle"), "delay", 0)[1]["delay_steps"] == 2
+    bad = run_one("circle", "nmpc-rti", "delay", 0, compensate_delay=0)
+    good = run_one("circle", "nmpc-rti", "delay", 0, compensate_delay=1)
+    assert not bad["success"] and good["success"]
+    assert good["late_max_cross_track_error_m"] < 0.2 * bad["late_max_cross_track_error_m"]
+
+
+def test_small_sweep_on_a_local_cluster(tmp_path):
+    rows = sweep(["sine"], ["lmpc", "nmpc-rti"], "default", runs=3, workers=2, progress=False)
+    assert len(rows) == 6
+    assert {r["controller"] for r in rows} == {"lmpc", "nmpc-rti"}
+    assert {r["seed"] for r in rows} == {0, 1, 2}
+    assert all(r["success"] for r in rows), [(r["controller"], r["seed"]) for r in rows if not r["success"]]
+    # the same seed gives the same perturbation and the same result
+    again = run_one("sine", "lmpc", "default", 1)
+    first = next(r for r in rows if r["controller"] == "lmpc" and r["seed"] == 1)
+    assert again["rms_cross_track_error_m"] == pytest.approx(first["rms_cross_track_error_m"], abs=1e-12)
+
+
+def test_sweep_cli_with_an_existing_scheduler(tmp_path, capsys):
+    from dask.distributed import LocalCluster
+
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None)
+    try:
+        out = tmp_path / "runs.parquet"
+        assert main(["sweep", "line", "--controllers", "lmpc", "--runs", "2", "--scheduler",
+                     cluster.scheduler_address, "--out", str(out), "--quiet"]) == 0
+        import pandas as pd
+
+        frame = pd.read_parquet(out)
+        assert len(frame) == 2 and set(frame["scenario"]) == {"line"}
+        assert {"success", "seed", "rms_cross_track_error_m", "wheel_base_scale"} <= set(frame.columns)
+    finally:
+        cluster.close()
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["sweep", "sine", "--controllers", "magic"], "--controllers: unknown 'magic'"),
+    (["sweep", "sine", "--perturb", "chaos"], "--perturb: must be one of"),
+    (["sweep", "sine", "--scheduler", "localhost"], "--scheduler: must be an address"),
+    (["sweep", "nowhere"], "scenario: 'nowhere' is neither a built-in"),
+])
+def test_sweep_cli_bad_input(argv, expected, capsys):
+    assert main(argv + ["--quiet"]) == 2
+    assert expected in capsys.readouterr().err
