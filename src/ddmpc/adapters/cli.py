@@ -128,7 +128,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quiet", action="store_true")
 
     bench = sub.add_parser("bench", help="benchmarks")
-    bench.add_argument("suite", choices=["tracking", "lmpc", "nav"], help="benchmark suite")
+    bench.add_argument("suite", choices=["tracking", "lmpc", "nav", "physics", "soak"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
     return parser
 

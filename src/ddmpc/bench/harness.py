@@ -166,6 +166,110 @@ def bench_lmpc(horizons=HORIZONS, duration_s: float = 30.0) -> dict:
     return {"machine": machine_info(), "lmpc": rows}
 
 
+def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure-pursuit"), n_worlds: int = 3) -> dict:
+    """Every controller on the reference tasks and a few Sood grid worlds, on the kinematic
+    plant and on the MuJoCo physics plant."""
+    import importlib.util
+
+    if importlib.util.find_spec("mujoco") is None:
+        print("\n(physics skipped: mujoco not installed)")
+        return {"physics": None}
+    from ddmpc.bench.nav import sood_worlds
+    from ddmpc.model import preset
+    from ddmpc.navigation import NavConfig, navigate
+    from ddmpc.sim import PlantConfig
+
+    rows = []
+    for task in tasks:
+        for name in controllers:
+            row = {"task": task, "controller": name}
+            for model in ("kinematic", "mujoco"):
+                scenario = load_scenario(task)
+                scenario = dataclasses.replace(scenario, plant=PlantConfig(model=model),
+                                               controller={**scenario.controller, "type": name})
+                loop = ClosedLoop(scenario.robot, build_controller(scenario.controller, scenario.robot, scenario.dt_s),
+                                  build_tracking(scenario), np.array(scenario.initial_state), scenario.duration_s,
+                                  scenario.plant)
+                m = compute_metrics(loop.run(seed=scenario.seed))
+                row[f"{model}_rms_m"] = m.get("rms_tracking_error_m", float("nan"))
+                row[f"{model}_cte_m"] = m["rms_cross_track_error_m"]
+            rows.append(row)
+    robot = preset("tiago")
+    for seed, grid in sood_worlds(n_worlds):
+        for name in ("nmpc-rti", "nmpc-ms", "pure-pursuit"):
+            row = {"task": f"sood world {seed}", "controller": name}
+            for model in ("kinematic", "mujoco"):
+                cfg = NavConfig(controller=name, connectivity=4, plant=PlantConfig(model=model), time_limit_s=200.0)
+                m = navigate(grid, [-4.5, -4.5, 0.0], [4.5, 4.5], robot, cfg).metrics
+                row[f"{model}_rms_m"] = m["time_to_goal_s"] if m["success"] else float("nan")
+                row[f"{model}_cte_m"] = m["rms_cross_track_error_m"]
+                row[f"{model}_ok"] = "ok" if m["success"] else ("collision" if m["collided"] else "timeout")
+            rows.append(row)
+    print("\n### Kinematic vs MuJoCo physics plant (same controllers, same tasks)\n")
+    print("| task | controller | kinematic: RMS error (m) or time (s) | kinematic: RMS cross-track (m) "
+          "| physics: RMS error (m) or time (s) | physics: RMS cross-track (m) |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        k = f"{r['kinematic_rms_m']:.4f}" if not r["task"].startswith("sood") else \
+            (f"{r['kinematic_rms_m']:.1f} s" if r["kinematic_ok"] == "ok" else r["kinematic_ok"])
+        p = f"{r['mujoco_rms_m']:.4f}" if not r["task"].startswith("sood") else \
+            (f"{r['mujoco_rms_m']:.1f} s" if r["mujoco_ok"] == "ok" else r["mujoco_ok"])
+        print(f"| {r['task']} | {r['controller']} | {k} | {r['kinematic_cte_m']:.4f} | {p} | {r['mujoco_cte_m']:.4f} |")
+    return {"machine": machine_info(), "physics": rows}
+
+
+def bench_soak(steps: int = 100_000, controller: str = "nmpc-rti", block: int = 10_000) -> dict:
+    """Run one controller and the plant for ``steps`` control steps (a circle of many laps,
+    noise on) without recording the run; report, per block of steps, the median step time and
+    the memory in use, to show neither drifts."""
+    import tracemalloc
+
+    from ddmpc.model import preset
+    from ddmpc.reference import CircleReference, TrajectoryTracking
+    from ddmpc.sim import KinematicPlant, PlantConfig
+
+    robot = preset("burger")
+    dt = 0.1
+    laps = steps * dt * 0.15 / (2 * np.pi * 1.0) + 1
+    tracking = TrajectoryTracking(CircleReference([0, 0], 1.0, 0.15, laps=laps), robot.wheel_base_m)
+    ctrl = build_controller({"type": controller, "horizon": 20,
+                             "weights": {"q": [10, 10, 1], "r": [0.1, 0.1]}}, robot, dt)
+    plant = KinematicPlant(robot, PlantConfig(measurement_noise_std=(0.002, 0.002, 0.005)), dt)
+    obs = plant.reset([0.0, -1.0, 0.0], seed=1)
+    tracemalloc.start()
+    rows = []
+    times = np.empty(block)
+    worst_error = 0.0
+    for b in range(steps // block):
+        for i in range(block):
+            k = b * block + i
+            t0 = time.perf_counter()
+            window = tracking.window(k * dt, obs, ctrl.horizon, dt)
+            u, _ = ctrl.step(obs, window)
+            times[i] = time.perf_counter() - t0
+            plant.apply(u)
+            obs = plant.measure()
+            if k > 200:
+                worst_error = max(worst_error, float(np.hypot(*(plant.state[:2] - window.states[0, :2]))))
+        current, _ = tracemalloc.get_traced_memory()
+        with open("/proc/self/statm") as fh:
+            rss_mb = int(fh.read().split()[1]) * 4096 / 2**20
+        rows.append({"steps": (b + 1) * block, "median_ms": float(np.median(times) * 1e3),
+                     "p99_ms": float(np.percentile(times, 99) * 1e3), "python_heap_mb": current / 2**20,
+                     "rss_mb": rss_mb})
+    tracemalloc.stop()
+    print(f"\n### Soak: {steps} steps of {controller} (circle, noise on)\n")
+    print("| steps | median step (ms) | p99 (ms) | Python heap (MB) | RSS (MB) |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['steps']} | {r['median_ms']:.3f} | {r['p99_ms']:.3f} | {r['python_heap_mb']:.2f} | {r['rss_mb']:.1f} |")
+    first, last = rows[0], rows[-1]
+    print(f"\nheap growth first->last block: {last['python_heap_mb'] - first['python_heap_mb']:+.3f} MB; "
+          f"median step drift: {last['median_ms'] / first['median_ms'] - 1:+.1%}; "
+          f"worst tracking error after start-up: {worst_error * 100:.2f} cm")
+    return {"soak": rows, "worst_error_m": worst_error}
+
+
 def run_bench(suite: str) -> dict:
     """Run the named suite ('tracking', 'lmpc' or 'nav'), print its tables, return the results."""
     start = time.perf_counter()
@@ -175,6 +279,10 @@ def run_bench(suite: str) -> dict:
         results = bench_tracking()
     elif suite == "lmpc":
         results = bench_lmpc()
+    elif suite == "soak":
+        results = bench_soak()
+    elif suite == "physics":
+        results = bench_physics()
     elif suite == "nav":
         from ddmpc.bench.nav import run_nav_bench
 

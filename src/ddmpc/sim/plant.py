@@ -97,7 +97,7 @@ class Plant(ABC):
         self._rng = np.random.default_rng(0)
         self.wheels = np.zeros(2)
         self._queue: deque[np.ndarray] = deque()
-        self._t_s = 0.0
+        self._step = 0
 
     @property
     @abstractmethod
@@ -122,7 +122,7 @@ class Plant(ABC):
         self._rng = np.random.default_rng(seed)
         self.wheels = np.zeros(2)
         self._queue = deque(np.zeros(2) for _ in range(self.config.delay_steps))
-        self._t_s = 0.0
+        self._step = 0
         self._place(np.array(state, dtype=float))
         return self.measure()
 
@@ -147,12 +147,13 @@ class Plant(ABC):
         cfg = self.config
         if cfg.wheel_slip_std:
             target = target * (1.0 - np.minimum(np.abs(self._rng.normal(0.0, cfg.wheel_slip_std, 2)), 1.0))
-        if cfg.stuck_wheel != "none" and cfg.stuck_from_s <= self._t_s < cfg.stuck_until_s:
+        t_s = self._step * self.dt_s + 1e-9        # counted, so 80 x 0.1 s is 8 s, not 7.99999
+        if cfg.stuck_wheel != "none" and cfg.stuck_from_s <= t_s < cfg.stuck_until_s:
             target = target.copy()
             target[0 if cfg.stuck_wheel == "left" else 1] = 0.0
             self.wheels[0 if cfg.stuck_wheel == "left" else 1] = 0.0
         self.wheels = self._advance(target)
-        self._t_s += self.dt_s
+        self._step += 1
         std = self.config.process_noise_std
         if any(std):
             self._perturb(self._rng.normal(0.0, std))
