@@ -71,3 +71,12 @@ def test_sweep_cli_with_an_existing_scheduler(tmp_path, capsys):
 def test_sweep_cli_bad_input(argv, expected, capsys):
     assert main(argv + ["--quiet"]) == 2
     assert expected in capsys.readouterr().err
+
+
+def test_weight_tuning_improves_the_cost():
+    from ddmpc.evaluation.tuning import tune_weights
+
+    result = tune_weights(["line"], "lmpc", max_evaluations=12)
+    assert result["evaluations"] <= 14
+    assert result["best_cost"] <= result["start_cost"]
+    assert result["improvement"] > 0.0

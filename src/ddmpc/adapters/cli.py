@@ -127,6 +127,12 @@ def _build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--plot", metavar="FILE", help="error distributions per scenario and controller")
     sw.add_argument("--quiet", action="store_true")
 
+    tune = sub.add_parser("tune", help="search controller weights over scenarios (SciPy Nelder-Mead)")
+    tune.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    tune.add_argument("--controller", default="nmpc-rti", choices=list(CONTROLLERS))
+    tune.add_argument("--evaluations", type=_positive_int, default=60, help="closed-loop evaluations")
+    tune.add_argument("--json", metavar="FILE")
+
     bench = sub.add_parser("bench", help="benchmarks")
     bench.add_argument("suite", choices=["tracking", "lmpc", "nav", "physics", "soak"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
@@ -397,6 +403,22 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _cmd_tune(args) -> int:
+    from ddmpc.evaluation.tuning import tune_weights
+
+    for name in args.scenarios:
+        load_scenario(name)
+    result = tune_weights(args.scenarios, args.controller, args.evaluations)
+    fmt = lambda w: f"q={[round(v, 4) for v in w['q']]} r={[round(v, 4) for v in w['r']]} " \
+                    f"r_delta={[round(v, 5) for v in w['r_delta']]}"  # noqa: E731
+    print(f"start: cost {result['start_cost']:.5f}  {fmt(result['start_weights'])}")
+    print(f"best:  cost {result['best_cost']:.5f}  {fmt(result['best_weights'])}")
+    print(f"improvement {result['improvement']:.1%} in {result['evaluations']} evaluations")
+    if args.json:
+        _write(args.json, json.dumps(_json_ready(result), indent=2))
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from ddmpc.bench import run_bench
 
@@ -411,7 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return {"run": _cmd_run, "list": _cmd_list, "bench": _cmd_bench,
-                "navigate": _cmd_navigate, "sweep": _cmd_sweep}[args.command](args)
+                "navigate": _cmd_navigate, "sweep": _cmd_sweep, "tune": _cmd_tune}[args.command](args)
     except ConfigError as exc:
         sys.stderr.write(f"ddmpc: error: {exc}\n")
         return 2

@@ -220,9 +220,10 @@ def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure
 
 def bench_soak(steps: int = 100_000, controller: str = "nmpc-rti", block: int = 10_000) -> dict:
     """Run one controller and the plant for ``steps`` control steps (a circle of many laps,
-    noise on) without recording the run; report, per block of steps, the median step time and
-    the memory in use, to show neither drifts."""
-    import tracemalloc
+    noise on) without recording the run; report, per block of steps, the median step time, the
+    resident memory and the number of live Python objects, to show that none of them drifts.
+    (No tracemalloc: tracing every allocation would slow the loop it measures tenfold.)"""
+    import gc
 
     from ddmpc.model import preset
     from ddmpc.reference import CircleReference, TrajectoryTracking
@@ -236,7 +237,6 @@ def bench_soak(steps: int = 100_000, controller: str = "nmpc-rti", block: int = 
                              "weights": {"q": [10, 10, 1], "r": [0.1, 0.1]}}, robot, dt)
     plant = KinematicPlant(robot, PlantConfig(measurement_noise_std=(0.002, 0.002, 0.005)), dt)
     obs = plant.reset([0.0, -1.0, 0.0], seed=1)
-    tracemalloc.start()
     rows = []
     times = np.empty(block)
     worst_error = 0.0
@@ -251,20 +251,20 @@ def bench_soak(steps: int = 100_000, controller: str = "nmpc-rti", block: int = 
             obs = plant.measure()
             if k > 200:
                 worst_error = max(worst_error, float(np.hypot(*(plant.state[:2] - window.states[0, :2]))))
-        current, _ = tracemalloc.get_traced_memory()
+        gc.collect()
         with open("/proc/self/statm") as fh:
             rss_mb = int(fh.read().split()[1]) * 4096 / 2**20
         rows.append({"steps": (b + 1) * block, "median_ms": float(np.median(times) * 1e3),
-                     "p99_ms": float(np.percentile(times, 99) * 1e3), "python_heap_mb": current / 2**20,
+                     "p99_ms": float(np.percentile(times, 99) * 1e3), "python_objects": len(gc.get_objects()),
                      "rss_mb": rss_mb})
-    tracemalloc.stop()
     print(f"\n### Soak: {steps} steps of {controller} (circle, noise on)\n")
-    print("| steps | median step (ms) | p99 (ms) | Python heap (MB) | RSS (MB) |")
+    print("| steps | median step (ms) | p99 (ms) | live Python objects | RSS (MB) |")
     print("|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['steps']} | {r['median_ms']:.3f} | {r['p99_ms']:.3f} | {r['python_heap_mb']:.2f} | {r['rss_mb']:.1f} |")
+        print(f"| {r['steps']} | {r['median_ms']:.3f} | {r['p99_ms']:.3f} | {r['python_objects']} | {r['rss_mb']:.1f} |")
     first, last = rows[0], rows[-1]
-    print(f"\nheap growth first->last block: {last['python_heap_mb'] - first['python_heap_mb']:+.3f} MB; "
+    print(f"\nRSS growth first->last block: {last['rss_mb'] - first['rss_mb']:+.2f} MB; "
+          f"live objects: {last['python_objects'] - first['python_objects']:+d}; "
           f"median step drift: {last['median_ms'] / first['median_ms'] - 1:+.1%}; "
           f"worst tracking error after start-up: {worst_error * 100:.2f} cm")
     return {"soak": rows, "worst_error_m": worst_error}
