@@ -6,9 +6,19 @@ import numpy as np
 
 from ddmpc.config import ConfigError, Scenario
 from ddmpc.control.registry import build_controller
-from ddmpc.reference import (CircleReference, CsvTrajectory, FigureEightReference, LineReference,
-                             PathTracking, PointTracking, Reference, SineReference, TrackingMode,
-                             TrajectoryTracking, WaypointReference)
+from ddmpc.reference import (
+    CircleReference,
+    CsvTrajectory,
+    FigureEightReference,
+    LineReference,
+    PathTracking,
+    PointTracking,
+    Reference,
+    SineReference,
+    TrackingMode,
+    TrajectoryTracking,
+    WaypointReference,
+)
 from ddmpc.sim import ClosedLoop, RunResult
 
 __all__ = ["build_reference", "build_tracking", "build_loop", "run_scenario"]

@@ -8,13 +8,14 @@ import pytest
 pytest.importorskip("mcap_ros2")
 rosbags = pytest.importorskip("rosbags")
 
+import dataclasses  # noqa: E402
+
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from ddmpc.adapters.cli import main  # noqa: E402
 from ddmpc.config import load_scenario  # noqa: E402
 from ddmpc.runner import run_scenario  # noqa: E402
-import dataclasses  # noqa: E402
 
 
 def test_run_bag_round_trip(tmp_path):

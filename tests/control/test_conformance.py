@@ -1,6 +1,5 @@
 """Every registered controller passes the same contract checks (in the spirit of check_env)."""
 
-import math
 
 import numpy as np
 import pytest
@@ -8,7 +7,7 @@ import pytest
 from ddmpc.control.base import SolveStatus
 from ddmpc.control.registry import CONTROLLERS, build_controller
 from ddmpc.model import preset
-from ddmpc.reference import RefWindow, SineReference, TrajectoryTracking
+from ddmpc.reference import SineReference, TrajectoryTracking
 
 BURGER = preset("burger")
 NAMES = sorted(CONTROLLERS)

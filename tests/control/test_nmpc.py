@@ -8,7 +8,7 @@ from ddmpc.control.registry import build_controller
 from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.metrics import compute_metrics
 from ddmpc.model import preset, wheels_to_twist, wrap_angle
-from ddmpc.reference import (CircleReference, PointTracking, SineReference, TrajectoryTracking)
+from ddmpc.reference import CircleReference, PointTracking, SineReference, TrajectoryTracking
 from ddmpc.sim import ClosedLoop
 
 BURGER = preset("burger")

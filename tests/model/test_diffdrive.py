@@ -5,9 +5,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ddmpc.model import (PRESETS, RobotParams, align_angles, discrete_jacobians, discrete_step, preset,
-                         rk4_step, twist_to_wheels, wheel_rates_to_speeds, wheel_speeds_to_rates,
-                         wheels_to_twist, wrap_angle)
+from ddmpc.model import (
+    PRESETS,
+    RobotParams,
+    align_angles,
+    discrete_jacobians,
+    discrete_step,
+    preset,
+    rk4_step,
+    twist_to_wheels,
+    wheel_rates_to_speeds,
+    wheel_speeds_to_rates,
+    wheels_to_twist,
+    wrap_angle,
+)
 
 finite = st.floats(-50, 50, allow_nan=False)
 
@@ -38,7 +49,7 @@ def test_jacobians_broadcast_over_a_horizon():
 
 
 def test_rk4_matches_exact_arc_for_constant_twist():
-    v, omega, dt, wheel_base = 0.2, 0.8, 0.1, 0.16
+    v, omega, wheel_base = 0.2, 0.8, 0.16
     u = twist_to_wheels([v, omega], wheel_base)
     x = np.array([0.3, -0.1, 0.5])
     t_total, n = 5.0, 50

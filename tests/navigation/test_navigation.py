@@ -11,7 +11,6 @@ from ddmpc.navigation import Footprint, NavConfig, navigate, parse_hacks
 from ddmpc.planning import from_ascii, load_barn
 from ddmpc.reference import LineReference, PathTracking
 from ddmpc.sim import ClosedLoop
-
 from tests.conftest import BARN_FILE
 
 L_CORRIDOR = """

@@ -4,10 +4,22 @@ import math
 import numpy as np
 import pytest
 
-from ddmpc.planning import (MapError, PlanningError, astar, corners, from_array, from_ascii, from_png,
-                            load_barn, random_grid, rounded_path, shortcut, speed_profile, polyline_path,
-                            variable_resolution)
-
+from ddmpc.planning import (
+    MapError,
+    PlanningError,
+    astar,
+    corners,
+    from_array,
+    from_ascii,
+    from_png,
+    load_barn,
+    polyline_path,
+    random_grid,
+    rounded_path,
+    shortcut,
+    speed_profile,
+    variable_resolution,
+)
 from tests.conftest import BARN_FILE
 
 

@@ -4,9 +4,17 @@ import numpy as np
 import pytest
 
 from ddmpc.model import rk4_step, twist_to_wheels, wrap_angle
-from ddmpc.reference import (CircleReference, CsvTrajectory, FigureEightReference, LineReference,
-                             PathTracking, PointTracking, SineReference, TrajectoryTracking,
-                             WaypointReference)
+from ddmpc.reference import (
+    CircleReference,
+    CsvTrajectory,
+    FigureEightReference,
+    LineReference,
+    PathTracking,
+    PointTracking,
+    SineReference,
+    TrajectoryTracking,
+    WaypointReference,
+)
 
 REFS = [
     SineReference(0.15, 0.5, 1.0, 30.0),

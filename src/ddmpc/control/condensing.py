@@ -168,22 +168,22 @@ def condense(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
                 val += p_mat[k, i, a] * acc_wr[i]
             g[2 * k + a] = 2.0 * val
 
-    # Hessian of the state cost: block (j, l), l >= j, uses the suffix sums at l.
+    # Hessian of the state cost: block (j, c), c >= j, uses the suffix sums at c.
     for j in range(f):
-        for l in range(j, f):
+        for c in range(j, f):
             for a in range(2):
-                pws = 0.0   # P_j[:, a]' SWD_l
+                pws = 0.0   # P_j[:, a]' SWD_c
                 for i in range(3):
-                    pws += p_mat[j, i, a] * swd[l, i]
+                    pws += p_mat[j, i, a] * swd[c, i]
                 for b in range(2):
                     val = 0.0
-                    wsp = 0.0   # SWD_l' P_l[:, b]
+                    wsp = 0.0   # SWD_c' P_c[:, b]
                     for i in range(3):
-                        val += p_mat[j, i, a] * sw[l, i] * p_mat[l, i, b]
-                        wsp += swd[l, i] * p_mat[l, i, b]
-                    val += pws * b2[l, b] + b2[j, a] * wsp + b2[j, a] * b2[l, b] * sdwd[l]
-                    h[2 * j + a, 2 * l + b] = 2.0 * val
-                    h[2 * l + b, 2 * j + a] = 2.0 * val
+                        val += p_mat[j, i, a] * sw[c, i] * p_mat[c, i, b]
+                        wsp += swd[c, i] * p_mat[c, i, b]
+                    val += pws * b2[c, b] + b2[j, a] * wsp + b2[j, a] * b2[c, b] * sdwd[c]
+                    h[2 * j + a, 2 * c + b] = 2.0 * val
+                    h[2 * c + b, 2 * j + a] = 2.0 * val
 
     # Input terms: R on u - u_ref, Rd on the input change; bounds.
     for k in range(f):

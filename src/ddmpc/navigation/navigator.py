@@ -39,8 +39,19 @@ from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.metrics import cross_track_errors_m, jerk, summary_stats_ms
 from ddmpc.model import RobotParams, wheels_to_twist
 from ddmpc.navigation.footprint import Footprint
-from ddmpc.planning import (OccupancyGrid, PlanningError, astar, corners, polyline_path, rounded_path,
-                            shortcut, speed_profile, turn_angles, uniform_resolution, variable_resolution)
+from ddmpc.planning import (
+    OccupancyGrid,
+    PlanningError,
+    astar,
+    corners,
+    polyline_path,
+    rounded_path,
+    shortcut,
+    speed_profile,
+    turn_angles,
+    uniform_resolution,
+    variable_resolution,
+)
 from ddmpc.reference import PathTracking
 from ddmpc.sim import ClosedLoop, PlantConfig, RunResult
 
@@ -168,7 +179,6 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
         path = rounded_path(vertices, radii)
     else:
         path = polyline_path(waypoints)
-    vertex_s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(vertices, axis=0).T))])
     vmax = robot.max_wheel_speed_mps
     accel = cfg.accel_fraction * robot.max_wheel_accel_mps2
     clearance = None

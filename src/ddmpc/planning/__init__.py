@@ -1,10 +1,26 @@
 """Planning on grid maps: occupancy grids, A*, shortcutting, waypoints and speed profiles."""
 
-from ddmpc.planning.grid import (BarnWorld, MapError, OccupancyGrid, from_array, from_ascii, from_png,
-                                 load_barn, load_map, random_grid)
+from ddmpc.planning.grid import (
+                                 BarnWorld,
+                                 MapError,
+                                 OccupancyGrid,
+                                 from_array,
+                                 from_ascii,
+                                 from_png,
+                                 load_barn,
+                                 load_map,
+                                 random_grid,
+)
 from ddmpc.planning.search import PlanningError, astar, line_of_sight, shortcut
-from ddmpc.planning.waypoints import (corners, polyline_path, rounded_path, speed_profile, turn_angles,
-                                      uniform_resolution, variable_resolution)
+from ddmpc.planning.waypoints import (
+                                 corners,
+                                 polyline_path,
+                                 rounded_path,
+                                 speed_profile,
+                                 turn_angles,
+                                 uniform_resolution,
+                                 variable_resolution,
+)
 
 __all__ = ["OccupancyGrid", "BarnWorld", "MapError", "from_array", "from_ascii", "from_png", "load_barn",
            "load_map", "random_grid", "PlanningError", "astar", "line_of_sight", "shortcut", "corners",

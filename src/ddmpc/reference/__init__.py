@@ -1,10 +1,16 @@
 """References (trajectories and paths) and the tracking modes that window them."""
 
-from ddmpc.reference.tracking import (PathTracking, PointTracking, RefWindow, TrackingMode,
-                                      TrajectoryTracking)
-from ddmpc.reference.trajectories import (CircleReference, CsvTrajectory, FigureEightReference,
-                                          LineReference, PathTable, Reference, SineReference,
-                                          WaypointReference)
+from ddmpc.reference.tracking import PathTracking, PointTracking, RefWindow, TrackingMode, TrajectoryTracking
+from ddmpc.reference.trajectories import (
+                                      CircleReference,
+                                      CsvTrajectory,
+                                      FigureEightReference,
+                                      LineReference,
+                                      PathTable,
+                                      Reference,
+                                      SineReference,
+                                      WaypointReference,
+)
 
 __all__ = ["Reference", "SineReference", "CircleReference", "FigureEightReference", "LineReference",
            "WaypointReference", "CsvTrajectory", "PathTable", "RefWindow", "TrackingMode",

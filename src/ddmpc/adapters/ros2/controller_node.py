@@ -16,19 +16,23 @@ at run time (``ros2 param set``) and take effect at the next tick, without a reb
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from ddmpc.adapters.ros2.messages import (array_to_path, make_twist, path_to_array, pose_from_odometry,
-                                          yaw_from_quaternion)
+from ddmpc.adapters.ros2.messages import (
+    array_to_path,
+    make_twist,
+    path_to_array,
+    pose_from_odometry,
+    yaw_from_quaternion,
+)
 from ddmpc.adapters.ros2.params import declare
+from ddmpc.adapters.ros2.runtime import run_node
 from ddmpc.control.registry import CONTROLLERS, build_controller
 from ddmpc.control.weights import MpcWeights
 from ddmpc.model import PRESETS, preset, wheels_to_twist
@@ -250,23 +254,7 @@ class ControllerNode(Node):
 
 
 def main(argv=None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        sys.stderr.write(f"ddmpc-ros2-controller: error: {exc}\n")
-        return 2
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    return run_node(ControllerNode, "ddmpc-ros2-controller", argv)
 
 
 if __name__ == "__main__":

@@ -8,16 +8,14 @@ kinematic plant (RK4, wheel limits, optional noise and delay) and publishes ``od
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
 from ddmpc.adapters.ros2.messages import odometry_msg
 from ddmpc.adapters.ros2.params import declare
+from ddmpc.adapters.ros2.runtime import run_node
 from ddmpc.model import PRESETS, preset, twist_to_wheels, wheels_to_twist
 from ddmpc.sim import KinematicPlant, PlantConfig
 
@@ -69,22 +67,7 @@ class SimNode(Node):
 
 
 def main(argv=None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        sys.stderr.write(f"ddmpc-ros2-sim: error: {exc}\n")
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    return run_node(SimNode, "ddmpc-ros2-sim", argv)
 
 
 if __name__ == "__main__":
