@@ -17,6 +17,7 @@ $(STAMP): $(PY) pyproject.toml
 demo: $(STAMP)
 	mkdir -p out
 	$(VENV)/bin/ddmpc run sine --plot out/sine.png --json out/sine.json --animate out/sine.gif
+	$(VENV)/bin/ddmpc navigate --map examples/maps/rooms.txt --plot out/navigate-rooms.png --json out/navigate-rooms.json
 	@echo "figures and metrics written under out/"
 
 test: $(STAMP)
