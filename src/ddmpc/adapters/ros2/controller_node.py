@@ -33,11 +33,10 @@ from ddmpc.adapters.ros2.messages import (
 )
 from ddmpc.adapters.ros2.params import declare
 from ddmpc.adapters.ros2.runtime import run_node
+from ddmpc.control.follower import PathFollower
 from ddmpc.control.registry import CONTROLLERS, build_controller
 from ddmpc.control.weights import MpcWeights
-from ddmpc.model import PRESETS, preset, wheels_to_twist
-from ddmpc.planning import polyline_path
-from ddmpc.reference import PathTracking, PointTracking
+from ddmpc.model import PRESETS, preset
 
 __all__ = ["ControllerNode", "main"]
 
@@ -58,9 +57,9 @@ class ControllerNode(Node):
         q = p("weights.q", [10.0, 10.0, 1.0], "state-error weights [x, y, theta] (runtime)")
         r = p("weights.r", [0.1, 0.1], "weights on u - u_ref, wheel speeds (runtime)")
         rd = p("weights.r_delta", [0.05, 0.05], "weights on input changes (runtime)")
-        self.speed_mps = p("reference_speed_mps", 0.15, "path-tracking reference speed (m/s)", lo=0.01, hi=5.0)
-        self.pos_tol = p("goal_position_tolerance_m", 0.02, "goal reached within this distance (m)", lo=0.001, hi=2.0)
-        self.yaw_tol = p("goal_heading_tolerance_rad", 0.0524, "goal reached within this heading error (rad)",
+        speed = p("reference_speed_mps", 0.15, "path-tracking reference speed (m/s)", lo=0.01, hi=5.0)
+        pos_tol = p("goal_position_tolerance_m", 0.02, "goal reached within this distance (m)", lo=0.001, hi=2.0)
+        yaw_tol = p("goal_heading_tolerance_rad", 0.0524, "goal reached within this heading error (rad)",
                          lo=0.001, hi=math.pi)
         self.odom_timeout_s = p("odom_timeout_s", 0.5, "odometry older than this stops the robot (s)", lo=0.05, hi=10.0)
         self.frame_id = p("frame_id", "odom", "frame of odometry, plans and goals", read_only=True)
@@ -76,6 +75,7 @@ class ControllerNode(Node):
                                             "weights": {"q": list(weights.q), "r": list(weights.r),
                                                         "r_delta": list(weights.r_delta)}}, self.robot, self.dt_s)
         self.weights = weights
+        self.follower = PathFollower(self.controller, speed, pos_tol, yaw_tol)
         self.grid = None
         if self.map_file:
             from ddmpc.planning import load_map
@@ -97,8 +97,6 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         self.state: np.ndarray | None = None
         self.last_odom_ns: int | None = None
-        self.mode = None
-        self.goal_reached = False
         self.timer = self.create_timer(self.dt_s, self._tick)
         self.get_logger().info(f"ddmpc controller: {self.controller.name} on {self.robot.name}, N={horizon}, "
                                f"dt={self.dt_s} s, frame '{self.frame_id}'")
@@ -124,17 +122,12 @@ class ControllerNode(Node):
     def _on_plan(self, msg: Path) -> None:
         if not self._frame_ok(msg.header.frame_id, "plan"):
             return
-        pts = path_to_array(msg)[:, :2]
-        if len(pts) < 2 or not np.all(np.isfinite(pts)):
-            self.get_logger().warning("ignoring plan: needs at least two finite poses")
+        try:
+            self.follower.set_plan(path_to_array(msg))
+        except ValueError as exc:
+            self.get_logger().warning(f"ignoring {exc}")
             return
-        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
-        if keep.sum() < 2:
-            self.get_logger().warning("ignoring plan: all poses coincide")
-            return
-        path = polyline_path(pts[keep])
-        self._start(PathTracking(path, self.speed_mps, self.robot.wheel_base_m, goal_tolerance_m=self.pos_tol))
-        self.get_logger().info(f"new plan: {len(msg.poses)} poses, {path.length_m:.2f} m")
+        self.get_logger().info(f"new plan: {len(msg.poses)} poses, {self.follower.mode.path.length_m:.2f} m")
 
     def _on_goal(self, msg: PoseStamped) -> None:
         if not self._frame_ok(msg.header.frame_id, "goal"):
@@ -153,16 +146,10 @@ class ControllerNode(Node):
             except PlanningError as exc:
                 self.get_logger().error(f"goal rejected: {exc}")
                 return
-            self._start(PathTracking(plan.path, self.speed_mps, self.robot.wheel_base_m,
-                                     goal_tolerance_m=self.pos_tol, speed_profile_mps=plan.speed_mps))
+            self.follower.set_plan(plan.path, plan.speed_mps)
         else:
-            self._start(PointTracking(goal, self.pos_tol, self.yaw_tol))
+            self.follower.set_goal(goal)
         self.get_logger().info(f"new goal: ({goal[0]:.2f}, {goal[1]:.2f}, {goal[2]:.2f})")
-
-    def _start(self, mode) -> None:
-        self.mode = mode
-        self.goal_reached = False
-        self.controller.reset()
 
     def _on_parameters(self, params) -> SetParametersResult:
         new = {"weights.q": list(self.weights.q), "weights.r": list(self.weights.r),
@@ -175,11 +162,11 @@ class ControllerNode(Node):
                                                f"{_WEIGHT_SIZES[param.name]} finite numbers >= 0")
                 new[param.name] = values
             elif param.name == "reference_speed_mps":
-                self.speed_mps = float(param.value)
+                self.follower.speed_mps = float(param.value)        # for the next plan
             elif param.name == "goal_position_tolerance_m":
-                self.pos_tol = float(param.value)
+                self.follower.position_tolerance_m = float(param.value)
             elif param.name == "goal_heading_tolerance_rad":
-                self.yaw_tol = float(param.value)
+                self.follower.heading_tolerance_rad = float(param.value)
             elif param.name == "odom_timeout_s":
                 self.odom_timeout_s = float(param.value)
         weights = MpcWeights(q=tuple(new["weights.q"]), r=tuple(new["weights.r"]), r_delta=tuple(new["weights.r_delta"]))
@@ -211,26 +198,19 @@ class ControllerNode(Node):
         now = self.get_clock().now().nanoseconds
         if self.last_odom_ns is None or (now - self.last_odom_ns) * 1e-9 > self.odom_timeout_s:
             self._publish(0.0, 0.0)
-            if self.mode is not None or self.last_odom_ns is not None:
+            if self.follower.mode is not None or self.last_odom_ns is not None:
                 self.get_logger().warning("odometry is stale: stopping", throttle_duration_sec=2.0)
             self._status(DiagnosticStatus.WARN, "stale odometry")
             return
-        if self.mode is None:
-            self._publish(0.0, 0.0)
-            self._status(DiagnosticStatus.OK, "idle")
-            return
         state = self.state
-        if self.mode.finished(0.0, state):
-            if not self.goal_reached:
-                self.get_logger().info("goal reached")
-            self.goal_reached = True
-            self._publish(0.0, 0.0)
-            self._status(DiagnosticStatus.OK, "goal reached")
-            return
-        window = self.mode.window(0.0, state, self.controller.horizon, self.dt_s)
-        u, record = self.controller.step(state, window)
-        v, omega = wheels_to_twist(u, self.robot.wheel_base_m)
+        was_reached = self.follower.goal_reached
+        v, omega, record, window = self.follower.compute_velocity_commands(state)
         self._publish(v, omega)
+        if record is None:
+            if self.follower.goal_reached and not was_reached:
+                self.get_logger().info("goal reached")
+            self._status(DiagnosticStatus.OK, "goal reached" if self.follower.goal_reached else "idle")
+            return
         stamp = self.get_clock().now().to_msg()
         if record.predicted is not None:
             self.pub_pred.publish(array_to_path(record.predicted, self.frame_id, stamp))
