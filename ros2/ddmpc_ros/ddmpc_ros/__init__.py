@@ -1,0 +1,1 @@
+"""Thin ament wrapper: the nodes live in the ddmpc package (pip install it into the same Python)."""
