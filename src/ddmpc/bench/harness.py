@@ -270,6 +270,40 @@ def bench_soak(steps: int = 100_000, controller: str = "nmpc-rti", block: int = 
     return {"soak": rows, "worst_error_m": worst_error}
 
 
+def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
+    """What each IPOPT setting of ``nmpc-ms`` buys on one task: cold start, warm primal only,
+    warm primal and dual (the default), and a looser tolerance."""
+    from ddmpc.control.nmpc import NmpcConfig, NonlinearMpc
+
+    scenario = load_scenario(task)
+    weights = MpcWeights(**scenario.controller.get("weights", {}))
+    variants = {
+        "cold start (tol 1e-8)": dict(warm_start=False),
+        "warm primal only": dict(warm_start=True, warm_start_duals=False),
+        "warm primal + dual (default)": dict(warm_start=True, warm_start_duals=True),
+        "warm primal + dual, tol 1e-6": dict(warm_start=True, warm_start_duals=True, tol=1e-6),
+    }
+    rows = []
+    for label, kw in variants.items():
+        for shooting in ("multiple", "single"):
+            ctrl = NonlinearMpc(scenario.robot, NmpcConfig(horizon=horizon, dt_s=scenario.dt_s, weights=weights,
+                                                           shooting=shooting, **kw))
+            loop = ClosedLoop(scenario.robot, ctrl, build_tracking(scenario), np.array(scenario.initial_state),
+                              scenario.duration_s, scenario.plant)
+            run = loop.run(seed=scenario.seed)
+            m = compute_metrics(run)
+            rows.append({"setting": label, "shooting": shooting, "median_ms": float(np.median(run.solve_time_s[1:]) * 1e3),
+                         "mean_iterations": float(np.mean(run.iterations[1:])),
+                         "rms_tracking_error_m": m["rms_tracking_error_m"]})
+    print(f"\n### IPOPT settings, {task} task, N = {horizon}\n")
+    print("| setting | shooting | median step (ms) | mean IPOPT iterations | RMS tracking error (m) |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['setting']} | {r['shooting']} | {r['median_ms']:.3f} | {r['mean_iterations']:.2f} | "
+              f"{r['rms_tracking_error_m']:.5f} |")
+    return {"machine": machine_info(), "ipopt": rows}
+
+
 def run_bench(suite: str) -> dict:
     """Run the named suite ('tracking', 'lmpc' or 'nav'), print its tables, return the results."""
     start = time.perf_counter()
@@ -279,6 +313,8 @@ def run_bench(suite: str) -> dict:
         results = bench_tracking()
     elif suite == "lmpc":
         results = bench_lmpc()
+    elif suite == "ipopt":
+        results = bench_ipopt()
     elif suite == "soak":
         results = bench_soak()
     elif suite == "physics":

@@ -43,7 +43,11 @@ class NmpcConfig:
     shooting : 'multiple' or 'single'.
     integrator : 'rk4' or 'euler' inside the prediction.
     max_iter : IPOPT iteration limit per step.
-    warm_start : start from the shifted previous solution (primal and dual).
+    warm_start : start from the shifted previous solution.
+    warm_start_duals : also pass the previous multipliers and use IPOPT's warm-start mode
+        (``warm_start_init_point``, small bound pushes, ``mu_init`` 1e-3); without it only the
+        primal guess is shifted and IPOPT starts its barrier from ``mu_init`` 0.1.
+    linear_solver : IPOPT's linear solver ('mumps' ships with CasADi).
     tol : IPOPT tolerance.
     n_obstacles : number of obstacle circles passed as parameters (0 = none).
     footprint_offsets_m : centres ``(c, 2)`` in the body frame of the circles that cover the
@@ -60,6 +64,8 @@ class NmpcConfig:
     integrator: str = "rk4"
     max_iter: int = 100
     warm_start: bool = True
+    warm_start_duals: bool = True
+    linear_solver: str = "mumps"
     tol: float = 1e-8
     n_obstacles: int = 0
     footprint_offsets_m: tuple = ((0.0, 0.0),)
@@ -110,6 +116,7 @@ class NonlinearMpc(Controller):
     def _build(self) -> None:
         cfg, robot = self.config, self.robot
         n, n_obs = cfg.horizon, cfg.n_obstacles
+        self._dual_warm = cfg.warm_start and cfg.warm_start_duals
         x0 = ca.SX.sym("x0", 3)
         xref = ca.SX.sym("xref", 3, n + 1)
         uref = ca.SX.sym("uref", 2, n)
@@ -189,10 +196,10 @@ class NonlinearMpc(Controller):
             "ipopt.max_iter": cfg.max_iter, "ipopt.tol": cfg.tol,
             "ipopt.acceptable_tol": 1e-6,
             # Warm starts are only worth it if IPOPT does not push the guess back into the interior.
-            "ipopt.warm_start_init_point": "yes" if cfg.warm_start else "no",
+            "ipopt.warm_start_init_point": "yes" if self._dual_warm else "no",
             "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
-            "ipopt.mu_init": 1e-3 if cfg.warm_start else 0.1,
-            "ipopt.linear_solver": "mumps",
+            "ipopt.mu_init": 1e-3 if self._dual_warm else 0.1,
+            "ipopt.linear_solver": cfg.linear_solver,
         }
         if math.isfinite(cfg.time_budget_s):
             opts["ipopt.max_wall_time"] = max(cfg.time_budget_s, 1e-6)
@@ -259,7 +266,7 @@ class NonlinearMpc(Controller):
         p = self._pack(state, ref)
         args = {"x0": self._initial_guess(state, ref), "p": p, "lbx": self._lbx, "ubx": self._ubx,
                 "lbg": self._lbg, "ubg": self._ubg}
-        if self._warm is not None and self.config.warm_start:
+        if self._warm is not None and self._dual_warm:
             args["lam_x0"] = self._warm["lam_x"]
             args["lam_g0"] = self._warm["lam_g"]
         sol = self.solver(**args)
