@@ -95,4 +95,6 @@ def compute_metrics(run, bound_tolerance_mps: float = 1e-6) -> dict:
         name = SolveStatus(s).name
         counts[name] = counts.get(name, 0) + 1
     metrics["status_counts"] = counts
+    if run.plant_fault is not None:
+        metrics["plant_fault_steps"] = int(np.count_nonzero(run.plant_fault))
     return metrics

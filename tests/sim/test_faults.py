@@ -18,7 +18,9 @@ def test_stuck_wheel_is_survived_and_recovered_from():
     run = run_scenario(faulty)
     assert run.steps == 300                                    # the loop ran to the end
     during = (run.t_s >= 8.0) & (run.t_s < 10.0)
-    assert np.all(run.wheels[during, 0] == 0.0)                 # the fault is in the record
+    assert np.all(run.wheels[during, 0] == 0.0)                 # the fault is in the record ...
+    assert np.array_equal(run.plant_fault, during)             # ... flagged step by step
+    assert compute_metrics(run)["plant_fault_steps"] == 20
     assert np.any(np.abs(run.commands[during, 0]) > 0.05)      # while the controller kept commanding
     err = np.hypot(*(run.states[:-1, :2] - run.reference_time[:, :2]).T)
     assert err[during].max() > 0.02                            # it did set the robot back

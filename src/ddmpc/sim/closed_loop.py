@@ -30,7 +30,8 @@ class RunResult:
     time-indexed reference or None; commands ``(n, 2)`` controller wheel speeds (m/s);
     wheels ``(n, 2)`` achieved wheel speeds; predicted ``(n, N+1, 3)`` (NaN where none);
     status ``(n,)`` :class:`SolveStatus` codes; solve_time_s, step_time_s ``(n,)``;
-    iterations ``(n,)``; messages: non-empty fallback reasons by step.
+    iterations ``(n,)``; plant_fault ``(n,)`` True where an injected plant fault acted;
+    messages: non-empty fallback reasons by step.
     """
 
     robot: RobotParams
@@ -49,6 +50,7 @@ class RunResult:
     step_time_s: np.ndarray
     iterations: np.ndarray
     path: PathTable | None
+    plant_fault: np.ndarray | None = None
     goal: np.ndarray | None = None
     finished: bool = False
     collided: bool = False
@@ -103,6 +105,7 @@ class ClosedLoop:
             "reference": np.zeros((n, 3)), "commands": np.zeros((n, 2)), "wheels": np.zeros((n, 2)),
             "predicted": np.full((n, h + 1, 3), np.nan), "status": np.zeros(n, dtype=int),
             "solve_time_s": np.zeros(n), "step_time_s": np.zeros(n), "iterations": np.zeros(n, dtype=int),
+            "plant_fault": np.zeros(n, dtype=bool),
         }
         self._rec["states"][0] = self.plant.state
         self._messages: dict[int, str] = {}
@@ -147,6 +150,7 @@ class ClosedLoop:
         rec["solve_time_s"][k] = record.solve_time_s
         rec["step_time_s"][k] = step_time
         rec["iterations"][k] = record.iterations
+        rec["plant_fault"][k] = self.plant.fault_active
         rec["states"][k + 1] = self.plant.state
         if record.message:
             self._messages[k] = record.message

@@ -98,6 +98,8 @@ class Plant(ABC):
         self.wheels = np.zeros(2)
         self._queue: deque[np.ndarray] = deque()
         self._step = 0
+        #: True while an injected plant fault (a stuck wheel) acts in the last step
+        self.fault_active = False
 
     @property
     @abstractmethod
@@ -148,7 +150,8 @@ class Plant(ABC):
         if cfg.wheel_slip_std:
             target = target * (1.0 - np.minimum(np.abs(self._rng.normal(0.0, cfg.wheel_slip_std, 2)), 1.0))
         t_s = self._step * self.dt_s + 1e-9        # counted, so 80 x 0.1 s is 8 s, not 7.99999
-        if cfg.stuck_wheel != "none" and cfg.stuck_from_s <= t_s < cfg.stuck_until_s:
+        self.fault_active = cfg.stuck_wheel != "none" and cfg.stuck_from_s <= t_s < cfg.stuck_until_s
+        if self.fault_active:
             target = target.copy()
             target[0 if cfg.stuck_wheel == "left" else 1] = 0.0
             self.wheels[0 if cfg.stuck_wheel == "left" else 1] = 0.0
