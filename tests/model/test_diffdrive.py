@@ -123,3 +123,11 @@ def test_vectorised_rollout_equals_stepping(method):
     for k in range(40):
         states.append(discrete_step(states[-1], u[k], 0.1, 0.16, method))
     np.testing.assert_allclose(rollout(x, u, 0.1, 0.16, method), np.array(states), atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)   # the first call loads the compiled function
+@given(st.floats(-1e4, 1e4, allow_nan=False))
+def test_compiled_wrap_agrees_with_wrap_angle(a):
+    from ddmpc.control.condensing import _wrap
+
+    assert _wrap(a) == pytest.approx(float(wrap_angle(a)), abs=1e-9) or abs(abs(_wrap(a)) - math.pi) < 1e-9

@@ -163,7 +163,46 @@ def bench_lmpc(horizons=HORIZONS, duration_s: float = 30.0) -> dict:
         r["speedup_vs_cvxpy"] = cvx["median_ms"] / r["median_ms"] if cvx else float("nan")
     cols = SCALING_COLUMNS[:4] + [("x faster than CVXPY", lambda r: f"{r['speedup_vs_cvxpy']:.1f}")] + SCALING_COLUMNS[4:]
     _print_table("LMPC step, sine task", rows, cols)
-    return {"machine": machine_info(), "lmpc": rows}
+    condensing = _bench_condensing(horizons)
+    return {"machine": machine_info(), "lmpc": rows, "condensing": condensing}
+
+
+def _bench_condensing(horizons, repeats: int = 300) -> list[dict]:
+    """The compiled condensing against the same H and g built with numpy from the tutorial's
+    lifted matrices (O, M), in the same run."""
+    from ddmpc.control.lmpc import LinearMpc, LmpcConfig, error_dynamics, lifted_matrices
+    from ddmpc.model import preset
+    from ddmpc.reference import SineReference, TrajectoryTracking
+
+    robot = preset("burger")
+    out = []
+    for n in horizons:
+        mpc = LinearMpc(robot, LmpcConfig(horizon=n, dt_s=0.1))
+        state = np.array([0.1, -0.1, 0.1])
+        window = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, 60.0), robot.wheel_base_m).window(1.0, state, n, 0.1)
+        w4 = mpc.stage_weights.q.reshape(-1)
+
+        def numpy_form():
+            a, b, c = error_dynamics(window, 0.1, robot.wheel_base_m)
+            o, m, w = lifted_matrices(a, b, n, c)
+            mw = m.T * w4
+            return mw @ m, mw @ (o @ (state - window.states[0]) + w)
+
+        timings = {}
+        for label, fn in (("compiled", lambda: mpc.condensed_qp(state, window)), ("numpy", numpy_form)):
+            fn()
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                fn()
+            timings[label] = (time.perf_counter() - t0) / repeats * 1e3
+        out.append({"horizon": n, "compiled_ms": timings["compiled"], "numpy_ms": timings["numpy"],
+                    "ratio": timings["numpy"] / timings["compiled"]})
+    print("\n### Condensing (linearise + lifted prediction + H, g), compiled vs numpy lifted form\n")
+    print("| N | compiled (ms) | numpy O, M form (ms) | ratio |")
+    print("|---|---|---|---|")
+    for r in out:
+        print(f"| {r['horizon']} | {r['compiled_ms']:.4f} | {r['numpy_ms']:.4f} | {r['ratio']:.1f}x |")
+    return out
 
 
 def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure-pursuit"), n_worlds: int = 3) -> dict:

@@ -29,6 +29,8 @@ _TWO_PI = 2.0 * math.pi
 
 @nb.njit(cache=True, inline="always")
 def _wrap(a):
+    """The compiled twin of :func:`ddmpc.model.wrap_angle` (numba cannot call the numpy one);
+    a test checks that both agree."""
     return a - _TWO_PI * math.floor((a + math.pi) / _TWO_PI)
 
 
