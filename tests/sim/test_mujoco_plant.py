@@ -56,3 +56,30 @@ def test_closed_loop_on_physics_tracks_the_sine(controller):
     assert m["solver_failures"] == 0
     assert m["rms_cross_track_error_m"] < 0.05
     assert m["final_position_error_m"] < 0.02
+
+
+def test_offscreen_render_to_gif(tmp_path):
+    """Rendering needs an offscreen GL (EGL here); the CLI sets MUJOCO_GL=egl in a fresh process."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run.gif"
+    proc = subprocess.run([sys.executable, "-m", "ddmpc", "run", "sine", "--plant", "mujoco", "--duration", "1",
+                           "--render", str(out), "--quiet"], capture_output=True, text=True, timeout=300)
+    if proc.returncode != 0 and "GL" in proc.stderr:
+        pytest.skip(f"no offscreen GL here: {proc.stderr.strip().splitlines()[-1]}")
+    assert proc.returncode == 0, proc.stderr
+    from PIL import Image
+
+    gif = Image.open(out)
+    assert gif.n_frames == 10 and gif.size == (320, 240)
+    gif.seek(5)
+    frame = np.asarray(gif.convert("RGB"), dtype=float)
+    assert frame.std() > 5.0          # a picture, not a blank frame
+
+
+def test_render_needs_the_physics_plant(capsys):
+    from ddmpc.adapters.cli import main
+
+    assert main(["run", "sine", "--duration", "1", "--render", "x.gif", "--quiet"]) == 2
+    assert "--render: needs the physics plant" in capsys.readouterr().err

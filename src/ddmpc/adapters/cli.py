@@ -84,6 +84,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plot", metavar="FILE", help="write the summary figure (PNG, PDF, SVG)")
     run.add_argument("--animate", metavar="FILE", help="write an animated GIF of the run")
     run.add_argument("--json", metavar="FILE", help="write the metrics as JSON ('-' for stdout)")
+    run.add_argument("--render", metavar="FILE.gif", help="with --plant mujoco: an offscreen-rendered GIF of "
+                     "the physics simulation (uses MUJOCO_GL=egl unless set)")
     run.add_argument("--bag", metavar="FILE.mcap", help="write odometry, commands, plan and predictions as a "
                      "ROS 2 bag (MCAP; needs the 'bags' extra)")
     run.add_argument("--quiet", action="store_true", help="no table, no progress bar")
@@ -209,11 +211,24 @@ def _cmd_run(args) -> int:
     from ddmpc.runner import build_loop
 
     scenario = _scenario_with_overrides(args)
+    if args.render:
+        if scenario.plant.model != "mujoco":
+            raise ConfigError("--render: needs the physics plant (--plant mujoco or plant.model: mujoco)")
+        import os
+
+        os.environ.setdefault("MUJOCO_GL", "egl")   # must precede the first import of mujoco
     loop = build_loop(scenario)
+    frames: list = []
+    every = max(1, int(round(0.1 / scenario.dt_s)))   # 10 frames per simulated second
+
+    def capture():
+        if args.render and loop._k % every == 0:
+            frames.append(loop.plant.render())
+
     # tqdm's delay keeps short runs silent: the bar appears only after 2 s.
     with tqdm(total=loop.n_steps, desc=scenario.name, unit="step", delay=2.0, leave=False,
               disable=args.quiet, file=sys.stderr) as bar:
-        result = loop.run(seed=scenario.seed, progress=bar.update)
+        result = loop.run(seed=scenario.seed, progress=lambda: (bar.update(), capture()))
     metrics = compute_metrics(result)
     metrics["scenario"] = scenario.name
     metrics["robot"] = scenario.robot.name
@@ -236,6 +251,12 @@ def _cmd_run(args) -> int:
 
         _ensure_parent(args.animate)
         animate_run(result, args.animate)
+    if args.render:
+        from PIL import Image
+
+        _ensure_parent(args.render)
+        images = [Image.fromarray(f) for f in frames]
+        images[0].save(args.render, save_all=True, append_images=images[1:], duration=100, loop=0)
     if args.bag:
         try:
             from ddmpc.adapters.bag import write_run_bag

@@ -47,10 +47,19 @@ def robot_mjcf(robot: RobotParams, wheel_base_scale: float = 1.0, wheel_radius_s
   <default>
     <geom friction="1.0 0.005 0.0001"/>
   </default>
+  <visual>
+    <global offwidth="640" offheight="480"/>
+  </visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.85 0.85 0.85" rgb2="0.7 0.7 0.7"/>
+    <material name="grid" texture="grid" texrepeat="40 40"/>
+  </asset>
   <worldbody>
-    <geom name="floor" type="plane" size="50 50 0.1" rgba="0.8 0.8 0.8 1"/>
+    <light pos="0 0 3" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="50 50 0.1" material="grid"/>
     <body name="chassis" pos="0 0 {r}">
       <freejoint name="root"/>
+      <camera name="track" mode="trackcom" pos="{-12 * r} {-12 * r} {12 * r}" xyaxes="1 -1 0 0.5 0.5 1"/>
       <geom name="chassis" type="box" size="{0.5 * body_len} {0.8 * half_track} 0.02" pos="{-0.25 * body_len} 0 0.03"
             mass="1.0" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0"/>
       <body name="wheel_left" pos="0 {half_track} 0">
@@ -108,6 +117,14 @@ class MujocoPlant(Plant):
         yaw = wrap_angle(s[2])
         self.data.qpos[3:7] = [math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)]
         self._mj.mj_forward(self.model, self.data)
+
+    def render(self, width: int = 320, height: int = 240) -> np.ndarray:
+        """An RGB frame ``(height, width, 3)`` from a camera following the robot. Offscreen
+        rendering needs ``MUJOCO_GL=egl`` (or ``osmesa``) set before mujoco is imported."""
+        if getattr(self, "_renderer", None) is None:
+            self._renderer = self._mj.Renderer(self.model, height, width)
+        self._renderer.update_scene(self.data, camera="track")
+        return self._renderer.render().copy()
 
     def _advance(self, target):
         # The command is a rim speed for the nominal radius: the motor turns at target / r_nominal
