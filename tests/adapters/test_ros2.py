@@ -109,10 +109,11 @@ def _send_goal(probe, x, y, yaw):
     probe.goal_pub.publish(g)
 
 
-def test_goal_is_reached_and_the_robot_stops(graph):
+def test_goal_is_reached_and_the_robot_stops(graph, tmp_path):
     start, probe = graph
     start("ddmpc.adapters.ros2.sim_node")
-    start("ddmpc.adapters.ros2.controller_node")
+    bag = tmp_path / "controller.mcap"
+    controller = start("ddmpc.adapters.ros2.controller_node", f"bag_path:={bag}")
     probe.wait_for_graph()
     goal = (0.6, 0.3, 1.0)
     _send_goal(probe, *goal)
@@ -124,6 +125,37 @@ def test_goal_is_reached_and_the_robot_stops(graph):
     assert abs(math.remainder(th - goal[2], 2 * math.pi)) < math.radians(4)
     late = [c for c in probe.cmds if c[0] > t_reached + 0.3]
     assert late and all(v == 0.0 and w == 0.0 for _, v, w in late)
+    # the node's own bag, closed on shutdown, holds what it did
+    controller.send_signal(signal.SIGINT)
+    controller.wait(timeout=10)
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/cmd_vel"] > 20 and counts["/odom"] > 10 and counts["/ddmpc/predicted_path"] > 10
+
+
+def test_goal_is_planned_around_an_obstacle_on_a_map(graph, tmp_path):
+    start, probe = graph
+    grid = tmp_path / "map.txt"
+    # 0.1 m cells, 14 rows (the first line is the top row): a wall at x in [0.5, 0.6] m,
+    # y in [0.1, 0.8] m, straight across the line from the start to the goal
+    rows = ["." * 20 for _ in range(14)]
+    for j in range(6, 13):
+        rows[j] = rows[j][:5] + "#" + rows[j][6:]
+    grid.write_text("\n".join(rows) + "\n")
+    start("ddmpc.adapters.ros2.sim_node", "initial_pose:=[0.25, 0.75, 0.0]")
+    start("ddmpc.adapters.ros2.controller_node", f"map_file:={grid}", "map_cell_size_m:=0.1",
+          "goal_position_tolerance_m:=0.05")
+    probe.wait_for_graph()
+    _send_goal(probe, 1.0, 0.75, 0.0)
+    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "goal reached", 90, "goal reached")
+    xy = np.array([(x, y) for _, x, y, _ in probe.odom])
+    assert np.hypot(xy[-1, 0] - 1.0, xy[-1, 1] - 0.75) < 0.06
+    crossing = xy[np.abs(xy[:, 0] - 0.55) < 0.03]
+    # it went round an end of the wall with the burger's 0.105 m radius to spare
+    assert len(crossing) and np.all((crossing[:, 1] > 0.8 + 0.105) | (crossing[:, 1] < 0.1 - 0.105))
 
 
 def test_path_is_tracked(graph):
