@@ -31,12 +31,11 @@ from ddmpc.adapters.ros2.messages import (
     pose_from_odometry,
     yaw_from_quaternion,
 )
-from ddmpc.adapters.ros2.params import declare
+from ddmpc.adapters.ros2.params import declare, declare_robot
 from ddmpc.adapters.ros2.runtime import run_node
 from ddmpc.control.follower import PathFollower
 from ddmpc.control.registry import CONTROLLERS, build_controller
 from ddmpc.control.weights import MpcWeights
-from ddmpc.model import PRESETS, preset
 
 __all__ = ["ControllerNode", "main"]
 
@@ -47,10 +46,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("ddmpc_controller", **kwargs)
         p = lambda *a, **k: declare(self, *a, **k)  # noqa: E731
-        robot_name = p("robot", "burger", f"robot preset: {', '.join(PRESETS)}", read_only=True)
-        if robot_name not in PRESETS:
-            raise ValueError(f"robot: unknown preset {robot_name!r}, allowed: {', '.join(PRESETS)}")
-        self.robot = preset(robot_name)
+        self.robot = declare_robot(self)
         kind = p("controller", "nmpc-rti", f"controller: {', '.join(CONTROLLERS)}", read_only=True)
         horizon = p("horizon", 20, "prediction horizon N (steps)", lo=1, hi=200, read_only=True)
         self.dt_s = p("dt_s", 0.1, "control period (s)", lo=0.01, hi=1.0, read_only=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-__all__ = ["declare"]
+__all__ = ["declare", "declare_robot"]
 
 
 def declare(node, name: str, default, description: str, *, lo=None, hi=None, read_only: bool = False):
@@ -17,3 +17,12 @@ def declare(node, name: str, default, description: str, *, lo=None, hi=None, rea
         elif isinstance(default, float):
             desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
     return node.declare_parameter(name, default, desc).value
+
+
+def declare_robot(node):
+    """Declare the read-only ``robot`` preset parameter (default burger); returns its
+    :class:`~ddmpc.model.RobotParams`, or raises ValueError naming the allowed presets."""
+    from ddmpc.model import PRESETS, preset
+
+    name = declare(node, "robot", "burger", f"robot preset: {', '.join(PRESETS)}", read_only=True)
+    return preset(name)      # raises "robot: unknown preset ..., allowed: ..."

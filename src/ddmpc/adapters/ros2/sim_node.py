@@ -14,9 +14,9 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
 from ddmpc.adapters.ros2.messages import odometry_msg
-from ddmpc.adapters.ros2.params import declare
+from ddmpc.adapters.ros2.params import declare, declare_robot
 from ddmpc.adapters.ros2.runtime import run_node
-from ddmpc.model import PRESETS, preset, twist_to_wheels, wheels_to_twist
+from ddmpc.model import twist_to_wheels, wheels_to_twist
 from ddmpc.sim import KinematicPlant, PlantConfig
 
 __all__ = ["SimNode", "main"]
@@ -26,10 +26,7 @@ class SimNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("ddmpc_sim", **kwargs)
         p = lambda *a, **k: declare(self, *a, **k)  # noqa: E731
-        name = p("robot", "burger", f"robot preset: {', '.join(PRESETS)}", read_only=True)
-        if name not in PRESETS:
-            raise ValueError(f"robot: unknown preset {name!r}, allowed: {', '.join(PRESETS)}")
-        self.robot = preset(name)
+        self.robot = declare_robot(self)
         rate = p("rate_hz", 50.0, "odometry rate and integration step (Hz)", lo=1.0, hi=1000.0, read_only=True)
         pose = p("initial_pose", [0.0, 0.0, 0.0], "start pose [x_m, y_m, theta_rad]", read_only=True)
         noise = p("odom_noise_std", [0.0, 0.0, 0.0], "pose noise std [m, m, rad]", read_only=True)
