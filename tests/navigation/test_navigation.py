@@ -117,13 +117,16 @@ def test_navigate_cli_writes_the_metrics(tmp_path):
     m.write_text("#######\n#S....#\n#####.#\n#####G#\n#######\n")
     out = tmp_path / "nav.json"
     assert main(["navigate", "--map", str(m), "--cell-size", "0.5", "--json", str(out),
-                 "--plot", str(tmp_path / "nav.png"), "--quiet"]) == 0
+                 "--plot", str(tmp_path / "nav.png"), "--animate", str(tmp_path / "nav.gif"), "--quiet"]) == 0
     metrics = json.loads(out.read_text())
     for key in ("success", "collided", "timed_out", "time_to_goal_s", "path_length_m", "rms_cross_track_error_m",
                 "min_clearance_m", "rms_linear_jerk", "rms_angular_jerk", "mean_speed_mps", "step_time_ms"):
         assert key in metrics
     assert metrics["success"] and not metrics["collided"]
     assert (tmp_path / "nav.png").stat().st_size > 10_000
+    from PIL import Image
+
+    assert 1 < Image.open(tmp_path / "nav.gif").n_frames <= 300
 
 
 @pytest.mark.parametrize("argv, expected", [

@@ -379,7 +379,7 @@ def _cmd_navigate(args) -> int:
         from ddmpc.adapters.plots import animate_run
 
         _ensure_parent(args.animate)
-        animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate)
+        animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate, grid=grid)
     return 0
 
 

@@ -80,9 +80,26 @@ def _robot_outline(pose, radius_m: float) -> np.ndarray:
     return np.vstack([circle, pose[:2], nose])
 
 
-def animate_run(run, path: str, fps: int = 20, max_frames: int = 300) -> None:
-    """Write an animated GIF of the robot, its trail and its predicted horizon to ``path``."""
+def _draw_map(ax, grid) -> None:
+    from matplotlib.patches import Circle, Rectangle
+
+    x0, x1, y0, y1 = grid.extent_m
+    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="k", lw=1))
+    if grid.circles is not None:
+        for cx, cy, r in grid.circles:
+            ax.add_patch(Circle((cx, cy), r, color="0.3"))
+    else:
+        for i, j in np.argwhere(grid.occupied):
+            ax.add_patch(Rectangle(grid.origin_m + np.array([i, j]) * grid.cell_size_m, grid.cell_size_m,
+                                   grid.cell_size_m, color="0.3"))
+
+
+def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None) -> None:
+    """Write an animated GIF of the robot, its trail and its predicted horizon to ``path``
+    (over the map ``grid`` when given)."""
     fig, ax = plt.subplots(figsize=(6, 6))
+    if grid is not None:
+        _draw_map(ax, grid)
     if run.path is not None:
         ax.plot(run.path.xy_m[:, 0], run.path.xy_m[:, 1], "k--", lw=1)
     if run.goal is not None:
@@ -95,7 +112,7 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300) -> None:
     body, = ax.plot([], [], "C0", lw=2)
     pred, = ax.plot([], [], "C3.-", lw=1, ms=3, label="predicted horizon")
     ax.legend(loc="upper right", fontsize=8)
-    stride = max(1, run.steps // max_frames)
+    stride = max(1, math.ceil(run.steps / max_frames))
     frames = list(range(0, run.steps, stride))
     r = run.robot.footprint_radius_m
 
@@ -115,18 +132,9 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300) -> None:
 
 def plot_navigation(result, grid, title: str = ""):
     """The map, the planned path, the waypoints kept, the reference and the driven path."""
-    from matplotlib.patches import Circle, Rectangle
-
     fig, ax = plt.subplots(figsize=(8, 8), constrained_layout=True)
     x0, x1, y0, y1 = grid.extent_m
-    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="k", lw=1))
-    if grid.circles is not None:
-        for cx, cy, r in grid.circles:
-            ax.add_patch(Circle((cx, cy), r, color="0.3"))
-    else:
-        for i, j in np.argwhere(grid.occupied):
-            ax.add_patch(Rectangle(grid.origin_m + np.array([i, j]) * grid.cell_size_m, grid.cell_size_m,
-                                   grid.cell_size_m, color="0.3"))
+    _draw_map(ax, grid)
     plan, run = result.plan, result.run
     ax.plot(plan.vertices[:, 0], plan.vertices[:, 1], "k--", lw=1, label="planned path (A*)")
     ax.plot(plan.waypoints[:, 0], plan.waypoints[:, 1], "o", color="C2", ms=3, label="waypoints kept")
