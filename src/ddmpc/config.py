@@ -275,8 +275,12 @@ def builtin_scenarios() -> dict[str, Path]:
     return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir() if str(p).endswith(".yaml")}
 
 
-def load_scenario(name_or_path: str) -> Scenario:
-    """Load a built-in scenario by name, or a YAML file by path."""
+def load_scenario(name_or_path: str, overrides: dict | None = None) -> Scenario:
+    """Load a built-in scenario by name, or a YAML file by path.
+
+    ``overrides`` (e.g. from the command line) are merged into the file's mapping before it is
+    validated, so they meet the same checks: top-level keys replace the file's, and the
+    ``controller`` and ``plant`` mappings are merged key by key."""
     builtins = builtin_scenarios()
     path = builtins.get(name_or_path, Path(name_or_path))
     if not path.exists():
@@ -298,5 +302,13 @@ def load_scenario(name_or_path: str) -> Scenario:
         ref = data["reference"]
         if ref.get("type") == "csv" and isinstance(ref.get("file"), str) and not Path(ref["file"]).is_absolute():
             ref["file"] = str((path.parent / ref["file"]).resolve())
+    for key, value in (overrides or {}).items():
+        if key in ("controller", "plant") and isinstance(value, dict):
+            section = data.get(key, {}) if isinstance(data, dict) else {}
+            if not isinstance(section, dict):
+                raise ConfigError(f"{key}: must be a mapping")
+            value = {**section, **value}
+        if isinstance(data, dict):
+            data[key] = value
     return scenario_from_dict(data, source=str(path))
 

@@ -67,7 +67,7 @@ def compute_metrics(run, bound_tolerance_mps: float = 1e-6) -> dict:
         metrics["max_cross_track_error_m"] = float(cte.max()) if cte.size else 0.0
         final_target = run.path.xy_m[-1]
     else:
-        final_target = run.goal[:2] if run.goal is not None else run.reference[-1, :2]
+        final_target = run.reference[-1, :2]
     if run.reference_time is not None:
         # states[k] and reference_time[k] are both at time k dt
         err = run.states[:-1, :2] - run.reference_time[:, :2]

@@ -62,13 +62,15 @@ def build_tracking(scenario: Scenario) -> TrackingMode:
     return TrajectoryTracking(reference, robot.wheel_base_m)
 
 
-def build_loop(scenario: Scenario) -> ClosedLoop:
-    """Controller, tracking mode and plant of ``scenario``, ready to ``run``."""
+def build_loop(scenario: Scenario, controller=None) -> ClosedLoop:
+    """Controller, tracking mode and plant of ``scenario``, ready to ``run``; ``controller``
+    replaces the scenario's own (benchmarks pass external baselines this way)."""
     tracking = build_tracking(scenario)
-    try:
-        controller = build_controller(scenario.controller, scenario.robot, scenario.dt_s)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+    if controller is None:
+        try:
+            controller = build_controller(scenario.controller, scenario.robot, scenario.dt_s)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     if isinstance(tracking, PointTracking) and not getattr(controller, "supports_point_tracking", True):
         raise ConfigError(f"tracking.mode: 'point' needs a nonlinear controller; {controller.name!r} linearises "
                           "about the reference, which is uncontrollable at rest")

@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from ddmpc.config import ConfigError, builtin_scenarios, load_scenario, scenario_from_dict
+from ddmpc.config import ConfigError, builtin_scenarios, load_scenario
 from ddmpc.model import PRESETS
 
 __all__ = ["main"]
@@ -142,38 +142,15 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _scenario_with_overrides(args):
-    scenario = load_scenario(args.scenario)
-    if not any(getattr(args, k) is not None for k in ("controller", "robot", "horizon", "dt", "duration", "seed",
-                                                      "plant")):
-        return scenario
-    # Re-validate the merged mapping so overrides meet the same checks as the file.
-    import yaml
-
-    path = builtin_scenarios().get(args.scenario, Path(args.scenario))
-    data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    data.setdefault("controller", {})
-    if not isinstance(data["controller"], dict):
-        raise ConfigError("controller: must be a mapping")
-    if args.controller is not None:
-        data["controller"]["type"] = args.controller
-    if args.horizon is not None:
-        data["controller"]["horizon"] = args.horizon
-    if args.robot is not None:
-        data["robot"] = args.robot
-    if args.dt is not None:
-        data["dt_s"] = args.dt
-    if args.duration is not None:
-        data["duration_s"] = args.duration
-    if args.seed is not None:
-        data["seed"] = args.seed
+    """The scenario with the command line's options merged in (validated like the file)."""
+    controller = {k: v for k, v in (("type", args.controller), ("horizon", args.horizon)) if v is not None}
+    overrides = {k: v for k, v in (("robot", args.robot), ("dt_s", args.dt), ("duration_s", args.duration),
+                                   ("seed", args.seed)) if v is not None}
+    if controller:
+        overrides["controller"] = controller
     if args.plant is not None:
-        if not isinstance(data.get("plant", {}), dict):
-            raise ConfigError("plant: must be a mapping")
-        data["plant"] = {**data.get("plant", {}), "model": args.plant}
-    ref = data.get("reference")
-    if isinstance(ref, dict) and ref.get("type") == "csv" and isinstance(ref.get("file"), str):
-        ref["file"] = str((path.parent / ref["file"]).resolve())
-    return scenario_from_dict(data, source=str(path))
+        overrides["plant"] = {"model": args.plant}
+    return load_scenario(args.scenario, overrides)
 
 
 def _print_table(scenario, metrics: dict) -> None:

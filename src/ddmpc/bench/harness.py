@@ -20,8 +20,7 @@ from ddmpc.config import load_scenario
 from ddmpc.control.registry import build_controller
 from ddmpc.control.weights import MpcWeights
 from ddmpc.metrics import compute_metrics
-from ddmpc.runner import build_tracking
-from ddmpc.sim import ClosedLoop
+from ddmpc.runner import build_loop
 
 __all__ = ["run_bench", "machine_info"]
 
@@ -73,9 +72,7 @@ def _run_case(task: str, name: str, horizon: int, duration_s: float | None = Non
         controller = _external(name, scenario.robot, horizon, scenario.dt_s, weights)
         if controller is None:
             return None
-    loop = ClosedLoop(scenario.robot, controller, build_tracking(scenario), np.array(scenario.initial_state),
-                      scenario.duration_s, scenario.plant)
-    run = loop.run(seed=scenario.seed)
+    run = build_loop(scenario, controller).run(seed=scenario.seed)
     m = compute_metrics(run)
     times_ms = run.solve_time_s[1:] * 1e3
     return {"task": task, "controller": name, "horizon": horizon,
@@ -226,10 +223,7 @@ def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure
                 scenario = load_scenario(task)
                 scenario = dataclasses.replace(scenario, plant=PlantConfig(model=model),
                                                controller={**scenario.controller, "type": name})
-                loop = ClosedLoop(scenario.robot, build_controller(scenario.controller, scenario.robot, scenario.dt_s),
-                                  build_tracking(scenario), np.array(scenario.initial_state), scenario.duration_s,
-                                  scenario.plant)
-                m = compute_metrics(loop.run(seed=scenario.seed))
+                m = compute_metrics(build_loop(scenario).run(seed=scenario.seed))
                 row[f"{model}_rms_m"] = m.get("rms_tracking_error_m", float("nan"))
                 row[f"{model}_cte_m"] = m["rms_cross_track_error_m"]
             rows.append(row)
@@ -327,9 +321,7 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
         for shooting in ("multiple", "single"):
             ctrl = NonlinearMpc(scenario.robot, NmpcConfig(horizon=horizon, dt_s=scenario.dt_s, weights=weights,
                                                            shooting=shooting, **kw))
-            loop = ClosedLoop(scenario.robot, ctrl, build_tracking(scenario), np.array(scenario.initial_state),
-                              scenario.duration_s, scenario.plant)
-            run = loop.run(seed=scenario.seed)
+            run = build_loop(scenario, ctrl).run(seed=scenario.seed)
             m = compute_metrics(run)
             rows.append({"setting": label, "shooting": shooting, "median_ms": float(np.median(run.solve_time_s[1:]) * 1e3),
                          "mean_iterations": float(np.mean(run.iterations[1:])),

@@ -41,10 +41,10 @@ class PathFollower:
             pts = np.asarray(path, dtype=float)[:, :2]
             if len(pts) < 2 or not np.all(np.isfinite(pts)):
                 raise ValueError("plan: needs at least two finite points")
-            keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
-            if keep.sum() < 2:
-                raise ValueError("plan: all points coincide")
-            path = polyline_path(pts[keep])
+            try:
+                path = polyline_path(pts)
+            except ValueError:
+                raise ValueError("plan: all points coincide") from None
         self._start(PathTracking(path, self.speed_mps, self.controller.robot.wheel_base_m,
                                  goal_tolerance_m=self.position_tolerance_m, speed_profile_mps=speed_profile_mps))
 

@@ -155,9 +155,8 @@ class LinearMpc(Controller):
             t[2 * k:2 * k + 2, 2 * j:2 * j + 2] = np.eye(2)
         self._t = t
         # Differencing D: Delta_k = u_k - u_{k-1}.
-        self._d = np.eye(2 * f) - np.eye(2 * f, k=-2)
+        d = np.eye(2 * f) - np.eye(2 * f, k=-2)
         self.set_weights(config.weights)
-        d = self._d
         # Rate rows: Delta_k for k < v in terms of z, bounds shifted by the reference's change.
         self._a_rate = (d @ t)[: 2 * v]
         self._rate_max = robot.max_wheel_accel_mps2 * config.dt_s

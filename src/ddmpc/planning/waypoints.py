@@ -92,18 +92,13 @@ def variable_resolution(vertices_m: np.ndarray, dense_m: float = 0.1, sparse_m: 
 def polyline_path(waypoints_m: np.ndarray, spacing_m: float = 0.01) -> PathTable:
     """A dense :class:`PathTable` along the polyline: headings of the segments (a step at
     each corner, unwrapped), zero curvature on the straight pieces."""
-    w = np.asarray(waypoints_m, dtype=float)
+    w = np.asarray(waypoints_m, dtype=float)[:, :2]
+    # repeated points would give zero-length segments without a heading: drop them
+    w = w[np.concatenate([[True], np.hypot(*np.diff(w, axis=0).T) > 1e-9])]
+    if len(w) < 2:
+        raise ValueError("waypoints: need at least two distinct points")
     seg = np.diff(w, axis=0)
     lengths = np.hypot(seg[:, 0], seg[:, 1])
-    keep = lengths > 1e-9
-    seg, lengths = seg[keep], lengths[keep]
-    starts = np.vstack([w[:1], w[1:][keep]])[:-1] if keep.all() else None
-    if starts is None:
-        pts = [w[0]]
-        for p in w[1:]:
-            if np.hypot(*(p - pts[-1])) > 1e-9:
-                pts.append(p)
-        return polyline_path(np.array(pts), spacing_m)
     headings = np.unwrap(np.arctan2(seg[:, 1], seg[:, 0]))
     s_vertices = np.concatenate([[0.0], np.cumsum(lengths)])
     n = max(2, int(math.ceil(s_vertices[-1] / spacing_m)) + 1)
@@ -202,7 +197,6 @@ def speed_profile(path: PathTable, v_max_mps: float, accel_mps2: float, corner_s
     ds = np.diff(s)
     for i in range(len(s) - 2, -1, -1):          # decelerate into each limit
         v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * accel_mps2 * ds[i]))
-    v[0] = min(v[0], max(min_speed_mps, v[0]))
     for i in range(1, len(s)):                    # accelerate out of each limit
         v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * accel_mps2 * ds[i - 1]))
     v[:-1] = np.maximum(v[:-1], min_speed_mps)

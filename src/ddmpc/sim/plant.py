@@ -174,10 +174,6 @@ class KinematicPlant(Plant):
     def state(self) -> np.ndarray:
         return self._state
 
-    @state.setter
-    def state(self, value) -> None:
-        self._state = np.asarray(value, dtype=float)
-
     def _place(self, state):
         self._state = state
 
