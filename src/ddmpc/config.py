@@ -53,6 +53,11 @@ def _vector(value: Any, where: str, size: int | None = None, *, nonneg: bool = F
     return [_number(v, f"{where}[{i}]", lo=0.0 if nonneg else None) for i, v in enumerate(value)]
 
 
+def _within(values: list[float], where: str, bound: float) -> None:
+    if any(abs(v) > bound for v in values):
+        raise ConfigError(f"{where}: coordinates must be within +-{bound:g} m, got {values!r}")
+
+
 def _mapping(value: Any, where: str, allowed: set[str]) -> dict:
     if not isinstance(value, dict):
         raise ConfigError(f"{where}: must be a mapping, got {type(value).__name__}")
@@ -68,6 +73,11 @@ def _choice(value: Any, where: str, allowed) -> str:
     return value
 
 
+#: bounds on what a run records: steps, and steps x (horizon + 1) predicted poses
+MAX_STEPS = 1e6
+MAX_PREDICTED_POSES = 5e7
+
+
 # --- schema -----------------------------------------------------------------------------
 
 REFERENCE_TYPES: dict[str, dict[str, Any]] = {
@@ -80,6 +90,9 @@ REFERENCE_TYPES: dict[str, dict[str, Any]] = {
     "waypoints": {"points": None, "speed_mps": 0.15},
     "csv": {"file": None},
 }
+#: upper bounds of reference numbers (others: 1e4, in their unit), so that no file can ask
+#: for a path longer than the sample bound (10 km) or a frequency no robot could follow
+_REFERENCE_LIMITS = {"speed_mps": 100.0, "laps": 1000.0, "period_s": 1e6, "frequency_rad_per_m": 1e3}
 TRACKING_MODES = ("trajectory", "path", "point")
 _TOP_KEYS = {"name", "description", "robot", "dt_s", "duration_s", "initial_state", "reference",
              "tracking", "controller", "plant", "seed"}
@@ -145,10 +158,15 @@ def _reference(spec: Any, needed: bool) -> dict:
             raise ConfigError(f"{where}: required for reference type {rtype!r}")
         if key in ("center", "origin", "start"):
             out[key] = _vector(value, where, 2)
+            _within(out[key], where, 1e6)
         elif key == "points":
             if not isinstance(value, list) or len(value) < 2:
                 raise ConfigError(f"{where}: must be a list of at least two [x, y] pairs")
+            if len(value) > 100_000:
+                raise ConfigError(f"{where}: at most 100000 points, got {len(value)}")
             out[key] = [_vector(p, f"{where}[{i}]", 2) for i, p in enumerate(value)]
+            for i, p in enumerate(out[key]):
+                _within(p, f"{where}[{i}]", 1e6)
         elif key == "clockwise":
             if not isinstance(value, bool):
                 raise ConfigError(f"{where}: must be true or false, got {value!r}")
@@ -158,9 +176,9 @@ def _reference(spec: Any, needed: bool) -> dict:
                 raise ConfigError(f"{where}: must be a file path, got {value!r}")
             out[key] = value
         elif key in ("start_angle_rad", "heading_rad"):
-            out[key] = _number(value, where)
+            out[key] = _number(value, where, lo=-1e3, hi=1e3)
         else:
-            out[key] = _number(value, where, lo=0.0, lo_open=True)
+            out[key] = _number(value, where, lo=0.0, lo_open=True, hi=_REFERENCE_LIMITS.get(key, 1e4))
     return out
 
 
@@ -215,6 +233,8 @@ def _controller(spec: Any) -> dict:
 
 
 def _plant(spec: Any) -> PlantConfig:
+    if isinstance(spec, str):          # the documented shorthand: ``plant: mujoco``
+        spec = {"model": spec}
     spec = _mapping(spec if spec is not None else {}, "plant", _PLANT_KEYS)
     kw: dict[str, Any] = {}
     if "substeps" in spec:
@@ -251,21 +271,27 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
         raise ConfigError(f"scenario: must be a mapping of keys, got {type(data).__name__}")
     _mapping(data, "scenario", _TOP_KEYS)
     dt = _number(data.get("dt_s", 0.1), "dt_s", lo=0.0, lo_open=True, hi=10.0)
-    duration = _number(data.get("duration_s", 30.0), "duration_s", lo=0.0, lo_open=True, hi=1e6)
+    duration = _number(data.get("duration_s", 30.0), "duration_s", lo=0.0, lo_open=True, hi=1e5)
     if duration < dt:
         raise ConfigError(f"duration_s: must be at least dt_s = {dt:g}, got {duration:g}")
-    if duration / dt > 1e7:
-        raise ConfigError(f"duration_s: at most 1e7 control steps, got {duration / dt:.3g}")
+    if duration / dt > MAX_STEPS:
+        raise ConfigError(f"duration_s: at most {MAX_STEPS:g} control steps (duration_s / dt_s), "
+                          f"got {duration / dt:.3g}")
     tracking_spec = data.get("tracking")
     mode = tracking_spec.get("mode", "trajectory") if isinstance(tracking_spec, dict) else "trajectory"
     reference = _reference(data.get("reference"), needed=mode != "point")
     name = data.get("name", Path(source).stem if source else "scenario")
     seed = _number(data.get("seed", 0), "seed", lo=0, hi=2**63 - 1, integer=True)
+    controller = _controller(data.get("controller"))
+    if duration / dt * (controller["horizon"] + 1) > MAX_PREDICTED_POSES:
+        raise ConfigError(f"duration_s: {duration / dt:.3g} steps x horizon {controller['horizon']} would record "
+                          f"{duration / dt * (controller['horizon'] + 1):.3g} predicted poses; at most "
+                          f"{MAX_PREDICTED_POSES:g} (shorten the run or the horizon)")
     return Scenario(
         name=str(name), robot=_robot(data.get("robot", "burger")), dt_s=dt, duration_s=duration,
         initial_state=tuple(_vector(data.get("initial_state", [0.0, 0.0, 0.0]), "initial_state", 3)),
         reference=reference, tracking=_tracking(tracking_spec, reference),
-        controller=_controller(data.get("controller")), plant=_plant(data.get("plant")),
+        controller=controller, plant=_plant(data.get("plant")),
         seed=seed, description=str(data.get("description", "")), source=source)
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -14,25 +12,43 @@ __all__ = ["cross_track_errors_m", "jerk", "summary_stats_ms", "compute_metrics"
 
 
 def cross_track_errors_m(xy_m: np.ndarray, path_xy_m: np.ndarray) -> np.ndarray:
-    """Distance ``(n,)`` (m) from each point of ``xy_m`` ``(n, 2)`` to the polyline ``path_xy_m``.
+    """True distance ``(n,)`` (m) from each point of ``xy_m`` ``(n, 2)`` to the polyline ``path_xy_m``.
 
-    The nearest vertex is found with a KD-tree; the distance is then taken to the two
-    segments that meet there, so it is exact for a polyline, not only vertex-accurate.
+    The distance to a segment is at most the distance ``r`` to the nearest vertex, so only
+    segments with an end within ``r + L`` (``L`` the longest segment) can be nearer; those are
+    found with a KD-tree and measured exactly. Dense paths give a few candidates per point,
+    sparse polylines (a handful of long segments) fall back to all of them.
     """
-    xy = np.asarray(xy_m, dtype=float)
-    path = np.asarray(path_xy_m, dtype=float)
-    if len(path) == 1:
+    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    path = np.asarray(path_xy_m, dtype=float).reshape(-1, 2)
+    if len(path) == 1 or len(xy) == 0:
         return np.hypot(*(xy - path[0]).T)
-    _, idx = cKDTree(path).query(xy)
-    best = np.full(len(xy), np.inf)
-    for lo in (idx - 1, idx):
-        lo = np.clip(lo, 0, len(path) - 2)
-        a, b = path[lo], path[lo + 1]
-        ab = b - a
+    a_all, b_all = path[:-1], path[1:]
+    longest = float(np.max(np.hypot(*(b_all - a_all).T)))
+    tree = cKDTree(path)
+    r, _ = tree.query(xy)
+    best = r.copy()
+    # candidate (point, segment) pairs, processed in bounded chunks of points
+    chunk = max(1, 2_000_000 // max(1, len(path)))
+    for lo in range(0, len(xy), chunk):
+        pts = xy[lo:lo + chunk]
+        near = tree.query_ball_point(pts, r[lo:lo + chunk] + longest + 1e-12)
+        counts = np.fromiter((len(n) for n in near), dtype=int, count=len(near))
+        if not counts.sum():
+            continue
+        p_idx = np.repeat(np.arange(len(pts)), counts)
+        v_idx = np.concatenate([np.asarray(n, dtype=int) for n in near if len(n)])
+        # a vertex belongs to the segments before and after it
+        seg = np.concatenate([v_idx - 1, v_idx])
+        p_idx = np.concatenate([p_idx, p_idx])
+        keep = (seg >= 0) & (seg < len(path) - 1)
+        seg, p_idx = seg[keep], p_idx[keep]
+        a, ab = a_all[seg], b_all[seg] - a_all[seg]
+        q = pts[p_idx]
         denom = np.maximum(np.sum(ab * ab, axis=1), 1e-18)
-        s = np.clip(np.sum((xy - a) * ab, axis=1) / denom, 0.0, 1.0)
-        d = np.hypot(*(a + s[:, None] * ab - xy).T)
-        best = np.minimum(best, d)
+        s = np.clip(np.sum((q - a) * ab, axis=1) / denom, 0.0, 1.0)
+        d = np.hypot(*(a + s[:, None] * ab - q).T)
+        np.minimum.at(best, lo + p_idx, d)
     return best
 
 
@@ -79,17 +95,25 @@ def compute_metrics(run, bound_tolerance_mps: float = 1e-6) -> dict:
         metrics["final_heading_error_rad"] = float(abs(wrap_angle(run.states[-1, 2] - run.goal[2])))
     metrics["final_position_error_m"] = float(np.hypot(*(run.states[-1, :2] - final_target)))
     metrics["finished"] = bool(run.finished)
-    metrics["time_to_goal_s"] = run.steps * run.dt_s if run.finished else math.nan
+    # null (JSON) when the goal was never reached, never the run length
+    metrics["time_to_goal_s"] = (None if run.finished_step is None
+                                 else (run.finished_step + 1) * run.dt_s)
     twist = wheels_to_twist(run.commands, run.robot.wheel_base_m)
     metrics["control_effort"] = float(np.sum(run.commands**2) * run.dt_s)
     metrics["rms_linear_jerk"] = _rms(jerk(twist[:, 0], run.dt_s))
     metrics["rms_angular_jerk"] = _rms(jerk(twist[:, 1], run.dt_s))
     metrics["max_abs_wheel_speed_mps"] = float(np.max(np.abs(run.commands))) if run.steps else 0.0
-    metrics["wheel_speed_violations"] = int(np.sum(np.abs(run.commands) > run.robot.max_wheel_speed_mps
-                                                   + bound_tolerance_mps))
+    # What the solver asked for, before the controller's safety clip: a bound missing from the
+    # optimisation shows here (the commands themselves are clipped and cannot exceed it).
+    bound = run.robot.max_wheel_speed_mps + bound_tolerance_mps
+    metrics["max_abs_planned_wheel_speed_mps"] = float(np.max(np.abs(run.planned))) if run.steps else 0.0
+    metrics["wheel_speed_violations"] = int(np.count_nonzero(np.any(np.abs(run.planned) > bound, axis=1)))
+    metrics["safety_clips"] = int(np.count_nonzero(run.clipped))
     metrics["step_time_ms"] = summary_stats_ms(run.step_time_s)
     metrics["solve_time_ms"] = summary_stats_ms(run.solve_time_s)
     metrics["solver_failures"] = int(sum(SolveStatus(s).is_fallback for s in run.status))
+    # iteration limit reached: the plan was applied, but the solver did not converge
+    metrics["solver_max_iter"] = int(np.count_nonzero(run.status == int(SolveStatus.MAX_ITER)))
     counts: dict[str, int] = {}
     for s in run.status:
         name = SolveStatus(s).name

@@ -65,7 +65,10 @@ def build_tracking(scenario: Scenario) -> TrackingMode:
 def build_loop(scenario: Scenario, controller=None) -> ClosedLoop:
     """Controller, tracking mode and plant of ``scenario``, ready to ``run``; ``controller``
     replaces the scenario's own (benchmarks pass external baselines this way)."""
-    tracking = build_tracking(scenario)
+    try:
+        tracking = build_tracking(scenario)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     if controller is None:
         try:
             controller = build_controller(scenario.controller, scenario.robot, scenario.dt_s)
@@ -74,9 +77,12 @@ def build_loop(scenario: Scenario, controller=None) -> ClosedLoop:
     if isinstance(tracking, PointTracking) and not getattr(controller, "supports_point_tracking", True):
         raise ConfigError(f"tracking.mode: 'point' needs a nonlinear controller; {controller.name!r} linearises "
                           "about the reference, which is uncontrollable at rest")
-    return ClosedLoop(scenario.robot, controller, tracking, np.array(scenario.initial_state),
-                      scenario.duration_s, scenario.plant,
-                      delay_compensation_steps=scenario.controller.get("delay_compensation_steps", 0))
+    try:
+        return ClosedLoop(scenario.robot, controller, tracking, np.array(scenario.initial_state),
+                          scenario.duration_s, scenario.plant,
+                          delay_compensation_steps=scenario.controller.get("delay_compensation_steps", 0))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def run_scenario(scenario: Scenario, progress=None) -> RunResult:

@@ -73,16 +73,29 @@ def test_osqp_agrees_with_the_cvxpy_reference_formulation():
     np.testing.assert_allclose(plan, plan_cvx, atol=2e-4)
 
 
-@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+@pytest.mark.parametrize("solver", ["daqp", "osqp", "riccati"])
 def test_constrained_runs_never_exceed_the_wheel_bounds(solver):
+    """Checked on the solver's own plan (``run.planned``), before the controller's safety clip."""
     ref = SineReference(0.2, 0.5, 1.5, 25.0)   # faster than the wheels allow at the crests
     c = make(True, solver)
     run = ClosedLoop(BURGER, c, TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -0.2, 0], 25.0).run()
-    assert np.max(np.abs(run.commands)) <= BURGER.max_wheel_speed_mps + 1e-6
-    assert np.max(np.abs(np.diff(run.commands, axis=0))) <= BURGER.max_wheel_accel_mps2 * 0.1 + 1e-6
+    bound, rate = BURGER.max_wheel_speed_mps, BURGER.max_wheel_accel_mps2 * 0.1
+    assert np.max(np.abs(run.planned)) <= bound + 1e-6
+    assert np.max(np.abs(run.planned[1:] - run.commands[:-1])) <= rate + 1e-6
     # and the bound is actually reached, so the test would notice a missing constraint
-    assert np.max(np.abs(run.commands)) > BURGER.max_wheel_speed_mps - 1e-3
-    assert compute_metrics(run)["solver_failures"] == 0
+    assert np.max(np.abs(run.planned)) > bound - 1e-3
+    m = compute_metrics(run)
+    assert m["solver_failures"] == 0 and m["wheel_speed_violations"] == 0 and m["safety_clips"] == 0
+
+
+def test_the_metrics_count_what_the_solver_asked_beyond_the_bound():
+    """The closed form has no bounds: its plan exceeds them, the clip catches it, both are counted."""
+    ref = SineReference(0.2, 0.5, 1.5, 25.0)
+    run = ClosedLoop(BURGER, make(False), TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -0.2, 0], 25.0).run()
+    m = compute_metrics(run)
+    assert np.max(np.abs(run.commands)) <= BURGER.max_wheel_speed_mps + 1e-12       # the safety net
+    assert m["max_abs_planned_wheel_speed_mps"] > BURGER.max_wheel_speed_mps + 0.01
+    assert m["wheel_speed_violations"] > 0 and m["safety_clips"] == m["wheel_speed_violations"]
 
 
 @pytest.mark.parametrize("constrained", [True, False])
@@ -108,6 +121,43 @@ def test_three_lap_circle_without_heading_spin():
 def test_control_horizon_shorter_than_prediction_still_tracks():
     run = sine_loop(make(True, control_horizon=5)).run()
     assert compute_metrics(run)["rms_cross_track_error_m"] < 0.06
+
+
+@pytest.mark.parametrize("constrained", [False, True])
+def test_control_horizon_holds_the_input_as_the_tutorial_defines_it(constrained):
+    """u_k = u_{v-1} after v (not u - u_ref), and the controller's plan equals the least-squares
+    solution built from the lifted matrices O, M (unconstrained) or stays feasible (bounded)."""
+    f, v = 15, 4
+    weights = MpcWeights(q=(10, 10, 1), r=(0.1, 0.1), r_delta=(0.5, 0.5))
+    mpc = make(constrained, horizon=f, control_horizon=v, weights=weights)
+    ref = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, 30.0), BURGER.wheel_base_m)
+    state = np.array([0.6, 0.45, 0.5])
+    window = ref.window(4.0, state, f, 0.1)
+    assert np.ptp(window.wheels[v:], axis=0).max() > 1e-3      # the feed-forward changes after v
+    mpc._last_u = window.wheels[0].copy()
+    u, _ = mpc.step(state, window)
+    plan = np.vstack([u, mpc._plan])
+    np.testing.assert_allclose(plan[v:], np.tile(plan[v - 1], (f - v, 1)), atol=1e-9)
+    if constrained:
+        return
+    # Independent: stack weighted residuals of E = O e0 + M dU + w over the input-held plan
+    # U = [u_0 .. u_{v-1}, u_{v-1}, ...] and solve the least-squares problem for u_0 .. u_{v-1}.
+    a, b, c = error_dynamics(window, 0.1, BURGER.wheel_base_m)
+    o, m, w = lifted_matrices(a, b, f, c)
+    e0 = state - window.states[0]
+    hold = np.zeros((2 * f, 2 * v))
+    for k in range(f):
+        hold[2 * k:2 * k + 2, 2 * min(k, v - 1):2 * min(k, v - 1) + 2] = np.eye(2)
+    ur = window.wheels.reshape(-1)
+    w4 = np.sqrt(np.concatenate([np.tile(weights.q, f - 1), weights.q_e]))
+    d = np.eye(2 * f) - np.eye(2 * f, k=-2)
+    prev = np.zeros(2 * f)
+    prev[:2] = window.wheels[0]                 # the previous command set above
+    w3, rr = np.sqrt(np.tile(weights.r_delta, f)), np.sqrt(np.tile(weights.r, f))
+    lhs = np.vstack([w4[:, None] * (m @ hold), w3[:, None] * (d @ hold), rr[:, None] * hold])
+    rhs = -np.concatenate([w4 * (o @ e0 + w - m @ ur), w3 * (-prev), rr * (-ur)])
+    u_v = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+    np.testing.assert_allclose(plan, (hold @ u_v).reshape(f, 2), atol=1e-8)
 
 
 def test_error_dynamics_residual_is_small_on_a_consistent_reference():

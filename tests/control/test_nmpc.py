@@ -35,12 +35,41 @@ def test_single_and_multiple_shooting_agree():
 
 
 def test_bounds_are_respected_on_the_fast_sine():
+    """On the solver's own plan (``run.planned``), before the controller's safety clip."""
     c = nmpc()
     ref = SineReference(0.2, 0.5, 1.5, 15.0)
     run = ClosedLoop(BURGER, c, TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -0.2, 0], 15.0).run()
-    assert np.max(np.abs(run.commands)) <= BURGER.max_wheel_speed_mps + 1e-6
-    assert np.max(np.abs(run.commands)) > BURGER.max_wheel_speed_mps - 1e-3   # the bound binds
-    assert np.max(np.abs(np.diff(run.commands, axis=0))) <= BURGER.max_wheel_accel_mps2 * 0.1 + 1e-6
+    bound = BURGER.max_wheel_speed_mps
+    assert np.max(np.abs(run.planned)) <= bound + 1e-6
+    assert np.max(np.abs(run.planned)) > bound - 1e-3   # the bound binds
+    assert np.max(np.abs(run.planned[1:] - run.commands[:-1])) <= BURGER.max_wheel_accel_mps2 * 0.1 + 1e-6
+    assert compute_metrics(run)["safety_clips"] == 0
+
+
+def test_multiple_shooting_warm_start_survives_heading_wraps():
+    """Two laps of a tight circle: the heading crosses +-pi once a lap. A warm start left a full
+    turn off at each wrap took IPOPT 56-100 iterations there (and MAX_ITER)."""
+    ref = CircleReference([0, 0], 0.5, 0.2, laps=2)
+    run = ClosedLoop(BURGER, nmpc(), TrajectoryTracking(ref, BURGER.wheel_base_m), [0, -0.55, 0],
+                     ref.duration_s).run()
+    crossings = np.count_nonzero(np.abs(np.diff(run.states[:, 2])) > np.pi)
+    assert crossings >= 2
+    m = compute_metrics(run)
+    assert m["solver_max_iter"] == 0 and m["solver_failures"] == 0
+    assert run.iterations[5:].max() < 30, np.sort(run.iterations)[-5:]
+
+
+@pytest.mark.parametrize("shooting", ["multiple", "single"])
+def test_control_horizon_holds_the_input(shooting):
+    c = nmpc(shooting, control_horizon=4)
+    state = np.array([0.0, -0.2, 0.3])
+    u, rec = c.step(state, sine_window(state))
+    plan = np.vstack([u, c._plan])
+    assert plan.shape == (20, 2)
+    np.testing.assert_allclose(plan[3:], np.tile(plan[3], (17, 1)), atol=1e-9)
+    assert np.ptp(plan[:4], axis=0).max() > 1e-4          # free before v
+    with pytest.raises(ValueError, match="controller.control_horizon"):
+        nmpc(shooting, control_horizon=21)
 
 
 def test_warm_start_lowers_iterations():

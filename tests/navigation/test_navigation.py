@@ -56,7 +56,7 @@ def test_collision_is_detected_and_ends_the_run():
     ref = LineReference([0.1, 0.75], 0.0, 0.2, 4.5)         # straight through the obstacle
     ctrl = RealTimeNmpc(robot, LmpcConfig(horizon=20, dt_s=0.1))
     loop = ClosedLoop(robot, ctrl, PathTracking(ref, 0.2, robot.wheel_base_m), [0.1, 0.75, 0.0], 40.0,
-                      collision=lambda s: fp.clearance(s, grid) < 0)
+                      collision=lambda states: any(fp.clearance(s, grid) < 0 for s in states))
     run = loop.run()
     assert run.collided and not run.finished
     assert run.states[-1, 0] < 2.0 + robot.footprint_radius_m   # stopped at the obstacle (x in [2, 2.5])

@@ -26,6 +26,9 @@ __all__ = ["SolveStatus", "StepRecord", "Solution", "Controller"]
 
 log = logging.getLogger(__name__)
 
+#: the safety clip counts as having acted when it moves a wheel speed by more than this (m/s)
+CLIP_TOLERANCE_MPS = 1e-6
+
 
 class SolveStatus(enum.IntEnum):
     """Outcome of one controller step."""
@@ -51,6 +54,11 @@ class StepRecord:
     iterations : solver iterations (QP or NLP), 0 where not applicable.
     predicted : ``(N+1, 3)`` predicted states, or None.
     message : why a fallback happened, else empty.
+    planned : ``(2,)`` the first input as the solver returned it, before the safety clip to
+        the wheel bound (m/s); the fallback command on a fallback step.
+    clipped : True when the safety clip changed ``planned`` by more than
+        ``CLIP_TOLERANCE_MPS``: the solver asked for more than
+        the wheels allow (a bound missing from, or violated by, the optimisation).
     """
 
     status: SolveStatus
@@ -58,6 +66,8 @@ class StepRecord:
     iterations: int
     predicted: np.ndarray | None
     message: str = ""
+    planned: np.ndarray | None = None
+    clipped: bool = False
 
 
 @dataclass
@@ -137,15 +147,21 @@ class Controller(ABC):
             message = f"step took {elapsed * 1e3:.3f} ms > budget {self.time_budget_s * 1e3:.3f} ms"
         if status.is_fallback or sol is None:
             u = self._fallback_command()
+            planned = u
             predicted = None
             log.debug("%s fallback: %s", self.name, message)
         else:
             self._plan = np.array(sol.inputs[1:], dtype=float)
-            u = clip_wheels(sol.inputs[0], self.robot)
+            planned = np.array(sol.inputs[0], dtype=float)
+            # The safety net: a solver's plan should already be within the bound; the record
+            # says when it was not, so that tests and metrics see the solver, not the clip.
+            u = clip_wheels(planned, self.robot)
             predicted = sol.predicted
         self._last_u = u
+        # a change below the QP solvers' tolerance is round-off, not a clip
+        clipped = bool(np.any(np.abs(u - planned) > CLIP_TOLERANCE_MPS))
         return u, StepRecord(status, time.perf_counter() - t0, sol.iterations if sol else 0,
-                             predicted, message)
+                             predicted, message, planned, clipped)
 
     @property
     def last_command(self) -> np.ndarray:

@@ -31,15 +31,15 @@ def solve_lmpc_with_cvxpy(mpc: LinearMpc, state: np.ndarray, ref: RefWindow,
     e0 = state - ref.states[0]
     e0[2] = wrap_angle(e0[2])
 
-    du = cp.Variable((v, 2))              # deviation from the feed-forward, control horizon
+    u = cp.Variable((v, 2))               # wheel speeds over the control horizon
     e = cp.Variable((f + 1, 3))           # state error, stages 0..f
     cost = 0
     cons = [e[0] == e0]
     u_seq = []
     for k in range(f):
-        duk = du[min(k, v - 1)]          # held after the control horizon
+        uk = u[min(k, v - 1)]            # the input is held after the control horizon
+        duk = uk - ur[k]
         cons.append(e[k + 1] == a[k] @ e[k] + b[k] @ duk + c[k])
-        uk = ur[k] + duk
         u_seq.append(uk)
         q = w.q_e if k == f - 1 else w.q
         cost += cp.sum(cp.multiply(q, cp.square(e[k + 1])))
@@ -51,5 +51,4 @@ def solve_lmpc_with_cvxpy(mpc: LinearMpc, state: np.ndarray, ref: RefWindow,
             if k < v:
                 cons.append(cp.abs(delta) <= robot.max_wheel_accel_mps2 * cfg.dt_s)
     cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL)
-    dus = np.array([du.value[min(k, v - 1)] for k in range(f)])
-    return ur + dus
+    return np.array([u.value[min(k, v - 1)] for k in range(f)])

@@ -8,7 +8,8 @@ horizon gives the lifted prediction
     E = O e_0 + M dU + w,
 
 with ``E = [e_1 .. e_f]`` over the prediction horizon ``f`` and ``dU = [du_0 .. du_{v-1}]``
-over the control horizon ``v`` (``du`` held constant after ``v``). The cost is
+over the control horizon ``v``. After ``v`` the input itself is held, ``u_k = u_{v-1}``, as the
+tutorial defines the control horizon (so ``du_k = du_{v-1} + u_ref_{v-1} - u_ref_k``). The cost is
 
     E' W4 E + dDelta' W3 dDelta + dU' R dU,
 
@@ -289,11 +290,14 @@ class LinearMpc(Controller):
         ul = ref.wheels[:f] if ul is None else ul
         lbz, ubz, lba, uba = ws.lbz, ws.ubz, ws.lba, ws.uba
         if v < f:
-            # z is held after v: condense the tail onto the last control block.
+            # The tutorial's control horizon: the *input* is held after v, u_k = u_{v-1}, so in
+            # z = u - u_lin the tail is z_k = z_{v-1} + (ul_{v-1} - ul_k): z = T z_v + o.
             t = self._t
-            h, g = t.T @ h @ t, t.T @ g
-            lbz = np.concatenate([lbz[: 2 * v - 2], lbz[2 * v - 2:].reshape(-1, 2).max(axis=0)])
-            ubz = np.concatenate([ubz[: 2 * v - 2], ubz[2 * v - 2:].reshape(-1, 2).min(axis=0)])
+            o = np.zeros(2 * f)
+            o[2 * v:] = (ul[v - 1] - ul[v:]).reshape(-1)
+            h, g = t.T @ h @ t, t.T @ (g + h @ o)
+            lbz = np.concatenate([lbz[: 2 * v - 2], (lbz - o)[2 * v - 2:].reshape(-1, 2).max(axis=0)])
+            ubz = np.concatenate([ubz[: 2 * v - 2], (ubz - o)[2 * v - 2:].reshape(-1, 2).min(axis=0)])
             ubz = np.maximum(ubz, lbz)
             lba, uba = lba[: 2 * v], uba[: 2 * v]
         iterations, status = 0, SolveStatus.OK
@@ -311,7 +315,7 @@ class LinearMpc(Controller):
                 res = self.qp.solve(h, g, lba, uba, lbz, ubz)
             z, status, iterations = res.z, res.status, res.iterations
         if v < f:
-            z = self._t @ z
+            z = self._t @ z + o
         predict(z, state, xl, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec, ws.pred)
         return Solution(ul + z.reshape(f, 2), ws.pred.copy(), status, iterations)
 

@@ -38,6 +38,8 @@ class NmpcConfig:
     """Configuration of :class:`NonlinearMpc`.
 
     horizon : N (steps), [1, 1000].
+    control_horizon : v (steps), 1 <= v <= N; 0 means v = N. After v the input is held,
+        ``u_k = u_{v-1}`` (the tutorial's definition): only 2 v input variables.
     dt_s : control period (s).
     weights : initial :class:`MpcWeights`; change at run time with ``set_weights``.
     shooting : 'multiple' or 'single'.
@@ -60,6 +62,7 @@ class NmpcConfig:
     horizon: int
     dt_s: float
     weights: MpcWeights = field(default_factory=MpcWeights)
+    control_horizon: int = 0
     shooting: str = "multiple"
     integrator: str = "rk4"
     max_iter: int = 100
@@ -75,6 +78,10 @@ class NmpcConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 1000):
             raise ValueError(f"controller.horizon: must be an integer in [1, 1000], got {self.horizon!r}")
+        v = self.control_horizon
+        if not (isinstance(v, int) and 0 <= v <= self.horizon):
+            raise ValueError(f"controller.control_horizon: must be an integer in [1, horizon={self.horizon}] "
+                             f"(0 = horizon), got {v!r}")
         if self.shooting not in ("multiple", "single"):
             raise ValueError(f"controller.shooting: must be 'multiple' or 'single', got {self.shooting!r}")
         if self.integrator not in ("rk4", "euler"):
@@ -128,7 +135,11 @@ class NonlinearMpc(Controller):
         # parameter layout: the order of _pack()
         p = ca.vertcat(x0, ca.vec(xref), ca.vec(uref), u_prev, ca.vec(q.T), ca.vec(r.T), ca.vec(rd.T), ca.vec(obs))
 
-        u = ca.SX.sym("u", 2, n)
+        v = cfg.control_horizon or n
+        self._v = v
+        u_free = ca.SX.sym("u", 2, v)
+        # held after the control horizon: stage k uses input min(k, v - 1)
+        u = ca.horzcat(*[u_free[:, min(k, v - 1)] for k in range(n)])
         if cfg.shooting == "multiple":
             xs = ca.SX.sym("x", 3, n + 1)
             states = [xs[:, k] for k in range(n + 1)]
@@ -177,13 +188,13 @@ class NonlinearMpc(Controller):
                     ubg.append(ca.inf)
                 cost += cfg.obstacle_penalty * slack[j, k]
 
-        parts = [ca.vec(u)]
+        parts = [ca.vec(u_free)]
         if xs is not None:
             parts.append(ca.vec(xs))
         if n_obs:
             parts.append(ca.vec(slack))
         w = ca.vertcat(*parts)
-        self._nu = 2 * n
+        self._nu = 2 * v
         self._nx = 3 * (n + 1) if xs is not None else 0
         self._ns = n_obs * n
         umax = robot.max_wheel_speed_mps
@@ -243,17 +254,21 @@ class NonlinearMpc(Controller):
         n = self.horizon
         if self._warm is not None and self.config.warm_start:
             prev = self._warm["x"]
-            u = prev[: self._nu].reshape(n, 2)
+            u = prev[: self._nu].reshape(self._v, 2)
             u = np.vstack([u[1:], u[-1:]])
             parts = [u.reshape(-1)]
             if self._nx:
                 xs = prev[self._nu:self._nu + self._nx].reshape(n + 1, 3)
                 xs = np.vstack([state, xs[2:], xs[-1:]])
+                # The measured heading is wrapped to (-pi, pi]; the previous plan's headings are
+                # continuous. Shift them by the 2 pi the measurement jumped, or at a wrap the
+                # guess is a full turn off and IPOPT needs tens of iterations to undo it.
+                xs[1:, 2] += 2 * np.pi * np.round((state[2] - xs[1, 2]) / (2 * np.pi))
                 parts.append(xs.reshape(-1))
             if self._ns:
                 parts.append(np.zeros(self._ns))
             return np.concatenate(parts)
-        u = np.clip(ref.wheels, -self.robot.max_wheel_speed_mps, self.robot.max_wheel_speed_mps)
+        u = np.clip(ref.wheels[: self._v], -self.robot.max_wheel_speed_mps, self.robot.max_wheel_speed_mps)
         parts = [u.reshape(-1)]
         if self._nx:
             parts.append(ref.states.reshape(-1))
@@ -289,7 +304,8 @@ class NonlinearMpc(Controller):
                           "lam_g": np.asarray(sol["lam_g"]).reshape(-1)}
         else:
             self._warm = None
-        inputs = x[: self._nu].reshape(n, 2)
+        held = x[: self._nu].reshape(self._v, 2)
+        inputs = held[np.minimum(np.arange(n), self._v - 1)]
         predicted = np.asarray(self._predict(x, p)).T
         return Solution(inputs, predicted, status, iterations, "" if status == SolveStatus.OK else ret)
 

@@ -29,6 +29,7 @@ def _lmpc_config(spec: dict, dt_s: float, constrained: bool = True) -> LmpcConfi
 
 def _nmpc(spec: dict, robot: RobotParams, dt_s: float, shooting: str) -> Controller:
     cfg = NmpcConfig(horizon=spec.get("horizon", 20), dt_s=dt_s, weights=_weights(spec), shooting=shooting,
+                     control_horizon=spec.get("control_horizon", 0),
                      integrator=spec.get("integrator", "rk4"), max_iter=spec.get("max_iter", 100),
                      warm_start=spec.get("warm_start", True),
                      time_budget_s=spec.get("time_budget_s", float("inf")))

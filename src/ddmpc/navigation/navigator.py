@@ -326,8 +326,8 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
         supervisors.append(ObstacleSelector(grid.obstacle_circles(), fp, cfg.safety_margin_m, reach, limit))
 
-    def collided(state) -> bool:
-        return fp.clearance(state, grid) < 0.0
+    def collided(states) -> bool:
+        return any(fp.clearance(s, grid) < 0.0 for s in states)
 
     limit = cfg.time_limit_s or 3.0 * plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps) + 20.0
     loop = ClosedLoop(robot, controller, tracking, start_pose, limit, cfg.plant,

@@ -64,9 +64,10 @@ class TrackingMode:
 class TrajectoryTracking(TrackingMode):
     """Track ``reference`` in time."""
 
-    def __init__(self, reference: Reference, wheel_base_m: float) -> None:
+    def __init__(self, reference: Reference, wheel_base_m: float, goal_tolerance_m: float = 0.05) -> None:
         self.reference = reference
         self.wheel_base_m = wheel_base_m
+        self.goal_tolerance_m = goal_tolerance_m
         self.path = reference.to_path()
 
     def window(self, t_s, state, horizon, dt_s):
@@ -77,6 +78,13 @@ class TrajectoryTracking(TrackingMode):
 
     def at_time(self, t_s):
         return self.reference.sample(t_s)[0]
+
+    def finished(self, t_s, state):
+        """The reference has ended and the robot is within the tolerance of its last point."""
+        if t_s < self.reference.duration_s - 1e-9:
+            return False
+        end = self.path.xy_m[-1]
+        return math.hypot(state[0] - end[0], state[1] - end[1]) < self.goal_tolerance_m
 
 
 class PathTracking(TrackingMode):

@@ -84,18 +84,27 @@ class Reference(ABC):
 
     def to_path(self, spacing_m: float = 0.005) -> PathTable:
         """The geometric path of the whole reference, resampled every ``spacing_m``."""
-        n_probe = max(200, int(math.ceil(self.duration_s / 0.01)) + 1)
+        # Both sample counts are bounded: a file may set a length or duration that would
+        # otherwise ask for terabytes (an amplitude of 1e12 m once tried 633 TiB).
+        n_probe = min(MAX_PATH_SAMPLES, max(200, int(math.ceil(self.duration_s / 0.01)) + 1))
         t = np.linspace(0.0, self.duration_s, n_probe)
         states, twist = self.sample(t)
         seg = np.hypot(np.diff(states[:, 0]), np.diff(states[:, 1]))
         s = np.concatenate([[0.0], np.cumsum(seg)])
         keep = np.concatenate([[True], seg > 1e-12])
         s, states, twist = s[keep], states[keep], twist[keep]
+        if not math.isfinite(s[-1]) or s[-1] / spacing_m > MAX_PATH_SAMPLES:
+            raise ValueError(f"reference: the path is {s[-1]:.3g} m long; at most "
+                             f"{MAX_PATH_SAMPLES * spacing_m:g} m ({MAX_PATH_SAMPLES} samples of {spacing_m} m)")
         n = max(2, int(math.ceil(s[-1] / spacing_m)) + 1)
         s_new = np.linspace(0.0, s[-1], n)
         curvature = np.where(twist[:, 0] > 1e-9, twist[:, 1] / np.maximum(twist[:, 0], 1e-9), 0.0)
         xy = np.column_stack([np.interp(s_new, s, states[:, 0]), np.interp(s_new, s, states[:, 1])])
         return PathTable(s_new, xy, np.interp(s_new, s, states[:, 2]), np.interp(s_new, s, curvature))
+
+
+#: the most samples a reference's path table may hold (10 km at the default 5 mm spacing)
+MAX_PATH_SAMPLES = 2_000_000
 
 
 def _positive(name: str, value: float) -> float:

@@ -43,6 +43,8 @@ class RunResult:
     reference: np.ndarray
     reference_time: np.ndarray | None
     commands: np.ndarray
+    planned: np.ndarray
+    clipped: np.ndarray
     wheels: np.ndarray
     predicted: np.ndarray
     status: np.ndarray
@@ -53,6 +55,7 @@ class RunResult:
     plant_fault: np.ndarray | None = None
     goal: np.ndarray | None = None
     finished: bool = False
+    finished_step: int | None = None
     collided: bool = False
     messages: dict[int, str] = field(default_factory=dict)
 
@@ -67,7 +70,7 @@ class ClosedLoop:
     def __init__(self, robot: RobotParams, controller: Controller, tracking: TrackingMode,
                  initial_state, duration_s: float, plant: PlantConfig | None = None,
                  stop_when_finished: bool = True, supervisors=(), collision=None,
-                 delay_compensation_steps: int = 0) -> None:
+                 delay_compensation_steps: int = 0, hold_at_goal: bool = True) -> None:
         """``supervisors``: callables ``(t_s, observation, window, controller)`` run before each
         controller step (adaptive weights, obstacle selection: they may call the controller's
         ``set_weights`` / ``set_obstacles``). ``collision``: a callable ``(state) -> bool`` on the
@@ -85,6 +88,9 @@ class ClosedLoop:
         self.n_steps = int(round(duration_s / self.dt_s))
         if self.n_steps < 1:
             raise ValueError(f"duration_s: must be at least one control period ({self.dt_s} s), got {duration_s!r}")
+        if self.n_steps * (controller.horizon + 1) > 5e7:   # the recorded predictions: about 1.2 GB
+            raise ValueError(f"duration_s: {self.n_steps} steps x horizon {controller.horizon} is more than the "
+                             "5e7 predicted poses a run may record")
         self.plant = make_plant(robot, plant or PlantConfig(), self.dt_s)
         self.stop_when_finished = stop_when_finished
         self.supervisors = tuple(supervisors)
@@ -92,6 +98,7 @@ class ClosedLoop:
             raise ValueError("controller.delay_compensation_steps: must be an integer in [0, 100]")
         self.delay_compensation_steps = delay_compensation_steps
         self.collision = collision
+        self.hold_at_goal = hold_at_goal
         self._k = -1
 
     def reset(self, seed: int | None = 0):
@@ -102,7 +109,8 @@ class ClosedLoop:
         n, h = self.n_steps, self.controller.horizon
         self._rec = {
             "t_s": np.zeros(n), "states": np.zeros((n + 1, 3)), "measured": np.zeros((n, 3)),
-            "reference": np.zeros((n, 3)), "commands": np.zeros((n, 2)), "wheels": np.zeros((n, 2)),
+            "reference": np.zeros((n, 3)), "commands": np.zeros((n, 2)),
+            "planned": np.zeros((n, 2)), "clipped": np.zeros(n, dtype=bool), "wheels": np.zeros((n, 2)),
             "predicted": np.full((n, h + 1, 3), np.nan), "status": np.zeros(n, dtype=int),
             "solve_time_s": np.zeros(n), "step_time_s": np.zeros(n), "iterations": np.zeros(n, dtype=int),
             "plant_fault": np.zeros(n, dtype=bool),
@@ -111,6 +119,7 @@ class ClosedLoop:
         self._messages: dict[int, str] = {}
         self._k = 0
         self._finished = False
+        self._finished_step: int | None = None
         self._collided = False
         self._in_flight = np.zeros((self.delay_compensation_steps, 2))
         return self._obs.copy(), {"state": self.plant.state.copy()}
@@ -133,7 +142,7 @@ class ClosedLoop:
         for supervise in self.supervisors:
             supervise(t, plan_from, window, self.controller)
         u, record = self.controller.step(plan_from, window)
-        if self._finished:
+        if self._finished and self.hold_at_goal:
             u = np.zeros(2)  # goal reached: hold still (Nav2's goal checker does the same)
         step_time = time.perf_counter() - t0
         wheels = self.plant.apply(u)
@@ -143,6 +152,8 @@ class ClosedLoop:
         rec["measured"][k] = self._obs
         rec["reference"][k] = window.states[0]
         rec["commands"][k] = u
+        rec["planned"][k] = record.planned if record.planned is not None else u
+        rec["clipped"][k] = record.clipped
         rec["wheels"][k] = wheels
         if record.predicted is not None:
             rec["predicted"][k] = record.predicted
@@ -156,8 +167,9 @@ class ClosedLoop:
             self._messages[k] = record.message
         self._obs = self.plant.measure()
         self._k += 1
-        self._finished = self._finished or self.tracking.finished(t + self.dt_s, self._obs)
-        if self.collision is not None and self.collision(self.plant.state):
+        if not self._finished and self.tracking.finished(t + self.dt_s, self._obs):
+            self._finished, self._finished_step = True, k
+        if self.collision is not None and self.collision(self.plant.substep_states):
             self._collided = True
         terminated = (self._finished and self.stop_when_finished) or self._collided
         truncated = self._k >= self.n_steps
@@ -171,6 +183,7 @@ class ClosedLoop:
         return RunResult(robot=self.robot, dt_s=self.dt_s, controller=self.controller.name,
                          reference_time=ref_time, path=self.tracking.path,
                          goal=getattr(self.tracking, "goal", None), finished=self._finished,
+                         finished_step=self._finished_step,
                          collided=self._collided,
                          messages=dict(self._messages), **rec)
 

@@ -131,6 +131,12 @@ class MujocoPlant(Plant):
         # (the radius scale was applied by the base class to the rim speed, so undo it here).
         rate = target / self.config.wheel_radius_scale / self._r_nominal
         self.data.ctrl[:] = rate
-        for _ in range(self._steps):
+        # poses every few physics steps (about 10 ms apart) for the collision check
+        every = max(1, self._steps // 10)
+        path = []
+        for i in range(self._steps):
             self._mj.mj_step(self.model, self.data)
+            if (i + 1) % every == 0 or i == self._steps - 1:
+                path.append(self.state)
+        self.substep_states = np.array(path)
         return np.array([self.data.qvel[i] for i in self._qvel_wheels]) * self._r_true

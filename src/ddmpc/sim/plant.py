@@ -100,6 +100,9 @@ class Plant(ABC):
         self._step = 0
         #: True while an injected plant fault (a stuck wheel) acts in the last step
         self.fault_active = False
+        #: true poses ``(k, 3)`` within the last step (integration substeps, the last one the
+        #: step's end): collisions are checked on these, not only at control steps
+        self.substep_states = np.zeros((0, 3))
 
     @property
     @abstractmethod
@@ -126,6 +129,7 @@ class Plant(ABC):
         self._queue = deque(np.zeros(2) for _ in range(self.config.delay_steps))
         self._step = 0
         self._place(np.array(state, dtype=float))
+        self.substep_states = self.state.reshape(1, 3).copy()
         return self.measure()
 
     def measure(self) -> np.ndarray:
@@ -160,6 +164,7 @@ class Plant(ABC):
         std = self.config.process_noise_std
         if any(std):
             self._perturb(self._rng.normal(0.0, std))
+            self.substep_states[-1] = self.state
         return self.wheels.copy()
 
 
@@ -187,14 +192,18 @@ class KinematicPlant(Plant):
         max_change = self.robot.max_wheel_accel_mps2 * h * self.config.wheel_radius_scale
         wheels = self.wheels
         state = self._state
-        for _ in range(n):
+        path = np.empty((n, 3))
+        for i in range(n):
             if self.config.accel_limit:
                 wheels = wheels + np.clip(target - wheels, -max_change, max_change)
             else:
                 wheels = target
             state = rk4_step(state, wheels, h, self.wheel_base_m)
+            path[i] = state
         state[2] = wrap_angle(state[2])
+        path[-1, 2] = state[2]
         self._state = state
+        self.substep_states = path
         return wheels
 
 
