@@ -22,14 +22,42 @@ def controller(request):
     return build_controller({"type": request.param, "horizon": 10}, BURGER, 0.1)
 
 
-def test_step_returns_bounded_wheel_speeds_and_a_record(controller):
+def demanding_window(horizon, state):
+    """A window the wheels cannot follow: the fast sine at a crest, the robot 0.3 m off."""
+    ref = TrajectoryTracking(SineReference(0.25, 0.5, 2.0, 30.0), BURGER.wheel_base_m)
+    return ref.window(0.5, state, horizon, 0.1)
+
+
+def test_step_returns_a_command_and_a_record(controller):
     u, rec = controller.step(np.array([0.0, -0.1, 0.0]), window(10))
     assert u.shape == (2,) and np.all(np.isfinite(u))
-    assert np.all(np.abs(u) <= BURGER.max_wheel_speed_mps + 1e-9)
     assert rec.status in (SolveStatus.OK, SolveStatus.MAX_ITER)
     assert rec.solve_time_s > 0
+    assert rec.planned is not None and rec.planned.shape == (2,)
     if rec.predicted is not None:
         assert rec.predicted.shape == (11, 3)
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if n != "lmpc-unconstrained"])
+def test_the_controller_itself_keeps_the_wheel_bound(name):
+    """On the solver's plan before the safety clip, in a window that asks for more than the wheels
+    give (the unconstrained closed form, below, does exceed the bound there)."""
+    c = build_controller({"type": name, "horizon": 10}, BURGER, 0.1)
+    state = np.array([0.1, -0.3, 0.0])
+    c._last_u = np.array([0.2, 0.2])
+    for _ in range(3):
+        u, rec = c.step(state, demanding_window(10, state))
+        assert np.all(np.abs(rec.planned) <= BURGER.max_wheel_speed_mps + 1e-6), rec.planned
+        assert not rec.clipped
+
+
+def test_the_demanding_window_exceeds_the_bound_without_constraints():
+    c = build_controller({"type": "lmpc-unconstrained", "horizon": 10}, BURGER, 0.1)
+    state = np.array([0.1, -0.3, 0.0])
+    c._last_u = np.array([0.2, 0.2])
+    u, rec = c.step(state, demanding_window(10, state))
+    assert np.max(np.abs(rec.planned)) > BURGER.max_wheel_speed_mps + 0.01 and rec.clipped
+    assert np.all(np.abs(u) <= BURGER.max_wheel_speed_mps + 1e-12)      # the safety net acted
 
 
 def test_wrong_shapes_raise(controller):
@@ -79,10 +107,23 @@ def test_impossible_time_budget_gives_timeout(controller):
     assert np.all(np.abs(u) < 0.2) and np.all(np.abs(u - 0.2) <= BURGER.max_wheel_accel_mps2 * 0.1 + 1e-12)
 
 
-def test_step_reuses_the_solver_and_reset_clears_the_plan(controller):
-    solver = getattr(controller, "qp", None) or getattr(controller, "solver", None)
+#: controllers that hold a solver object (a QP workspace or an NLP), which must be built once
+WITH_SOLVER = {"lmpc": "qp", "nmpc-ms": "solver", "nmpc-ss": "solver", "nmpc-rti": "qp"}
+
+
+@pytest.mark.parametrize("name", sorted(WITH_SOLVER))
+def test_step_reuses_the_solver(name):
+    c = build_controller({"type": name, "horizon": 10}, BURGER, 0.1)
+    solver = getattr(c, WITH_SOLVER[name])
+    assert solver is not None
     for k in range(30):
+        c.step(np.array([0.01 * k, -0.1, 0.0]), window(10, np.array([0.01 * k, -0.1, 0.0])))
+    assert getattr(c, WITH_SOLVER[name]) is solver
+
+
+def test_reset_clears_the_plan_and_the_last_command(controller):
+    for k in range(5):
         controller.step(np.array([0.01 * k, -0.1, 0.0]), window(10, np.array([0.01 * k, -0.1, 0.0])))
-    assert (getattr(controller, "qp", None) or getattr(controller, "solver", None)) is solver
+    assert np.any(controller.last_command != 0)
     controller.reset()
-    assert np.all(controller.last_command == 0)
+    assert np.all(controller.last_command == 0) and len(controller._plan) == 0

@@ -29,6 +29,16 @@ KEYS = ["robot", "dt_s", "duration_s", "initial_state", "reference", "tracking",
 REF_KEYS = ["type", "speed_mps", "amplitude_m", "frequency_rad_per_m", "center", "radius_m", "laps", "points", "file"]
 
 
+FIELDS = {"scenario", "robot", "dt_s", "duration_s", "initial_state", "reference", "tracking", "controller",
+          "plant", "seed", "name", "description"}
+
+
+def names_a_field(message: str) -> bool:
+    """The message starts with a real scenario field, e.g. ``reference.amplitude_m:`` or ``seed:``."""
+    head = message.split(":", 1)[0]
+    return ":" in message and head.split(".")[0].split("[")[0] in FIELDS
+
+
 def scenario_like():
     """Mostly-valid scenarios with one or more fields broken."""
     ref = st.fixed_dictionaries({"type": st.sampled_from(["sine", "circle", "line", "waypoints", "figure8", "spiral", 3])},
@@ -51,7 +61,8 @@ def test_scenario_loader_never_crashes(data):
         scenario_from_dict(data)
     except ConfigError as exc:
         msg = str(exc)
-        assert "\n" not in msg and ":" in msg          # one line naming the field
+        assert "\n" not in msg
+        assert names_a_field(msg), msg                   # one line naming the field
     except Exception:                                   # anything else is a crash
         COUNTS["crashes"] += 1
         raise
@@ -79,7 +90,8 @@ def test_scenario_files_exit_2_or_run(tmp_path_factory, blob):
     assert rc in (0, 2)
     if rc == 2:
         lines = err.getvalue().strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("ddmpc: error:") and "Traceback" not in lines[0]
+        assert len(lines) == 1 and lines[0].startswith("ddmpc: error: ") and "Traceback" not in lines[0]
+        assert names_a_field(lines[0][len("ddmpc: error: "):]), lines[0]
 
 
 ARGS = ["run", "sine", "--horizon", "--dt", "--duration", "--seed", "--controller", "--robot", "--plant", "navigate",
@@ -92,7 +104,8 @@ ARGS = ["run", "sine", "--horizon", "--dt", "--duration", "--seed", "--controlle
 def test_command_line_exits_2_or_runs(argv):
     COUNTS["argv"] += 1
     # keep the fuzz from launching long jobs: cap durations, skip the long-running commands
-    if any(a in ("bench", "sweep", "navigate") for a in argv[:1]) or "--duration" not in argv and argv[:2] == ["run", "sine"]:
+    # (navigate has its own fuzz, tests/fuzz/test_fuzz_navigate.py; here it never finds a valid map)
+    if any(a in ("bench", "sweep") for a in argv[:1]) or "--duration" not in argv and argv[:2] == ["run", "sine"]:
         argv = ["run", "sine", "--duration", "0.2", *argv[2:]]
     if "--duration" in argv:
         i = argv.index("--duration")
@@ -157,7 +170,13 @@ def test_jerk_of_a_line_is_zero(values, dt):
     np.testing.assert_allclose(jerk(ramp, dt), 0.0, atol=1e-6 / dt**2)
 
 
-def test_zz_report_fuzz_counts():
+def test_zz_report_fuzz_counts(request):
     print(f"\nfuzz: {COUNTS['scenario_dicts']} scenario mappings, {COUNTS['scenario_files']} scenario files, "
           f"{COUNTS['argv']} command lines tried; crashes: {COUNTS['crashes']}")
+    names = {item.name.split("[")[0] for item in request.session.items}
+    for name, key, minimum in (("test_scenario_loader_never_crashes", "scenario_dicts", 1000),
+                               ("test_scenario_files_exit_2_or_run", "scenario_files", 200),
+                               ("test_command_line_exits_2_or_runs", "argv", 200)):
+        if name in names:                # each fuzz test that ran really tried its cases
+            assert COUNTS[key] >= minimum, (key, COUNTS[key])
     assert COUNTS["crashes"] == 0

@@ -42,6 +42,17 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _float_in(lo: float, hi: float):
+    """A number in ``[lo, hi]``: every size a user can set has a bound."""
+    def parse(text: str) -> float:
+        value = _positive_float(text)
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in [{lo:g}, {hi:g}], got {text!r}")
+        return value
+
+    return parse
+
+
 def _floats(count: int):
     def parse(text: str) -> list[float]:
         parts = text.split(",")
@@ -95,7 +106,7 @@ def _build_parser() -> argparse.ArgumentParser:
     nav = sub.add_parser("navigate", help="plan and drive through a map (ASCII, PNG, .npy or BARN JSON)")
     nav.add_argument("--map", required=True, metavar="FILE", help="map file")
     nav.add_argument("--world", type=_seed, help="world index of a BARN-format file")
-    nav.add_argument("--cell-size", type=_positive_float, default=1.0, metavar="M",
+    nav.add_argument("--cell-size", type=_float_in(0.01, 100.0), default=1.0, metavar="M",
                      help="cell size of ASCII/PNG/.npy maps (m, default 1)")
     nav.add_argument("--start", type=_floats(3), metavar="X,Y,THETA", help="start pose (default: the map's)")
     nav.add_argument("--goal", type=_floats(2), metavar="X,Y", help="goal position (default: the map's)")
@@ -317,6 +328,10 @@ def _cmd_navigate(args) -> int:
     else:
         raise ConfigError("--goal: required, the map marks no goal cell 'G'")
     footprint = Footprint.for_robot(robot)
+    if args.dt is not None and args.dt > 1.0:
+        raise ConfigError(f"--dt: must be in (0, 1] s for navigation, got {args.dt:g}")
+    if args.time_limit is not None and not 0.5 <= args.time_limit <= 1e5:
+        raise ConfigError(f"--time-limit: must be in [0.5, 1e5] s, got {args.time_limit:g}")
     cfg = NavConfig(controller=args.controller, hacks=hacks, horizon=args.horizon,
                     dt_s=args.dt or (0.05 if robot.max_wheel_speed_mps > 1.0 else 0.1),
                     obstacle_avoidance=not args.no_obstacle_avoidance, footprint=footprint,
@@ -326,7 +341,7 @@ def _cmd_navigate(args) -> int:
     try:
         result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal,
                           goal_tolerance_m=loaded.goal_tolerance_m if barn else None)
-    except PlanningError as exc:
+    except (PlanningError, ValueError) as exc:   # ValueError: a bound of the loop, naming its field
         raise ConfigError(str(exc)) from None
     metrics = result.metrics
     if not args.quiet:

@@ -166,6 +166,10 @@ def from_array(array, cell_size_m: float = 1.0, origin_m=(0.0, 0.0)) -> Occupanc
     arr = np.asarray(array)
     if arr.ndim != 2:
         raise MapError(f"map: an array map must be 2-D, got shape {arr.shape}")
+    if arr.size > MAX_MAP_CELLS:
+        raise MapError(f"map: a {arr.shape} array has more than {MAX_MAP_CELLS} cells")
+    if arr.dtype.kind not in "biuf":
+        raise MapError(f"map: an array map must hold numbers or booleans, got dtype {arr.dtype}")
     return OccupancyGrid(arr != 0, cell_size_m, np.asarray(origin_m, dtype=float))
 
 
@@ -173,7 +177,15 @@ def from_png(path, cell_size_m: float = 1.0, threshold: int = 128) -> OccupancyG
     """A grid from an image: dark pixels (below ``threshold``) are obstacles; top row = top."""
     from PIL import Image
 
-    img = np.asarray(Image.open(path).convert("L"))
+    try:
+        with Image.open(path) as image:
+            if image.width * image.height > MAX_MAP_CELLS:
+                raise MapError(f"map: a {image.width} x {image.height} image has more than {MAX_MAP_CELLS} cells")
+            img = np.asarray(image.convert("L"))
+    except MapError:
+        raise
+    except Exception as exc:   # PIL raises many types for a broken file (decompression bombs included)
+        raise MapError(f"map: {str(path)!r} is not a readable image ({type(exc).__name__})") from None
     return OccupancyGrid((img < threshold)[::-1].T.copy(), cell_size_m)
 
 
@@ -191,25 +203,85 @@ class BarnWorld:
     index: int
 
 
+#: the most cells a map may have (a 4000 x 4000 grid; BARN worlds at 5 cm have about 14 000)
+MAX_MAP_CELLS = 16_000_000
+#: BARN-format coordinates must lie within this of the origin (m)
+MAX_BARN_COORD_M = 1000.0
+
+
+def _points(value, where: str, min_count: int = 0, max_count: int = 100_000, size: int = 2) -> np.ndarray:
+    """A list of ``size``-vectors of finite numbers within the coordinate bound, or a MapError naming ``where``."""
+    if isinstance(value, (str, bytes, dict)) or value is None:
+        raise MapError(f"{where}: must be a list of [x, y] pairs, got {type(value).__name__}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise MapError(f"{where}: must be a list of [x, y] pairs of numbers") from None
+    if arr.size > max_count * size:
+        raise MapError(f"{where}: at most {max_count} points, got {arr.size // size}")
+    if arr.size % size or (arr.ndim > 1 and arr.shape[-1] != size) or arr.ndim > 2:
+        raise MapError(f"{where}: must be a list of [x, y] pairs, got shape {arr.shape}")
+    arr = arr.reshape(-1, size)
+    if len(arr) < min_count:
+        raise MapError(f"{where}: needs at least {min_count} points, got {len(arr)}")
+    if not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > MAX_BARN_COORD_M):
+        raise MapError(f"{where}: coordinates must be finite and within +-{MAX_BARN_COORD_M:g} m")
+    return arr
+
+
+def _barn_number(data: dict, key: str, default=None, lo: float = 0.0, hi: float = 1e6) -> float:
+    value = data.get(key, default)
+    if value is None:
+        raise MapError(f"map.{key}: required in a BARN-format file")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not lo < value <= hi:
+        raise MapError(f"map.{key}: must be a number in ({lo:g}, {hi:g}], got {value!r}")
+    return float(value)
+
+
 def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
-    """World ``world`` of a BARN-format JSON file, rasterised at ``resolution_m``."""
+    """World ``world`` of a BARN-format JSON file, rasterised at ``resolution_m``.
+
+    Every field is checked and named in the error: ``cylinder_radius``, ``start_pose``
+    ``[x, y, theta]``, ``goal`` ``[x, y]``, ``worlds`` (a mapping of index to a world with
+    ``obstacles`` and ``path``, lists of ``[x, y]``), optional ``goal_tolerance`` and ``time_limit_s``.
+    """
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
-        radius = float(data["cylinder_radius"])
-        worlds = data["worlds"]
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
         raise MapError(f"map: {str(path)!r} is not a BARN-format JSON file ({type(exc).__name__})") from None
+    if not isinstance(data, dict):
+        raise MapError(f"map: a BARN-format file holds a JSON object, got {type(data).__name__}")
+    radius = _barn_number(data, "cylinder_radius", hi=100.0)
+    worlds = data.get("worlds")
+    if not isinstance(worlds, dict) or not worlds:
+        raise MapError("map.worlds: must be a non-empty mapping of world index to world")
     if str(world) not in worlds:
-        raise MapError(f"--world: must be one of the file's worlds ({min(map(int, worlds))}..{max(map(int, worlds))}), "
-                       f"got {world}")
+        try:
+            span = f"{min(map(int, worlds))}..{max(map(int, worlds))}"
+        except ValueError:
+            span = ", ".join(sorted(map(str, worlds))[:5])
+        raise MapError(f"--world: must be one of the file's worlds ({span}), got {world}")
     w = worlds[str(world)]
-    obstacles = np.asarray(w["obstacles"], dtype=float).reshape(-1, 2)
-    start = np.asarray(data["start_pose"], dtype=float)
-    goal = np.asarray(data["goal"], dtype=float)
+    where = f"map.worlds.{world}"
+    if not isinstance(w, dict):
+        raise MapError(f"{where}: must be a mapping with 'obstacles' and 'path', got {type(w).__name__}")
+    for key in ("obstacles", "path"):
+        if key not in w:
+            raise MapError(f"{where}.{key}: required")
+    obstacles = _points(w["obstacles"], f"{where}.obstacles")
+    start = _points(data.get("start_pose"), "map.start_pose", 1, 1, size=3)[0]
+    goal = _points(data.get("goal"), "map.goal", 1, 1)[0]
+    route = _points(w["path"], f"{where}.path")
     pts = np.vstack([obstacles, start[None, :2], goal[None, :]])
     lo = np.floor(pts.min(axis=0) - 1.0)
     hi = np.ceil(pts.max(axis=0) + 1.0)
     n = np.ceil((hi - lo) / resolution_m).astype(int)
+    if int(n[0]) * int(n[1]) > MAX_MAP_CELLS:
+        raise MapError(f"map: the world spans {hi[0] - lo[0]:g} x {hi[1] - lo[1]:g} m, more than "
+                       f"{MAX_MAP_CELLS} cells of {resolution_m} m")
+    if np.hypot(*(goal - start[:2])) < resolution_m:
+        raise MapError("map.goal: must differ from the start position")
     centers = lo + (np.stack(np.meshgrid(np.arange(n[0]), np.arange(n[1]), indexing="ij"), axis=-1) + 0.5) * resolution_m
     occ = np.zeros(tuple(n), dtype=bool)
     for cx, cy in obstacles:
@@ -218,9 +290,9 @@ def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
     grid = OccupancyGrid(occ, resolution_m, lo, circles=circles)
     grid.start_cell = grid.cell_of(start[:2])
     grid.goal_cell = grid.cell_of(goal)
-    path_xy = np.vstack([start[None, :2], np.asarray(w["path"], dtype=float).reshape(-1, 2), goal[None, :]])
-    return BarnWorld(grid, start, goal, path_xy, float(data.get("goal_tolerance", 1.0)),
-                     float(data.get("time_limit_s", 100.0)), int(world))
+    path_xy = np.vstack([start[None, :2], route, goal[None, :]])
+    return BarnWorld(grid, start, goal, path_xy, _barn_number(data, "goal_tolerance", 1.0, hi=100.0),
+                     _barn_number(data, "time_limit_s", 100.0, hi=1e4), int(world))
 
 
 def random_grid(n: int, k: int, seed: int, start=(0, 0), goal=None, connectivity: int = 4,
@@ -260,9 +332,12 @@ def load_map(path, cell_size_m: float = 1.0, world: int | None = None):
         if suffix == ".png":
             return from_png(p, cell_size_m)
         if suffix == ".npy":
-            return from_array(np.load(p, allow_pickle=False), cell_size_m)
+            # memory-mapped: a header claiming a huge shape is refused before anything is read
+            return from_array(np.load(p, allow_pickle=False, mmap_mode="r"), cell_size_m)
+        if p.stat().st_size > MAX_MAP_CELLS:
+            raise MapError(f"--map: {str(p)!r} is larger than an ASCII map of {MAX_MAP_CELLS} cells")
         return from_ascii(p.read_text(encoding="utf-8"), cell_size_m)
     except MapError:
         raise
-    except (UnicodeDecodeError, ValueError, OSError) as exc:
+    except (UnicodeDecodeError, ValueError, OSError, EOFError, SyntaxError) as exc:
         raise MapError(f"--map: cannot read {str(p)!r} as a {suffix or 'text'} map ({type(exc).__name__})") from None

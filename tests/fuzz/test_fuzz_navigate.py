@@ -1,0 +1,202 @@
+"""Fuzzing of ``ddmpc navigate`` and every map format it reads, and of the batch commands'
+options: each case must exit 0 or 2 with one line naming the field, never a traceback or a
+hang. Run with ``-s`` to see the counts (the README quotes them)."""
+
+import contextlib
+import io
+import json
+import string
+import struct
+import zlib
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ddmpc.adapters.cli import main
+
+COUNTS = {"ascii": 0, "binary": 0, "png": 0, "npy": 0, "barn": 0, "options": 0, "drove": 0, "tracebacks": 0}
+
+
+def fuzz(n):
+    """Seeded (derandomised) settings for ``n`` cases: the same cases on every run."""
+    return settings(max_examples=n, deadline=None, derandomize=True, database=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+
+
+# The field a message may name: a map key, a command-line option, or the file itself.
+FIELD_PREFIXES = ("map", "--", "start", "goal", "argument", "sweep", "tune", "scenario", "reference", "controller")
+
+
+def run_cli(argv):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:
+            rc = exc.code
+        except Exception:
+            COUNTS["tracebacks"] += 1
+            raise
+    text = err.getvalue()
+    assert rc in (0, 2), (argv, text)
+    if rc == 2:
+        lines = [ln for ln in text.strip().splitlines() if ln]
+        assert len(lines) == 1 and lines[0].startswith("ddmpc: error: "), text
+        field = lines[0][len("ddmpc: error: "):]
+        assert field.startswith(FIELD_PREFIXES), field       # names the field, not just "error"
+    else:
+        COUNTS["drove"] += argv[0] == "navigate"
+    return rc, text
+
+
+def navigate(path, *extra):
+    # A short time limit bounds a valid map's run; the planner's grid is bounded by the loader.
+    return run_cli(["navigate", "--map", str(path), "--time-limit", "1", "--quiet", *extra])
+
+
+ascii_rows = st.lists(st.text(alphabet=".#SGx \t", min_size=0, max_size=12), min_size=0, max_size=10)
+
+
+@fuzz(150)
+@given(rows=ascii_rows, cell=st.sampled_from(["1", "0.2", "0", "-1", "nan", "1e300"]))
+def test_ascii_maps(tmp_path_factory, rows, cell):
+    COUNTS["ascii"] += 1
+    path = tmp_path_factory.mktemp("m") / "map.txt"
+    path.write_text("\n".join(rows))
+    navigate(path, "--cell-size", cell)
+
+
+@fuzz(100)
+@given(blob=st.binary(max_size=300), suffix=st.sampled_from([".txt", ".png", ".npy", ".json", ".map", ""]))
+def test_binary_junk_in_every_format(tmp_path_factory, blob, suffix):
+    COUNTS["binary"] += 1
+    path = tmp_path_factory.mktemp("m") / f"map{suffix}"
+    path.write_bytes(blob)
+    navigate(path)
+
+
+def png_bytes(width, height, color_type, bit_depth, pixels: bytes) -> bytes:
+    """A PNG whose header claims ``width x height`` whatever the data holds."""
+    def chunk(tag, data):
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+    ihdr = struct.pack(">IIBBBBB", width, height, bit_depth, color_type, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(pixels)) + chunk(b"IEND", b"")
+
+
+@fuzz(100)
+@given(size=st.tuples(st.integers(0, 40), st.integers(0, 40)) | st.sampled_from([(100_000, 100_000), (1, 10**7)]),
+       mode=st.sampled_from(["1", "L", "LA", "RGB", "RGBA", "P", "I;16", "F"]), seed=st.integers(0, 2**16),
+       raw=st.booleans())
+def test_png_maps_of_odd_sizes_and_modes(tmp_path_factory, size, mode, seed, raw):
+    COUNTS["png"] += 1
+    path = tmp_path_factory.mktemp("m") / "map.png"
+    w, h = size
+    if raw or w * h == 0 or w * h > 10_000:
+        path.write_bytes(png_bytes(w, h, 0, 8, bytes(seed % 251 for _ in range(64))))
+    else:
+        from PIL import Image
+
+        rng = np.random.default_rng(seed)
+        img = Image.fromarray((rng.random((h, w)) > 0.8).astype(np.uint8) * 255).convert(mode)
+        img.save(path) if mode not in ("F", "I;16") else img.convert("L").save(path)
+    navigate(path)
+
+
+def npy_with_header(shape, descr="<f8") -> bytes:
+    header = repr({"descr": descr, "fortran_order": False, "shape": tuple(shape)}).encode()
+    header += b" " * (63 - (len(header) + 10) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header + b"\x00" * 64
+
+
+@fuzz(100)
+@given(shape=st.lists(st.integers(0, 30), min_size=0, max_size=3) | st.sampled_from([[10**6, 10**6], [2**40, 2]]),
+       dtype=st.sampled_from(["bool", "uint8", "int64", "float64", "complex128", "U3", "S2", "datetime64[s]"]),
+       lie=st.booleans())
+def test_npy_maps_of_wrong_dtype_or_shape(tmp_path_factory, shape, dtype, lie):
+    COUNTS["npy"] += 1
+    path = tmp_path_factory.mktemp("m") / "map.npy"
+    if lie or np.prod(shape, dtype=float) > 10_000:
+        path.write_bytes(npy_with_header(shape))
+    else:
+        np.save(path, np.zeros(shape, dtype=dtype))
+    navigate(path)
+
+
+weird = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12), st.floats(allow_nan=True),
+                  st.text(max_size=5), st.lists(st.floats(-1e9, 1e9), max_size=4),
+                  st.lists(st.lists(st.floats(allow_nan=True), max_size=3), max_size=5), st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
+BARN_OK = {"cylinder_radius": 0.075, "start_pose": [0.0, 0.0, 1.57], "goal": [0.0, 3.0], "goal_tolerance": 0.5,
+           "time_limit_s": 10.0, "worlds": {"0": {"obstacles": [[0.6, 1.5], [-0.6, 1.5]], "path": [[0.0, 1.5]]}}}
+
+
+@fuzz(150)
+@given(top=st.dictionaries(st.sampled_from(list(BARN_OK)), weird, max_size=3),
+       world=st.dictionaries(st.sampled_from(["obstacles", "path"]), weird, max_size=2),
+       drop=st.sets(st.sampled_from(["cylinder_radius", "start_pose", "goal", "worlds", "obstacles", "path"]), max_size=2),
+       huge=st.sampled_from([None, 10**5, 10**9]), index=st.sampled_from(["0", "1", "x"]))
+def test_barn_json_with_missing_wrong_typed_or_huge_fields(tmp_path_factory, top, world, drop, huge, index):
+    COUNTS["barn"] += 1
+    data = json.loads(json.dumps(BARN_OK))
+    data.update(top)
+    if isinstance(data.get("worlds"), dict) and isinstance(data["worlds"].get("0"), dict):
+        data["worlds"]["0"].update(world)
+        for key in ("obstacles", "path"):
+            if key in drop:
+                data["worlds"]["0"].pop(key, None)
+        if huge:
+            data["worlds"]["0"]["obstacles"] = [[float(huge), 0.0]] if huge > 10**6 else [[0.0, 1.5]] * huge
+    for key in drop & set(BARN_OK):
+        data.pop(key, None)
+    path = tmp_path_factory.mktemp("m") / "world.json"
+    path.write_text(json.dumps(data))
+    navigate(path, "--world", index) if index.isdigit() else navigate(path)
+
+
+OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "none", "all", "lmpc,nope", "sine"]
+
+
+@fuzz(120)
+@given(argv=st.lists(st.one_of(st.sampled_from(["--runs", "--workers", "--controllers", "--perturb", "--seed",
+                                                "--scheduler", "--compensate-delay", "--evaluations", "--controller",
+                                                "--json", "--dt", "--horizon", "--hacks", "--start", "--goal", "--world"]),
+                               st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
+       command=st.sampled_from(["sweep", "tune", "bench", "navigate"]))
+def test_batch_and_navigate_options(argv, command):
+    """Option parsing of sweep, tune, bench and navigate: the value errors are caught before any
+    job starts (a valid combination is cut to a parse-only check, so the fuzz never runs a sweep)."""
+    COUNTS["options"] += 1
+    from ddmpc.adapters.cli import _build_parser
+
+    head = {"sweep": ["sweep", "sine"], "tune": ["tune", "sine"], "bench": ["bench"],
+            "navigate": ["navigate", "--map", "examples/maps/rooms.txt"]}[command]
+    full = head + argv
+    parser = _build_parser()
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            parser.parse_args(full)
+            parsed = True
+        except SystemExit as exc:
+            assert exc.code == 2
+            parsed = False
+    if not parsed:
+        line = err.getvalue().strip()
+        assert "\n" not in line and line.startswith(("ddmpc: error: argument ", "ddmpc: error: unrecognized arguments",
+                                                      "ddmpc: error: the following arguments are required")), line
+    elif command == "navigate":
+        navigate("examples/maps/rooms.txt", *argv)
+
+
+def test_zz_report_fuzz_counts(request):
+    names = {item.name.split("[")[0] for item in request.session.items}
+    expected = {"test_ascii_maps": "ascii", "test_binary_junk_in_every_format": "binary",
+                "test_png_maps_of_odd_sizes_and_modes": "png", "test_npy_maps_of_wrong_dtype_or_shape": "npy",
+                "test_barn_json_with_missing_wrong_typed_or_huge_fields": "barn", "test_batch_and_navigate_options": "options"}
+    ran = [key for name, key in expected.items() if name in names]
+    print("\nfuzz navigate: " + ", ".join(f"{COUNTS[k]} {k}" for k in COUNTS))
+    for key in ran:                      # each fuzz test that ran must really have tried cases
+        assert COUNTS[key] >= 50, (key, COUNTS[key])
+    assert COUNTS["tracebacks"] == 0
+    if len(ran) == len(expected):
+        assert COUNTS["drove"] > 0           # some fuzzed maps were valid and really driven
