@@ -11,7 +11,8 @@ from ddmpc.adapters.cli import main
 REQUIRED_KEYS = {"rms_cross_track_error_m", "max_cross_track_error_m", "rms_tracking_error_m",
                  "final_position_error_m", "max_abs_wheel_speed_mps", "wheel_speed_violations",
                  "step_time_ms", "solve_time_ms", "solver_failures", "steps", "rms_linear_jerk",
-                 "rms_angular_jerk"}
+                 "rms_angular_jerk", "safety_clips", "solver_max_iter", "max_abs_planned_wheel_speed_mps",
+                 "time_to_goal_s"}
 
 
 def test_run_writes_metrics_plot_and_animation(tmp_path, capsys):
@@ -107,3 +108,39 @@ def test_console_entry_point_runs_as_a_module():
                            "--json", "-"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["steps"] == 10
+
+
+def test_builtin_circle_ends_its_three_laps_on_the_reference():
+    from ddmpc.config import load_scenario
+    from ddmpc.metrics import compute_metrics
+    from ddmpc.runner import run_scenario
+
+    m = compute_metrics(run_scenario(load_scenario("circle")))
+    assert m["finished"] and m["final_position_error_m"] < 0.02
+    assert 125.0 < m["time_to_goal_s"] <= 130.0
+
+
+def test_plant_shorthand_and_the_long_form_are_the_same(tmp_path):
+    from ddmpc.config import load_scenario
+
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text("reference: {type: sine}\nplant: mujoco\n")
+    b.write_text("reference: {type: sine}\nplant: {model: mujoco}\n")
+    assert load_scenario(str(a)).plant == load_scenario(str(b)).plant
+    assert load_scenario(str(a)).plant.model == "mujoco"
+
+
+@pytest.mark.parametrize("text, field", [
+    ("reference: {type: sine, amplitude_m: 1.0e+12}\n", "reference.amplitude_m"),
+    ("reference: {type: circle, radius_m: 5000.0, laps: 1000}\n", "reference"),
+    ("reference: {type: line, length_m: 1.0e+9}\n", "reference.length_m"),
+    ("reference: {type: sine, origin: [1.0e+300, 0]}\n", "reference.origin"),
+    ("reference: {type: sine}\nduration_s: 90000\ndt_s: 0.01\n", "duration_s"),
+    ("reference: {type: sine}\nduration_s: 50000\ncontroller: {horizon: 1000}\n", "duration_s"),
+])
+def test_every_size_a_file_can_set_is_bounded(tmp_path, capsys, text, field):
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    assert main(["run", str(path), "--quiet"]) == 2
+    line = capsys.readouterr().err.strip()
+    assert "\n" not in line and line.startswith(f"ddmpc: error: {field}")
