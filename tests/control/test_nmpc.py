@@ -133,3 +133,25 @@ def test_real_time_nmpc_keeps_the_converged_accuracy(task):
         assert m["solver_failures"] == 0
         rms[name] = m["rms_tracking_error_m"]
     assert rms["nmpc-rti"] <= 1.02 * rms["nmpc-ms"], rms
+
+
+FAR_OFF = {
+    "sine, 0.5 m off": (SineReference(0.15, 0.5, 1.0, 30.0), [0, -0.5, 0], 30.0),
+    "sine, off and turned away": (SineReference(0.15, 0.5, 1.0, 30.0), [-0.3, 0.4, -1.5], 30.0),
+    "circle, from its centre": (CircleReference([0, 0], 1.0, 0.15, laps=1), [0, 0, 0], 45.0),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", sorted(FAR_OFF))
+def test_real_time_nmpc_keeps_the_converged_accuracy_from_far_off(task):
+    """Far from the path one linearisation is far from the solution: the real-time iteration then
+    iterates (while the step is large and the nonlinear cost falls) and stays within 2 %."""
+    ref, x0, duration = FAR_OFF[task]
+    m = {}
+    for name in ("nmpc-ms", "nmpc-rti"):
+        c = build_controller({"type": name, **SPEC}, BURGER, 0.1)
+        m[name] = compute_metrics(ClosedLoop(BURGER, c, TrajectoryTracking(ref, BURGER.wheel_base_m), x0,
+                                             duration).run())
+    for key in ("rms_cross_track_error_m", "rms_tracking_error_m"):
+        assert m["nmpc-rti"][key] <= 1.02 * m["nmpc-ms"][key], (key, m["nmpc-rti"][key], m["nmpc-ms"][key])

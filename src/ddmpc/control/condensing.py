@@ -22,7 +22,7 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["linearise", "condense", "predict", "shift_and_rollout", "Workspace"]
+__all__ = ["linearise", "condense", "predict", "shift_and_rollout", "max_abs_difference", "Workspace"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -277,3 +277,16 @@ def shift_and_rollout(plan, x0, dt, inv_l, rk4, out_u, out_x):
         out_x[k + 1, 0] = x
         out_x[k + 1, 1] = y
         out_x[k + 1, 2] = th
+
+
+@nb.njit(cache=True)
+def max_abs_difference(a, b):
+    """``max |a - b|`` over two ``(f, 2)`` arrays, without numpy's per-call overhead (the
+    real-time iteration asks it every step)."""
+    best = 0.0
+    for k in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            d = abs(a[k, j] - b[k, j])
+            if d > best:
+                best = d
+    return best

@@ -7,16 +7,18 @@ condensed into a dense QP in the input increments (the same condensing as the li
 LMPC, which is the special case "linearise about the reference"), and one QP is solved
 warm from the previous active set. Across steps the iterations continue the
 optimisation, so the closed loop tracks like the converged NMPC at a fraction of the
-cost. The cost, the bounds and the weights are those of :class:`~ddmpc.control.nmpc.NonlinearMpc`.
+cost. Where one iteration moves the plan a lot (far off the path, a new reference) the step
+iterates further, re-linearising about its own plan while the nonlinear cost falls, up to
+``MAX_EXTRA_ITERATIONS``; near the path it never does, so the median step is unchanged. The cost, the bounds and the weights are those of :class:`~ddmpc.control.nmpc.NonlinearMpc`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ddmpc.control.condensing import shift_and_rollout
+from ddmpc.control.condensing import max_abs_difference, shift_and_rollout
 from ddmpc.control.lmpc import LinearMpc, LmpcConfig
-from ddmpc.model import RobotParams
+from ddmpc.model import RobotParams, rollout
 from ddmpc.reference import RefWindow
 
 __all__ = ["RealTimeNmpc"]
@@ -36,6 +38,7 @@ class RealTimeNmpc(LinearMpc):
         super().__init__(robot, config)
         self.name = "nmpc-rti"
         self._guess: np.ndarray | None = None
+        self._relinearise_at: np.ndarray | None = None
         self._lin_u = np.zeros((config.horizon, 2))
         self._lin_x = np.zeros((config.horizon + 1, 3))
 
@@ -43,7 +46,21 @@ class RealTimeNmpc(LinearMpc):
         super()._reset()
         self._guess = None
 
+    #: extra Gauss-Newton iterations in a step whose first iteration moved the plan by more
+    #: than ``EXTRA_ITERATION_STEP_MPS`` (far off the path, or a new reference): there one
+    #: linearisation is far from the solution and the closed loop lags the converged NMPC.
+    #: Near the path the first step is small and nothing extra is done, so the median step
+    #: time is that of the plain real-time iteration.
+    MAX_EXTRA_ITERATIONS = 10
+    EXTRA_ITERATION_STEP_MPS = 0.01
+
     def _linearisation_point(self, state: np.ndarray, ref: RefWindow):
+        if self._relinearise_at is not None:
+            # an extra iteration: linearise about this step's own plan, not the shifted one
+            self._lin_u[:] = self._relinearise_at
+            self._lin_x[:] = rollout(state, self._lin_u, self.dt_s, self.robot.wheel_base_m,
+                                     self.config.integrator)
+            return self._lin_x, self._lin_u
         if self._guess is None:
             # First step: the feed-forward (within the wheel bound) is the best guess there is;
             # prepend it so that the shift below keeps all of it.
@@ -53,10 +70,36 @@ class RealTimeNmpc(LinearMpc):
                           self.config.integrator == "rk4", self._lin_u, self._lin_x)
         return self._lin_x, self._lin_u
 
+    def _nonlinear_cost(self, state: np.ndarray, ref: RefWindow, inputs: np.ndarray) -> float:
+        """The NMPC's cost of ``inputs`` ``(f, 2)`` on the nonlinear model from ``state``."""
+        sw = self._stage_weights
+        q = sw.q if ref.state_weight_scale is None else sw.q * ref.state_weight_scale
+        x = rollout(state, inputs, self.dt_s, self.robot.wheel_base_m, self.config.integrator)
+        e = x[1:] - ref.states[1:]
+        du = np.diff(np.vstack([self._last_u, inputs]), axis=0)
+        return float(np.sum(q * e * e) + np.sum(sw.r * (inputs - ref.wheels) ** 2) + np.sum(sw.r_delta * du * du))
+
     def _solve(self, state, ref):
+        self._relinearise_at = None
         sol = super()._solve(state, ref)
-        if not sol.status.is_fallback:
-            self._guess = sol.inputs
-        else:
-            self._guess = None
+        iterations = sol.iterations
+        cost = None
+        for _ in range(self.MAX_EXTRA_ITERATIONS):
+            if sol.status.is_fallback or max_abs_difference(sol.inputs, self._lin_u) < self.EXTRA_ITERATION_STEP_MPS:
+                break
+            # Gauss-Newton has no globalisation: keep an iterate only if it lowers the true
+            # (nonlinear) cost, or the iterations may cycle between two linearisations.
+            cost = self._nonlinear_cost(state, ref, sol.inputs) if cost is None else cost
+            self._relinearise_at = sol.inputs.copy()
+            trial = super()._solve(state, ref)
+            iterations += trial.iterations
+            if trial.status.is_fallback:
+                break
+            trial_cost = self._nonlinear_cost(state, ref, trial.inputs)
+            if trial_cost >= cost:
+                break
+            sol, cost = trial, trial_cost
+        self._relinearise_at = None
+        sol.iterations = iterations
+        self._guess = None if sol.status.is_fallback else sol.inputs
         return sol
