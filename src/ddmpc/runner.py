@@ -54,7 +54,7 @@ def build_tracking(scenario: Scenario) -> TrackingMode:
     spec, robot = scenario.tracking, scenario.robot
     tol = {k: spec[k] for k in ("position_tolerance_m", "heading_tolerance_rad") if k in spec}
     if spec["mode"] == "point":
-        return PointTracking(spec["goal"], **tol)
+        return PointTracking.for_robot(spec["goal"], robot, **tol)
     reference = build_reference(scenario.reference, scenario.duration_s)
     if spec["mode"] == "path":
         kw = {"goal_tolerance_m": tol["position_tolerance_m"]} if "position_tolerance_m" in tol else {}

@@ -101,17 +101,33 @@ def test_weights_change_at_run_time_without_rebuild():
 
 
 @pytest.mark.parametrize("name", ["nmpc-ms", "nmpc-rti"])
-@pytest.mark.parametrize("goal", [[1.0, 0.5, 1.57], [0.5, -0.5, 3.0], [-0.5, 0.3, 0.0]])
-def test_point_tracking_reaches_the_goal_and_stops(name, goal):
+@pytest.mark.parametrize("goal", [[1.0, 0.5, 1.57], [0.5, -0.5, 3.0], [-0.5, 0.3, 0.0], [0.0, 0.6, 0.0]])
+def test_point_goal_approach_is_smooth_and_does_not_overshoot(name, goal):
+    """The approach itself, with the loop's stop and its hold at the goal switched off: the
+    controller keeps driving after arrival, so nothing forces the commands to zero."""
     c = build_controller({"type": name, **SPEC}, BURGER, 0.1)
-    run = ClosedLoop(BURGER, c, PointTracking(goal), [0, 0, 0], 40.0, stop_when_finished=False).run()
+    run = ClosedLoop(BURGER, c, PointTracking.for_robot(goal, BURGER), [0, 0, 0], 30.0,
+                     stop_when_finished=False, hold_at_goal=False).run()
     assert run.finished
-    assert np.hypot(*(run.states[-1, :2] - goal[:2])) < 0.02
-    assert abs(wrap_angle(run.states[-1, 2] - goal[2])) < math.radians(3)
-    omega = wheels_to_twist(run.commands[-10:], BURGER.wheel_base_m)[:, 1]
-    nonzero = omega[np.abs(omega) > 1e-9]
-    assert np.count_nonzero(np.diff(np.sign(nonzero))) == 0
-    assert np.all(run.commands[-5:] == 0)
+    k = run.finished_step + 1                                # states[k]: the pose at arrival
+    for pose in (run.states[k], run.states[-1]):             # at arrival, and 30 s later: it stays
+        assert np.hypot(*(pose[:2] - goal[:2])) < 0.02
+        assert abs(wrap_angle(pose[2] - goal[2])) < math.radians(3)
+    # no omega reversal in the last 1.5 s before arrival (a deadband of 0.01 rad/s for round-off)
+    omega = wheels_to_twist(run.commands[max(0, k - 15):k], BURGER.wheel_base_m)[:, 1]
+    signs = np.sign(omega[np.abs(omega) > 0.01])
+    assert np.count_nonzero(np.diff(signs)) == 0, np.round(omega, 3)
+    # no overshoot: along the direction of arrival the robot never passes the goal by > 1 cm
+    arrival = run.states[k, :2] - run.states[max(0, k - 10), :2]
+    arrival /= max(np.linalg.norm(arrival), 1e-9)
+    assert np.max((run.states[max(0, k - 15):, :2] - goal[:2]) @ arrival) < 0.01
+
+
+def test_the_loop_holds_still_once_the_goal_is_reached():
+    c = build_controller({"type": "nmpc-rti", **SPEC}, BURGER, 0.1)
+    run = ClosedLoop(BURGER, c, PointTracking.for_robot([0.5, 0.2, 0.5], BURGER), [0, 0, 0], 20.0,
+                     stop_when_finished=False).run()
+    assert run.finished and np.all(run.commands[run.finished_step + 1:] == 0)
 
 
 TASKS = {

@@ -50,7 +50,8 @@ class PathFollower:
 
     def set_goal(self, pose) -> None:
         """Drive to ``pose`` ``(3,)`` ``[x_m, y_m, theta_rad]`` and stop there."""
-        self._start(PointTracking(pose, self.position_tolerance_m, self.heading_tolerance_rad))
+        self._start(PointTracking.for_robot(pose, self.controller.robot, position_tolerance_m=self.position_tolerance_m,
+                                            heading_tolerance_rad=self.heading_tolerance_rad))
 
     def cancel(self) -> None:
         self.mode = None

@@ -6,7 +6,7 @@ Three modes share one contract, :meth:`window`:
 * :class:`PathTracking` - geometric: project the robot onto the path and take the next
   points ahead of the projection spaced by ``speed * dt``; the robot is never pulled
   back to a point it is late for, nor does it slow at every waypoint.
-* :class:`PointTracking` - a goal pose, repeated over the horizon, zero feed-forward.
+* :class:`PointTracking` - a goal pose, reached along a smooth docking curve.
 """
 
 from __future__ import annotations
@@ -159,31 +159,100 @@ class PathTracking(TrackingMode):
         return near_end and math.hypot(state[0] - end[0], state[1] - end[1]) < self.goal_tolerance_m
 
 
+def approach_curve(start, goal, reverse: bool, samples: int = 200) -> PathTable:
+    """A cubic Bezier from the pose ``start`` to the pose ``goal`` (both ``[x_m, y_m, theta_rad]``)
+    leaving and arriving along the headings (against them when ``reverse``), its control
+    points a third of the distance out: the smooth docking curve of point tracking."""
+    p0, p3 = np.asarray(start[:2], dtype=float), np.asarray(goal[:2], dtype=float)
+    sign = -1.0 if reverse else 1.0
+    d = max(float(np.hypot(*(p3 - p0))), 1e-6) / 3.0
+    t0 = sign * np.array([math.cos(start[2]), math.sin(start[2])])
+    t3 = sign * np.array([math.cos(goal[2]), math.sin(goal[2])])
+    p1, p2 = p0 + d * t0, p3 - d * t3
+    u = np.linspace(0.0, 1.0, samples)[:, None]
+    xy = (1 - u) ** 3 * p0 + 3 * (1 - u) ** 2 * u * p1 + 3 * (1 - u) * u ** 2 * p2 + u ** 3 * p3
+    d1 = 3 * (1 - u) ** 2 * (p1 - p0) + 6 * (1 - u) * u * (p2 - p1) + 3 * u ** 2 * (p3 - p2)
+    d2 = 6 * (1 - u) * (p2 - 2 * p1 + p0) + 6 * u * (p3 - 2 * p2 + p1)
+    speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
+    theta = np.unwrap(np.arctan2(d1[:, 1], d1[:, 0]))
+    kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    return PathTable(s, xy, theta, kappa)
+
+
+def _total_turn_rad(path: PathTable) -> float:
+    return float(np.sum(np.abs(np.diff(path.theta_rad))))
+
+
 class PointTracking(TrackingMode):
     """Reach the pose ``goal`` ``(3,)`` and stop there.
 
-    A quadratic cost on the full pose makes a unicycle MPC stop a few centimetres short
-    of a goal it would have to reach sideways: the manoeuvre costs more than the error.
-    So the approach runs in two phases, switched through the window's weight scale:
-    drive to the position with the heading weight off, then, within half the position
-    tolerance, turn in place to the goal heading (turning in place does not move the
-    centre). The phase switches back only if the robot drifts beyond the tolerance.
+    A quadratic cost on the full pose makes a unicycle MPC stop a few centimetres short of a
+    goal it would have to reach sideways, and switching the heading weight off for the
+    approach (then turning in place) reverses the turn just before arrival. So the approach
+    is a docking curve, planned once from the first pose seen: a cubic Bezier that leaves
+    along the robot's heading and arrives along the goal's (driven forward or in reverse,
+    whichever turns less), tracked like a path with the full pose weight and a speed that
+    ramps down as ``sqrt(2 a d)`` to zero at the goal. Within half the position tolerance a
+    remaining heading error is turned out in place (the phase switches back only if the
+    robot drifts beyond the tolerance). A robot pushed more than ``replan_distance_m`` off
+    the curve gets a new one.
     """
 
-    _APPROACH = np.array([1.0, 1.0, 0.0])
     _ALIGN = np.array([1.0, 1.0, 1.0])
 
     def __init__(self, goal, position_tolerance_m: float = 0.02,
-                 heading_tolerance_rad: float = math.radians(3.0)) -> None:
+                 heading_tolerance_rad: float = math.radians(3.0), approach_speed_mps: float = 0.15,
+                 approach_decel_mps2: float = 0.1, replan_distance_m: float = 0.3,
+                 wheel_base_m: float | None = None) -> None:
         self.goal = np.asarray(goal, dtype=float)
         if self.goal.shape != (3,) or not np.all(np.isfinite(self.goal)):
             raise ValueError(f"tracking.goal: must be three finite numbers [x, y, theta], got {goal!r}")
+        for name, value in (("approach_speed_mps", approach_speed_mps), ("approach_decel_mps2", approach_decel_mps2)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"tracking.{name}: must be > 0, got {value!r}")
         self.position_tolerance_m = position_tolerance_m
         self.heading_tolerance_rad = heading_tolerance_rad
-        self._aligning = False
+        self.approach_speed_mps = float(approach_speed_mps)
+        self.approach_decel_mps2 = float(approach_decel_mps2)
+        self.replan_distance_m = replan_distance_m
+        self.wheel_base_m = wheel_base_m      # None: no feed-forward, the MPC finds the inputs alone
+        self.reset()
+
+    @classmethod
+    def for_robot(cls, goal, robot, **kw) -> PointTracking:
+        """Point tracking sized for ``robot`` (a :class:`~ddmpc.model.RobotParams`): approach at
+        60 % of its top speed, slowing at a quarter of its wheel acceleration limit."""
+        top = min(robot.max_linear_speed_mps, robot.max_wheel_speed_mps)
+        return cls(goal, approach_speed_mps=0.6 * top, approach_decel_mps2=0.25 * robot.max_wheel_accel_mps2,
+                   wheel_base_m=robot.wheel_base_m, **kw)
 
     def reset(self):
         self._aligning = False
+        self._curve: PathTable | None = None
+        self._reverse = False
+        self._index = 0
+
+    def _plan(self, state) -> None:
+        forward, backward = approach_curve(state, self.goal, False), approach_curve(state, self.goal, True)
+        self._reverse = _total_turn_rad(backward) + 0.3 < _total_turn_rad(forward)   # forward unless clearly worse
+        self._curve = backward if self._reverse else forward
+        self._index = 0
+
+    def _projected_s(self, state) -> float:
+        """Arc length of the robot's projection onto the curve's segments beside the nearest
+        sample: continuous, so the window does not jump by a sample from one step to the next."""
+        c, i = self._curve, self._index
+        best_s, best_d = c.s_m[i], math.inf
+        for lo in (i - 1, i):
+            if lo < 0 or lo + 1 >= len(c.s_m):
+                continue
+            a, ab = c.xy_m[lo], c.xy_m[lo + 1] - c.xy_m[lo]
+            u = min(1.0, max(0.0, float(np.dot(state[:2] - a, ab) / max(np.dot(ab, ab), 1e-18))))
+            d = float(np.hypot(*(a + u * ab - state[:2])))
+            if d < best_d:
+                best_s, best_d = c.s_m[lo] + u * (c.s_m[lo + 1] - c.s_m[lo]), d
+        return float(best_s)
 
     def window(self, t_s, state, horizon, dt_s):
         dist = math.hypot(state[0] - self.goal[0], state[1] - self.goal[1])
@@ -191,10 +260,33 @@ class PointTracking(TrackingMode):
             self._aligning = True
         elif dist > self.position_tolerance_m:
             self._aligning = False
-        states = np.tile(self.goal, (horizon + 1, 1))
-        states[:, 2] = float(state[2]) + wrap_angle(self.goal[2] - float(state[2]))
-        scale = self._ALIGN if self._aligning else self._APPROACH
-        return RefWindow(states, np.zeros((horizon, 2)), is_goal=True, state_weight_scale=scale)
+        if self._aligning:
+            states = np.tile(self.goal, (horizon + 1, 1))
+            states[:, 2] = float(state[2]) + wrap_angle(self.goal[2] - float(state[2]))
+            return RefWindow(states, np.zeros((horizon, 2)), is_goal=True, state_weight_scale=self._ALIGN)
+        if self._curve is None:
+            self._plan(state)
+        c = self._curve
+        near = np.hypot(*(c.xy_m[self._index:] - state[:2]).T)
+        if near.min() > self.replan_distance_m:
+            self._plan(state)
+            c, near = self._curve, np.hypot(*(self._curve.xy_m - state[:2]).T)
+        self._index += int(np.argmin(near))
+        length = c.length_m
+        s = np.empty(horizon + 1)
+        speed = np.empty(horizon)
+        s[0] = self._projected_s(state)
+        for k in range(horizon):
+            speed[k] = min(self.approach_speed_mps, math.sqrt(2.0 * self.approach_decel_mps2 * max(length - s[k], 0.0)))
+            s[k + 1] = min(length, s[k] + speed[k] * dt_s)
+        xy, theta, kappa = c.at(s)
+        sign = -1.0 if self._reverse else 1.0
+        heading = theta + (math.pi if self._reverse else 0.0)
+        twist = np.column_stack([sign * speed, speed * kappa[:-1]])
+        states = np.column_stack([xy, align_angles(heading, float(state[2]))])
+        wheels = (np.zeros((horizon, 2)) if self.wheel_base_m is None
+                  else twist_to_wheels(twist, self.wheel_base_m))
+        return RefWindow(states, wheels, is_goal=True, state_weight_scale=self._ALIGN)
 
     def finished(self, t_s, state):
         # Half the heading tolerance: the wheels still coast a little while they ramp down.
