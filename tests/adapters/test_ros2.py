@@ -25,7 +25,8 @@ from rclpy.node import Node  # noqa: E402
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
 from ddmpc.metrics import cross_track_errors_m  # noqa: E402
 
-pytestmark = pytest.mark.ros2
+# a hung graph fails in two minutes, not at CI's limit
+pytestmark = [pytest.mark.ros2, pytest.mark.timeout(120)]
 
 
 def _domain() -> int:
@@ -127,7 +128,7 @@ def test_goal_is_reached_and_the_robot_stops(graph, tmp_path):
     assert late and all(v == 0.0 and w == 0.0 for _, v, w in late)
     # the node's own bag, closed on shutdown, holds what it did
     controller.send_signal(signal.SIGINT)
-    controller.wait(timeout=10)
+    assert controller.wait(timeout=10) == 0
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -136,7 +137,10 @@ def test_goal_is_reached_and_the_robot_stops(graph, tmp_path):
     assert counts["/cmd_vel"] > 20 and counts["/odom"] > 10 and counts["/ddmpc/predicted_path"] > 10
 
 
-def test_goal_is_planned_around_an_obstacle_on_a_map(graph, tmp_path):
+@pytest.mark.parametrize("order", ["odometry first", "goal first"])
+def test_goal_is_planned_around_an_obstacle_on_a_map(graph, tmp_path, order):
+    """Either message order: a goal that arrives before the first odometry is kept and planned
+    from the pose once it is known (it once fell back to a straight line through the wall)."""
     start, probe = graph
     grid = tmp_path / "map.txt"
     # 0.1 m cells, 14 rows (the first line is the top row): a wall at x in [0.5, 0.6] m,
@@ -145,17 +149,70 @@ def test_goal_is_planned_around_an_obstacle_on_a_map(graph, tmp_path):
     for j in range(6, 13):
         rows[j] = rows[j][:5] + "#" + rows[j][6:]
     grid.write_text("\n".join(rows) + "\n")
-    start("ddmpc.adapters.ros2.sim_node", "initial_pose:=[0.25, 0.75, 0.0]")
-    start("ddmpc.adapters.ros2.controller_node", f"map_file:={grid}", "map_cell_size_m:=0.1",
-          "goal_position_tolerance_m:=0.05")
-    probe.wait_for_graph()
-    _send_goal(probe, 1.0, 0.75, 0.0)
+    bag = tmp_path / "plan.mcap"
+    controller = start("ddmpc.adapters.ros2.controller_node", f"map_file:={grid}", "map_cell_size_m:=0.1",
+                       "goal_position_tolerance_m:=0.05", f"bag_path:={bag}")
+    sim_args = ("ddmpc.adapters.ros2.sim_node", "initial_pose:=[0.25, 0.75, 0.0]")
+    if order == "goal first":
+        probe.spin_until(lambda: probe.goal_pub.get_subscription_count() > 0, 30, "the controller")
+        _send_goal(probe, 1.0, 0.75, 0.0)
+        probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "stale odometry", 10, "its status")
+        start(*sim_args)
+        probe.wait_for_graph()
+    else:
+        start(*sim_args)
+        probe.wait_for_graph()
+        _send_goal(probe, 1.0, 0.75, 0.0)
     probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "goal reached", 90, "goal reached")
     xy = np.array([(x, y) for _, x, y, _ in probe.odom])
     assert np.hypot(xy[-1, 0] - 1.0, xy[-1, 1] - 0.75) < 0.06
     crossing = xy[np.abs(xy[:, 0] - 0.55) < 0.03]
     # it went round an end of the wall with the burger's 0.105 m radius to spare
     assert len(crossing) and np.all((crossing[:, 1] > 0.8 + 0.105) | (crossing[:, 1] < 0.1 - 0.105))
+    controller.send_signal(signal.SIGTERM)
+    assert controller.wait(timeout=10) == 0
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts.get("/plan", 0) >= 1 and counts["/cmd_vel"] > 20
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_stops_the_robot_with_a_zero_command_and_exit_0(graph, sig):
+    start, probe = graph
+    sim = start("ddmpc.adapters.ros2.sim_node")
+    controller = start("ddmpc.adapters.ros2.controller_node")
+    probe.wait_for_graph()
+    _send_goal(probe, 3.0, 0.0, 0.0)                       # far away: the robot keeps driving
+    probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds), 20, "motion")
+    t_signal = time.monotonic()
+    controller.send_signal(sig)
+    probe.spin_until(lambda: controller.poll() is not None, 10, "the controller to exit")
+    assert controller.returncode == 0
+    probe.spin_until(lambda: time.monotonic() - t_signal > 0.5, 2, "late messages")
+    after = [c for c in probe.cmds if c[0] > t_signal]
+    assert after and after[-1][1:] == (0.0, 0.0), after[-3:]   # the last word is a stop
+    sim.send_signal(sig)
+    assert sim.wait(timeout=10) == 0
+
+
+@pytest.mark.parametrize("param, field", [
+    ("horizon:=0", "horizon"), ("horizon:=100000", "horizon"), ("horizon:=abc", "horizon"),
+    ("dt_s:=0.0", "dt_s"), ("dt_s:=[1.0]", "dt_s"), ("odom_timeout_s:=-1.0", "odom_timeout_s"),
+    ("controller:=nmcp-rti", "controller"), ("robot:=roomba", "robot"), ("weights.q:=[1.0]", "weights.q"),
+    ("weights.r:=[-1.0, 1.0]", "weights.r"), ("map_file:=/nonexistent/map.txt", "map"),
+    ("reference_speed_mps:=1e9", "reference_speed_mps"), ("cmd_vel_stamped:=3", "cmd_vel_stamped"),
+])
+def test_bad_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
+    env = {**os.environ, "ROS_DOMAIN_ID": str(_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    proc = subprocess.run([sys.executable, "-m", "ddmpc.adapters.ros2.controller_node", "--ros-args", "-p", param],
+                          capture_output=True, text=True, timeout=60, env=env)
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert lines[0].startswith(f"ddmpc-ros2-controller: error: {field}"), lines[0]
 
 
 def test_path_is_tracked(graph):

@@ -8,8 +8,9 @@ Subscribes ``odom`` (nav_msgs/Odometry), ``plan`` (nav_msgs/Path: path tracking)
 once at start-up; the control loop runs on a timer at ``1 / dt_s``.
 
 Safety: stale odometry -> zero command and a throttled warning; goal reached -> zero
-command; solver failure -> the controller's safe command; NaN or wrong-frame messages are
-ignored with a warning; shutdown publishes a zero command. Weight parameters may be changed
+command; a goal that needs planning (``map_file``) but arrives before the first odometry is
+kept and planned when the pose is known, never driven blind; solver failure -> the controller's safe command; NaN or wrong-frame messages are
+ignored with a warning; shutdown (SIGINT, SIGTERM) publishes a zero command, then exits 0. Weight parameters may be changed
 at run time (``ros2 param set``) and take effect at the next tick, without a rebuild.
 """
 
@@ -42,6 +43,16 @@ __all__ = ["ControllerNode", "main"]
 _WEIGHT_SIZES = {"weights.q": 3, "weights.r": 2, "weights.r_delta": 2}
 
 
+def _weight_problem(name: str, values) -> str:
+    """Why ``values`` cannot be the weight parameter ``name``, or '' (start-up and run time)."""
+    size = _WEIGHT_SIZES[name]
+    try:
+        ok = len(values) == size and all(math.isfinite(v) and v >= 0 for v in values)
+    except TypeError:
+        ok = False
+    return "" if ok else f"{name}: must be {size} finite numbers >= 0, got {values!r}"
+
+
 class ControllerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("ddmpc_controller", **kwargs)
@@ -66,6 +77,10 @@ class ControllerNode(Node):
                           read_only=True)
         if kind not in CONTROLLERS:
             raise ValueError(f"controller: unknown {kind!r}, allowed: {', '.join(CONTROLLERS)}")
+        for name, values in (("weights.q", q), ("weights.r", r), ("weights.r_delta", rd)):
+            problem = _weight_problem(name, values)
+            if problem:
+                raise ValueError(problem)
         weights = MpcWeights(q=tuple(q), r=tuple(r), r_delta=tuple(rd))
         self.controller = build_controller({"type": kind, "horizon": horizon,
                                             "weights": {"q": list(weights.q), "r": list(weights.r),
@@ -76,7 +91,10 @@ class ControllerNode(Node):
         if self.map_file:
             from ddmpc.planning import load_map
 
-            self.grid = load_map(self.map_file, cell_size_m=self.map_cell_m)
+            try:
+                self.grid = load_map(self.map_file, cell_size_m=self.map_cell_m)
+            except ValueError as exc:     # MapError: name the parameter, not the CLI option
+                raise ValueError(f"map_file: {exc}") from None
         self.bag = None
         if self.bag_path:
             from ddmpc.adapters.bag import BagWriter
@@ -92,6 +110,7 @@ class ControllerNode(Node):
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.state: np.ndarray | None = None
+        self.pending_goal: np.ndarray | None = None
         self.last_odom_ns: int | None = None
         self.timer = self.create_timer(self.dt_s, self._tick)
         self.get_logger().info(f"ddmpc controller: {self.controller.name} on {self.robot.name}, N={horizon}, "
@@ -114,6 +133,8 @@ class ControllerNode(Node):
             return
         self.state = state
         self.last_odom_ns = self.get_clock().now().nanoseconds
+        if self.pending_goal is not None:
+            self._accept_goal(self.pending_goal)
 
     def _on_plan(self, msg: Path) -> None:
         if not self._frame_ok(msg.header.frame_id, "plan"):
@@ -123,6 +144,8 @@ class ControllerNode(Node):
         except ValueError as exc:
             self.get_logger().warning(f"ignoring {exc}")
             return
+        self.pending_goal = None
+        self._record_plan()
         self.get_logger().info(f"new plan: {len(msg.poses)} poses, {self.follower.mode.path.length_m:.2f} m")
 
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -133,7 +156,18 @@ class ControllerNode(Node):
         if not np.all(np.isfinite(goal)):
             self.get_logger().warning("ignoring goal with NaN/inf")
             return
-        if self.grid is not None and self.state is not None:
+        if self.grid is not None and self.state is None:
+            # The plan starts at the robot: without a pose it cannot be made, and driving
+            # straight at the goal could cross a wall. Keep the goal until odometry arrives.
+            self.pending_goal = goal
+            self.follower.cancel()
+            self.get_logger().warning("goal kept until the first odometry: it is planned from the robot's pose")
+            return
+        self._accept_goal(goal)
+
+    def _accept_goal(self, goal: np.ndarray) -> None:
+        self.pending_goal = None
+        if self.grid is not None:
             from ddmpc.navigation import NavConfig, plan_route
             from ddmpc.planning import PlanningError
 
@@ -143,9 +177,17 @@ class ControllerNode(Node):
                 self.get_logger().error(f"goal rejected: {exc}")
                 return
             self.follower.set_plan(plan.path, plan.speed_mps)
+            self._record_plan()
         else:
             self.follower.set_goal(goal)
         self.get_logger().info(f"new goal: ({goal[0]:.2f}, {goal[1]:.2f}, {goal[2]:.2f})")
+
+    def _record_plan(self) -> None:
+        """The plan being followed, to the bag's ``/plan``."""
+        if self.bag is not None and self.follower.mode is not None and self.follower.mode.path is not None:
+            path = self.follower.mode.path
+            self.bag.path(self.get_clock().now().nanoseconds * 1e-9,
+                          np.column_stack([path.xy_m, path.theta_rad]), "/plan")
 
     def _on_parameters(self, params) -> SetParametersResult:
         new = {"weights.q": list(self.weights.q), "weights.r": list(self.weights.r),
@@ -153,9 +195,9 @@ class ControllerNode(Node):
         for param in params:
             if param.name in _WEIGHT_SIZES:
                 values = list(param.value) if param.value is not None else []
-                if len(values) != _WEIGHT_SIZES[param.name] or not all(math.isfinite(v) and v >= 0 for v in values):
-                    return SetParametersResult(successful=False, reason=f"{param.name}: must be "
-                                               f"{_WEIGHT_SIZES[param.name]} finite numbers >= 0")
+                problem = _weight_problem(param.name, values)
+                if problem:
+                    return SetParametersResult(successful=False, reason=problem)
                 new[param.name] = values
             elif param.name == "reference_speed_mps":
                 self.follower.speed_mps = float(param.value)        # for the next plan
@@ -221,9 +263,15 @@ class ControllerNode(Node):
                      fallback_reason=record.message)
 
     def stop(self) -> None:
-        """Publish a zero command and close the bag (called on shutdown)."""
+        """Publish a zero command and close the bag (called on shutdown, SIGINT and SIGTERM
+        included). The zero goes out a few times over 0.2 s so that it reaches subscribers
+        on other processes before the context closes."""
+        import time
+
         try:
-            self._publish(0.0, 0.0)
+            for _ in range(4):
+                self._publish(0.0, 0.0)
+                time.sleep(0.05)
         finally:
             if self.bag is not None:
                 self.bag.close()

@@ -16,7 +16,18 @@ def declare(node, name: str, default, description: str, *, lo=None, hi=None, rea
             desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
         elif isinstance(default, float):
             desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    return node.declare_parameter(name, default, desc).value
+    from rclpy.exceptions import ParameterException
+
+    try:
+        return node.declare_parameter(name, default, desc).value
+    except ParameterException as exc:
+        # a bad -p value at start-up: one line naming the parameter and what it allows
+        if lo is not None and not isinstance(default, bool):
+            allowed = f"must be in [{lo:g}, {hi:g}]"
+        else:
+            allowed = f"must be of type {type(default).__name__}"
+        kind = "wrong type" if "Type" in type(exc).__name__ else "out of range"
+        raise ValueError(f"{name}: {allowed} ({kind})") from None
 
 
 def declare_robot(node):

@@ -1,35 +1,56 @@
-"""Running a node as a program: init, spin, a clean shutdown, bad parameters as exit code 2."""
+"""Running a node as a program: init, spin, a clean shutdown, bad parameters as exit code 2.
+
+rclpy's own signal handler shuts the context down on SIGINT before the program can act, so
+a node could no longer publish its zero command ("publisher's context is invalid"). Here
+rclpy installs no handler: SIGINT and SIGTERM (what ``ros2 launch`` and systemd send) set a
+flag, the spin loop ends, the node's ``stop()`` publishes while the context still works,
+and only then is the context shut down. Both signals end with exit code 0.
+"""
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 __all__ = ["run_node"]
 
+#: how often the spin loop looks at the stop flag (s): the longest a signal waits
+_SPIN_PERIOD_S = 0.05
+
 
 def run_node(factory, program: str, argv=None) -> int:
-    """Build the node with ``factory()``, spin it until Ctrl-C or shutdown, then call its
-    ``stop()`` (if any) before destroying it. A ``ValueError`` while building (a bad parameter)
-    is one line on stderr and exit code 2."""
-    rclpy.init(args=argv if argv is not None else sys.argv)
+    """Build the node with ``factory()``, spin it until SIGINT/SIGTERM or shutdown, then call
+    its ``stop()`` (if any) before destroying it. A ``ValueError`` while building (a bad
+    parameter) is one line on stderr and exit code 2."""
+    rclpy.init(args=argv if argv is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop_requested = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop_requested.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop_requested.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=_SPIN_PERIOD_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:
+    except (ValueError, OSError) as exc:      # a bad parameter, an unreadable map or bag path
         sys.stderr.write(f"{program}: error: {exc}\n")
-        return 2
+        code = 2
     finally:
         if node is not None:
             stop = getattr(node, "stop", None)
-            if stop is not None:
+            if stop is not None and rclpy.ok():
                 stop()
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    return 0
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code
