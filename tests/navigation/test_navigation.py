@@ -159,3 +159,73 @@ def test_barn_worlds_are_crossed_without_collision(world):
     assert m["success"] and not m["collided"]
     assert m["min_clearance_m"] > 0
     assert 0.25 < m["barn_score"] <= 0.5
+
+
+class _Constant:
+    """Drives straight at constant wheel speeds: the test is of the loop's check, not a controller."""
+
+    def __init__(self, robot, speed_mps, dt_s):
+        from ddmpc.control.base import Controller, Solution
+
+        class Constant(Controller):
+            name = "constant"
+
+            def _solve(self, state, ref):
+                return Solution(np.full((self.horizon, 2), speed_mps), None)
+
+        self.controller = Constant(robot, dt_s, 5)
+
+
+def test_a_thin_obstacle_between_two_control_steps_is_a_collision():
+    """At 1 m/s and dt 0.2 s the robot's centre jumps 0.2 m a step; a 5 cm wall at x = 0.25-0.30 m
+    is clear of the 2 cm body at every control step (x = 0.2 and 0.4) and hit only in between."""
+    import dataclasses
+
+    from ddmpc.sim.plant import PlantConfig
+
+    robot = dataclasses.replace(preset("jackal"), max_wheel_speed_mps=1.0, max_wheel_accel_mps2=100.0)
+    grid = from_ascii("\n".join(["....." + "#" + "....."] * 3), cell_size_m=0.05)
+    grid.origin_m = np.array([0.0, -0.075])
+    fp = Footprint.circle(0.02)
+    ctrl = _Constant(robot, 1.0, 0.2).controller
+    loop = ClosedLoop(robot, ctrl, PathTracking(LineReference([0.0, 0.0], 0.0, 1.0, 1.0), 1.0, robot.wheel_base_m),
+                      [0.0, 0.0, 0.0], 1.0, PlantConfig(substeps=8, accel_limit=False),
+                      collision=lambda states: any(fp.clearance(s, grid) < 0 for s in states))
+    loop.reset()
+    loop.step()                                     # 0 -> 0.2 m: clear
+    assert not loop._collided
+    loop.step()                                     # 0.2 -> 0.4 m: through the wall
+    run = loop.result()
+    assert all(fp.clearance(s, grid) > 0 for s in run.states)     # a check at control steps sees nothing
+    assert run.collided
+
+
+@pytest.mark.parametrize("name", ["nmpc-rti", "nmpc-ms"])
+def test_the_mpc_obstacle_constraints_keep_the_margin_and_without_them_it_touches(name):
+    """A straight path that grazes a post 5 cm from its centre line: with the soft obstacle
+    constraints the robot keeps its margin (it stops short of a post its path runs into, it
+    does not yet go round: that is the laser-navigation issue's work); without them it drives
+    through the post."""
+    from ddmpc.control.nmpc import NmpcConfig, NonlinearMpc
+    from ddmpc.navigation.navigator import ObstacleSelector
+
+    robot = preset("burger")
+    grid = from_ascii("\n".join(["." * 40] * 20), cell_size_m=0.05)
+    grid.origin_m = np.array([0.0, -0.5])
+    grid.circles = np.array([[1.0, 0.05, 0.05]])
+    fp, margin = Footprint.circle(robot.footprint_radius_m), 0.03
+    clearance = {}
+    for avoid in (True, False):
+        if name == "nmpc-rti":
+            c = RealTimeNmpc(robot, LmpcConfig(horizon=20, dt_s=0.1, qp_solver="daqp", obstacle_rows=avoid))
+        else:
+            c = NonlinearMpc(robot, NmpcConfig(horizon=20, dt_s=0.1, n_obstacles=2 if avoid else 0))
+        supervisors = [ObstacleSelector(grid.circles, fp, margin, 2.0, 2)] if avoid else []
+        run = ClosedLoop(robot, c, PathTracking(LineReference([0.0, 0.0], 0.0, 0.15, 2.0), 0.15, robot.wheel_base_m),
+                         [0.0, 0.0, 0.0], 16.0, supervisors=supervisors).run()
+        d = np.hypot(run.states[:, 0] - 1.0, run.states[:, 1] - 0.05) - 0.05 - robot.footprint_radius_m
+        clearance[avoid] = float(d.min())
+        if not avoid:
+            assert run.states[-1, 0] > 1.5             # through the post
+    assert clearance[True] >= margin - 0.01, clearance
+    assert clearance[False] < 0.0, clearance
