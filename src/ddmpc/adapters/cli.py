@@ -183,10 +183,13 @@ def _print_table(scenario, metrics: dict) -> None:
     ]:
         if key in metrics:
             rows.append((label, f"{metrics[key] * scale:.4g} {unit}"))
-    rows.append(("wheel bound violations", metrics["wheel_speed_violations"]))
-    st = metrics["step_time_ms"]
-    rows.append(("step time median/p95/max", f"{st['median']:.3f} / {st['p95']:.3f} / {st['max']:.3f} ms"))
+    rows.append(("wheel bound violations (solver)", metrics["wheel_speed_violations"]))
+    rows.append(("safety clips", metrics["safety_clips"]))
+    st, so = metrics["step_time_ms"], metrics["solve_time_ms"]
+    rows.append(("step time (whole tick) median/p95/max", f"{st['median']:.3f} / {st['p95']:.3f} / {st['max']:.3f} ms"))
+    rows.append(("solve time (controller) median/p95/max", f"{so['median']:.3f} / {so['p95']:.3f} / {so['max']:.3f} ms"))
     rows.append(("solver failures (fallbacks)", metrics["solver_failures"]))
+    rows.append(("solver iteration limit (MAX_ITER)", metrics["solver_max_iter"]))
     width = max(len(r[0]) for r in rows)
     for label, value in rows:
         print(f"  {label:<{width}}  {value}")

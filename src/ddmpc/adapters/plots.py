@@ -17,8 +17,23 @@ from ddmpc.model import wrap_angle  # noqa: E402
 __all__ = ["plot_run", "animate_run", "plot_navigation", "plot_sweep"]
 
 
+def _align_zero(ax_left, ax_right, right_data) -> None:
+    """Put the zero of ``ax_right`` at the height of ``ax_left``'s zero (both axes share one
+    horizontal zero line), with ``right_data`` inside its limits: the zero sits high enough
+    for the right axis's negative values, at least 10 % up."""
+    hi_l = max(ax_left.get_ylim()[1], 1e-9)
+    data = np.asarray(right_data, dtype=float)
+    lo_r = min(float(np.min(data)), 0.0) if data.size else -1.0
+    hi_r = max(float(np.max(data)), 1e-9) if data.size else 1.0
+    z = min(max(0.1, -lo_r / (hi_r - lo_r) * 1.05), 0.5)     # zero's height, a fraction of the axis
+    ax_left.set_ylim(-hi_l * z / (1 - z), hi_l)
+    top = max(hi_r, -lo_r * (1 - z) / z) * 1.05
+    ax_right.set_ylim(-top * z / (1 - z), top)
+
+
 def plot_run(run, title: str = ""):
-    """Four panels: paths, errors over time, wheel speeds against bounds, solve time."""
+    """Four panels: paths, errors over time, wheel speeds against bounds, step times (the same
+    quantities, with the same names, as the ``ddmpc run`` table)."""
     fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
     ax = axes[0, 0]
     if run.path is not None:
@@ -37,17 +52,20 @@ def plot_run(run, title: str = ""):
     t = run.t_s + run.dt_s
     if run.reference_time is not None:
         err = np.hypot(*(run.states[:-1, :2] - run.reference_time[:, :2]).T)
-        ax.plot(run.t_s, err * 100, "C1", label="position error to time-indexed reference")
+        ax.plot(run.t_s, err * 100, "C1", label="tracking error (to the time-indexed reference)")
     if run.path is not None:
         ax.plot(t, cross_track_errors_m(run.states[1:, :2], run.path.xy_m) * 100, "C0", label="cross-track error")
-    ax.set_ylabel("error (cm)")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_ylabel("position error (cm)")
     ax.set_xlabel("t (s)")
     ax2 = ax.twinx()
-    ax2.plot(run.t_s, np.degrees(wrap_angle(run.states[:-1, 2] - run.reference[:, 2])), "C2", lw=0.8,
-             label="heading error")
+    heading = np.degrees(wrap_angle(run.states[:-1, 2] - run.reference[:, 2]))
+    ax2.plot(run.t_s, heading, "C2", lw=0.8, label="heading error (right axis)")
     ax2.set_ylabel("heading error (deg)", color="C2")
+    _align_zero(ax, ax2, heading)
+    handles = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
+    ax.legend(handles, [h.get_label() for h in handles], loc="upper right", fontsize=8)
     ax.set_title("Tracking error")
-    ax.legend(loc="upper right", fontsize=8)
 
     ax = axes[1, 0]
     vmax = run.robot.max_wheel_speed_mps
@@ -55,29 +73,45 @@ def plot_run(run, title: str = ""):
     ax.plot(run.t_s, run.commands[:, 1], "C3", label="v_right command")
     ax.axhline(vmax, color="k", ls=":", lw=1, label=f"bound +-{vmax:g} m/s")
     ax.axhline(-vmax, color="k", ls=":", lw=1)
+    clipped = np.flatnonzero(run.clipped)
+    if len(clipped):
+        ax.plot(run.t_s[clipped], run.commands[clipped, 0], "kx", ms=5, label="safety clip acted")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("wheel speed (m/s)")
     ax.set_title("Wheel speeds")
     ax.legend(loc="best", fontsize=8)
 
     ax = axes[1, 1]
-    ax.plot(run.t_s, run.solve_time_s * 1e3, "C4", lw=0.8)
-    med = float(np.median(run.solve_time_s) * 1e3) if run.steps else 0.0
-    ax.axhline(med, color="k", ls="--", lw=1, label=f"median {med:.3f} ms")
+    step_ms, solve_ms = run.step_time_s * 1e3, run.solve_time_s * 1e3
+    ax.plot(run.t_s, step_ms, "C4", lw=0.8, label="step time (whole tick)")
+    ax.plot(run.t_s, solve_ms, "C9", lw=0.8, label="solve time (controller)")
+    if run.steps:
+        med, p95 = float(np.median(step_ms)), float(np.percentile(step_ms, 95))
+        ax.axhline(med, color="k", ls="--", lw=1, label=f"step time median {med:.3f} ms")
+        ax.axhline(p95, color="k", ls=":", lw=1, label=f"step time p95 {p95:.3f} ms")
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("controller step (ms)")
+    ax.set_ylabel("time per control step (ms)")
     ax.set_yscale("log")
-    ax.set_title("Solve time per step")
-    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Step time")
+    ax.legend(loc="upper right", fontsize=8)
     fig.suptitle(title or f"{run.controller} on {run.robot.name}")
     return fig
 
 
 def _robot_outline(pose, radius_m: float) -> np.ndarray:
+    """A circle of the body with a line from its centre to the front: heading is visible."""
     ang = np.linspace(0, 2 * math.pi, 40)
     circle = np.column_stack([np.cos(ang), np.sin(ang)]) * radius_m + pose[:2]
-    nose = pose[:2] + radius_m * np.array([math.cos(pose[2]), math.sin(pose[2])])
+    nose = pose[:2] + 1.6 * radius_m * np.array([math.cos(pose[2]), math.sin(pose[2])])
     return np.vstack([circle, pose[:2], nose])
+
+
+def _figure_for_extent(x0, x1, y0, y1, width_in: float = 8.0, extra_h_in: float = 1.2):
+    """A figure whose axes fit the extent's aspect ratio (no wide white margins)."""
+    aspect = (y1 - y0) / max(x1 - x0, 1e-9)
+    height = min(max(width_in * aspect, 3.0), 11.0)
+    width = width_in if width_in * aspect <= 11.0 else max(11.0 / aspect, 3.5)
+    return plt.subplots(figsize=(width, height + extra_h_in), constrained_layout=True)
 
 
 def _draw_map(ax, grid) -> None:
@@ -95,26 +129,39 @@ def _draw_map(ax, grid) -> None:
 
 
 def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None) -> None:
-    """Write an animated GIF of the robot, its trail and its predicted horizon to ``path``
-    (over the map ``grid`` when given)."""
-    fig, ax = plt.subplots(figsize=(6, 6))
+    """Write an animated GIF of the robot (body and heading), its trail and its predicted
+    horizon to ``path`` (over the map ``grid`` when given). The title gives the simulated time
+    and the playback speed; the view holds the whole run, its reference and every prediction."""
+    pts = [run.states[:, :2], run.predicted[np.isfinite(run.predicted[:, 0, 0])][:, :, :2].reshape(-1, 2)]
+    if run.path is not None:
+        pts.append(run.path.xy_m)
+    pts = np.vstack([p for p in pts if len(p)])
+    r = run.robot.footprint_radius_m
+    pad = 2 * r + 0.05 * float(np.max(np.ptp(pts, axis=0)))
+    x0, y0 = pts.min(axis=0) - pad
+    x1, y1 = pts.max(axis=0) + pad
+    if grid is not None:
+        gx0, gx1, gy0, gy1 = grid.extent_m
+        x0, x1, y0, y1 = max(x0, gx0), min(x1, gx1), max(y0, gy0), min(y1, gy1)
+    fig, ax = _figure_for_extent(x0, x1, y0, y1, width_in=7.0, extra_h_in=0.8)
     if grid is not None:
         _draw_map(ax, grid)
     if run.path is not None:
-        ax.plot(run.path.xy_m[:, 0], run.path.xy_m[:, 1], "k--", lw=1)
+        ax.plot(run.path.xy_m[:, 0], run.path.xy_m[:, 1], "k--", lw=1, label="reference path")
     if run.goal is not None:
-        ax.plot(*run.goal[:2], "k*", ms=12)
-    pad = 0.3
-    ax.set_xlim(run.states[:, 0].min() - pad, run.states[:, 0].max() + pad)
-    ax.set_ylim(run.states[:, 1].min() - pad, run.states[:, 1].max() + pad)
+        ax.plot(*run.goal[:2], "k*", ms=12, label="goal")
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
-    trail, = ax.plot([], [], "C0", lw=1.5)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    trail, = ax.plot([], [], "C0", lw=1.5, label="driven")
     body, = ax.plot([], [], "C0", lw=2)
     pred, = ax.plot([], [], "C3.-", lw=1, ms=3, label="predicted horizon")
     ax.legend(loc="upper right", fontsize=8)
     stride = max(1, math.ceil(run.steps / max_frames))
     frames = list(range(0, run.steps, stride))
-    r = run.robot.footprint_radius_m
+    speed = stride * run.dt_s * fps             # simulated seconds per second of playback
 
     def draw(k):
         trail.set_data(run.states[: k + 1, 0], run.states[: k + 1, 1])
@@ -122,7 +169,7 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None)
         body.set_data(outline[:, 0], outline[:, 1])
         p = run.predicted[k]
         pred.set_data(p[:, 0], p[:, 1])
-        ax.set_title(f"t = {run.t_s[k]:.1f} s")
+        ax.set_title(f"{run.controller}: t = {run.t_s[k]:5.1f} s  (playback x{speed:g})")
         return trail, body, pred
 
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
@@ -131,19 +178,26 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None)
 
 
 def plot_navigation(result, grid, title: str = ""):
-    """The map, the planned path, the waypoints kept, the reference and the driven path."""
-    fig, ax = plt.subplots(figsize=(8, 8), constrained_layout=True)
+    """The map, the driven path (with the footprint every second), the reference and the A*
+    path drawn over it, the waypoints kept; the legend below the map, clear of the start."""
+    from matplotlib.patches import Circle
+
     x0, x1, y0, y1 = grid.extent_m
+    fig, ax = _figure_for_extent(x0, x1, y0, y1, width_in=7.0, extra_h_in=1.8)
     _draw_map(ax, grid)
     plan, run = result.plan, result.run
-    ax.plot(plan.vertices[:, 0], plan.vertices[:, 1], "k--", lw=1, label="planned path (A*)")
-    ax.plot(plan.waypoints[:, 0], plan.waypoints[:, 1], "o", color="C2", ms=3, label="waypoints kept")
-    ax.plot(plan.path.xy_m[:, 0], plan.path.xy_m[:, 1], color="C1", lw=1, label="reference")
     colour = "C3" if run.collided else "C0"
-    ax.plot(run.states[:, 0], run.states[:, 1], color=colour, lw=2,
-            label="driven" + (" (collided)" if run.collided else ""))
-    ax.plot(*run.states[0, :2], "o", color="C0", ms=8, label="start")
-    ax.plot(*plan.vertices[-1], "*", color="k", ms=14, label="goal")
+    every = max(1, int(round(1.0 / run.dt_s)))
+    r = run.robot.footprint_radius_m
+    for k in range(0, len(run.states), every):
+        ax.add_patch(Circle(run.states[k, :2], r, fill=False, ec=colour, lw=0.5, alpha=0.35, zorder=2))
+    ax.plot(run.states[:, 0], run.states[:, 1], color=colour, lw=3, alpha=0.45, zorder=2,
+            label="driven" + (" (collided)" if run.collided else "") + f", footprint every {every * run.dt_s:g} s")
+    ax.plot(plan.path.xy_m[:, 0], plan.path.xy_m[:, 1], color="C1", lw=1.2, zorder=3, label="reference")
+    ax.plot(plan.vertices[:, 0], plan.vertices[:, 1], "k--", lw=0.9, zorder=4, label="planned path (A*)")
+    ax.plot(plan.waypoints[:, 0], plan.waypoints[:, 1], "o", color="C2", ms=3, zorder=5, label="waypoints kept")
+    ax.plot(*run.states[0, :2], "o", color="C0", ms=8, zorder=6, label="start")
+    ax.plot(*plan.vertices[-1], "*", color="k", ms=14, zorder=6, label="goal")
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -153,7 +207,7 @@ def plot_navigation(result, grid, title: str = ""):
     status = "success" if m["success"] else ("collision" if m["collided"] else "timeout")
     ax.set_title(title or f"{m['controller']}, hacks: {'+'.join(m['hacks']) or 'none'} - {status}, "
                           f"{m['steps'] * run.dt_s:.1f} s")
-    ax.legend(loc="upper left", fontsize=8)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=8)
     return fig
 
 
