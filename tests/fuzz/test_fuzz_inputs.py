@@ -17,6 +17,7 @@ from ddmpc.config import ConfigError, scenario_from_dict
 from ddmpc.metrics import cross_track_errors_m, jerk
 from ddmpc.model import preset, rk4_step, twist_to_wheels, wheels_to_twist
 from ddmpc.reference import CircleReference, SineReference
+from tests.fuzz.cli import run_main
 
 COUNTS = {"scenario_dicts": 0, "scenario_files": 0, "argv": 0, "crashes": 0}
 
@@ -115,19 +116,9 @@ def test_command_line_exits_2_or_runs(argv):
                     argv[i + 1] = "0.2"
             except ValueError:
                 pass
-    import contextlib
-    import io
-
-    with contextlib.redirect_stderr(io.StringIO()) as err, contextlib.redirect_stdout(io.StringIO()):
-        try:
-            rc = main(argv)
-        except SystemExit as exc:
-            rc = exc.code
-        except Exception:
-            COUNTS["crashes"] += 1
-            raise
-    assert rc in (0, 2), (argv, err.getvalue())
-    assert "Traceback" not in err.getvalue()
+    rc, err = run_main(argv, COUNTS, "crashes")
+    assert rc in (0, 2), (argv, err)
+    assert "Traceback" not in err
 
 
 @given(finite, finite)

@@ -13,7 +13,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ddmpc.adapters.cli import main
+from tests.fuzz.cli import run_main
 
 COUNTS = {"ascii": 0, "binary": 0, "png": 0, "npy": 0, "barn": 0, "options": 0, "drove": 0, "tracebacks": 0}
 
@@ -29,16 +29,7 @@ FIELD_PREFIXES = ("map", "--", "start", "goal", "argument", "sweep", "tune", "sc
 
 
 def run_cli(argv):
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            rc = main(argv)
-        except SystemExit as exc:
-            rc = exc.code
-        except Exception:
-            COUNTS["tracebacks"] += 1
-            raise
-    text = err.getvalue()
+    rc, text = run_main(argv, COUNTS, "tracebacks")
     assert rc in (0, 2), (argv, text)
     if rc == 2:
         lines = [ln for ln in text.strip().splitlines() if ln]
