@@ -268,3 +268,14 @@ def test_weight_parameter_changes_at_run_time_without_rebuild(graph):
     probe.spin_until(future.done, 10, "the parameter service")
     assert not future.result().results[0].successful
     assert "weights.q" in future.result().results[0].reason
+    # the other runtime parameters: out of range or of the wrong type, each rejected
+    for name, value in (("reference_speed_mps", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1e9)),
+                        ("odom_timeout_s", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)),
+                        ("goal_position_tolerance_m", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                     double_value=float("nan"))),
+                        ("weights.r", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="fast")),
+                        ("horizon", ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=50))):
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
+        probe.spin_until(future.done, 10, "the parameter service")
+        assert not future.result().results[0].successful, name
+    assert probe.status[-1]["weights.q"] == "[50.0, 50.0, 0.5]"     # still running, unchanged
