@@ -163,6 +163,17 @@ class Controller(ABC):
         return u, StepRecord(status, time.perf_counter() - t0, sol.iterations if sol else 0,
                              predicted, message, planned, clipped)
 
+    def warm_up(self) -> None:
+        """Run one step on a synthetic window (a straight line at a third of the top speed) and
+        reset, so that lazily loaded compiled kernels, solver workspaces and caches are ready
+        before the first real tick (which otherwise took 300-500 ms in a fresh process)."""
+        n = self.horizon
+        speed = self.robot.max_wheel_speed_mps / 3.0
+        t = self.dt_s * np.arange(n + 1)
+        states = np.column_stack([speed * t, np.zeros(n + 1), np.zeros(n + 1)])
+        self.step(np.array([0.0, 0.01, 0.0]), RefWindow(states, np.full((n, 2), speed)))
+        self.reset()
+
     @property
     def last_command(self) -> np.ndarray:
         """The wheel speeds returned by the last :meth:`step` (m/s)."""

@@ -1,4 +1,9 @@
-"""Controllers by name: the one place that maps a name and a spec mapping to a controller."""
+"""Controllers by name: the one place that maps a name and a spec mapping to a controller.
+
+A spec is a mapping: ``type``, ``horizon``, ``control_horizon``, ``weights`` (``q``, ``r``,
+``r_delta``, ``q_e``), ``qp_solver``, ``integrator``, ``time_budget_s``, ``max_iter``,
+``warm_start``, ``lookahead_m``; and, composed by navigation rather than written in scenario
+files, ``obstacle_rows`` (LMPC / RTI), ``n_obstacles`` (NMPC) and ``footprint_offsets_m``."""
 
 from __future__ import annotations
 
@@ -24,7 +29,9 @@ def _lmpc_config(spec: dict, dt_s: float, constrained: bool = True) -> LmpcConfi
                       control_horizon=spec.get("control_horizon", 0), weights=_weights(spec),
                       constrained=constrained, qp_solver=spec.get("qp_solver", "auto"),
                       integrator=spec.get("integrator", "rk4"),
-                      time_budget_s=spec.get("time_budget_s", float("inf")))
+                      time_budget_s=spec.get("time_budget_s", float("inf")),
+                      obstacle_rows=spec.get("obstacle_rows", False),
+                      footprint_offsets_m=tuple(map(tuple, spec.get("footprint_offsets_m", ((0.0, 0.0),)))))
 
 
 def _nmpc(spec: dict, robot: RobotParams, dt_s: float, shooting: str) -> Controller:
@@ -32,7 +39,9 @@ def _nmpc(spec: dict, robot: RobotParams, dt_s: float, shooting: str) -> Control
                      control_horizon=spec.get("control_horizon", 0),
                      integrator=spec.get("integrator", "rk4"), max_iter=spec.get("max_iter", 100),
                      warm_start=spec.get("warm_start", True),
-                     time_budget_s=spec.get("time_budget_s", float("inf")))
+                     time_budget_s=spec.get("time_budget_s", float("inf")),
+                     n_obstacles=spec.get("n_obstacles", 0),
+                     footprint_offsets_m=tuple(map(tuple, spec.get("footprint_offsets_m", ((0.0, 0.0),)))))
     return NonlinearMpc(robot, cfg)
 
 
@@ -58,13 +67,16 @@ CONTROLLERS: dict[str, tuple[str, Callable[[dict, RobotParams, float], Controlle
 
 
 def build_controller(spec: dict, robot: RobotParams, dt_s: float) -> Controller:
-    """Build the controller ``spec['type']`` from a validated controller spec."""
+    """Build the controller ``spec['type']`` from a validated controller spec, warmed up
+    (:meth:`~ddmpc.control.base.Controller.warm_up`)."""
     name = spec.get("type", "lmpc")
     try:
         _, factory = CONTROLLERS[name]
     except KeyError:
         raise ValueError(f"controller.type: must be one of {', '.join(CONTROLLERS)}, got {name!r}") from None
-    return factory(spec, robot, dt_s)
+    controller = factory(spec, robot, dt_s)
+    controller.warm_up()        # ready before the first tick: kernels loaded, workspaces touched
+    return controller
 
 
 def controller_descriptions() -> dict[str, str]:

@@ -32,9 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ddmpc.control.lmpc import LinearMpc, LmpcConfig
-from ddmpc.control.nmpc import NmpcConfig, NonlinearMpc
-from ddmpc.control.rti import RealTimeNmpc
+from ddmpc.control.registry import build_controller
 from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.metrics import cross_track_errors_m, jerk, summary_stats_ms
 from ddmpc.model import RobotParams, wheels_to_twist
@@ -236,18 +234,18 @@ def corner_radii(grid: OccupancyGrid, vertices: np.ndarray, angles: np.ndarray, 
     return radii
 
 
-def _build_controller(robot: RobotParams, cfg: NavConfig, fp: Footprint):
+def _controller_spec(cfg: NavConfig, fp: Footprint) -> dict:
+    """The registry spec of the navigation controller: the footprint's circles and the
+    obstacle constraints (rows in the dense QP, or circles in the NLP) on top of the weights."""
+    w = cfg.weights
+    spec = {"type": cfg.controller, "horizon": cfg.horizon,
+            "weights": {"q": list(w.q), "r": list(w.r), "r_delta": list(w.r_delta), "q_e": list(w.q_e)},
+            "footprint_offsets_m": [list(o) for o in fp.offsets_m]}
     if cfg.controller == "nmpc-ms":
-        return NonlinearMpc(robot, NmpcConfig(
-            horizon=cfg.horizon, dt_s=cfg.dt_s, weights=cfg.weights, max_iter=50,
-            n_obstacles=cfg.n_obstacles if cfg.obstacle_avoidance else 0, footprint_offsets_m=fp.offsets_m))
-    if cfg.controller == "pure-pursuit":
-        from ddmpc.control.pure_pursuit import PurePursuitConfig, RegulatedPurePursuit
-
-        return RegulatedPurePursuit(robot, PurePursuitConfig(horizon=cfg.horizon, dt_s=cfg.dt_s))
-    lcfg = LmpcConfig(horizon=cfg.horizon, dt_s=cfg.dt_s, weights=cfg.weights, qp_solver="daqp",
-                      obstacle_rows=cfg.obstacle_avoidance, footprint_offsets_m=fp.offsets_m)
-    return RealTimeNmpc(robot, lcfg) if cfg.controller == "nmpc-rti" else LinearMpc(robot, lcfg)
+        spec.update(max_iter=50, n_obstacles=cfg.n_obstacles if cfg.obstacle_avoidance else 0)
+    elif cfg.controller in ("nmpc-rti", "lmpc"):
+        spec.update(qp_solver="daqp", obstacle_rows=cfg.obstacle_avoidance)
+    return spec
 
 
 class AdaptiveWeights:
@@ -315,7 +313,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     tol = cfg.goal_tolerance_m if goal_tolerance_m is None else goal_tolerance_m
     tracking = PathTracking(plan.path, float(np.max(plan.speed_mps)), robot.wheel_base_m,
                             goal_tolerance_m=tol, speed_profile_mps=plan.speed_mps)
-    controller = _build_controller(robot, cfg, fp)
+    controller = build_controller(_controller_spec(cfg, fp), robot, cfg.dt_s)
     supervisors = []
     adaptive = None
     if "adaptive" in cfg.hacks and hasattr(controller, "set_weights"):
