@@ -105,3 +105,26 @@ def test_point_tracking_window():
     assert w.is_goal and np.all(w.wheels == 0)
     assert abs(w.states[0, 2] - (-3.0)) < math.pi
     assert mode.finished(0, np.array([1.0, 2.0, 3.0])) and not mode.finished(0, np.array([1.1, 2.0, 3.0]))
+
+
+@pytest.mark.parametrize("make", [
+    lambda: SineReference(0.15, 0.5, 1.0, 30.0),
+    lambda: CircleReference([0, 0], 0.5, 0.2, laps=3),            # headings cross +-pi
+    lambda: FigureEightReference(1.0, 20.0, 2.0),
+    lambda: WaypointReference([[0, 0], [1, 0.5], [2, -0.5], [3, 0]], 0.2),
+])
+def test_trajectory_windows_from_the_grid_table_equal_the_sampled_ones(make):
+    """The closed loop's windows come from a table sampled once per control grid; they are the
+    windows sampled from the reference itself, to 1e-9, at every step and any measured heading."""
+    ref = make()
+    tracking = TrajectoryTracking(ref, 0.16)
+    rng = np.random.default_rng(5)
+    for dt in (0.1, 0.05):
+        for k in list(range(0, int(ref.duration_s / dt) + 30, 7)):
+            state = np.array([0.0, 0.0, rng.uniform(-8, 8)])
+            table = tracking.window(k * dt, state, 20, dt)
+            direct = tracking.direct_window(k * dt, state, 20, dt)
+            np.testing.assert_allclose(table.states, direct.states, atol=1e-9)
+            np.testing.assert_allclose(table.wheels, direct.wheels, atol=1e-9)
+    off_grid = tracking.window(0.123, np.zeros(3), 10, 0.1)        # not on the grid: sampled directly
+    np.testing.assert_allclose(off_grid.states, tracking.direct_window(0.123, np.zeros(3), 10, 0.1).states)

@@ -71,10 +71,36 @@ class TrajectoryTracking(TrackingMode):
         self.path = reference.to_path()
 
     def window(self, t_s, state, horizon, dt_s):
+        """The reference at ``t_s + k dt_s``. On the control grid (``t_s`` a multiple of
+        ``dt_s``, as in a closed loop) the window is a slice of a table sampled once per grid,
+        which costs a fraction of sampling the reference each tick (the same numbers to 1e-9)."""
+        k0 = round(t_s / dt_s)
+        if k0 < 0 or abs(k0 * dt_s - t_s) > 1e-9 * max(1.0, abs(t_s)):
+            return self.direct_window(t_s, state, horizon, dt_s)
+        states, wheels = self._grid_table(dt_s, k0 + horizon + 1)
+        out = states[k0:k0 + horizon + 1].copy()
+        first = out[0, 2]
+        out[:, 2] += float(state[2]) + wrap_angle(first - float(state[2])) - first
+        return RefWindow(out, wheels[k0:k0 + horizon])
+
+    def direct_window(self, t_s, state, horizon, dt_s):
+        """The window sampled from the reference itself (any ``t_s``)."""
         t = t_s + dt_s * np.arange(horizon + 1)
         states, twist = self.reference.sample(t)
         states[:, 2] = align_angles(states[:, 2], float(state[2]))
         return RefWindow(states, twist_to_wheels(twist[:-1], self.wheel_base_m))
+
+    def _grid_table(self, dt_s: float, rows: int):
+        """States (unwrapped headings) and wheel feed-forward at ``j dt_s``, at least ``rows``
+        of them; grown by doubling, rebuilt for a new ``dt_s``."""
+        table = getattr(self, "_table", None)
+        if table is None or table[0] != dt_s or len(table[1]) < rows:
+            n = max(rows, 2 * len(table[1]) if table is not None and table[0] == dt_s else rows, 64)
+            states, twist = self.reference.sample(dt_s * np.arange(n))
+            states[:, 2] = np.unwrap(states[:, 2])
+            table = (dt_s, states, twist_to_wheels(twist, self.wheel_base_m))
+            self._table = table
+        return table[1], table[2]
 
     def at_time(self, t_s):
         return self.reference.sample(t_s)[0]
