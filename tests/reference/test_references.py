@@ -128,3 +128,61 @@ def test_trajectory_windows_from_the_grid_table_equal_the_sampled_ones(make):
             np.testing.assert_allclose(table.wheels, direct.wheels, atol=1e-9)
     off_grid = tracking.window(0.123, np.zeros(3), 10, 0.1)        # not on the grid: sampled directly
     np.testing.assert_allclose(off_grid.states, tracking.direct_window(0.123, np.zeros(3), 10, 0.1).states)
+
+
+def _numpy_path_window(path, s0, speed, profile, horizon, dt, heading_to, wheel_base, decel=0.0, reverse=False):
+    """The path window as numpy computed it before the compiled kernel (the reference form)."""
+    from ddmpc.model import align_angles
+
+    length = path.length_m
+    s = np.empty(horizon + 1)
+    v = np.empty(horizon)
+    s[0] = s0
+    for k in range(horizon):
+        v[k] = speed if profile is None else float(np.interp(s[k], path.s_m, profile))
+        if decel:
+            v[k] = min(v[k], math.sqrt(2.0 * decel * max(length - s[k], 0.0)))
+        s[k + 1] = s[k] + v[k] * dt
+        if decel:
+            s[k + 1] = min(length, s[k + 1])
+    v = np.where(s[:-1] < length, v, 0.0)
+    xy, theta, kappa = path.at(s)
+    sign = -1.0 if reverse else 1.0
+    theta = align_angles(theta + (math.pi if reverse else 0.0), heading_to)
+    twist = np.column_stack([sign * v, v * kappa[:-1]])
+    return np.column_stack([xy, theta]), twist_to_wheels(twist, wheel_base)
+
+
+@pytest.mark.parametrize("profiled", [False, True])
+def test_compiled_path_windows_equal_the_numpy_form(profiled):
+    ref = FigureEightReference(1.0, 60.0, 1.0)
+    probe = PathTracking(ref, 0.15, 0.16)
+    rng = np.random.default_rng(7)
+    profile = 0.05 + 0.2 * rng.random(len(probe.path.s_m)) if profiled else None
+    tracking = PathTracking(ref, 0.15, 0.16, speed_profile_mps=profile)
+    for s_robot in np.linspace(0.0, tracking.path.length_m + 0.3, 40):
+        xy, _, _ = tracking.path.at(np.array([s_robot]))
+        state = np.array([xy[0, 0] + 0.01, xy[0, 1] - 0.02, rng.uniform(-7, 7)])
+        w = tracking.window(0.0, state, 20, 0.1)
+        s0 = float(tracking.path.s_m[tracking._index])
+        states, wheels = _numpy_path_window(tracking.path, s0, 0.15, profile, 20, 0.1, state[2], 0.16)
+        np.testing.assert_allclose(w.states, states, atol=1e-9)
+        np.testing.assert_allclose(w.wheels, wheels, atol=1e-9)
+
+
+@pytest.mark.parametrize("goal", [[1.0, 0.5, 1.57], [-0.5, 0.3, 0.0]])
+def test_compiled_docking_windows_equal_the_numpy_form(goal):
+    from ddmpc.model import preset
+
+    tracking = PointTracking.for_robot(goal, preset("burger"))
+    state = np.array([0.0, 0.0, 0.0])
+    for k in range(30):
+        w = tracking.window(0.0, state, 20, 0.1)
+        if tracking._aligning:                              # at the goal: turning in place, no curve
+            break
+        s0 = tracking._projected_s(state)
+        states, wheels = _numpy_path_window(tracking._curve, s0, tracking.approach_speed_mps, None, 20, 0.1,
+                                            state[2], 0.16, tracking.approach_decel_mps2, tracking._reverse)
+        np.testing.assert_allclose(w.states, states, atol=1e-9)
+        np.testing.assert_allclose(w.wheels, wheels, atol=1e-9)
+        state = w.states[2] + [0.003, -0.002, 0.01]          # move along, a little off the curve

@@ -17,7 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ddmpc.model import align_angles, twist_to_wheels, wrap_angle
+from ddmpc.reference.kernels import path_window, project_forward
 from ddmpc.reference.trajectories import PathTable, Reference
+
+#: an empty speed profile: the kernels then use the constant speed
+_NO_PROFILE = np.zeros(0)
 
 __all__ = ["RefWindow", "TrajectoryTracking", "PathTracking", "PointTracking", "TrackingMode"]
 
@@ -138,7 +142,8 @@ class PathTracking(TrackingMode):
         self.goal_tolerance_m = goal_tolerance_m
         if speed_profile_mps is not None and len(speed_profile_mps) != len(self.path.s_m):
             raise ValueError("tracking.speed_profile_mps: needs one speed per path sample")
-        self.speed_profile_mps = speed_profile_mps
+        self.speed_profile_mps = (None if speed_profile_mps is None
+                                  else np.ascontiguousarray(speed_profile_mps, dtype=float))
         self._index = 0
 
     def reset(self):
@@ -149,35 +154,18 @@ class PathTracking(TrackingMode):
         p = self.path
         ds = p.s_m[1] - p.s_m[0] if len(p.s_m) > 1 else 1.0
         hi = min(len(p.s_m), self._index + int(self.search_ahead_m / ds) + 2)
-        seg = p.xy_m[self._index:hi]
-        d2 = np.sum((seg - xy) ** 2, axis=1)
-        self._index += int(np.argmin(d2))
+        self._index = int(project_forward(p.xy_m, self._index, hi, float(xy[0]), float(xy[1])))
         return float(p.s_m[self._index])
-
-    def _arc_lengths(self, s0: float, horizon: int, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Arc lengths ``(N+1,)`` of the window and the feed-forward speed ``(N,)``."""
-        length = self.path.length_m
-        if self.speed_profile_mps is None:
-            s = s0 + self.speed_mps * dt_s * np.arange(horizon + 1)
-            speed = np.full(horizon, self.speed_mps)
-        else:
-            s = np.empty(horizon + 1)
-            speed = np.empty(horizon)
-            s[0] = s0
-            for k in range(horizon):
-                speed[k] = float(np.interp(s[k], self.path.s_m, self.speed_profile_mps))
-                s[k + 1] = s[k] + speed[k] * dt_s
-        speed = np.where(s[:-1] < length, speed, 0.0)
-        return s, speed
 
     def window(self, t_s, state, horizon, dt_s):
         s0 = self.project(np.asarray(state[:2], dtype=float))
-        s, speed = self._arc_lengths(s0, horizon, dt_s)
-        xy, theta, kappa = self.path.at(s)
-        # Past the end the reference stands still at the final pose.
-        twist = np.column_stack([speed, speed * kappa[:-1]])
-        theta = align_angles(theta, float(state[2]))
-        return RefWindow(np.column_stack([xy, theta]), twist_to_wheels(twist, self.wheel_base_m))
+        p = self.path
+        states, wheels = np.empty((horizon + 1, 3)), np.empty((horizon, 2))
+        # Past the end the reference stands still at the final pose (speed 0 there).
+        path_window(p.s_m, p.xy_m[:, 0], p.xy_m[:, 1], p.theta_rad, p.curvature_inv_m,
+                    _NO_PROFILE if self.speed_profile_mps is None else self.speed_profile_mps,
+                    s0, self.speed_mps, 0.0, dt_s, float(state[2]), False, self.wheel_base_m, states, wheels)
+        return RefWindow(states, wheels)
 
     def finished(self, t_s, state):
         end = self.path.xy_m[-1]
@@ -293,25 +281,18 @@ class PointTracking(TrackingMode):
         if self._curve is None:
             self._plan(state)
         c = self._curve
-        near = np.hypot(*(c.xy_m[self._index:] - state[:2]).T)
-        if near.min() > self.replan_distance_m:
+        i = int(project_forward(c.xy_m, self._index, len(c.s_m), float(state[0]), float(state[1])))
+        if math.hypot(c.xy_m[i, 0] - state[0], c.xy_m[i, 1] - state[1]) > self.replan_distance_m:
             self._plan(state)
-            c, near = self._curve, np.hypot(*(self._curve.xy_m - state[:2]).T)
-        self._index += int(np.argmin(near))
-        length = c.length_m
-        s = np.empty(horizon + 1)
-        speed = np.empty(horizon)
-        s[0] = self._projected_s(state)
-        for k in range(horizon):
-            speed[k] = min(self.approach_speed_mps, math.sqrt(2.0 * self.approach_decel_mps2 * max(length - s[k], 0.0)))
-            s[k + 1] = min(length, s[k] + speed[k] * dt_s)
-        xy, theta, kappa = c.at(s)
-        sign = -1.0 if self._reverse else 1.0
-        heading = theta + (math.pi if self._reverse else 0.0)
-        twist = np.column_stack([sign * speed, speed * kappa[:-1]])
-        states = np.column_stack([xy, align_angles(heading, float(state[2]))])
-        wheels = (np.zeros((horizon, 2)) if self.wheel_base_m is None
-                  else twist_to_wheels(twist, self.wheel_base_m))
+            c = self._curve
+            i = int(project_forward(c.xy_m, 0, len(c.s_m), float(state[0]), float(state[1])))
+        self._index = i
+        states, wheels = np.empty((horizon + 1, 3)), np.empty((horizon, 2))
+        path_window(c.s_m, c.xy_m[:, 0], c.xy_m[:, 1], c.theta_rad, c.curvature_inv_m, _NO_PROFILE,
+                    self._projected_s(state), self.approach_speed_mps, self.approach_decel_mps2, dt_s,
+                    float(state[2]), self._reverse, self.wheel_base_m or 0.0, states, wheels)
+        if self.wheel_base_m is None:
+            wheels[:] = 0.0
         return RefWindow(states, wheels, is_goal=True, state_weight_scale=self._ALIGN)
 
     def finished(self, t_s, state):
