@@ -51,3 +51,32 @@ def test_bad_plant_config_names_the_field():
         PlantConfig(delay_steps=-1)
     with pytest.raises(ValueError, match="plant.measurement_noise_std"):
         PlantConfig(measurement_noise_std=(0.0, float("nan"), 0.0))
+
+
+def test_the_step_record_carries_each_part_of_the_tick():
+    from ddmpc.config import load_scenario
+    from ddmpc.runner import build_loop
+
+    run = build_loop(load_scenario("sine", {"duration_s": 2.0, "controller": {"type": "nmpc-rti"}})).run()
+    parts = run.window_time_s + run.supervise_time_s + run.solve_time_s
+    assert np.all(run.window_time_s > 0) and np.all(run.plant_time_s > 0)
+    assert np.all(parts <= run.step_time_s + 1e-9)                       # the robot's tick holds its parts
+    assert np.all(run.step_time_s + run.plant_time_s + run.check_time_s <= run.tick_time_s + 1e-9)
+
+
+def test_compiled_kernels_are_cached_on_disk_for_the_next_process(tmp_path):
+    """By its effect: the first process compiles (cache misses), the second loads (hits, no misses)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json; from ddmpc.reference import PathTracking, LineReference; "
+            "from ddmpc.reference import kernels as k; PathTracking(LineReference([0, 0], 0, 0.1, 1.0), 0.1, 0.16); "
+            "print(json.dumps([sum(k.path_window.stats.cache_hits.values()), "
+            "sum(k.path_window.stats.cache_misses.values())]))")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = [json.loads(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                     check=True, timeout=300).stdout) for _ in range(2)]
+    assert out[0][1] > 0                    # compiled in the first process
+    assert out[1][0] > 0 and out[1][1] == 0  # loaded from the disk cache in the second

@@ -147,7 +147,7 @@ def _build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--json", metavar="FILE")
 
     bench = sub.add_parser("bench", help="benchmarks")
-    bench.add_argument("suite", choices=["tracking", "lmpc", "nav", "physics", "soak", "ipopt"], help="benchmark suite")
+    bench.add_argument("suite", choices=["tracking", "lmpc", "nav", "physics", "soak", "ipopt", "loop"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
     return parser
 

@@ -336,7 +336,8 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
 
 
 def run_bench(suite: str) -> dict:
-    """Run the named suite ('tracking', 'lmpc' or 'nav'), print its tables, return the results."""
+    """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop or nav), print its
+    tables, return the results."""
     start = time.perf_counter()
     info = machine_info()
     print(f"machine: {info['cpu']}, Python {info['python']}, numpy {info['numpy']}, CasADi {info['casadi']}")
@@ -350,6 +351,10 @@ def run_bench(suite: str) -> dict:
         results = bench_soak()
     elif suite == "physics":
         results = bench_physics()
+    elif suite == "loop":
+        from ddmpc.bench.loop import bench_loop
+
+        results = bench_loop()
     elif suite == "nav":
         from ddmpc.bench.nav import run_nav_bench
 

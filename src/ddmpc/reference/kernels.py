@@ -12,7 +12,7 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["path_window", "project_forward"]
+__all__ = ["path_window", "project_forward", "projected_arc_length"]
 
 
 @nb.njit(cache=True, inline="always")
@@ -92,3 +92,22 @@ def path_window(s_tab, x_tab, y_tab, th_tab, k_tab, profile, s0, speed_mps, dece
         out_wheels[k, 0] = sign * v - half
         out_wheels[k, 1] = sign * v + half
         s = nxt
+
+
+@nb.njit(cache=True)
+def projected_arc_length(s_tab, xy, i, px, py):
+    """Arc length of the projection of ``(px, py)`` onto the two segments of the polyline ``xy``
+    beside its sample ``i``: continuous in the point, unlike the nearest sample's."""
+    best_s, best_d = s_tab[i], math.inf
+    n = s_tab.shape[0]
+    for lo in (i - 1, i):
+        if lo < 0 or lo + 1 >= n:
+            continue
+        ax, ay = xy[lo, 0], xy[lo, 1]
+        bx, by = xy[lo + 1, 0] - ax, xy[lo + 1, 1] - ay
+        u = ((px - ax) * bx + (py - ay) * by) / max(bx * bx + by * by, 1e-18)
+        u = min(1.0, max(0.0, u))
+        d = math.hypot(ax + u * bx - px, ay + u * by - py)
+        if d < best_d:
+            best_s, best_d = s_tab[lo] + u * (s_tab[lo + 1] - s_tab[lo]), d
+    return best_s

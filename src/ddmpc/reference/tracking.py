@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ddmpc.model import align_angles, twist_to_wheels, wrap_angle
-from ddmpc.reference.kernels import path_window, project_forward
+from ddmpc.reference.kernels import path_window, project_forward, projected_arc_length
 from ddmpc.reference.trajectories import PathTable, Reference
 
 #: an empty speed profile: the kernels then use the constant speed
@@ -53,6 +53,10 @@ class TrackingMode:
     def reset(self) -> None:
         """Forget any progress along the reference."""
 
+    def prepare(self, dt_s: float, steps: int) -> None:
+        """Precompute what ``steps`` windows on the grid of ``dt_s`` will need (called by the
+        closed loop at reset, so that no tick pays for it)."""
+
     def window(self, t_s: float, state: np.ndarray, horizon: int, dt_s: float) -> RefWindow:
         raise NotImplementedError
 
@@ -86,6 +90,9 @@ class TrajectoryTracking(TrackingMode):
         first = out[0, 2]
         out[:, 2] += float(state[2]) + wrap_angle(first - float(state[2])) - first
         return RefWindow(out, wheels[k0:k0 + horizon])
+
+    def prepare(self, dt_s, steps):
+        self._grid_table(dt_s, steps)
 
     def direct_window(self, t_s, state, horizon, dt_s):
         """The window sampled from the reference itself (any ``t_s``)."""
@@ -145,6 +152,7 @@ class PathTracking(TrackingMode):
         self.speed_profile_mps = (None if speed_profile_mps is None
                                   else np.ascontiguousarray(speed_profile_mps, dtype=float))
         self._index = 0
+        _warm_kernels(self.path)
 
     def reset(self):
         self._index = 0
@@ -171,6 +179,17 @@ class PathTracking(TrackingMode):
         end = self.path.xy_m[-1]
         near_end = self._index >= len(self.path.s_m) - 2 or self.path.length_m - self.path.s_m[self._index] < 0.1
         return near_end and math.hypot(state[0] - end[0], state[1] - end[1]) < self.goal_tolerance_m
+
+
+def _warm_kernels(path: PathTable) -> None:
+    """Call the compiled window kernels once with arrays of ``path``'s layout, so the first
+    control tick does not pay for loading them (about 10 ms in a fresh process)."""
+    states, wheels = np.empty((2, 3)), np.empty((1, 2))
+    project_forward(path.xy_m, 0, 1, 0.0, 0.0)
+    projected_arc_length(path.s_m, path.xy_m, 0, 0.0, 0.0)
+    for profile in (_NO_PROFILE, np.zeros(len(path.s_m))):
+        path_window(path.s_m, path.xy_m[:, 0], path.xy_m[:, 1], path.theta_rad, path.curvature_inv_m, profile,
+                    0.0, 0.1, 0.0, 0.1, 0.0, False, 0.2, states, wheels)
 
 
 def approach_curve(start, goal, reverse: bool, samples: int = 200) -> PathTable:
@@ -232,6 +251,7 @@ class PointTracking(TrackingMode):
         self.replan_distance_m = replan_distance_m
         self.wheel_base_m = wheel_base_m      # None: no feed-forward, the MPC finds the inputs alone
         self.reset()
+        _warm_kernels(approach_curve(np.zeros(3), np.array([1.0, 0.0, 0.0]), False, samples=4))
 
     @classmethod
     def for_robot(cls, goal, robot, **kw) -> PointTracking:
@@ -256,17 +276,8 @@ class PointTracking(TrackingMode):
     def _projected_s(self, state) -> float:
         """Arc length of the robot's projection onto the curve's segments beside the nearest
         sample: continuous, so the window does not jump by a sample from one step to the next."""
-        c, i = self._curve, self._index
-        best_s, best_d = c.s_m[i], math.inf
-        for lo in (i - 1, i):
-            if lo < 0 or lo + 1 >= len(c.s_m):
-                continue
-            a, ab = c.xy_m[lo], c.xy_m[lo + 1] - c.xy_m[lo]
-            u = min(1.0, max(0.0, float(np.dot(state[:2] - a, ab) / max(np.dot(ab, ab), 1e-18))))
-            d = float(np.hypot(*(a + u * ab - state[:2])))
-            if d < best_d:
-                best_s, best_d = c.s_m[lo] + u * (c.s_m[lo + 1] - c.s_m[lo]), d
-        return float(best_s)
+        return float(projected_arc_length(self._curve.s_m, self._curve.xy_m, self._index,
+                                          float(state[0]), float(state[1])))
 
     def window(self, t_s, state, horizon, dt_s):
         dist = math.hypot(state[0] - self.goal[0], state[1] - self.goal[1])

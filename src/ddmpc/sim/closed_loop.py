@@ -29,7 +29,11 @@ class RunResult:
     reference ``(n, 3)`` first row of each reference window; reference_time ``(n, 3)``
     time-indexed reference or None; commands ``(n, 2)`` controller wheel speeds (m/s);
     wheels ``(n, 2)`` achieved wheel speeds; predicted ``(n, N+1, 3)`` (NaN where none);
-    status ``(n,)`` :class:`SolveStatus` codes; solve_time_s, step_time_s ``(n,)``;
+    status ``(n,)`` :class:`SolveStatus` codes; solve_time_s ``(n,)`` the controller's step,
+    step_time_s ``(n,)`` what a robot computes each tick (reference window, supervisors and the
+    controller), and its parts window_time_s and supervise_time_s; plant_time_s and
+    check_time_s (the simulated robot, the collision and goal checks); tick_time_s the whole
+    simulated tick, recording included (all s);
     iterations ``(n,)``; plant_fault ``(n,)`` True where an injected plant fault acted;
     messages: non-empty fallback reasons by step.
     """
@@ -51,6 +55,11 @@ class RunResult:
     solve_time_s: np.ndarray
     step_time_s: np.ndarray
     iterations: np.ndarray
+    window_time_s: np.ndarray
+    supervise_time_s: np.ndarray
+    plant_time_s: np.ndarray
+    check_time_s: np.ndarray
+    tick_time_s: np.ndarray
     path: PathTable | None
     plant_fault: np.ndarray | None = None
     goal: np.ndarray | None = None
@@ -105,6 +114,7 @@ class ClosedLoop:
         """Start a run; returns ``(observation (3,), info)``."""
         self.controller.reset()
         self.tracking.reset()
+        self.tracking.prepare(self.dt_s, self.n_steps + self.delay_compensation_steps + self.controller.horizon + 1)
         self._obs = self.plant.reset(self.initial_state, seed)
         n, h = self.n_steps, self.controller.horizon
         self._rec = {
@@ -113,6 +123,8 @@ class ClosedLoop:
             "planned": np.zeros((n, 2)), "clipped": np.zeros(n, dtype=bool), "wheels": np.zeros((n, 2)),
             "predicted": np.full((n, h + 1, 3), np.nan), "status": np.zeros(n, dtype=int),
             "solve_time_s": np.zeros(n), "step_time_s": np.zeros(n), "iterations": np.zeros(n, dtype=int),
+            "window_time_s": np.zeros(n), "supervise_time_s": np.zeros(n), "plant_time_s": np.zeros(n),
+            "check_time_s": np.zeros(n), "tick_time_s": np.zeros(n),
             "plant_fault": np.zeros(n, dtype=bool),
         }
         self._rec["states"][0] = self.plant.state
@@ -139,13 +151,17 @@ class ClosedLoop:
             plan_from[2] = wrap_angle(plan_from[2])
             t_plan = t + self.delay_compensation_steps * self.dt_s
         window = self.tracking.window(t_plan, plan_from, self.controller.horizon, self.dt_s)
+        t_window = time.perf_counter()
         for supervise in self.supervisors:
             supervise(t, plan_from, window, self.controller)
+        t_supervise = time.perf_counter()
         u, record = self.controller.step(plan_from, window)
         if self._finished and self.hold_at_goal:
             u = np.zeros(2)  # goal reached: hold still (Nav2's goal checker does the same)
-        step_time = time.perf_counter() - t0
+        t_step = time.perf_counter()
+        step_time = t_step - t0
         wheels = self.plant.apply(u)
+        t_plant = time.perf_counter()
         if self.delay_compensation_steps:
             self._in_flight = np.vstack([self._in_flight[1:], u])
         rec["t_s"][k] = t
@@ -160,6 +176,9 @@ class ClosedLoop:
         rec["status"][k] = int(record.status)
         rec["solve_time_s"][k] = record.solve_time_s
         rec["step_time_s"][k] = step_time
+        rec["window_time_s"][k] = t_window - t0
+        rec["supervise_time_s"][k] = t_supervise - t_window
+        rec["plant_time_s"][k] = t_plant - t_step
         rec["iterations"][k] = record.iterations
         rec["plant_fault"][k] = self.plant.fault_active
         rec["states"][k + 1] = self.plant.state
@@ -167,10 +186,14 @@ class ClosedLoop:
             self._messages[k] = record.message
         self._obs = self.plant.measure()
         self._k += 1
+        t_check = time.perf_counter()
         if not self._finished and self.tracking.finished(t + self.dt_s, self._obs):
             self._finished, self._finished_step = True, k
         if self.collision is not None and self.collision(self.plant.substep_states):
             self._collided = True
+        t_end = time.perf_counter()
+        rec["check_time_s"][k] = t_end - t_check
+        rec["tick_time_s"][k] = t_end - t0
         terminated = (self._finished and self.stop_when_finished) or self._collided
         truncated = self._k >= self.n_steps
         return self._obs.copy(), terminated, truncated, {"state": self.plant.state.copy(), "record": record}

@@ -1,0 +1,113 @@
+"""``ddmpc bench loop``: what a user waits for, tick by tick and run by run.
+
+For each tracking mode and a navigation world: the median, p95 and max of the whole simulated
+tick and of each part (reference window, supervisors, controller, plant, checks), the robot's
+tick (window + supervisors + controller, what a real robot computes) beside the controller's
+step and their ratio, the first tick, the wall time of the whole run, and the start-up of a
+fresh process running ``ddmpc run sine --duration 1``. All ratios come from one run.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["bench_loop"]
+
+PARTS = (("window_time_s", "window"), ("supervise_time_s", "supervisors"), ("solve_time_s", "controller"),
+         ("plant_time_s", "plant"), ("check_time_s", "checks"))
+
+
+def _stats_ms(x) -> tuple[float, float, float]:
+    ms = np.asarray(x) * 1e3
+    return float(np.median(ms)), float(np.percentile(ms, 95)), float(ms.max())
+
+
+def _tracking_task(name: str, overrides: dict):
+    from ddmpc.config import load_scenario, scenario_from_dict
+    from ddmpc.runner import build_loop
+
+    if name == "point":
+        scenario = scenario_from_dict({"robot": "burger", "duration_s": 20.0, "tracking": {"mode": "point",
+                                       "goal": [1.0, 0.5, 1.57]}, "controller": overrides})
+    else:
+        scenario = load_scenario(name, {"controller": overrides})
+    t0 = time.perf_counter()
+    loop = build_loop(scenario)
+    t_build = time.perf_counter() - t0
+    run = loop.run(seed=scenario.seed)
+    return run, t_build, time.perf_counter() - t0
+
+
+def _navigation_task(controller: str):
+    from ddmpc.bench.nav import default_barn_file
+    from ddmpc.model import preset
+    from ddmpc.navigation import Footprint, NavConfig, navigate
+    from ddmpc.planning import load_barn, load_map
+
+    t0 = time.perf_counter()
+    barn = default_barn_file()
+    if barn is not None:
+        b = load_barn(barn, 0)
+        robot = preset("jackal")
+        cfg = NavConfig(controller=controller, dt_s=0.05, footprint=Footprint.for_robot(robot),
+                        time_limit_s=b.time_limit_s, inflation_margin_m=0.02, safety_margin_m=0.02)
+        label = "BARN world 0 (jackal)"
+        result = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, goal_tolerance_m=b.goal_tolerance_m)
+    else:
+        from pathlib import Path
+
+        grid = load_map(Path(__file__).resolve().parents[3] / "examples" / "maps" / "rooms.txt")
+        robot = preset("burger")
+        label = "rooms map (burger)"
+        result = navigate(grid, [*grid.cell_center(grid.start_cell), 0.0], grid.cell_center(grid.goal_cell), robot,
+                          NavConfig(controller=controller))
+    return label, result.run, time.perf_counter() - t0
+
+
+def _start_up_s(repeats: int = 2) -> list[float]:
+    """Wall time of fresh processes running a one-second sine (the first may fill caches)."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "ddmpc", "run", "sine", "--duration", "1", "--quiet"],
+                       check=True, capture_output=True, timeout=120)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def bench_loop(controller: str = "nmpc-rti") -> dict:
+    rows = []
+    tasks = [("trajectory (sine)", lambda: _tracking_task("sine", {"type": controller})),
+             ("path (figure8)", lambda: _tracking_task("figure8", {"type": controller})),
+             ("point (goal 1, 0.5, 1.57)", lambda: _tracking_task("point", {"type": controller}))]
+    for label, task in tasks:
+        run, _, wall = task()
+        rows.append((label, run, wall))
+    label, run, wall = _navigation_task(controller)
+    rows.append((f"navigation, {label}", run, wall))
+    results = {"controller": controller, "tasks": []}
+    print(f"\n### Whole tick against the controller step ({controller}; ms: median / p95 / max)\n")
+    print("| task | steps | controller step | robot tick (window + supervisors + controller) | ratio of medians "
+          "| window | supervisors | plant | checks | whole simulated tick | first tick | run wall time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for label, run, wall in rows:
+        entry = {"task": label, "steps": run.steps, "run_wall_s": wall, "first_tick_ms": float(run.tick_time_s[0] * 1e3)}
+        for key, name in PARTS + (("step_time_s", "robot_tick"), ("tick_time_s", "whole_tick")):
+            entry[name + "_ms"] = dict(zip(("median", "p95", "max"), _stats_ms(getattr(run, key))))
+        entry["ratio_robot_tick_to_controller"] = entry["robot_tick_ms"]["median"] / entry["controller_ms"]["median"]
+        results["tasks"].append(entry)
+        f = lambda d: f"{d['median']:.3f} / {d['p95']:.3f} / {d['max']:.3f}"  # noqa: E731
+        print(f"| {label} | {run.steps} | {f(entry['controller_ms'])} | {f(entry['robot_tick_ms'])} | "
+              f"{entry['ratio_robot_tick_to_controller']:.2f} | {entry['window_ms']['median']:.3f} | "
+              f"{entry['supervisors_ms']['median']:.3f} | {entry['plant_ms']['median']:.3f} | "
+              f"{entry['checks_ms']['median']:.3f} | {f(entry['whole_tick_ms'])} | {entry['first_tick_ms']:.2f} | "
+              f"{wall:.2f} |")
+    start = _start_up_s()
+    results["start_up_s"] = start
+    print(f"\nFresh process, `ddmpc run sine --duration 1 --quiet`: {start[0]:.2f} s first, {start[1]:.2f} s second "
+          "(imports, scenario, controller set-up and warm-up, 10 steps)")
+    return results
