@@ -57,3 +57,13 @@ def test_time_to_goal_is_null_when_never_reached_and_the_arrival_time_otherwise(
     assert near.steps == 200 and m["finished"]
     assert 2.0 < m["time_to_goal_s"] < 15.0
     assert np.hypot(*(near.states[near.finished_step + 1, :2] - [0.5, 0.0])) < 0.02
+
+
+def test_cross_track_large_problems_take_the_kd_tree_path_and_agree():
+    """Above a million point-segment pairs the KD-tree candidates are used: same distances."""
+    s = np.linspace(0, 40, 4000)
+    path = np.column_stack([s, np.sin(s)])
+    pts = np.random.default_rng(1).uniform([-1, -2], [41, 2], size=(400, 2))
+    big = cross_track_errors_m(pts, path)                       # 400 x 3999 > 1e6: KD-tree
+    small = np.concatenate([cross_track_errors_m(pts[i:i + 100], path) for i in range(0, 400, 100)])
+    np.testing.assert_allclose(big, small, atol=1e-12)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ddmpc.control.base import SolveStatus
 from ddmpc.model import wheels_to_twist, wrap_angle
@@ -17,14 +16,25 @@ def cross_track_errors_m(xy_m: np.ndarray, path_xy_m: np.ndarray) -> np.ndarray:
     The distance to a segment is at most the distance ``r`` to the nearest vertex, so only
     segments with an end within ``r + L`` (``L`` the longest segment) can be nearer; those are
     found with a KD-tree and measured exactly. Dense paths give a few candidates per point,
-    sparse polylines (a handful of long segments) fall back to all of them.
+    sparse polylines (a handful of long segments) fall back to all of them. Small problems
+    (up to a million point-segment pairs) measure every segment directly.
     """
     xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
     path = np.asarray(path_xy_m, dtype=float).reshape(-1, 2)
     if len(path) == 1 or len(xy) == 0:
         return np.hypot(*(xy - path[0]).T)
     a_all, b_all = path[:-1], path[1:]
+    if len(xy) * len(a_all) <= 1_000_000:
+        # small enough to measure every segment directly (no KD-tree, no scipy.spatial import)
+        ab = b_all - a_all
+        denom = np.maximum(np.sum(ab * ab, axis=1), 1e-18)
+        s = np.clip(((xy[:, None, :] - a_all[None]) * ab[None]).sum(axis=2) / denom, 0.0, 1.0)
+        d = np.hypot(a_all[None, :, 0] + s * ab[None, :, 0] - xy[:, None, 0],
+                     a_all[None, :, 1] + s * ab[None, :, 1] - xy[:, None, 1])
+        return d.min(axis=1)
     longest = float(np.max(np.hypot(*(b_all - a_all).T)))
+    from scipy.spatial import cKDTree   # here: scipy.spatial adds 0.1 s to every process start
+
     tree = cKDTree(path)
     r, _ = tree.query(xy)
     best = r.copy()

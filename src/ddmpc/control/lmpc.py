@@ -25,7 +25,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve, solve_triangular
 
 from ddmpc.control.base import Controller, Solution, SolveStatus
 from ddmpc.control.condensing import Workspace, condense, predict
@@ -128,6 +127,8 @@ def lifted_matrices(a: np.ndarray, b: np.ndarray, control_horizon: int, c: np.nd
         rhs[k * n:(k + 1) * n, n + k * m:n + (k + 1) * m] = b[k]
     if c is not None:
         rhs[:, -1] = c.reshape(-1)
+    from scipy.linalg import solve_triangular   # here: scipy.linalg adds 0.15 s to start-up
+
     sol = solve_triangular(lower, rhs, lower=True, unit_diagonal=True, check_finite=False)
     o = sol[:, :n]
     m_full = sol[:, n:n + f * m]
@@ -302,7 +303,8 @@ class LinearMpc(Controller):
             lba, uba = lba[: 2 * v], uba[: 2 * v]
         iterations, status = 0, SolveStatus.OK
         if not self.config.constrained:
-            z = cho_solve(cho_factor(h, check_finite=False), -g, check_finite=False)
+            # the closed form: H is symmetric positive definite (numpy's solve, no scipy import)
+            z = np.linalg.solve(h, -g)
         else:
             if len(self._twist_rows):
                 twist_lin = self._twist_rows @ ul[:v].reshape(-1)
