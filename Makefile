@@ -27,6 +27,7 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
 	$(VENV)/bin/ddmpc bench tracking --json out/bench-tracking.json
 	$(VENV)/bin/ddmpc bench lmpc --json out/bench-lmpc.json
+	$(VENV)/bin/ddmpc bench loop --json out/bench-loop.json
 	$(VENV)/bin/ddmpc bench nav --json out/bench-nav.json
 
 clean:
