@@ -80,3 +80,25 @@ def test_compiled_kernels_are_cached_on_disk_for_the_next_process(tmp_path):
                                      check=True, timeout=300).stdout) for _ in range(2)]
     assert out[0][1] > 0                    # compiled in the first process
     assert out[1][0] > 0 and out[1][1] == 0  # loaded from the disk cache in the second
+
+
+@pytest.mark.parametrize("accel_limit", [True, False])
+def test_compiled_plant_substeps_equal_rk4_step(accel_limit):
+    from ddmpc.model import preset, rk4_step, wrap_angle
+    from ddmpc.sim.plant import KinematicPlant, PlantConfig
+
+    robot = preset("burger")
+    plant = KinematicPlant(robot, PlantConfig(substeps=5, accel_limit=accel_limit), 0.1)
+    plant.reset([0.2, -0.1, 3.0], seed=0)
+    rng = np.random.default_rng(4)
+    state, wheels = np.array([0.2, -0.1, 3.0]), np.zeros(2)
+    h, max_change = 0.1 / 5, robot.max_wheel_accel_mps2 * 0.1 / 5
+    for _ in range(30):
+        cmd = rng.uniform(-0.22, 0.22, 2)
+        plant.apply(cmd)
+        for _ in range(5):
+            wheels = wheels + np.clip(cmd - wheels, -max_change, max_change) if accel_limit else cmd
+            state = rk4_step(state, wheels, h, robot.wheel_base_m)
+        state[2] = wrap_angle(state[2])
+        np.testing.assert_allclose(plant.state, state, atol=1e-12)
+        np.testing.assert_allclose(plant.wheels, wheels, atol=1e-12)

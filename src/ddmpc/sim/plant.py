@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ddmpc.model import RobotParams, rk4_step, wrap_angle
+from ddmpc.model import RobotParams, wrap_angle
+from ddmpc.sim.kernels import advance_unicycle
 
 __all__ = ["PlantConfig", "Plant", "KinematicPlant", "make_plant", "PLANT_MODELS"]
 
@@ -174,6 +175,8 @@ class KinematicPlant(Plant):
     def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float) -> None:
         super().__init__(robot, config, dt_s)
         self._state = np.zeros(3)
+        # load the compiled kernel now, not in the first control step
+        advance_unicycle(np.zeros(3), np.zeros(2), np.zeros(2), 1, 0.01, 0.0, True, 1.0, np.empty((1, 3)))
 
     @property
     def state(self) -> np.ndarray:
@@ -190,16 +193,12 @@ class KinematicPlant(Plant):
         n = self.config.substeps
         h = self.dt_s / n
         max_change = self.robot.max_wheel_accel_mps2 * h * self.config.wheel_radius_scale
-        wheels = self.wheels
-        state = self._state
+        wheels = np.array(self.wheels, dtype=float)
+        state = np.array(self._state, dtype=float)
         path = np.empty((n, 3))
-        for i in range(n):
-            if self.config.accel_limit:
-                wheels = wheels + np.clip(target - wheels, -max_change, max_change)
-            else:
-                wheels = target
-            state = rk4_step(state, wheels, h, self.wheel_base_m)
-            path[i] = state
+        # compiled: the same RK4 substeps as rk4_step, at a hundredth of numpy's per-call cost
+        advance_unicycle(state, wheels, np.asarray(target, dtype=float), n, h, max_change,
+                         self.config.accel_limit, self.wheel_base_m, path)
         state[2] = wrap_angle(state[2])
         path[-1, 2] = state[2]
         self._state = state
