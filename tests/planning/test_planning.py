@@ -168,3 +168,46 @@ def test_barn_loader():
     assert w.grid.occupied[w.grid.cell_of(w.grid.circles[0, :2])]
     with pytest.raises(MapError, match="--world"):
         load_barn(BARN_FILE, 999)
+
+
+def test_clearance_to_squares_agrees_with_brute_force():
+    """The KD-tree path (many points, many occupied cells) gives the exact square distances."""
+    from ddmpc.planning.grid import OccupancyGrid
+
+    rng = np.random.default_rng(11)
+    grid = OccupancyGrid(rng.random((80, 60)) < 0.15, 0.1, np.array([-1.0, 2.0]))
+    pts = rng.uniform([-1.5, 1.5], [7.5, 8.5], size=(3000, 2))
+    occ = np.argwhere(grid.occupied)
+    lo = grid.origin_m + occ * grid.cell_size_m
+    d = np.maximum(np.maximum(lo[None] - pts[:, None], pts[:, None] - (lo[None] + 0.1)), 0.0)
+    brute = np.hypot(d[..., 0], d[..., 1]).min(axis=1)
+    np.testing.assert_allclose(grid.clearance_at(pts), brute, atol=1e-12)
+
+
+def test_barn_raster_and_clearance_grid_equal_the_all_cells_computation(tmp_path):
+    """The bounding-box raster and the KD-tree clearance of equal cylinders give what the plain
+    loops over every cell gave."""
+    import json
+
+    from ddmpc.planning import load_barn
+
+    rng = np.random.default_rng(2)
+    obstacles = rng.uniform([-3, 0], [3, 10], size=(60, 2)).tolist()
+    path = tmp_path / "w.json"
+    path.write_text(json.dumps({"cylinder_radius": 0.075, "start_pose": [0.0, -0.5, 1.57], "goal": [0.0, 11.0],
+                                "worlds": {"0": {"obstacles": obstacles, "path": []}}}))
+    grid = load_barn(path, 0).grid
+    centers = grid.cell_center(np.stack(np.meshgrid(np.arange(grid.shape[0]), np.arange(grid.shape[1]),
+                                                    indexing="ij"), axis=-1))
+    occ = np.zeros(grid.shape, dtype=bool)
+    dist = np.full(grid.shape, np.inf)
+    for cx, cy in obstacles:
+        d = np.hypot(centers[..., 0] - cx, centers[..., 1] - cy)
+        occ |= d <= 0.075 + 0.025
+        dist = np.minimum(dist, np.maximum(d - 0.075, 0.0))
+    assert np.array_equal(grid.occupied, occ)
+    from scipy import ndimage
+
+    padded = np.pad(~occ, 1, constant_values=False)
+    cells = np.maximum(ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * 0.05 - 0.025, 0.0)
+    np.testing.assert_allclose(grid.clearance_grid(), np.minimum(cells, dist), atol=1e-12)

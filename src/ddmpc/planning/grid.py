@@ -88,9 +88,17 @@ class OccupancyGrid:
             if self.circles is not None and len(self.circles):
                 centers = self.cell_center(np.stack(np.meshgrid(np.arange(self.shape[0]), np.arange(self.shape[1]),
                                                                 indexing="ij"), axis=-1))
-                for cx, cy, r in self.circles:
-                    d = np.hypot(centers[..., 0] - cx, centers[..., 1] - cy) - r
-                    dist = np.minimum(dist, np.maximum(d, 0.0))
+                radii = self.circles[:, 2]
+                if np.all(radii == radii[0]):
+                    # equal radii (BARN): the nearest surface is that of the nearest centre
+                    from scipy.spatial import cKDTree
+
+                    d, _ = cKDTree(self.circles[:, :2]).query(centers.reshape(-1, 2))
+                    dist = np.minimum(dist, np.maximum(d.reshape(dist.shape) - radii[0], 0.0))
+                else:
+                    for cx, cy, r in self.circles:
+                        d = np.hypot(centers[..., 0] - cx, centers[..., 1] - cy) - r
+                        dist = np.minimum(dist, np.maximum(d, 0.0))
             self._clearance = dist
         return self._clearance
 
@@ -103,18 +111,39 @@ class OccupancyGrid:
         best = np.minimum.reduce([xy[:, 0] - x0, x1 - xy[:, 0], xy[:, 1] - y0, y1 - xy[:, 1]])
         occ = np.argwhere(self.occupied)
         if len(occ):
-            lo = self.origin_m + occ * self.cell_size_m
-            hi = lo + self.cell_size_m
-            # distance from each point to each square; chunk to bound memory
-            for start in range(0, len(xy), 256):
-                p = xy[start:start + 256, None, :]
-                d = np.maximum(np.maximum(lo - p, p - hi), 0.0)
-                best[start:start + 256] = np.min(np.hypot(d[..., 0], d[..., 1]), axis=1)
+            # (as before: with occupied cells the border is not counted; see the closing note)
+            best = self._square_distances(xy, occ)
         if self.circles is not None and len(self.circles):
             c = self.circles
             d = np.hypot(xy[:, None, 0] - c[None, :, 0], xy[:, None, 1] - c[None, :, 1]) - c[None, :, 2]
             best = np.minimum(best, d.min(axis=1))
         return best
+
+    def _square_distances(self, xy: np.ndarray, occ: np.ndarray) -> np.ndarray:
+        """Exact distance from each point to the nearest occupied square. The nearest square is
+        within (distance to the nearest square's centre) + half a diagonal of the point's
+        nearest centre, so only squares whose centres lie within that radius plus another half
+        diagonal are measured (found with a KD-tree); small problems measure all squares."""
+        lo_all = self.origin_m + occ * self.cell_size_m
+        half_diag = 0.5 * math.sqrt(2.0) * self.cell_size_m
+
+        def to_squares(p, lo):
+            d = np.maximum(np.maximum(lo - p, p - (lo + self.cell_size_m)), 0.0)
+            return np.hypot(d[..., 0], d[..., 1])
+
+        if len(xy) * len(occ) <= 250_000:
+            return to_squares(xy[:, None, :], lo_all[None]).min(axis=1)
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(lo_all + 0.5 * self.cell_size_m)
+        r, _ = tree.query(xy)
+        near = tree.query_ball_point(xy, r + 2.0 * half_diag + 1e-12)
+        counts = np.fromiter((len(n) for n in near), dtype=int, count=len(near))
+        point = np.repeat(np.arange(len(xy)), counts)
+        square = np.concatenate([np.asarray(n, dtype=int) for n in near])
+        out = np.full(len(xy), np.inf)
+        np.minimum.at(out, point, to_squares(xy[point], lo_all[square]))
+        return out
 
     def obstacle_circles(self) -> np.ndarray:
         """Obstacles as circles ``(k, 3)`` for the MPC: the exact ones where given, otherwise four
@@ -284,8 +313,12 @@ def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
         raise MapError("map.goal: must differ from the start position")
     centers = lo + (np.stack(np.meshgrid(np.arange(n[0]), np.arange(n[1]), indexing="ij"), axis=-1) + 0.5) * resolution_m
     occ = np.zeros(tuple(n), dtype=bool)
-    for cx, cy in obstacles:
-        occ |= np.hypot(centers[..., 0] - cx, centers[..., 1] - cy) <= radius + 0.5 * resolution_m
+    reach = radius + 0.5 * resolution_m
+    for cx, cy in obstacles:     # only the cells of each cylinder's bounding box can change
+        i0, j0 = np.floor((np.array([cx, cy]) - reach - lo) / resolution_m).astype(int).clip(0, n - 1)
+        i1, j1 = np.ceil((np.array([cx, cy]) + reach - lo) / resolution_m).astype(int).clip(0, n - 1) + 1
+        box = centers[i0:i1, j0:j1]
+        occ[i0:i1, j0:j1] |= np.hypot(box[..., 0] - cx, box[..., 1] - cy) <= reach
     circles = np.column_stack([obstacles, np.full(len(obstacles), radius)])
     grid = OccupancyGrid(occ, resolution_m, lo, circles=circles)
     grid.start_cell = grid.cell_of(start[:2])
