@@ -7,7 +7,7 @@ import pytest
 from ddmpc.control.base import SolveStatus
 from ddmpc.control.registry import CONTROLLERS, build_controller
 from ddmpc.model import preset
-from ddmpc.reference import SineReference, TrajectoryTracking
+from ddmpc.reference import LineReference, SineReference, TrajectoryTracking
 
 BURGER = preset("burger")
 NAMES = sorted(CONTROLLERS)
@@ -22,8 +22,13 @@ def controller(request):
     return build_controller({"type": request.param, "horizon": 10}, BURGER, 0.1)
 
 
-def demanding_window(horizon, state):
-    """A window the wheels cannot follow: the fast sine at a crest, the robot 0.3 m off."""
+def demanding_window(kind, horizon, state):
+    """A window the wheels cannot follow: the fast sine at a crest with the robot 0.3 m off
+    (demanding for the tracking MPCs), or a straight line at 0.5 m/s, faster than the wheels
+    (demanding for pure pursuit, which follows the path's speed, not its timing)."""
+    if kind == "line":
+        return TrajectoryTracking(LineReference([0.0, -0.3], 0.0, 0.5, 5.0), BURGER.wheel_base_m).window(
+            0.2, state, horizon, 0.1)
     ref = TrajectoryTracking(SineReference(0.25, 0.5, 2.0, 30.0), BURGER.wheel_base_m)
     return ref.window(0.5, state, horizon, 0.1)
 
@@ -38,24 +43,26 @@ def test_step_returns_a_command_and_a_record(controller):
         assert rec.predicted.shape == (11, 3)
 
 
+@pytest.mark.parametrize("kind", ["sine", "line"])
 @pytest.mark.parametrize("name", [n for n in NAMES if n != "lmpc-unconstrained"])
-def test_the_controller_itself_keeps_the_wheel_bound(name):
-    """On the solver's plan before the safety clip, in a window that asks for more than the wheels
+def test_the_controller_itself_keeps_the_wheel_bound(name, kind):
+    """On the solver's plan before the safety clip, in windows that ask for more than the wheels
     give (the unconstrained closed form, below, does exceed the bound there)."""
     c = build_controller({"type": name, "horizon": 10}, BURGER, 0.1)
     state = np.array([0.1, -0.3, 0.0])
     c._last_u = np.array([0.2, 0.2])
     for _ in range(3):
-        u, rec = c.step(state, demanding_window(10, state))
+        u, rec = c.step(state, demanding_window(kind, 10, state))
         assert np.all(np.abs(rec.planned) <= BURGER.max_wheel_speed_mps + 1e-6), rec.planned
         assert not rec.clipped
 
 
-def test_the_demanding_window_exceeds_the_bound_without_constraints():
+@pytest.mark.parametrize("kind", ["sine", "line"])
+def test_the_demanding_window_exceeds_the_bound_without_constraints(kind):
     c = build_controller({"type": "lmpc-unconstrained", "horizon": 10}, BURGER, 0.1)
     state = np.array([0.1, -0.3, 0.0])
     c._last_u = np.array([0.2, 0.2])
-    u, rec = c.step(state, demanding_window(10, state))
+    u, rec = c.step(state, demanding_window(kind, 10, state))
     assert np.max(np.abs(rec.planned)) > BURGER.max_wheel_speed_mps + 0.01 and rec.clipped
     assert np.all(np.abs(u) <= BURGER.max_wheel_speed_mps + 1e-12)      # the safety net acted
 
