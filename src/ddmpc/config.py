@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from ddmpc.model import PRESETS, RobotParams, preset
+from ddmpc.sim.closed_loop import MAX_PREDICTED_POSES
 from ddmpc.sim.plant import PlantConfig
 
 __all__ = ["ConfigError", "Scenario", "load_scenario", "scenario_from_dict", "builtin_scenarios",
@@ -73,9 +74,8 @@ def _choice(value: Any, where: str, allowed) -> str:
     return value
 
 
-#: bounds on what a run records: steps, and steps x (horizon + 1) predicted poses
+#: the most control steps a scenario may ask for (the predicted poses have their own bound)
 MAX_STEPS = 1e6
-MAX_PREDICTED_POSES = 5e7
 
 
 # --- schema -----------------------------------------------------------------------------

@@ -26,12 +26,7 @@ def cross_track_errors_m(xy_m: np.ndarray, path_xy_m: np.ndarray) -> np.ndarray:
     a_all, b_all = path[:-1], path[1:]
     if len(xy) * len(a_all) <= 1_000_000:
         # small enough to measure every segment directly (no KD-tree, no scipy.spatial import)
-        ab = b_all - a_all
-        denom = np.maximum(np.sum(ab * ab, axis=1), 1e-18)
-        s = np.clip(((xy[:, None, :] - a_all[None]) * ab[None]).sum(axis=2) / denom, 0.0, 1.0)
-        d = np.hypot(a_all[None, :, 0] + s * ab[None, :, 0] - xy[:, None, 0],
-                     a_all[None, :, 1] + s * ab[None, :, 1] - xy[:, None, 1])
-        return d.min(axis=1)
+        return _segment_distances(xy[:, None, :], a_all[None], (b_all - a_all)[None]).min(axis=1)
     longest = float(np.max(np.hypot(*(b_all - a_all).T)))
     from scipy.spatial import cKDTree   # here: scipy.spatial adds 0.1 s to every process start
 
@@ -53,13 +48,16 @@ def cross_track_errors_m(xy_m: np.ndarray, path_xy_m: np.ndarray) -> np.ndarray:
         p_idx = np.concatenate([p_idx, p_idx])
         keep = (seg >= 0) & (seg < len(path) - 1)
         seg, p_idx = seg[keep], p_idx[keep]
-        a, ab = a_all[seg], b_all[seg] - a_all[seg]
-        q = pts[p_idx]
-        denom = np.maximum(np.sum(ab * ab, axis=1), 1e-18)
-        s = np.clip(np.sum((q - a) * ab, axis=1) / denom, 0.0, 1.0)
-        d = np.hypot(*(a + s[:, None] * ab - q).T)
+        d = _segment_distances(pts[p_idx], a_all[seg], b_all[seg] - a_all[seg])
         np.minimum.at(best, lo + p_idx, d)
     return best
+
+
+def _segment_distances(q: np.ndarray, a: np.ndarray, ab: np.ndarray) -> np.ndarray:
+    """Distance from points ``q`` to the segments ``a -> a + ab`` (broadcast over leading axes)."""
+    s = np.clip(np.sum((q - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-18), 0.0, 1.0)
+    d = a + s[..., None] * ab - q
+    return np.hypot(d[..., 0], d[..., 1])
 
 
 def jerk(signal: np.ndarray, dt_s: float) -> np.ndarray:

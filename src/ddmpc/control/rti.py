@@ -9,7 +9,9 @@ warm from the previous active set. Across steps the iterations continue the
 optimisation, so the closed loop tracks like the converged NMPC at a fraction of the
 cost. Where one iteration moves the plan a lot (far off the path, a new reference) the step
 iterates further, re-linearising about its own plan while the nonlinear cost falls, up to
-``MAX_EXTRA_ITERATIONS``; near the path it never does, so the median step is unchanged. The cost, the bounds and the weights are those of :class:`~ddmpc.control.nmpc.NonlinearMpc`.
+``MAX_EXTRA_ITERATIONS``. Near the path that is rare (28 of the 300 steps of ``sine``, from its
+0.2 m start), and the median step rose 2 % (0.159 -> 0.163 ms, one A/B run). The cost, the
+bounds and the weights are those of :class:`~ddmpc.control.nmpc.NonlinearMpc`.
 """
 
 from __future__ import annotations
@@ -49,8 +51,7 @@ class RealTimeNmpc(LinearMpc):
     #: extra Gauss-Newton iterations in a step whose first iteration moved the plan by more
     #: than ``EXTRA_ITERATION_STEP_MPS`` (far off the path, or a new reference): there one
     #: linearisation is far from the solution and the closed loop lags the converged NMPC.
-    #: Near the path the first step is small and nothing extra is done, so the median step
-    #: time is that of the plain real-time iteration.
+    #: Near the path the first step is small and nothing extra is done.
     MAX_EXTRA_ITERATIONS = 10
     EXTRA_ITERATION_STEP_MPS = 0.01
 

@@ -35,7 +35,7 @@ class RefWindow:
     wheels : ``(N, 2)`` feed-forward wheel speeds ``[v_left_mps, v_right_mps]``.
     is_goal : True when the window is a single pose to stop at (point tracking).
     state_weight_scale : optional ``(3,)`` factors on the controller's state weights for
-        this window (point tracking switches the heading weight off while approaching).
+        this window (None: the weights as they are).
     """
 
     states: np.ndarray
@@ -106,7 +106,8 @@ class TrajectoryTracking(TrackingMode):
         of them; grown by doubling, rebuilt for a new ``dt_s``."""
         table = getattr(self, "_table", None)
         if table is None or table[0] != dt_s or len(table[1]) < rows:
-            n = max(rows, 2 * len(table[1]) if table is not None and table[0] == dt_s else rows, 64)
+            grown = 2 * len(table[1]) if table is not None and table[0] == dt_s else 0
+            n = max(rows, grown, 64)
             states, twist = self.reference.sample(dt_s * np.arange(n))
             states[:, 2] = np.unwrap(states[:, 2])
             table = (dt_s, states, twist_to_wheels(twist, self.wheel_base_m))
@@ -232,8 +233,6 @@ class PointTracking(TrackingMode):
     the curve gets a new one.
     """
 
-    _ALIGN = np.array([1.0, 1.0, 1.0])
-
     def __init__(self, goal, position_tolerance_m: float = 0.02,
                  heading_tolerance_rad: float = math.radians(3.0), approach_speed_mps: float = 0.15,
                  approach_decel_mps2: float = 0.1, replan_distance_m: float = 0.3,
@@ -288,7 +287,7 @@ class PointTracking(TrackingMode):
         if self._aligning:
             states = np.tile(self.goal, (horizon + 1, 1))
             states[:, 2] = float(state[2]) + wrap_angle(self.goal[2] - float(state[2]))
-            return RefWindow(states, np.zeros((horizon, 2)), is_goal=True, state_weight_scale=self._ALIGN)
+            return RefWindow(states, np.zeros((horizon, 2)), is_goal=True)
         if self._curve is None:
             self._plan(state)
         c = self._curve
@@ -304,7 +303,7 @@ class PointTracking(TrackingMode):
                     float(state[2]), self._reverse, self.wheel_base_m or 0.0, states, wheels)
         if self.wheel_base_m is None:
             wheels[:] = 0.0
-        return RefWindow(states, wheels, is_goal=True, state_weight_scale=self._ALIGN)
+        return RefWindow(states, wheels, is_goal=True)
 
     def finished(self, t_s, state):
         # Half the heading tolerance: the wheels still coast a little while they ramp down.

@@ -18,7 +18,10 @@ from ddmpc.model import RobotParams, rollout, wrap_angle
 from ddmpc.reference import PathTable, TrackingMode
 from ddmpc.sim.plant import PlantConfig, make_plant
 
-__all__ = ["ClosedLoop", "RunResult"]
+__all__ = ["ClosedLoop", "RunResult", "MAX_PREDICTED_POSES"]
+
+#: the most predicted poses a run may record, steps x (horizon + 1): about 1.2 GB
+MAX_PREDICTED_POSES = 5e7
 
 
 @dataclass
@@ -97,9 +100,9 @@ class ClosedLoop:
         self.n_steps = int(round(duration_s / self.dt_s))
         if self.n_steps < 1:
             raise ValueError(f"duration_s: must be at least one control period ({self.dt_s} s), got {duration_s!r}")
-        if self.n_steps * (controller.horizon + 1) > 5e7:   # the recorded predictions: about 1.2 GB
+        if self.n_steps * (controller.horizon + 1) > MAX_PREDICTED_POSES:
             raise ValueError(f"duration_s: {self.n_steps} steps x horizon {controller.horizon} is more than the "
-                             "5e7 predicted poses a run may record")
+                             f"{MAX_PREDICTED_POSES:g} predicted poses a run may record")
         self.plant = make_plant(robot, plant or PlantConfig(), self.dt_s)
         self.stop_when_finished = stop_when_finished
         self.supervisors = tuple(supervisors)

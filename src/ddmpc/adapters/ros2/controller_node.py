@@ -9,8 +9,9 @@ once at start-up; the control loop runs on a timer at ``1 / dt_s``.
 
 Safety: stale odometry -> zero command and a throttled warning; goal reached -> zero
 command; a goal that needs planning (``map_file``) but arrives before the first odometry is
-kept and planned when the pose is known, never driven blind; solver failure -> the controller's safe command; NaN or wrong-frame messages are
-ignored with a warning; shutdown (SIGINT, SIGTERM) publishes a zero command, then exits 0. Weight parameters may be changed
+kept and planned when the pose is known, never driven blind; solver failure -> the
+controller's safe command; NaN or wrong-frame messages are ignored with a warning; shutdown
+(SIGINT, SIGTERM) publishes a zero command, then exits 0. Weight parameters may be changed
 at run time (``ros2 param set``) and take effect at the next tick, without a rebuild.
 """
 
