@@ -154,8 +154,9 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
        command=st.sampled_from(["sweep", "tune", "bench", "navigate"]))
 def test_batch_and_navigate_options(argv, command):
-    """Option parsing of sweep, tune, bench and navigate: the value errors are caught before any
-    job starts (a valid combination is cut to a parse-only check, so the fuzz never runs a sweep)."""
+    """The options of sweep, tune, bench and navigate: parsing, then the checks sweep and tune run
+    before a job starts (a valid combination stops there, so the fuzz never runs a sweep), and
+    navigate on a small map."""
     COUNTS["options"] += 1
     from ddmpc.adapters.cli import _build_parser
 
@@ -177,6 +178,15 @@ def test_batch_and_navigate_options(argv, command):
                                                       "ddmpc: error: the following arguments are required")), line
     elif command == "navigate":
         navigate("examples/maps/rooms.txt", *argv)
+    elif command in ("sweep", "tune"):
+        # the checks each job runs before it starts: a ConfigError naming the option, or none
+        from ddmpc.adapters.cli import check_batch_options
+        from ddmpc.config import ConfigError
+
+        try:
+            check_batch_options(parser.parse_args(full))
+        except ConfigError as exc:
+            assert "\n" not in str(exc) and str(exc).startswith(FIELD_PREFIXES), str(exc)
 
 
 def test_zz_report_fuzz_counts(request):

@@ -378,11 +378,19 @@ def _cmd_navigate(args) -> int:
     return 0
 
 
-def _cmd_sweep(args) -> int:
+def check_batch_options(args) -> list[str] | None:
+    """Validate the options of ``sweep`` and ``tune`` before any job starts (a ConfigError
+    naming the option); returns the sweep's controller list. The fuzz tests call this."""
+    for name in args.scenarios:
+        load_scenario(name)
+    if args.command != "sweep":
+        return None
     from ddmpc.control.registry import CONTROLLERS
     from ddmpc.evaluation.perturb import PERTURBATION_SETS
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if not controllers:
+        raise ConfigError(f"--controllers: at least one controller name, got {args.controllers!r}")
     for c in controllers:
         if c not in CONTROLLERS:
             raise ConfigError(f"--controllers: unknown {c!r}; allowed: {', '.join(CONTROLLERS)}")
@@ -390,12 +398,15 @@ def _cmd_sweep(args) -> int:
         raise ConfigError(f"--perturb: must be one of {', '.join(PERTURBATION_SETS)}, got {args.perturb!r}")
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
         raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
+    return controllers
+
+
+def _cmd_sweep(args) -> int:
+    controllers = check_batch_options(args)
     try:
         from ddmpc.evaluation.sweep import summarise, sweep, write_results
     except ImportError:
         raise ConfigError("sweep: needs the 'sweep' extra (pip install 'ddmpc[sweep]')") from None
-    for name in args.scenarios:
-        load_scenario(name)
     try:
         rows = sweep(args.scenarios, controllers, args.perturb, args.runs, args.scheduler, args.workers,
                      progress=not args.quiet, seed0=args.seed, compensate_delay=args.compensate_delay)
@@ -422,8 +433,7 @@ def _cmd_sweep(args) -> int:
 def _cmd_tune(args) -> int:
     from ddmpc.evaluation.tuning import tune_weights
 
-    for name in args.scenarios:
-        load_scenario(name)
+    check_batch_options(args)
     result = tune_weights(args.scenarios, args.controller, args.evaluations)
     fmt = lambda w: f"q={[round(v, 4) for v in w['q']]} r={[round(v, 4) for v in w['r']]} " \
                     f"r_delta={[round(v, 5) for v in w['r_delta']]}"  # noqa: E731
