@@ -239,3 +239,47 @@ def test_auto_solver_picks_by_horizon_and_riccati_runs_closed_loop():
     assert compute_metrics(run)["solver_failures"] == 0
     with pytest.raises(ValueError, match="controller.qp_solver"):
         make(True, "riccati", horizon=20, control_horizon=5)
+
+
+def test_obstacle_rows_are_the_linearised_distance_of_every_footprint_circle():
+    """Row ``i c + m`` of the compiled obstacle rows, at any ``z``, is the first-order distance
+    of footprint circle ``m`` at stage ``i + 1`` (predicted by ``predict``) to its nearest
+    obstacle, minus that obstacle's radius; rows beyond the reach are inactive."""
+    from ddmpc.control.condensing import predict
+    from ddmpc.control.lmpc import OBSTACLE_REACH_M
+
+    f = 10
+    offsets = [(-0.15, 0.0), (0.0, 0.0), (0.2, 0.05)]
+    mpc = LinearMpc(BURGER, LmpcConfig(horizon=f, dt_s=0.1, qp_solver="daqp", obstacle_rows=True,
+                                       footprint_offsets_m=offsets))
+    window = TrajectoryTracking(CircleReference([0, 0], 1.0, 0.2, laps=2), 0.16).window(3.0, np.zeros(3), f, 0.1)
+    rng = np.random.default_rng(4)
+    xl = window.states + rng.normal(scale=0.02, size=(f + 1, 3))
+    ul = window.wheels + rng.normal(scale=0.02, size=(f, 2))
+    state = xl[0] + [0.01, -0.02, 0.03]
+    obstacles = np.array([[0.3, 1.2, 0.3], [-0.4, 0.6, 0.2], [9.0, 9.0, 0.5]])
+    mpc.set_obstacles(obstacles)
+    mpc.condensed_qp(state, window, xl, ul)
+    rows, lb = mpc._obstacle_rows(xl)
+    ws = mpc.ws
+    z = rng.normal(scale=0.01, size=2 * f)
+    pred = np.zeros((f + 1, 3))
+    predict(z, state, xl, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec, pred)
+    active = 0
+    for i in range(f):
+        th = xl[i + 1, 2]
+        rot = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+        for m, o in enumerate(np.array(offsets)):
+            centre = xl[i + 1, :2] + rot @ o                    # at the linearisation point
+            dist = np.hypot(*(centre - obstacles[:, :2]).T) - obstacles[:, 2]
+            k = int(np.argmin(dist))
+            n = (centre - obstacles[k, :2]) / np.hypot(*(centre - obstacles[k, :2]))
+            jac = np.array([-math.sin(th) * o[0] - math.cos(th) * o[1], math.cos(th) * o[0] - math.sin(th) * o[1]])
+            moved = pred[i + 1, :2] + rot @ o + jac * (pred[i + 1, 2] - th)   # first order in theta
+            row = i * len(offsets) + m
+            if dist[k] < OBSTACLE_REACH_M:
+                active += 1
+                assert rows[row] @ z - lb[row] == pytest.approx(n @ (moved - obstacles[k, :2]) - obstacles[k, 2], abs=1e-10)
+            else:
+                assert lb[row] == -1e20
+    assert 0 < active < f * len(offsets)

@@ -22,7 +22,8 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["linearise", "condense", "predict", "shift_and_rollout", "max_abs_difference", "Workspace"]
+__all__ = ["linearise", "condense", "predict", "shift_and_rollout", "max_abs_difference", "obstacle_rows",
+           "Workspace"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -290,3 +291,48 @@ def max_abs_difference(a, b):
             if d > best:
                 best = d
     return best
+
+
+@nb.njit(cache=True)
+def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows, lb):
+    """Soft obstacle rows ``rows @ z >= lb`` of the condensed QP, linearised at ``xl``
+    ``(f+1, 3)``: for each stage ``i`` and footprint circle ``m`` (row ``i c + m``) the
+    distance from the circle's centre to the obstacle circle nearest to it, to first order in
+    ``z``, must be at least that obstacle's radius (``obstacles (k, 3)``, radii already grown
+    by the footprint circle and the margin). Rows whose obstacle is ``reach_m`` or more away
+    get ``lb = -1e20`` (inactive). Uses the workspace of :func:`condense`."""
+    f = p_mat.shape[0]
+    c = offsets.shape[0]
+    for row in range(f * c):
+        lb[row] = -1e20
+        for col in range(2 * f):
+            rows[row, col] = 0.0
+    n_obs = obstacles.shape[0]
+    if n_obs == 0:
+        return
+    for i in range(f):
+        cs = math.cos(xl[i + 1, 2])
+        sn = math.sin(xl[i + 1, 2])
+        for m in range(c):
+            ox, oy = offsets[m, 0], offsets[m, 1]
+            px = xl[i + 1, 0] + cs * ox - sn * oy
+            py = xl[i + 1, 1] + sn * ox + cs * oy
+            best, bx, by, bd, br = math.inf, 0.0, 0.0, 0.0, 0.0
+            for k in range(n_obs):
+                dx = px - obstacles[k, 0]
+                dy = py - obstacles[k, 1]
+                dist = math.sqrt(dx * dx + dy * dy)
+                if dist - obstacles[k, 2] < best:
+                    best, bx, by, bd, br = dist - obstacles[k, 2], dx, dy, dist, obstacles[k, 2]
+            d = max(bd, 1e-6)
+            nx, ny = bx / d, by / d
+            jx = -sn * ox - cs * oy          # d p / d theta of the offset circle
+            jy = cs * ox - sn * oy
+            head = nx * (d_vec[i, 0] + jx) + ny * (d_vec[i, 1] + jy)
+            row = i * c + m
+            for j in range(i + 1):
+                for b in range(2):
+                    rows[row, 2 * j + b] = nx * p_mat[j, 0, b] + ny * p_mat[j, 1, b] + head * b2[j, b]
+            free = nx * f_vec[i, 0] + ny * f_vec[i, 1] + (nx * jx + ny * jy) * f_vec[i, 2]
+            if d - br < reach_m:
+                lb[row] = br - d - free

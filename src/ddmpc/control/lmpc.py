@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ddmpc.control.base import Controller, Solution, SolveStatus
-from ddmpc.control.condensing import Workspace, condense, predict
+from ddmpc.control.condensing import Workspace, condense, obstacle_rows, predict
 from ddmpc.control.qp import make_qp_solver
 from ddmpc.control.riccati import solve_tracking_qp
 from ddmpc.control.weights import MpcWeights, StageWeights
@@ -39,6 +39,9 @@ __all__ = ["LmpcConfig", "LinearMpc", "lifted_matrices", "error_dynamics", "QP_S
 QP_SOLVER_NAMES = ("auto", "daqp", "osqp", "riccati")
 #: above this horizon 'auto' uses the Riccati interior-point solver (measured crossover)
 RICCATI_FROM_HORIZON = 31
+#: obstacle rows are active only for obstacles nearer than this to a predicted circle (m): a
+#: farther one cannot be reached within the horizon, and an inactive row costs the QP nothing
+OBSTACLE_REACH_M = 1.5
 
 
 @dataclass(frozen=True)
@@ -180,6 +183,8 @@ class LinearMpc(Controller):
         self.qp = (make_qp_solver(solver, 2 * v, rows, n_soft)
                    if config.constrained and solver != "riccati" else None)
         self._obstacles = np.zeros((0, 3))
+        self._soft_rows = np.zeros((n_soft, 2 * f))
+        self._soft_lb = np.zeros(n_soft)
         self._z = np.zeros((f, 2))
         self.ws = Workspace(f)
 
@@ -220,38 +225,12 @@ class LinearMpc(Controller):
 
     def _obstacle_rows(self, xl: np.ndarray):
         """Soft rows ``n' dp_{i+1} >= r - d`` linearised at the linearisation trajectory:
-        returns ``(a (f*c, 2f), lb (f*c,))``; rows with no obstacle nearby are left inactive."""
-        f, ws = self._f, self.ws
-        offsets = self._offsets
-        c = len(offsets)
-        rows = np.zeros((f * c, 2 * f))
-        lb = np.full(f * c, -1e20)
-        if not len(self._obstacles):
-            return rows, lb
-        th = xl[1:, 2]
-        cos, sin = np.cos(th), np.sin(th)
-        tril = np.tri(f)[:, :, None]
-        for m, (ox, oy) in enumerate(offsets):
-            px = xl[1:, 0] + cos * ox - sin * oy
-            py = xl[1:, 1] + sin * ox + cos * oy
-            dx = px[:, None] - self._obstacles[None, :, 0]
-            dy = py[:, None] - self._obstacles[None, :, 1]
-            dist = np.hypot(dx, dy)
-            nearest = np.argmin(dist - self._obstacles[None, :, 2], axis=1)
-            idx = np.arange(f)
-            d = np.maximum(dist[idx, nearest], 1e-6)
-            n = np.column_stack([dx[idx, nearest], dy[idx, nearest]]) / d[:, None]
-            r = self._obstacles[nearest, 2]
-            # d p_j / d theta for the offset circle
-            jx = -sin * ox - cos * oy
-            jy = cos * ox - sin * oy
-            head = n[:, 0] * (ws.d_vec[:, 0] + jx) + n[:, 1] * (ws.d_vec[:, 1] + jy)
-            coef = (np.einsum("ia,jab->ijb", n, ws.p_mat[:, :2, :]) + head[:, None, None] * ws.b2[None]) * tril
-            rows[m::c] = coef.reshape(f, 2 * f)
-            free = n[:, 0] * ws.f_vec[:, 0] + n[:, 1] * ws.f_vec[:, 1] + (n[:, 0] * jx + n[:, 1] * jy) * ws.f_vec[:, 2]
-            active = d - r < 1.5      # only obstacles within reach of the horizon
-            lb[m::c] = np.where(active, r - d - free, -1e20)
-        return rows, lb
+        returns ``(a (f*c, 2f), lb (f*c,))``; rows with no obstacle within reach of the
+        horizon are left inactive (compiled: :func:`~ddmpc.control.condensing.obstacle_rows`)."""
+        ws = self.ws
+        obstacle_rows(xl, self._offsets, self._obstacles, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec,
+                      OBSTACLE_REACH_M, self._soft_rows, self._soft_lb)
+        return self._soft_rows, self._soft_lb
 
     def _reset(self):
         if self.qp is not None:

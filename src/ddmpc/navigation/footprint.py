@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 __all__ = ["Footprint"]
@@ -60,14 +61,7 @@ class Footprint:
         hl, hw = 0.5 * self.length_m, 0.5 * self.width_m
         best = math.inf
         if grid.circles is not None and len(grid.circles):
-            rel = grid.circles[:, :2] - pose[:2]
-            bx = c * rel[:, 0] + s * rel[:, 1]
-            by = -s * rel[:, 0] + c * rel[:, 1]
-            dx = np.maximum(np.abs(bx) - hl, 0.0)
-            dy = np.maximum(np.abs(by) - hw, 0.0)
-            inside = (np.abs(bx) <= hl) & (np.abs(by) <= hw)
-            d = np.where(inside, -np.minimum(hl - np.abs(bx), hw - np.abs(by)), np.hypot(dx, dy))
-            best = float(np.min(d - grid.circles[:, 2]))
+            best = _rectangle_to_circles(float(pose[0]), float(pose[1]), c, s, hl, hw, grid.circles)
         if grid.occupied.any() and grid.circles is None:
             n = max(4, int(2 * (self.length_m + self.width_m) / 0.02))
             t = np.linspace(0, 1, n, endpoint=False)
@@ -97,3 +91,20 @@ class Footprint:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         o = np.asarray(self.offsets_m, dtype=float)
         return np.column_stack([pose[0] + c * o[:, 0] - s * o[:, 1], pose[1] + s * o[:, 0] + c * o[:, 1]])
+
+
+@nb.njit(cache=True)
+def _rectangle_to_circles(x, y, c, s, hl, hw, circles):
+    """Signed distance (m) from a rectangle (centre ``x, y``, heading cosine/sine ``c, s``,
+    half sizes ``hl, hw``) to the nearest of ``circles (k, 3)``: negative inside. Compiled,
+    because the simulator asks it at every plant substep against every BARN cylinder."""
+    best = math.inf
+    for k in range(circles.shape[0]):
+        rx, ry = circles[k, 0] - x, circles[k, 1] - y
+        bx, by = abs(c * rx + s * ry), abs(-s * rx + c * ry)     # the circle's centre in the body frame
+        if bx <= hl and by <= hw:
+            d = -min(hl - bx, hw - by)
+        else:
+            d = math.hypot(max(bx - hl, 0.0), max(by - hw, 0.0))
+        best = min(best, d - circles[k, 2])
+    return best

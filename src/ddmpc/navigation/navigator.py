@@ -261,17 +261,17 @@ class AdaptiveWeights:
     def __init__(self, base: MpcWeights, horizon: int, heading_gain: float, position_gain: float,
                  full_turn_rad: float = 1.0, smooth_gain: float = 4.0) -> None:
         q, r, rd = np.array(base.q), np.array(base.r), np.array(base.r_delta)
-        self._straight = (q * [1.0, 1.0, heading_gain], r, rd)
-        self._turn = (q * [position_gain, position_gain, 1.0], r, rd * smooth_gain + 1e-3)
+        # both sets tiled over the horizon once: a step then costs three blends, no tiling
+        tile = lambda x: np.tile(x, (horizon, 1))  # noqa: E731
+        self._straight = tuple(map(tile, (q * [1.0, 1.0, heading_gain], r, rd)))
+        self._turn = tuple(map(tile, (q * [position_gain, position_gain, 1.0], r, rd * smooth_gain + 1e-3)))
         self.horizon = horizon
         self.full_turn_rad = full_turn_rad
         self.changes = 0
 
     def weights_for(self, turn_rad: float) -> StageWeights:
         a = min(1.0, turn_rad / self.full_turn_rad)
-        q, r, rd = (s * (1 - a) + t * a for s, t in zip(self._straight, self._turn))
-        return StageWeights(np.tile(q, (self.horizon, 1)), np.tile(r, (self.horizon, 1)),
-                            np.tile(rd, (self.horizon, 1)))
+        return StageWeights(*(s + a * (t - s) for s, t in zip(self._straight, self._turn)))
 
     def __call__(self, t_s, obs, window, controller) -> None:
         controller.set_weights(self.weights_for(float(np.ptp(window.states[:, 2]))))
@@ -291,8 +291,8 @@ class ObstacleSelector:
         if not len(self.circles):
             return
         d = np.hypot(self.circles[:, 0] - obs[0], self.circles[:, 1] - obs[1]) - self.circles[:, 2]
-        order = np.argsort(d)
-        order = order[d[order] < self.reach]
+        near = np.flatnonzero(d < self.reach)          # sort only what is within reach
+        order = near[np.argsort(d[near], kind="stable")]
         if self.limit is not None:
             order = order[: self.limit]
         chosen = self.circles[order].copy()
@@ -326,6 +326,8 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
 
     def collided(states) -> bool:
         return any(fp.clearance(s, grid) < 0.0 for s in states)
+
+    collided([start_pose])     # loads the compiled check now, not in the first tick
 
     limit = cfg.time_limit_s or 3.0 * plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps) + 20.0
     loop = ClosedLoop(robot, controller, tracking, start_pose, limit, cfg.plant,
