@@ -82,6 +82,18 @@ class Footprint:
         border = min(np.min(wx - x0), np.min(x1 - wx), np.min(wy - y0), np.min(y1 - wy))
         return min(best, float(border))
 
+    def clearance_to_circles(self, pose, circles) -> float:
+        """Distance (m) from the robot's body at ``pose`` to the nearest of ``circles``
+        ``(k, 3)`` (``inf`` when there are none), exact for both shapes."""
+        if not len(circles):
+            return math.inf
+        if not self.width_m:
+            c = self.centers(pose)
+            d = np.hypot(c[:, None, 0] - circles[None, :, 0], c[:, None, 1] - circles[None, :, 1]) - circles[None, :, 2]
+            return float(d.min() - self.radius_m)
+        return _rectangle_to_circles(float(pose[0]), float(pose[1]), math.cos(pose[2]), math.sin(pose[2]),
+                                     0.5 * self.length_m, 0.5 * self.width_m, np.asarray(circles, dtype=float))
+
     @property
     def bounding_radius_m(self) -> float:
         return max(math.hypot(*o) for o in self.offsets_m) + self.radius_m

@@ -37,6 +37,7 @@ from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.metrics import cross_track_errors_m, jerk, summary_stats_ms
 from ddmpc.model import RobotParams, wheels_to_twist
 from ddmpc.navigation.footprint import Footprint
+from ddmpc.navigation.sensing import Perceiver, SensingConfig
 from ddmpc.planning import (
     OccupancyGrid,
     PlanningError,
@@ -107,6 +108,7 @@ class NavConfig:
     n_obstacles: int = 6                  #: obstacle circles passed to the NLP (nmpc-ms)
     footprint: Footprint | None = None    #: default: a circle of the robot's footprint radius
     plant: PlantConfig = field(default_factory=PlantConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
 
     def __post_init__(self) -> None:
         if self.controller not in NAV_CONTROLLERS:
@@ -138,16 +140,21 @@ class NavResult:
     plan: NavPlan
     metrics: dict
     controller: object = None
+    plans: list = field(default_factory=list)     #: every route driven, the first plan first
+    perceiver: Perceiver | None = None            #: the sensing pipeline (its map, scans, timings)
+    extra_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 def _footprint(robot: RobotParams, cfg: NavConfig) -> Footprint:
     return cfg.footprint or Footprint.circle(robot.footprint_radius_m)
 
 
-def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: NavConfig) -> NavPlan:
+def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: NavConfig,
+               free_start_m: float = 0.0) -> NavPlan:
     """A* on the grid inflated by the footprint's inscribed radius and the margin (the MPC keeps
     the whole footprint clear, so a long robot may still plan through a gap it fits through
-    lengthwise), then the reference."""
+    lengthwise), then the reference. ``free_start_m``: inflated (not occupied) cells this
+    close to the start are passable, so a re-plan from beside an obstacle can leave it."""
     fp = _footprint(robot, cfg)
     blocked = grid.inflated(fp.inscribed_radius_m + cfg.inflation_margin_m)
     start_cell, goal_cell = grid.cell_of(start_xy), grid.cell_of(goal_xy)
@@ -159,6 +166,10 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
             raise PlanningError(f"{name}: cell {c} is an obstacle")
     blocked = blocked.copy()
     blocked[start_cell] = blocked[goal_cell] = False   # the robot is there already / must get there
+    if free_start_m > 0:
+        ij = np.indices(grid.shape).transpose(1, 2, 0)
+        near = np.hypot(*(grid.cell_center(ij) - np.asarray(start_xy[:2])).transpose(2, 0, 1)) <= free_start_m
+        blocked &= ~(near & ~grid.occupied)
     cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)
     if cfg.shortcut:
         cells = shortcut(blocked, cells)
@@ -301,54 +312,140 @@ class ObstacleSelector:
 
 
 def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig,
-             seed: int = 0, optimal_path_m: float | None = None, goal_tolerance_m: float | None = None) -> NavResult:
+             seed: int = 0, optimal_path_m: float | None = None, goal_tolerance_m: float | None = None,
+             arrival_radius_m: float | None = None, prior: OccupancyGrid | None = None,
+             extra_obstacles=None) -> NavResult:
     """Plan and drive from ``start_pose`` ``(3,)`` to ``goal_xy`` ``(2,)``; returns the run, the
-    plan and the navigation metrics (``barn_score`` when ``optimal_path_m`` is given)."""
+    plan and the navigation metrics (``barn_score`` when ``optimal_path_m`` is given).
+
+    ``grid`` is the true world, and ``extra_obstacles`` ``(k, 3)`` circles in it that no map
+    shows. With ``cfg.sensing`` off the planner and the MPC know ``grid`` (not the extras);
+    with the laser they know only ``prior`` (default: nothing) and what the laser shows.
+    ``arrival_radius_m``: a benchmark's arrival rule (BARN: within 1 m of the goal)."""
     start_pose = np.asarray(start_pose, dtype=float)
     goal_xy = np.asarray(goal_xy, dtype=float)
+    extra = np.zeros((0, 3)) if extra_obstacles is None else np.asarray(extra_obstacles, dtype=float).reshape(-1, 3)
     fp = _footprint(robot, cfg)
-    t_plan = time.perf_counter()
-    plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
-    plan_time = time.perf_counter() - t_plan
     tol = cfg.goal_tolerance_m if goal_tolerance_m is None else goal_tolerance_m
-    tracking = PathTracking(plan.path, float(np.max(plan.speed_mps)), robot.wheel_base_m,
-                            goal_tolerance_m=tol, speed_profile_mps=plan.speed_mps)
+    sensing = cfg.sensing.enabled
+    perceiver = None
+    known = grid
+    if sensing:
+        from ddmpc.perception import LaserWorld, LogOddsMap
+
+        if prior is not None and prior.shape != grid.shape:
+            prior = _regrid(prior, grid)
+        live = LogOddsMap.like(grid, prior)
+        known = prior if prior is not None else OccupancyGrid(np.zeros(grid.shape, dtype=bool), grid.cell_size_m,
+                                                              grid.origin_m.copy())
+
+    def tracking_for(plan: NavPlan) -> PathTracking:
+        return PathTracking(plan.path, float(np.max(plan.speed_mps)), robot.wheel_base_m, goal_tolerance_m=tol,
+                            speed_profile_mps=plan.speed_mps, arrival_radius_m=arrival_radius_m)
+
     controller = build_controller(_controller_spec(cfg, fp), robot, cfg.dt_s)
     supervisors = []
     adaptive = None
     if "adaptive" in cfg.hacks and hasattr(controller, "set_weights"):
         adaptive = AdaptiveWeights(cfg.weights, cfg.horizon, cfg.straight_heading_gain, cfg.turn_position_gain)
         supervisors.append(adaptive)
+    selector = None
+    reach = robot.max_wheel_speed_mps * cfg.horizon * cfg.dt_s + fp.bounding_radius_m + 0.5
     if cfg.obstacle_avoidance and hasattr(controller, "set_obstacles"):
-        reach = robot.max_wheel_speed_mps * cfg.horizon * cfg.dt_s + fp.bounding_radius_m + 0.5
         limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
-        supervisors.append(ObstacleSelector(grid.obstacle_circles(), fp, cfg.safety_margin_m, reach, limit))
+        selector = ObstacleSelector(known.obstacle_circles() if not sensing else np.zeros((0, 3)), fp,
+                                    cfg.safety_margin_m, reach, limit)
+    plans: list[NavPlan] = []
+    loop_box: list[ClosedLoop] = []
+    t_plan = time.perf_counter()
+    if sensing:
+        prior_circles = prior.circles if prior is not None and prior.circles is not None else np.zeros((0, 3))
+
+        def replan(pose):
+            try:
+                p = plan_route(live.planning_grid(), pose[:2], goal_xy, robot, cfg,
+                               free_start_m=fp.bounding_radius_m + cfg.inflation_margin_m)
+            except PlanningError:
+                return None
+            plans.append(p)
+            t = tracking_for(p)
+            loop_box[0].replace_tracking(t)
+            return t
+
+        perceiver = Perceiver(cfg.sensing, LaserWorld.from_grid(grid, extra), live, cfg.dt_s, seed,
+                              truth=lambda: loop_box[0].plant.state, replan=replan, selector=selector,
+                              prior_circles=prior_circles, inflate_m=fp.inscribed_radius_m + cfg.inflation_margin_m,
+                              reach_m=reach)
+        perceiver.truth = lambda: start_pose       # the first scan, before the loop exists
+        perceiver.sense(0.0, start_pose)           # look before planning
+        plan = plan_route(live.planning_grid(), start_pose[:2], goal_xy, robot, cfg)
+    else:
+        plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
+    plan_time = time.perf_counter() - t_plan
+    plans.append(plan)
+    tracking = tracking_for(plan)
+    if selector is not None:
+        supervisors.append(selector)
+    if perceiver is not None:
+        perceiver.tracking = tracking
+        supervisors.insert(0, perceiver)      # sense first: the selector then sees this tick's map
 
     def collided(states) -> bool:
-        return any(fp.clearance(s, grid) < 0.0 for s in states)
+        return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
 
     collided([start_pose])     # loads the compiled check now, not in the first tick
-
     limit = cfg.time_limit_s or 3.0 * plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps) + 20.0
     loop = ClosedLoop(robot, controller, tracking, start_pose, limit, cfg.plant,
                       supervisors=supervisors, collision=collided)
+    loop_box.append(loop)
+    if perceiver is not None:
+        perceiver.truth = lambda: loop.plant.state
     run = loop.run(seed=seed)
-    metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m)
+    metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
     metrics["plan_time_ms"] = plan_time * 1e3
     metrics["weight_changes"] = adaptive.changes if adaptive else 0
-    return NavResult(run, plan, metrics, controller)
+    metrics["sensing"] = cfg.sensing.mode
+    if perceiver is not None:
+        metrics["sensing"] = {"mode": cfg.sensing.mode, "laser": cfg.sensing.laser.name,
+                              "beams": cfg.sensing.laser.beams, "range_max_m": cfg.sensing.laser.range_max_m,
+                              "rate_hz": cfg.sensing.laser.rate_hz, "prior_map": prior is not None,
+                              "replan": cfg.sensing.replan, "constraints": cfg.sensing.constraints}
+        metrics["replans"] = perceiver.replans
+        metrics["replan_failures"] = perceiver.replan_failures
+        metrics["scans"] = len(perceiver.scan_times_s)
+        metrics["closest_scan_m"] = perceiver.closest_m if math.isfinite(perceiver.closest_m) else None
+        metrics["scan_time_ms"] = summary_stats_ms(np.array(perceiver.scan_times_s))
+        metrics["map_update_time_ms"] = summary_stats_ms(np.array(perceiver.map_times_s))
+        metrics["replan_time_ms"] = summary_stats_ms(np.array(perceiver.replan_times_s or [0.0]))
+    else:
+        metrics["replans"] = 0
+    metrics["added_obstacles"] = int(len(extra))
+    return NavResult(run, plan, metrics, controller, plans, perceiver, extra)
+
+
+def _regrid(prior: OccupancyGrid, grid: OccupancyGrid) -> OccupancyGrid:
+    """``prior`` resampled onto ``grid``'s cells (nearest cell centre; outside it: free), its
+    exact circles kept."""
+    centres = grid.cell_center(np.indices(grid.shape).transpose(1, 2, 0))
+    ij = np.floor((centres - prior.origin_m) / prior.cell_size_m).astype(int)
+    inside = (ij[..., 0] >= 0) & (ij[..., 1] >= 0) & (ij[..., 0] < prior.shape[0]) & (ij[..., 1] < prior.shape[1])
+    occ = np.zeros(grid.shape, dtype=bool)
+    occ[inside] = prior.occupied[ij[inside][:, 0], ij[inside][:, 1]]
+    return OccupancyGrid(occ, grid.cell_size_m, grid.origin_m.copy(), circles=prior.circles)
 
 
 def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprint, cfg: NavConfig,
-                optimal_path_m: float | None = None) -> dict:
-    """The navigation metrics of a run (keys carry units)."""
+                optimal_path_m: float | None = None, extra_obstacles=None) -> dict:
+    """The navigation metrics of a run (keys carry units); clearance is to the true world,
+    ``grid`` and the ``extra_obstacles`` circles."""
     xy = run.states[:, :2]
     steps = run.steps
     duration = steps * run.dt_s
     success = bool(run.finished and not run.collided)
     timed_out = bool(not run.finished and not run.collided)
     driven = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
-    clear = np.array([fp.clearance(s, grid) for s in run.states])
+    extra = np.zeros((0, 3)) if extra_obstacles is None else extra_obstacles
+    clear = np.array([min(fp.clearance(s, grid), fp.clearance_to_circles(s, extra)) for s in run.states])
     twist = wheels_to_twist(run.commands, run.robot.wheel_base_m)
     cte = cross_track_errors_m(xy[1:], plan.vertices)          # to the planned grid path
     ref_err = cross_track_errors_m(xy[1:], plan.path.xy_m)     # to the (possibly rounded) reference

@@ -5,6 +5,7 @@ from __future__ import annotations
 import heapq
 import math
 
+import numba as nb
 import numpy as np
 
 __all__ = ["PlanningError", "astar", "shortcut", "line_of_sight"]
@@ -32,44 +33,69 @@ def astar(blocked: np.ndarray, start, goal, connectivity: int = 8) -> list[tuple
             raise PlanningError(f"{name}: cell {c} is outside the {nx}x{ny} map")
         if blocked[c]:
             raise PlanningError(f"{name}: cell {c} is inside an (inflated) obstacle")
-    moves = [(1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0)]
-    if connectivity == 8:
-        moves += [(1, 1, _SQRT2), (1, -1, _SQRT2), (-1, 1, _SQRT2), (-1, -1, _SQRT2)]
+    flat = _astar(np.ascontiguousarray(blocked, dtype=np.bool_), start[0], start[1], goal[0], goal[1],
+                  connectivity == 8)
+    if len(flat) == 0:
+        raise PlanningError(f"goal: cell {goal} cannot be reached from {start}")
+    return [(int(c) // ny, int(c) % ny) for c in flat]
 
-    def h(c):
-        dx, dy = abs(c[0] - goal[0]), abs(c[1] - goal[1])
-        if connectivity == 4:
-            return dx + dy
+
+@nb.njit(cache=True)
+def _astar(blocked, si, sj, gi, gj, eight):
+    """The search of :func:`astar`, compiled: cells are flat indices ``i * ny + j``; returns
+    the path's cells start first, or an empty array. The heap holds ``(f, h, counter, cell)``,
+    so ties break towards the goal, then by insertion order (deterministic)."""
+    nx, ny = blocked.shape
+    g = np.full(nx * ny, np.inf)
+    parent = np.full(nx * ny, -1, dtype=np.int64)
+    closed = np.zeros(nx * ny, dtype=np.bool_)
+    di = np.array([1, -1, 0, 0, 1, 1, -1, -1])
+    dj = np.array([0, 0, 1, -1, 1, -1, 1, -1])
+    n_moves = 8 if eight else 4
+
+    def h(i, j):
+        dx, dy = abs(i - gi), abs(j - gj)
+        if not eight:
+            return float(dx + dy)
         return max(dx, dy) + (_SQRT2 - 1.0) * min(dx, dy)
 
-    g = {start: 0.0}
-    parent: dict = {start: None}
+    start, goal = si * ny + sj, gi * ny + gj
+    g[start] = 0.0
     counter = 0
-    heap = [(h(start), 0.0, counter, start)]
-    closed = set()
-    while heap:
+    heap = [(h(si, sj), 0.0, counter, start)]
+    while len(heap):
         _, _, _, cell = heapq.heappop(heap)
-        if cell in closed:
+        if closed[cell]:
             continue
         if cell == goal:
-            path = [cell]
-            while parent[path[-1]] is not None:
-                path.append(parent[path[-1]])
-            return path[::-1]
-        closed.add(cell)
-        for dx, dy, cost in moves:
-            nb = (cell[0] + dx, cell[1] + dy)
-            if not (0 <= nb[0] < nx and 0 <= nb[1] < ny) or blocked[nb] or nb in closed:
+            n = 1
+            c = cell
+            while parent[c] >= 0:
+                c = parent[c]
+                n += 1
+            out = np.empty(n, dtype=np.int64)
+            c = cell
+            for k in range(n - 1, -1, -1):
+                out[k] = c
+                c = parent[c]
+            return out
+        closed[cell] = True
+        ci, cj = cell // ny, cell % ny
+        for m in range(n_moves):
+            ni, nj = ci + di[m], cj + dj[m]
+            if not (0 <= ni < nx and 0 <= nj < ny) or blocked[ni, nj] or closed[ni * ny + nj]:
                 continue
-            if dx and dy and (blocked[cell[0] + dx, cell[1]] or blocked[cell[0], cell[1] + dy]):
+            if m >= 4 and (blocked[ci + di[m], cj] or blocked[ci, cj + dj[m]]):
                 continue  # no squeezing diagonally past a blocked corner
-            ng = g[cell] + cost
-            if ng < g.get(nb, math.inf) - 1e-12:
-                g[nb] = ng
-                parent[nb] = cell
+            ng = g[cell] + (1.0 if m < 4 else _SQRT2)
+            nbr = ni * ny + nj
+            if ng < g[nbr] - 1e-12:
+                g[nbr] = ng
+                parent[nbr] = cell
                 counter += 1
-                heapq.heappush(heap, (ng + h(nb), h(nb), counter, nb))
-    raise PlanningError(f"goal: cell {goal} cannot be reached from {start}")
+                hn = h(ni, nj)
+                heapq.heappush(heap, (ng + hn, hn, counter, nbr))
+    return np.empty(0, dtype=np.int64)
 
 
 def line_of_sight(blocked: np.ndarray, a, b) -> bool:

@@ -136,11 +136,15 @@ class PathTracking(TrackingMode):
 
     ``speed_profile_mps`` ``(n,)``, optional: the reference speed at each sample of the path
     (replaces the constant ``speed_mps``); the window's points then advance by ``v(s) dt``.
+
+    ``arrival_radius_m``, optional: finished as soon as the robot is this close to the path's
+    end, whatever its progress along the path (a benchmark's arrival rule, BARN's 1 m);
+    otherwise it must have followed the path to its end and be within ``goal_tolerance_m``.
     """
 
     def __init__(self, reference: Reference | PathTable, speed_mps: float, wheel_base_m: float,
                  search_ahead_m: float = 1.0, goal_tolerance_m: float = 0.05,
-                 speed_profile_mps: np.ndarray | None = None) -> None:
+                 speed_profile_mps: np.ndarray | None = None, arrival_radius_m: float | None = None) -> None:
         if not math.isfinite(speed_mps) or speed_mps <= 0:
             raise ValueError(f"tracking.speed_mps: must be > 0, got {speed_mps!r}")
         self.path = reference if isinstance(reference, PathTable) else reference.to_path()
@@ -148,6 +152,7 @@ class PathTracking(TrackingMode):
         self.wheel_base_m = wheel_base_m
         self.search_ahead_m = search_ahead_m
         self.goal_tolerance_m = goal_tolerance_m
+        self.arrival_radius_m = arrival_radius_m
         if speed_profile_mps is not None and len(speed_profile_mps) != len(self.path.s_m):
             raise ValueError("tracking.speed_profile_mps: needs one speed per path sample")
         self.speed_profile_mps = (None if speed_profile_mps is None
@@ -178,6 +183,9 @@ class PathTracking(TrackingMode):
 
     def finished(self, t_s, state):
         end = self.path.xy_m[-1]
+        if self.arrival_radius_m is not None:
+            # a benchmark's rule (BARN: within 1 m of the goal), whatever the progress along the path
+            return math.hypot(state[0] - end[0], state[1] - end[1]) < self.arrival_radius_m
         near_end = self._index >= len(self.path.s_m) - 2 or self.path.length_m - self.path.s_m[self._index] < 0.1
         return near_end and math.hypot(state[0] - end[0], state[1] - end[1]) < self.goal_tolerance_m
 

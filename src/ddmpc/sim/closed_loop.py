@@ -139,6 +139,13 @@ class ClosedLoop:
         self._in_flight = np.zeros((self.delay_compensation_steps, 2))
         return self._obs.copy(), {"state": self.plant.state.copy()}
 
+    def replace_tracking(self, tracking: TrackingMode) -> None:
+        """Follow ``tracking`` from the next step on (a re-planned route); the run, its
+        record and its clock go on."""
+        tracking.reset()
+        tracking.prepare(self.dt_s, self.n_steps + self.delay_compensation_steps + self.controller.horizon + 1)
+        self.tracking = tracking
+
     def step(self):
         """One control period. Returns ``(observation, terminated, truncated, info)``."""
         if self._k < 0:

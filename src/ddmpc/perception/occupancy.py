@@ -1,0 +1,162 @@
+"""An occupancy grid built online from laser scans (log-odds).
+
+Each beam lowers the log-odds of the cells it crosses (free space) and raises that of the
+cell it ends in (a hit); a beam with no return clears up to ``free_range_m``; a dropped
+beam changes nothing. Log-odds are clamped so that a cell can change its mind after a few
+scans. For planning the map is an :class:`~ddmpc.planning.OccupancyGrid` (occupied where
+the probability exceeds ``occupied_probability``; unknown cells are free, the optimistic
+assumption that lets a robot plan through what it has not seen), inflated with scipy's
+distance transform. For the MPC each occupied cell gives the mean of the returns that fell in
+it: a point on the obstacle's surface, not the cell's centre, so a narrow gap is not closed
+by the grid's quantisation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ddmpc.perception.laser import Scan
+from ddmpc.planning import OccupancyGrid
+
+__all__ = ["LogOddsConfig", "LogOddsMap"]
+
+
+@dataclass(frozen=True)
+class LogOddsConfig:
+    """Log-odds increments and limits (natural log of the odds)."""
+
+    hit: float = 0.85                   #: added at a beam's end (p = 0.7)
+    miss: float = -0.4                  #: added along a beam (p = 0.4)
+    min_log_odds: float = -2.0
+    max_log_odds: float = 3.5
+    occupied_probability: float = 0.65  #: a cell is an obstacle above this
+    prior_occupied: float = 3.5         #: a prior map's obstacle starts here (as sure as a cell gets)
+    prior_free: float = -1.0            #: and its free cell here: two hits make an obstacle of it
+
+
+class LogOddsMap:
+    """An online occupancy grid on the geometry of ``shape`` cells of ``cell_size_m`` from
+    ``origin_m``, optionally starting from a ``prior`` map of the same geometry."""
+
+    def __init__(self, shape, cell_size_m: float, origin_m, prior: OccupancyGrid | None = None,
+                 config: LogOddsConfig = LogOddsConfig(), free_range_m: float = math.inf) -> None:
+        self.cfg = config
+        self.cell_size_m = float(cell_size_m)
+        self.origin_m = np.asarray(origin_m, dtype=float)
+        self.log_odds = np.zeros(tuple(shape))
+        self.hit_sum = np.zeros(tuple(shape) + (2,))
+        self.hit_count = np.zeros(tuple(shape), dtype=np.int64)
+        self.free_range_m = free_range_m
+        self.prior = prior
+        if prior is not None:
+            if prior.shape != self.log_odds.shape:
+                raise ValueError(f"--prior-map: its grid is {prior.shape[0]}x{prior.shape[1]} cells, the world's "
+                                 f"{self.log_odds.shape[0]}x{self.log_odds.shape[1]}")
+            self.log_odds[:] = np.where(prior.occupied, config.prior_occupied, config.prior_free)
+        self._threshold = math.log(config.occupied_probability / (1.0 - config.occupied_probability))
+        self.scans = 0
+
+    @classmethod
+    def like(cls, grid: OccupancyGrid, prior: OccupancyGrid | None = None, **kw) -> LogOddsMap:
+        """A map on ``grid``'s geometry (only its geometry: not its obstacles)."""
+        return cls(grid.shape, grid.cell_size_m, grid.origin_m, prior, **kw)
+
+    @property
+    def occupied(self) -> np.ndarray:
+        """``(nx, ny)`` bool: the cells believed to be obstacles."""
+        return self.log_odds > self._threshold
+
+    @property
+    def known(self) -> np.ndarray:
+        """``(nx, ny)`` bool: cells a scan has touched or the prior described."""
+        return self.log_odds != 0.0
+
+    def update(self, scan: Scan) -> int:
+        """Fold one scan in; returns how many cells became obstacles."""
+        o = scan.origin()
+        flipped = _integrate(self.log_odds, self.hit_sum, self.hit_count, (o[0] - self.origin_m[0]) / self.cell_size_m,
+                   (o[1] - self.origin_m[1]) / self.cell_size_m, scan.pose[2], scan.angles_rad, scan.ranges_m,
+                   min(self.free_range_m, scan.laser.range_max_m) / self.cell_size_m, self.origin_m[0],
+                   self.origin_m[1], self.cell_size_m, self.cfg.hit, self.cfg.miss, self.cfg.min_log_odds,
+                   self.cfg.max_log_odds, self._threshold)
+        self.scans += 1
+        return int(flipped)
+
+    def planning_grid(self) -> OccupancyGrid:
+        """The map as the planner sees it: believed obstacles, unknown as free."""
+        return OccupancyGrid(self.occupied, self.cell_size_m, self.origin_m.copy())
+
+    def obstacle_points(self, xy, reach_m: float, prior_cells: bool = True) -> np.ndarray:
+        """Obstacle circles ``(k, 3)`` within ``reach_m`` of ``xy``: the mean return of each
+        occupied cell that has returns (radius 0), and (with ``prior_cells``) for obstacle
+        cells that no return has confirmed (the prior map's), the circles that cover them."""
+        occ = self.occupied
+        lo = np.floor((np.asarray(xy) - reach_m - self.origin_m) / self.cell_size_m).astype(int).clip(0, np.array(occ.shape) - 1)
+        hi = np.ceil((np.asarray(xy) + reach_m - self.origin_m) / self.cell_size_m).astype(int).clip(0, np.array(occ.shape) - 1) + 1
+        sub = occ[lo[0]:hi[0], lo[1]:hi[1]]
+        count = self.hit_count[lo[0]:hi[0], lo[1]:hi[1]]
+        seen = sub & (count > 0)
+        pts = self.hit_sum[lo[0]:hi[0], lo[1]:hi[1]][seen] / count[seen][:, None]
+        out = [np.column_stack([pts, np.zeros(len(pts))])]
+        unseen = sub & (count == 0)
+        if prior_cells and unseen.any():
+            cells = np.argwhere(unseen) + lo
+            quarter = np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]]) * self.cell_size_m
+            centres = (self.origin_m + (cells + 0.5) * self.cell_size_m)[:, None, :] + quarter[None]
+            out.append(np.column_stack([centres.reshape(-1, 2), np.full(4 * len(cells), self.cell_size_m * math.sqrt(2) / 4)]))
+        circles = np.vstack(out)
+        d = np.hypot(circles[:, 0] - xy[0], circles[:, 1] - xy[1]) - circles[:, 2]
+        return circles[d < reach_m]
+
+
+@nb.njit(cache=True)
+def _integrate(lo, hit_sum, hit_count, px, py, heading, angles, ranges, free_cells, gx, gy, cell,
+               l_hit, l_miss, l_min, l_max, threshold):
+    """Trace each beam from the laser at grid coordinates ``(px, py)`` (in cells) through the
+    cells it crosses (Amanatides-Woo); the crossed cells get ``l_miss``, the end cell ``l_hit``
+    and the return's world position. Returns how many cells a hit took over ``threshold``."""
+    nx, ny = lo.shape
+    flipped = 0
+    for k in range(angles.shape[0]):
+        r = ranges[k]
+        if math.isnan(r):
+            continue
+        hit = math.isfinite(r)
+        length = r / cell if hit else free_cells
+        a = heading + angles[k]
+        dx, dy = math.cos(a), math.sin(a)
+        i, j = int(math.floor(px)), int(math.floor(py))
+        end_i, end_j = int(math.floor(px + dx * length)), int(math.floor(py + dy * length))
+        step_i = 1 if dx > 0 else -1
+        step_j = 1 if dy > 0 else -1
+        t_max_i = ((i + (step_i > 0)) - px) / dx if abs(dx) > 1e-12 else np.inf
+        t_max_j = ((j + (step_j > 0)) - py) / dy if abs(dy) > 1e-12 else np.inf
+        t_di = 1.0 / abs(dx) if abs(dx) > 1e-12 else np.inf
+        t_dj = 1.0 / abs(dy) if abs(dy) > 1e-12 else np.inf
+        t = 0.0
+        while t < length:
+            if i == end_i and j == end_j:
+                break
+            if 0 <= i < nx and 0 <= j < ny:
+                lo[i, j] = max(l_min, lo[i, j] + l_miss)
+            if t_max_i < t_max_j:
+                t = t_max_i
+                t_max_i += t_di
+                i += step_i
+            else:
+                t = t_max_j
+                t_max_j += t_dj
+                j += step_j
+        if hit and 0 <= end_i < nx and 0 <= end_j < ny:
+            was = lo[end_i, end_j]
+            lo[end_i, end_j] = min(l_max, was + l_hit)
+            if was <= threshold < lo[end_i, end_j]:
+                flipped += 1
+            hit_sum[end_i, end_j, 0] += gx + (px + dx * length) * cell
+            hit_sum[end_i, end_j, 1] += gy + (py + dy * length) * cell
+            hit_count[end_i, end_j] += 1
+    return flipped
