@@ -53,6 +53,20 @@ def _float_in(lo: float, hi: float):
     return parse
 
 
+def _int_in(lo: int, hi: int):
+    """An integer in ``[lo, hi]``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in [{lo}, {hi}], got {value}")
+        return value
+
+    return parse
+
+
 def _floats(count: int):
     def parse(text: str) -> list[float]:
         parts = text.split(",")
@@ -115,6 +129,19 @@ def _build_parser() -> argparse.ArgumentParser:
     nav.add_argument("--hacks", default="all", metavar="LIST|all|none",
                      help="comma list of resolution, corrective, adaptive (default all)")
     nav.add_argument("--no-obstacle-avoidance", action="store_true", help="drop the MPC's obstacle constraints")
+    nav.add_argument("--sensing", default="none", choices=["none", "lidar"],
+                     help="none: the map is known (default); lidar: the robot sees with a laser and maps online")
+    nav.add_argument("--lidar", default=None, choices=["jackal", "burger"],
+                     help="laser preset (default: the robot's, jackal for the Jackal, burger otherwise)")
+    nav.add_argument("--lidar-range", type=_float_in(0.2, 1000.0), metavar="M", help="laser maximum range (m)")
+    nav.add_argument("--lidar-beams", type=_int_in(2, 20_000), metavar="N", help="laser beams")
+    nav.add_argument("--lidar-fov", type=_float_in(1.0, 360.0), metavar="DEG", help="laser field of view (degrees)")
+    nav.add_argument("--lidar-rate", type=_float_in(0.1, 1000.0), metavar="HZ", help="scans per second")
+    nav.add_argument("--prior-map", metavar="FILE", help="with --sensing lidar: the map the robot starts with "
+                     "(any --map format; default none, the world is unknown and planned as free)")
+    nav.add_argument("--add-obstacle", type=_floats(3), action="append", default=[], metavar="X,Y,R",
+                     help="a cylinder in the true world only (no map shows it); repeatable")
+    nav.add_argument("--no-replan", action="store_true", help="with --sensing lidar: never re-plan (ablation)")
     nav.add_argument("--dt", type=_positive_float, help="control period (s)")
     nav.add_argument("--horizon", type=_positive_int, default=20, help="prediction horizon N")
     nav.add_argument("--time-limit", type=_positive_float, help="give up after this long (s)")
@@ -331,6 +358,7 @@ def _cmd_navigate(args) -> int:
     else:
         raise ConfigError("--goal: required, the map marks no goal cell 'G'")
     footprint = Footprint.for_robot(robot)
+    sensing, prior, extra = _sensing_options(args, robot, grid, start, goal)
     if args.dt is not None and args.dt > 1.0:
         raise ConfigError(f"--dt: must be in (0, 1] s for navigation, got {args.dt:g}")
     if args.time_limit is not None and not 0.5 <= args.time_limit <= 1e5:
@@ -339,17 +367,24 @@ def _cmd_navigate(args) -> int:
                     dt_s=args.dt or (0.05 if robot.max_wheel_speed_mps > 1.0 else 0.1),
                     obstacle_avoidance=not args.no_obstacle_avoidance, footprint=footprint,
                     time_limit_s=args.time_limit or (loaded.time_limit_s if barn else 0.0),
-                    inflation_margin_m=0.02 if barn else 0.05, safety_margin_m=0.02 if barn else 0.05)
+                    inflation_margin_m=0.02 if barn else 0.05, safety_margin_m=0.02 if barn else 0.05,
+                    sensing=sensing)
     optimal = float(np.sum(np.hypot(*np.diff(loaded.path_xy, axis=0).T))) if barn else None
     try:
         result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal,
-                          goal_tolerance_m=loaded.goal_tolerance_m if barn else None)
+                          goal_tolerance_m=loaded.goal_tolerance_m if barn else None,
+                          arrival_radius_m=loaded.goal_tolerance_m if barn else None, prior=prior,
+                          extra_obstacles=extra)
     except (PlanningError, ValueError) as exc:   # ValueError: a bound of the loop, naming its field
         raise ConfigError(str(exc)) from None
     metrics = result.metrics
     if not args.quiet:
         rows = [("map", args.map + (f" world {args.world}" if barn else "")), ("robot", robot.name),
                 ("controller", args.controller), ("hacks", "+".join(hacks) or "none"),
+                ("sensing", args.sensing if not sensing.enabled else
+                 f"lidar ({sensing.laser.name}, {sensing.laser.beams} beams, {sensing.laser.range_max_m:g} m, "
+                 f"{sensing.laser.rate_hz:g} Hz), {'prior map' if prior is not None else 'no map'}, "
+                 f"{metrics['replans']} re-plans"),
                 ("result", "success" if metrics["success"] else ("COLLISION" if metrics["collided"] else "timeout")),
                 ("time", f"{metrics['steps'] * cfg.dt_s:.2f} s"),
                 ("path length", f"{metrics['path_length_m']:.2f} m"),
@@ -376,6 +411,52 @@ def _cmd_navigate(args) -> int:
         _ensure_parent(args.animate)
         animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate, grid=grid)
     return 0
+
+
+#: the most cylinders --add-obstacle may add
+MAX_ADDED_OBSTACLES = 1000
+
+
+def _sensing_options(args, robot, grid, start, goal):
+    """``(SensingConfig, prior map or None, added obstacles (k, 3))`` from the navigate options."""
+    import numpy as np
+
+    from ddmpc.navigation import SensingConfig
+    from ddmpc.perception import laser_from_options
+    from ddmpc.planning import BarnWorld, MapError, load_map
+
+    extra = np.array(args.add_obstacle, dtype=float).reshape(-1, 3)
+    if len(extra) > MAX_ADDED_OBSTACLES:
+        raise ConfigError(f"--add-obstacle: at most {MAX_ADDED_OBSTACLES}, got {len(extra)}")
+    x0, x1, y0, y1 = grid.extent_m
+    for x, y, r in extra:
+        if not 0.0 < r <= 100.0:
+            raise ConfigError(f"--add-obstacle: the radius must be in (0, 100] m, got {r:g}")
+        if not (x0 - 100 <= x <= x1 + 100 and y0 - 100 <= y <= y1 + 100):
+            raise ConfigError(f"--add-obstacle: ({x:g}, {y:g}) is more than 100 m outside the map")
+        for name, p in (("start", start), ("goal", goal)):
+            if np.hypot(p[0] - x, p[1] - y) <= r:
+                raise ConfigError(f"--add-obstacle: {x:g},{y:g},{r:g} covers the {name}")
+    lidar_opts = (args.lidar, args.lidar_range, args.lidar_beams, args.lidar_fov, args.lidar_rate, args.prior_map)
+    if args.sensing == "none":
+        if any(o is not None for o in lidar_opts) or args.no_replan:
+            raise ConfigError("--sensing: the --lidar* options, --prior-map and --no-replan need --sensing lidar")
+        return SensingConfig(), None, extra
+    try:
+        laser = laser_from_options(args.lidar or ("jackal" if robot.name == "jackal" else "burger"), args.lidar_range,
+                                   args.lidar_beams, args.lidar_fov, args.lidar_rate)
+        prior = None
+        if args.prior_map is not None:
+            loaded = load_map(args.prior_map, cell_size_m=args.cell_size, world=args.world, unknown_occupied=False)
+            prior = loaded.grid if isinstance(loaded, BarnWorld) else loaded
+    except MapError as exc:
+        msg = str(exc)     # the loader names --map / map.*: here the file is the prior map
+        msg = "--prior-map" + msg[len("--map"):] if msg.startswith("--map") else (
+            "--prior-" + msg if msg.startswith("map") else msg)
+        raise ConfigError(msg) from None
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    return SensingConfig(mode="lidar", laser=laser, replan=not args.no_replan), prior, extra
 
 
 def check_batch_options(args) -> list[str] | None:

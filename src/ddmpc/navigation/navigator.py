@@ -39,6 +39,7 @@ from ddmpc.model import RobotParams, wheels_to_twist
 from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.sensing import Perceiver, SensingConfig
 from ddmpc.planning import (
+    MAX_MAP_CELLS,
     OccupancyGrid,
     PlanningError,
     astar,
@@ -333,11 +334,11 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     if sensing:
         from ddmpc.perception import LaserWorld, LogOddsMap
 
-        if prior is not None and prior.shape != grid.shape:
-            prior = _regrid(prior, grid)
-        live = LogOddsMap.like(grid, prior)
-        known = prior if prior is not None else OccupancyGrid(np.zeros(grid.shape, dtype=bool), grid.cell_size_m,
-                                                              grid.origin_m.copy())
+        geometry = _map_geometry(grid, min(grid.cell_size_m, cfg.sensing.map_resolution_m))
+        if prior is not None:
+            prior = _regrid(prior, geometry)
+        live = LogOddsMap.like(geometry, prior)
+        known = prior if prior is not None else geometry
 
     def tracking_for(plan: NavPlan) -> PathTracking:
         return PathTracking(plan.path, float(np.max(plan.speed_mps)), robot.wheel_base_m, goal_tolerance_m=tol,
@@ -394,7 +395,17 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
 
     collided([start_pose])     # loads the compiled check now, not in the first tick
-    limit = cfg.time_limit_s or 3.0 * plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps) + 20.0
+    if not cfg.time_limit_s and sensing:
+        # the run's clock is the evaluation's, not the robot's knowledge: size it by the route on
+        # the true map (a straight line through an unknown world would give too little time)
+        try:
+            clock_plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
+        except PlanningError:
+            clock_plan = plan
+    else:
+        clock_plan = plan
+    limit = cfg.time_limit_s or (3.0 * clock_plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps)
+                                 + 20.0)
     loop = ClosedLoop(robot, controller, tracking, start_pose, limit, cfg.plant,
                       supervisors=supervisors, collision=collided)
     loop_box.append(loop)
@@ -421,6 +432,18 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         metrics["replans"] = 0
     metrics["added_obstacles"] = int(len(extra))
     return NavResult(run, plan, metrics, controller, plans, perceiver, extra)
+
+
+def _map_geometry(grid: OccupancyGrid, cell_size_m: float) -> OccupancyGrid:
+    """An empty grid over ``grid``'s extent with cells of ``cell_size_m`` (the robot's map)."""
+    if abs(cell_size_m - grid.cell_size_m) < 1e-12:
+        return OccupancyGrid(np.zeros(grid.shape, dtype=bool), grid.cell_size_m, grid.origin_m.copy())
+    x0, x1, y0, y1 = grid.extent_m
+    shape = (int(math.ceil((x1 - x0) / cell_size_m - 1e-9)), int(math.ceil((y1 - y0) / cell_size_m - 1e-9)))
+    if shape[0] * shape[1] > MAX_MAP_CELLS:
+        raise ValueError(f"sensing.map_resolution_m: {cell_size_m:g} m cells over this map are more than "
+                         f"{MAX_MAP_CELLS} cells")
+    return OccupancyGrid(np.zeros(shape, dtype=bool), cell_size_m, grid.origin_m.copy())
 
 
 def _regrid(prior: OccupancyGrid, grid: OccupancyGrid) -> OccupancyGrid:

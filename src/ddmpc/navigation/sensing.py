@@ -33,6 +33,8 @@ class SensingConfig:
     constraints : give the MPC the obstacles the map knows near the horizon (ablation switch;
         off, the MPC sees only the prior map's obstacles).
     replan_interval_s : the shortest time between two re-plans.
+    map_resolution_m : cell size of the robot's map (a prior map is resampled onto it); at
+        most the world map's own cell size.
     check_ahead_m : how far along the route a newly seen obstacle is looked for.
     """
 
@@ -42,10 +44,13 @@ class SensingConfig:
     constraints: bool = True
     replan_interval_s: float = 0.5
     check_ahead_m: float = 4.0
+    map_resolution_m: float = 0.05
 
     def __post_init__(self) -> None:
         if self.mode not in SENSING_MODES:
             raise ValueError(f"--sensing: must be one of {', '.join(SENSING_MODES)}, got {self.mode!r}")
+        if not (0.01 <= self.map_resolution_m <= 1.0):
+            raise ValueError("sensing.map_resolution_m: must be in [0.01, 1] m")
         if not (0.0 <= self.replan_interval_s <= 60.0):
             raise ValueError("sensing.replan_interval_s: must be in [0, 60] s")
 
@@ -125,12 +130,17 @@ class Perceiver:
         pts = pts[np.hypot(pts[:, 0] - xy[0], pts[:, 1] - xy[1]) > self.inflate_m + self.live.cell_size_m]
         if not len(pts):
             return False
-        grid = self.live.planning_grid()
-        blocked = grid.inflated(self.inflate_m)
-        ij = np.floor((pts - grid.origin_m) / grid.cell_size_m).astype(int)
-        inside = (ij[:, 0] >= 0) & (ij[:, 1] >= 0) & (ij[:, 0] < grid.shape[0]) & (ij[:, 1] < grid.shape[1])
-        ij = ij[inside]
-        return bool(np.any(blocked[ij[:, 0], ij[:, 1]]))
+        # only the obstacle cells in the route's bounding box (grown by the inflation) matter
+        live, cell = self.live, self.live.cell_size_m
+        occ = live.occupied
+        lo = np.floor((pts.min(axis=0) - self.inflate_m - live.origin_m) / cell).astype(int).clip(0, np.array(occ.shape) - 1)
+        hi = np.ceil((pts.max(axis=0) + self.inflate_m - live.origin_m) / cell).astype(int).clip(0, np.array(occ.shape) - 1) + 1
+        cells = np.argwhere(occ[lo[0]:hi[0], lo[1]:hi[1]]) + lo
+        if not len(cells):
+            return False
+        lower = live.origin_m + cells * cell                 # each occupied square's lower corner
+        gap = np.maximum(np.maximum(lower[None] - pts[:, None], pts[:, None] - (lower[None] + cell)), 0.0)
+        return bool(np.any(np.hypot(gap[..., 0], gap[..., 1]) < self.inflate_m))
 
     def __call__(self, t_s, obs, window, controller) -> None:
         k = self._k

@@ -50,6 +50,7 @@ class LogOddsMap:
         self.log_odds = np.zeros(tuple(shape))
         self.hit_sum = np.zeros(tuple(shape) + (2,))
         self.hit_count = np.zeros(tuple(shape), dtype=np.int64)
+        self.ever_occupied = np.zeros(tuple(shape), dtype=np.bool_)   # for "newly seen" obstacles
         self.free_range_m = free_range_m
         self.prior = prior
         if prior is not None:
@@ -57,6 +58,7 @@ class LogOddsMap:
                 raise ValueError(f"--prior-map: its grid is {prior.shape[0]}x{prior.shape[1]} cells, the world's "
                                  f"{self.log_odds.shape[0]}x{self.log_odds.shape[1]}")
             self.log_odds[:] = np.where(prior.occupied, config.prior_occupied, config.prior_free)
+            self.ever_occupied[:] = prior.occupied
         self._threshold = math.log(config.occupied_probability / (1.0 - config.occupied_probability))
         self.scans = 0
 
@@ -76,9 +78,11 @@ class LogOddsMap:
         return self.log_odds != 0.0
 
     def update(self, scan: Scan) -> int:
-        """Fold one scan in; returns how many cells became obstacles."""
+        """Fold one scan in; returns how many cells became obstacles for the first time (a cell
+        at an obstacle's edge, hit by one beam and crossed by the next, may flip back and forth:
+        that is not news)."""
         o = scan.origin()
-        flipped = _integrate(self.log_odds, self.hit_sum, self.hit_count, (o[0] - self.origin_m[0]) / self.cell_size_m,
+        flipped = _integrate(self.log_odds, self.hit_sum, self.hit_count, self.ever_occupied, (o[0] - self.origin_m[0]) / self.cell_size_m,
                    (o[1] - self.origin_m[1]) / self.cell_size_m, scan.pose[2], scan.angles_rad, scan.ranges_m,
                    min(self.free_range_m, scan.laser.range_max_m) / self.cell_size_m, self.origin_m[0],
                    self.origin_m[1], self.cell_size_m, self.cfg.hit, self.cfg.miss, self.cfg.min_log_odds,
@@ -114,11 +118,12 @@ class LogOddsMap:
 
 
 @nb.njit(cache=True)
-def _integrate(lo, hit_sum, hit_count, px, py, heading, angles, ranges, free_cells, gx, gy, cell,
+def _integrate(lo, hit_sum, hit_count, ever, px, py, heading, angles, ranges, free_cells, gx, gy, cell,
                l_hit, l_miss, l_min, l_max, threshold):
     """Trace each beam from the laser at grid coordinates ``(px, py)`` (in cells) through the
     cells it crosses (Amanatides-Woo); the crossed cells get ``l_miss``, the end cell ``l_hit``
-    and the return's world position. Returns how many cells a hit took over ``threshold``."""
+    and the return's world position. Returns how many cells a hit took over ``threshold`` for
+    the first time (``ever`` marks them)."""
     nx, ny = lo.shape
     flipped = 0
     for k in range(angles.shape[0]):
@@ -154,7 +159,8 @@ def _integrate(lo, hit_sum, hit_count, px, py, heading, angles, ranges, free_cel
         if hit and 0 <= end_i < nx and 0 <= end_j < ny:
             was = lo[end_i, end_j]
             lo[end_i, end_j] = min(l_max, was + l_hit)
-            if was <= threshold < lo[end_i, end_j]:
+            if was <= threshold < lo[end_i, end_j] and not ever[end_i, end_j]:
+                ever[end_i, end_j] = True
                 flipped += 1
             hit_sum[end_i, end_j, 0] += gx + (px + dx * length) * cell
             hit_sum[end_i, end_j, 1] += gy + (py + dy * length) * cell

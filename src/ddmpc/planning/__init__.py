@@ -1,6 +1,7 @@
 """Planning on grid maps: occupancy grids, A*, shortcutting, waypoints and speed profiles."""
 
 from ddmpc.planning.grid import (
+                                 MAX_MAP_CELLS,
                                  BarnWorld,
                                  MapError,
                                  OccupancyGrid,
@@ -22,6 +23,6 @@ from ddmpc.planning.waypoints import (
                                  variable_resolution,
 )
 
-__all__ = ["OccupancyGrid", "BarnWorld", "MapError", "from_array", "from_ascii", "from_png", "load_barn",
+__all__ = ["MAX_MAP_CELLS", "OccupancyGrid", "BarnWorld", "MapError", "from_array", "from_ascii", "from_png", "load_barn",
            "load_map", "random_grid", "PlanningError", "astar", "line_of_sight", "shortcut", "corners",
            "polyline_path", "rounded_path", "speed_profile", "turn_angles", "uniform_resolution", "variable_resolution"]

@@ -352,9 +352,10 @@ def random_grid(n: int, k: int, seed: int, start=(0, 0), goal=None, connectivity
     raise MapError(f"map: no connected {n}x{n} grid with {k} obstacles found in {max_tries} draws")
 
 
-def load_map(path, cell_size_m: float = 1.0, world: int | None = None):
+def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_occupied: bool = True):
     """Load ``path`` by its extension: ``.txt``/``.map`` ASCII, ``.png`` image, ``.npy`` array,
-    ``.json`` BARN file (needs ``world``; returns a :class:`BarnWorld`)."""
+    ``.yaml``/``.yml`` ROS map_server map (its own resolution; ``unknown_occupied`` says what
+    its unknown cells are), ``.json`` BARN file (needs ``world``; returns a :class:`BarnWorld`)."""
     p = Path(path)
     if not p.exists():
         raise MapError(f"--map: no such file {str(p)!r}")
@@ -362,6 +363,10 @@ def load_map(path, cell_size_m: float = 1.0, world: int | None = None):
     try:
         if suffix == ".json":
             return load_barn(p, 0 if world is None else world)
+        if suffix in (".yaml", ".yml"):
+            from ddmpc.planning.mapfile import load_map_yaml
+
+            return load_map_yaml(p, unknown_occupied)
         if suffix == ".png":
             return from_png(p, cell_size_m)
         if suffix == ".npy":
