@@ -6,6 +6,7 @@ import pytest
 
 from ddmpc.planning import (
     MapError,
+    OccupancyGrid,
     PlanningError,
     astar,
     corners,
@@ -13,6 +14,7 @@ from ddmpc.planning import (
     from_ascii,
     from_png,
     load_barn,
+    load_map,
     polyline_path,
     random_grid,
     rounded_path,
@@ -211,3 +213,37 @@ def test_barn_raster_and_clearance_grid_equal_the_all_cells_computation(tmp_path
     padded = np.pad(~occ, 1, constant_values=False)
     cells = np.maximum(ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * 0.05 - 0.025, 0.0)
     np.testing.assert_allclose(grid.clearance_grid(), np.minimum(cells, dist), atol=1e-12)
+
+
+def test_a_map_server_yaml_round_trip_keeps_every_cell_and_the_geometry(tmp_path):
+    """save_map_yaml writes what map_saver_cli writes (a trinary PGM and its YAML); reading it
+    back gives the same cells, resolution and origin, and unknown cells are obstacles for a
+    world and free for a prior map."""
+    from ddmpc.planning.mapfile import load_map_yaml, save_map_yaml
+
+    rng = np.random.default_rng(5)
+    grid = OccupancyGrid(rng.random((37, 23)) < 0.3, 0.05, np.array([-1.25, 3.5]))
+    unknown = rng.random(grid.shape) < 0.1
+    path = save_map_yaml(grid, tmp_path / "map.yaml", unknown=unknown)
+    assert (tmp_path / "map.pgm").read_bytes().startswith(b"P5")
+    back = load_map(path, unknown_occupied=False)
+    np.testing.assert_array_equal(back.occupied, grid.occupied)
+    assert back.cell_size_m == 0.05 and np.allclose(back.origin_m, [-1.25, 3.5])
+    np.testing.assert_array_equal(load_map_yaml(path).occupied, grid.occupied | unknown)
+
+
+@pytest.mark.parametrize("change, field", [({"resolution": -1}, "map.resolution"), ({"origin": [0, 0]}, "map.origin"),
+                                           ({"origin": [0, 0, 0.5]}, "map.origin"), ({"negate": 2}, "map.negate"),
+                                           ({"mode": "weird"}, "map.mode"), ({"image": "missing.pgm"}, "map.image"),
+                                           ({"free_thresh": 0.9}, "map.free_thresh"), ({"image": None}, "map.image")])
+def test_a_broken_map_yaml_names_its_field(tmp_path, change, field):
+    import yaml
+
+    from ddmpc.planning.mapfile import save_map_yaml
+
+    path = save_map_yaml(OccupancyGrid(np.zeros((4, 4), dtype=bool), 0.1), tmp_path / "m.yaml")
+    doc = yaml.safe_load(path.read_text())
+    doc.update(change)
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(MapError, match=f"^{field}:"):
+        load_map(path)

@@ -176,6 +176,8 @@ def _build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmarks")
     bench.add_argument("suite", choices=["tracking", "lmpc", "nav", "physics", "soak", "ipopt", "loop"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    bench.add_argument("--sensing", default="none", choices=["none", "lidar"],
+                       help="nav: also run BARN with the Jackal's laser and no map, beside the known map")
     return parser
 
 
@@ -401,10 +403,11 @@ def _cmd_navigate(args) -> int:
         text = json.dumps(_json_ready(metrics), indent=2, allow_nan=False)
         print(text) if args.json == "-" else _write(args.json, text)
     if args.plot:
-        from ddmpc.adapters.plots import plot_navigation
+        from ddmpc.adapters.plots import plot_navigation, plot_sensing
 
         _ensure_parent(args.plot)
-        plot_navigation(result, grid).savefig(args.plot, dpi=120)
+        figure = plot_sensing(result, grid) if result.perceiver is not None else plot_navigation(result, grid)
+        figure.savefig(args.plot, dpi=120)
     if args.animate:
         from ddmpc.adapters.plots import animate_run
 
@@ -529,7 +532,9 @@ def _cmd_tune(args) -> int:
 def _cmd_bench(args) -> int:
     from ddmpc.bench import run_bench
 
-    results = run_bench(args.suite)
+    if args.sensing != "none" and args.suite != "nav":
+        raise ConfigError("--sensing: only the nav suite has a sensing variant")
+    results = run_bench(args.suite, sensing=args.sensing)
     if args.json:
         _write(args.json, json.dumps(_json_ready(results), indent=2))
     return 0

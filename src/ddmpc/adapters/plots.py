@@ -211,6 +211,59 @@ def plot_navigation(result, grid, title: str = ""):
     return fig
 
 
+def plot_sensing(result, grid, title: str = ""):
+    """Navigation from the laser: the true world (with the obstacles no map showed) and the
+    driven path on the left; the robot's map at the end (obstacles black, unknown grey), every
+    route it planned, and the scan at a few instants on the right."""
+    from matplotlib.patches import Circle
+
+    x0, x1, y0, y1 = grid.extent_m
+    aspect = (x1 - x0) / max(y1 - y0, 1e-9)
+    fig, axes = plt.subplots(1, 2, figsize=(11.0, max(3.5, 5.5 / max(aspect, 0.4)) + 1.0),
+                             constrained_layout=True, sharex=True, sharey=True)
+    run, live = result.run, result.perceiver.live
+    colour = "C3" if run.collided else "C0"
+    ax = axes[0]
+    _draw_map(ax, grid)
+    for cx, cy, r in result.extra_obstacles:
+        ax.add_patch(Circle((cx, cy), r, color="C3", alpha=0.8, label="not in any map"))
+    ax.plot(run.states[:, 0], run.states[:, 1], color=colour, lw=2.5, alpha=0.6, label="driven")
+    ax.set_title("the true world")
+    ax = axes[1]
+    lx0, ly0 = live.origin_m
+    shown = np.where(live.occupied, 0.0, np.where(live.known, 1.0, 0.8))
+    ax.imshow(shown.T, origin="lower", cmap="gray", vmin=0, vmax=1, interpolation="nearest",
+              extent=(lx0, lx0 + shown.shape[0] * live.cell_size_m, ly0, ly0 + shown.shape[1] * live.cell_size_m))
+    for k, plan in enumerate(result.plans):
+        ax.plot(plan.path.xy_m[:, 0], plan.path.xy_m[:, 1], color="C1", lw=0.8, alpha=0.3 + 0.7 * (k == 0),
+                label="routes planned" if k == 1 else ("first route" if k == 0 else None))
+    scans = result.perceiver.scans
+    for n, k in enumerate(np.linspace(0, len(scans) - 1, min(4, len(scans))).astype(int)):
+        pts = scans[k].points()
+        ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.5, color=f"C{n + 4}", label=f"scan at {scans[k].time_s:.1f} s")
+        ax.plot(*scans[k].pose[:2], "o", color=f"C{n + 4}", ms=5)
+    ax.plot(run.states[:, 0], run.states[:, 1], color=colour, lw=1.5, alpha=0.8)
+    m = result.metrics
+    ax.set_title(f"the robot's map at the end ({m['replans']} re-plans)")
+    for a in axes:
+        a.set_xlim(x0, x1)
+        a.set_ylim(y0, y1)
+        a.set_aspect("equal")
+        a.set_xlabel("x (m)")
+    axes[0].set_ylabel("y (m)")
+    status = "success" if m["success"] else ("collision" if m["collided"] else "timeout")
+    fig.suptitle(title or f"{m['controller']} with the {m['sensing']['laser']} laser - {status}, "
+                          f"{m['steps'] * run.dt_s:.1f} s")
+    handles, labels = [], []
+    for a in axes:
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=8)
+    return fig
+
+
 def plot_sweep(rows):
     """Box plots of the RMS cross-track error per scenario and controller."""
     groups: dict = {}

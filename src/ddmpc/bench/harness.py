@@ -335,7 +335,7 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
     return {"machine": machine_info(), "ipopt": rows}
 
 
-def run_bench(suite: str) -> dict:
+def run_bench(suite: str, sensing: str = "none") -> dict:
     """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop or nav), print its
     tables, return the results."""
     start = time.perf_counter()
@@ -358,7 +358,7 @@ def run_bench(suite: str) -> dict:
     elif suite == "nav":
         from ddmpc.bench.nav import run_nav_bench
 
-        results = run_nav_bench()
+        results = run_nav_bench(sensing=sensing)
     else:
         raise ValueError(f"bench: unknown suite {suite!r}")
     print(f"\n({time.perf_counter() - start:.0f} s)")

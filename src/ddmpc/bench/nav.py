@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from ddmpc.model import preset
-from ddmpc.navigation import HACKS, Footprint, NavConfig, navigate
+from ddmpc.navigation import HACKS, Footprint, NavConfig, SensingConfig, navigate
+from ddmpc.perception import LASER_PRESETS
 from ddmpc.planning import load_barn, random_grid
 
 __all__ = ["sood_worlds", "bench_sood", "bench_barn", "default_barn_file", "run_nav_bench"]
@@ -83,8 +84,11 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
     return {"sood": rows}
 
 
-def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05) -> dict:
-    """Every BARN world with the Jackal and the known map."""
+def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05,
+               sensing: str = "none") -> dict:
+    """Every BARN world with the Jackal: the known map (``sensing='none'``), or the Jackal's
+    laser and no map (``'lidar'``). Success is the benchmark's rule: within the file's goal
+    tolerance (1 m) of the goal, without a collision, within the time limit."""
     path = barn_file or default_barn_file()
     if path is None:
         print("\n(BARN skipped: ../shared/datasets/barn/barn_0-149.json not found)")
@@ -93,40 +97,57 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
     fp = Footprint.for_robot(robot)
     indices = list(range(150)) if worlds is None else list(worlds)
     results = []
+    start = time.perf_counter()
     for w in indices:
         b = load_barn(path, w)
         optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
         cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=fp, time_limit_s=b.time_limit_s,
-                        inflation_margin_m=0.02, safety_margin_m=0.02)
+                        inflation_margin_m=0.02, safety_margin_m=0.02,
+                        sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]))
         m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal,
-                     goal_tolerance_m=b.goal_tolerance_m).metrics
+                     goal_tolerance_m=b.goal_tolerance_m, arrival_radius_m=b.goal_tolerance_m).metrics
         m["world"] = w
         results.append(m)
+    wall = time.perf_counter() - start
     n = len(results)
     summary = {
-        "worlds": n, "success_rate": sum(m["success"] for m in results) / n,
+        "sensing": sensing, "worlds": n, "success_rate": sum(m["success"] for m in results) / n,
         "collisions": sum(m["collided"] for m in results), "timeouts": sum(m["timed_out"] for m in results),
         "mean_barn_score": float(np.mean([m["barn_score"] for m in results])),
         "mean_time_s": float(np.mean([m["time_to_goal_s"] for m in results if m["success"]] or [np.nan])),
         "min_clearance_m": float(np.min([m["min_clearance_m"] for m in results])),
         "step_time_ms_median": float(np.median([m["step_time_ms"]["median"] for m in results])),
+        "replans_mean": float(np.mean([m["replans"] for m in results])),
+        "wall_time_s": wall,
     }
-    print(f"\n### BARN: {n} worlds, Jackal (0.508 x 0.430 m, 2 m/s), known map, {controller}, dt {dt_s} s\n")
+    if sensing != "none":
+        for key in ("scan_time_ms", "map_update_time_ms", "replan_time_ms"):
+            summary[f"{key}_median"] = float(np.median([m[key]["median"] for m in results]))
+    what = "known map" if sensing == "none" else "Jackal laser (270 deg, 720 beams, 10 m, 20 Hz), no map"
+    print(f"\n### BARN: {n} worlds, Jackal (0.508 x 0.430 m, 2 m/s), {what}, {controller}, dt {dt_s} s\n")
     print("| worlds | success | collisions | timeouts | mean BARN score (max 0.5) | mean time (s) | min clearance (m) "
-          "| step median (ms) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| step median (ms) | re-plans per run | wall time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     print(f"| {n} | {summary['success_rate']:.1%} | {summary['collisions']} | {summary['timeouts']} | "
           f"{summary['mean_barn_score']:.3f} | {summary['mean_time_s']:.1f} | {summary['min_clearance_m']:.3f} | "
-          f"{summary['step_time_ms_median']:.2f} |")
+          f"{summary['step_time_ms_median']:.2f} | {summary['replans_mean']:.1f} | {wall:.0f} |")
     failed = [m["world"] for m in results if not m["success"]]
     if failed:
         print(f"\nfailed worlds: {failed}")
     return {"barn": summary, "barn_runs": results}
 
 
-def run_nav_bench(controller: str = "nmpc-rti") -> dict:
+def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none") -> dict:
+    """The Sood ablation and BARN with the known map; with ``sensing='lidar'`` BARN with the
+    laser and no map too, in the same run, and the ratio of their mean scores."""
     start = time.perf_counter()
-    out = bench_sood(controller)
+    out = bench_sood(controller) if sensing == "none" else {}
     out.update(bench_barn(controller))
+    if sensing != "none" and out.get("barn"):
+        lidar = bench_barn(controller, sensing=sensing)
+        out["barn_lidar"], out["barn_lidar_runs"] = lidar["barn"], lidar["barn_runs"]
+        ratio = out["barn_lidar"]["mean_barn_score"] / out["barn"]["mean_barn_score"]
+        out["lidar_to_known_score_ratio"] = ratio
+        print(f"\nlaser / known map, mean BARN score: {ratio:.3f}")
     print(f"\n({time.perf_counter() - start:.0f} s)")
     return out

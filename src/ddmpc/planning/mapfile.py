@@ -99,7 +99,8 @@ def load_map_yaml(path, unknown_occupied: bool = True) -> OccupancyGrid:
 
 def save_map_yaml(grid: OccupancyGrid, path, unknown: np.ndarray | None = None) -> Path:
     """Write ``grid`` as ``path`` (YAML) and a PGM beside it, as ``map_saver_cli`` does
-    (trinary: obstacles 0, free 254, ``unknown`` cells 205; thresholds 0.65 / 0.25)."""
+    (trinary: obstacles 0, free 254, ``unknown`` cells 205; thresholds 0.65 / 0.196, so that
+    205 reads back as unknown)."""
     import yaml
     from PIL import Image
 
@@ -111,6 +112,6 @@ def save_map_yaml(grid: OccupancyGrid, path, unknown: np.ndarray | None = None) 
     Image.fromarray(pixels.T[::-1].copy(), mode="L").save(image)
     doc = {"image": image.name, "mode": "trinary", "resolution": float(grid.cell_size_m),
            "origin": [float(grid.origin_m[0]), float(grid.origin_m[1]), 0.0], "negate": 0,
-           "occupied_thresh": 0.65, "free_thresh": 0.25}
+           "occupied_thresh": 0.65, "free_thresh": 0.196}
     p.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
     return p
