@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from tests.fuzz.cli import run_main
 
-COUNTS = {"ascii": 0, "binary": 0, "png": 0, "npy": 0, "barn": 0, "options": 0, "drove": 0, "tracebacks": 0}
+COUNTS = {"ascii": 0, "binary": 0, "png": 0, "npy": 0, "barn": 0, "yaml": 0, "options": 0, "drove": 0, "tracebacks": 0}
 
 
 def fuzz(n):
@@ -144,13 +144,54 @@ def test_barn_json_with_missing_wrong_typed_or_huge_fields(tmp_path_factory, top
     navigate(path, "--world", index) if index.isdigit() else navigate(path)
 
 
-OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "none", "all", "lmpc,nope", "sine"]
+YAML_OK = {"image": "m.pgm", "resolution": 0.5, "origin": [0.0, 0.0, 0.0], "negate": 0, "occupied_thresh": 0.65,
+           "free_thresh": 0.196, "mode": "trinary"}
+
+
+@fuzz(120)
+@given(doc=st.dictionaries(st.sampled_from(list(YAML_OK)), weird, max_size=3),
+       drop=st.sets(st.sampled_from(list(YAML_OK)), max_size=2),
+       size=st.sampled_from([(1, 1), (3, 40), (12, 8), (0, 0)]), junk=st.booleans(), sensing=st.booleans())
+def test_map_server_yaml_maps(tmp_path_factory, doc, drop, size, junk, sensing):
+    """map_server YAML with wrong-typed, missing or huge fields and broken images, as --map
+    and as --prior-map."""
+    import yaml
+    from PIL import Image
+
+    COUNTS["yaml"] += 1
+    folder = tmp_path_factory.mktemp("y")
+    if junk or 0 in size:
+        (folder / "m.pgm").write_bytes(b"P5 junk" * 3)
+    else:
+        pixels = np.full(size[::-1], 254, dtype=np.uint8)
+        pixels[0, 0] = 0
+        Image.fromarray(pixels, mode="L").save(folder / "m.pgm")
+    data = dict(YAML_OK)
+    data.update(doc)
+    for key in drop:
+        data.pop(key, None)
+    path = folder / "map.yaml"
+    try:
+        path.write_text(yaml.safe_dump(data))
+    except yaml.YAMLError:
+        return
+    if sensing:
+        run_cli(["navigate", "--map", "examples/maps/rooms.txt", "--sensing", "lidar", "--prior-map", str(path),
+                 "--time-limit", "1", "--quiet"])
+    else:
+        navigate(path, "--start", "0.25,0.25,0", "--goal", "1.25,0.25")
+
+
+OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "none", "all", "lmpc,nope", "sine",
+                 "lidar", "jackal", "burger", "1.5,9.5,0.1", "9.35,5,0.2", "0,0,1e9", "examples/maps/rooms.txt"]
 
 
 @fuzz(120)
 @given(argv=st.lists(st.one_of(st.sampled_from(["--runs", "--workers", "--controllers", "--perturb", "--seed",
                                                 "--scheduler", "--compensate-delay", "--evaluations", "--controller",
-                                                "--json", "--dt", "--horizon", "--hacks", "--start", "--goal", "--world"]),
+                                                "--json", "--dt", "--horizon", "--hacks", "--start", "--goal", "--world",
+                                                "--sensing", "--lidar", "--lidar-range", "--lidar-beams", "--lidar-fov",
+                                                "--lidar-rate", "--prior-map", "--add-obstacle", "--no-replan"]),
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
        command=st.sampled_from(["sweep", "tune", "bench", "navigate"]))
 def test_batch_and_navigate_options(argv, command):
@@ -193,7 +234,8 @@ def test_zz_report_fuzz_counts(request):
     names = {item.name.split("[")[0] for item in request.session.items}
     expected = {"test_ascii_maps": "ascii", "test_binary_junk_in_every_format": "binary",
                 "test_png_maps_of_odd_sizes_and_modes": "png", "test_npy_maps_of_wrong_dtype_or_shape": "npy",
-                "test_barn_json_with_missing_wrong_typed_or_huge_fields": "barn", "test_batch_and_navigate_options": "options"}
+                "test_barn_json_with_missing_wrong_typed_or_huge_fields": "barn", "test_batch_and_navigate_options": "options",
+                "test_map_server_yaml_maps": "yaml"}
     ran = [key for name, key in expected.items() if name in names]
     print("\nfuzz navigate: " + ", ".join(f"{COUNTS[k]} {k}" for k in COUNTS))
     for key in ran:                      # each fuzz test that ran must really have tried cases

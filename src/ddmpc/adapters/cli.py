@@ -18,7 +18,9 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports errors as one line and exit code 2."""
 
     def error(self, message):  # noqa: D401 - argparse API
-        sys.stderr.write(f"ddmpc: error: {message}\n")
+        # an argument may hold a line break; the message stays one line
+        one_line = message.replace("\r", "\\r").replace("\n", "\\n")
+        sys.stderr.write(f"ddmpc: error: {one_line}\n")
         raise SystemExit(2)
 
 
