@@ -42,7 +42,7 @@ class SensingConfig:
     laser: LaserConfig = field(default_factory=lambda: LASER_PRESETS["jackal"])
     replan: bool = True
     constraints: bool = True
-    replan_interval_s: float = 0.2     #: at 2 m/s the Jackal drives 0.4 m, less than its length, on a blocked route
+    replan_interval_s: float = 0.5
     check_ahead_m: float = 4.0
     map_resolution_m: float = 0.05
 

@@ -182,6 +182,15 @@ def cast_scan(world: LaserWorld, pose, laser: LaserConfig, time_s: float = 0.0,
     return Scan(ranges, angles, pose.copy(), float(time_s), laser)
 
 
+@nb.njit(cache=True, inline="always")
+def dda_step(i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj):
+    """One cell of an Amanatides-Woo grid walk: into the neighbour the ray reaches first.
+    Returns ``(t at that crossing, i, j, t_max_i, t_max_j)``."""
+    if t_max_i < t_max_j:
+        return t_max_i, i + step_i, j, t_max_i + t_di, t_max_j
+    return t_max_j, i, j + step_j, t_max_i, t_max_j + t_dj
+
+
 @nb.njit(cache=True)
 def _cast(ox, oy, heading, a0, da, full, rmax, circles, occ, gx, gy, cell, x0, x1, y0, y1, out):
     n = out.shape[0]
@@ -257,11 +266,4 @@ def _cast(ox, oy, heading, a0, da, full, rmax, circles, occ, gx, gy, cell, x0, x
                 elif (i < 0 and step_i < 0) or (i >= nx and step_i > 0) or (j < 0 and step_j < 0) or \
                         (j >= ny and step_j > 0):
                     break          # outside and leaving the grid
-                if t_max_i < t_max_j:
-                    t = t_max_i
-                    t_max_i += t_di
-                    i += step_i
-                else:
-                    t = t_max_j
-                    t_max_j += t_dj
-                    j += step_j
+                t, i, j, t_max_i, t_max_j = dda_step(i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj)

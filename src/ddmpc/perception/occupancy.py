@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from ddmpc.perception.laser import Scan
+from ddmpc.perception.laser import Scan, dda_step
 from ddmpc.planning import OccupancyGrid
 
 __all__ = ["LogOddsConfig", "LogOddsMap"]
@@ -148,14 +148,7 @@ def _integrate(lo, hit_sum, hit_count, ever, px, py, heading, angles, ranges, fr
                 break
             if 0 <= i < nx and 0 <= j < ny:
                 lo[i, j] = max(l_min, lo[i, j] + l_miss)
-            if t_max_i < t_max_j:
-                t = t_max_i
-                t_max_i += t_di
-                i += step_i
-            else:
-                t = t_max_j
-                t_max_j += t_dj
-                j += step_j
+            t, i, j, t_max_i, t_max_j = dda_step(i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj)
         if hit and 0 <= end_i < nx and 0 <= end_j < ny:
             was = lo[end_i, end_j]
             lo[end_i, end_j] = min(l_max, was + l_hit)
