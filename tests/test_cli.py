@@ -94,6 +94,10 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["run", "sine", "--controller", "magic"], "--controller: invalid choice"),
     (["run", "no-such-scenario"], "scenario: 'no-such-scenario' is neither a built-in"),
     (["run", "sine", "--seed", "-3"], "--seed: must be >= 0"),
+    (["bench", "loop", "--sensing", "lidar"], "--sensing: only the nav suite has a sensing variant"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--lidar", "jackal"], "--sensing: the --lidar* options"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--sensing", "lidar", "--prior-map", "no.yaml"],
+     "--prior-map: no such file"),
 ])
 def test_bad_options_exit_2(argv, expected, capsys):
     with pytest.raises(SystemExit) as exc:

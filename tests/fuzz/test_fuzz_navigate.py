@@ -25,7 +25,7 @@ def fuzz(n):
 
 
 # The field a message may name: a map key, a command-line option, or the file itself.
-FIELD_PREFIXES = ("map", "--", "start", "goal", "argument", "sweep", "tune", "scenario", "reference", "controller")
+FIELD_PREFIXES = ("map", "prior-map", "--", "start", "goal", "argument", "sweep", "tune", "scenario", "reference", "controller")
 
 
 def run_cli(argv):

@@ -428,7 +428,7 @@ def _sensing_options(args, robot, grid, start, goal):
 
     from ddmpc.navigation import SensingConfig
     from ddmpc.perception import laser_from_options
-    from ddmpc.planning import BarnWorld, MapError, load_map
+    from ddmpc.planning import BarnWorld, load_map
 
     extra = np.array(args.add_obstacle, dtype=float).reshape(-1, 3)
     if len(extra) > MAX_ADDED_OBSTACLES:
@@ -452,14 +452,10 @@ def _sensing_options(args, robot, grid, start, goal):
                                    args.lidar_beams, args.lidar_fov, args.lidar_rate)
         prior = None
         if args.prior_map is not None:
-            loaded = load_map(args.prior_map, cell_size_m=args.cell_size, world=args.world, unknown_occupied=False)
+            loaded = load_map(args.prior_map, cell_size_m=args.cell_size, world=args.world, unknown_occupied=False,
+                              option="--prior-map")
             prior = loaded.grid if isinstance(loaded, BarnWorld) else loaded
-    except MapError as exc:
-        msg = str(exc)     # the loader names --map / map.*: here the file is the prior map
-        msg = "--prior-map" + msg[len("--map"):] if msg.startswith("--map") else (
-            "--prior-" + msg if msg.startswith("map") else msg)
-        raise ConfigError(msg) from None
-    except ValueError as exc:
+    except ValueError as exc:     # MapError included
         raise ConfigError(str(exc)) from None
     return SensingConfig(mode="lidar", laser=laser, replan=not args.no_replan), prior, extra
 

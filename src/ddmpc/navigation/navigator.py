@@ -329,8 +329,6 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     fp = _footprint(robot, cfg)
     tol = cfg.goal_tolerance_m if goal_tolerance_m is None else goal_tolerance_m
     sensing = cfg.sensing.enabled
-    perceiver = None
-    known = grid
     if sensing:
         from ddmpc.perception import LaserWorld, LogOddsMap
 
@@ -338,7 +336,6 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         if prior is not None:
             prior = _regrid(prior, geometry)
         live = LogOddsMap.like(geometry, prior)
-        known = prior if prior is not None else geometry
 
     def tracking_for(plan: NavPlan) -> PathTracking:
         return PathTracking(plan.path, float(np.max(plan.speed_mps)), robot.wheel_base_m, goal_tolerance_m=tol,
@@ -354,14 +351,13 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     reach = robot.max_wheel_speed_mps * cfg.horizon * cfg.dt_s + fp.bounding_radius_m + 0.5
     if cfg.obstacle_avoidance and hasattr(controller, "set_obstacles"):
         limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
-        selector = ObstacleSelector(known.obstacle_circles() if not sensing else np.zeros((0, 3)), fp,
+        # with the laser the circles come from the robot's map (the perceiver sets them)
+        selector = ObstacleSelector(np.zeros((0, 3)) if sensing else grid.obstacle_circles(), fp,
                                     cfg.safety_margin_m, reach, limit)
     plans: list[NavPlan] = []
-    loop_box: list[ClosedLoop] = []
+    perceiver = None
     t_plan = time.perf_counter()
     if sensing:
-        prior_circles = prior.circles if prior is not None and prior.circles is not None else np.zeros((0, 3))
-
         def replan(pose):
             try:
                 p = plan_route(live.planning_grid(), pose[:2], goal_xy, robot, cfg,
@@ -369,53 +365,46 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
             except PlanningError:
                 return None
             plans.append(p)
-            t = tracking_for(p)
-            loop_box[0].replace_tracking(t)
-            return t
+            return tracking_for(p)
 
-        perceiver = Perceiver(cfg.sensing, LaserWorld.from_grid(grid, extra), live, cfg.dt_s, seed,
-                              truth=lambda: loop_box[0].plant.state, replan=replan, selector=selector,
-                              prior_circles=prior_circles, inflate_m=fp.inscribed_radius_m + cfg.inflation_margin_m,
+        prior_circles = prior.circles if prior is not None and prior.circles is not None else np.zeros((0, 3))
+        perceiver = Perceiver(cfg.sensing, LaserWorld.from_grid(grid, extra), live, cfg.dt_s, seed, replan,
+                              selector, prior_circles, inflate_m=fp.inscribed_radius_m + cfg.inflation_margin_m,
                               reach_m=reach)
-        perceiver.truth = lambda: start_pose       # the first scan, before the loop exists
-        perceiver.sense(0.0, start_pose)           # look before planning
+        perceiver.sense(0.0, start_pose, start_pose)           # look before planning
         plan = plan_route(live.planning_grid(), start_pose[:2], goal_xy, robot, cfg)
     else:
         plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
     plan_time = time.perf_counter() - t_plan
     plans.append(plan)
-    tracking = tracking_for(plan)
+    if perceiver is not None:
+        supervisors.append(perceiver)        # before the selector: it sees this tick's map
     if selector is not None:
         supervisors.append(selector)
-    if perceiver is not None:
-        perceiver.tracking = tracking
-        supervisors.insert(0, perceiver)      # sense first: the selector then sees this tick's map
 
     def collided(states) -> bool:
         return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
 
     collided([start_pose])     # loads the compiled check now, not in the first tick
+    clock_plan = plan
     if not cfg.time_limit_s and sensing:
         # the run's clock is the evaluation's, not the robot's knowledge: size it by the route on
         # the true map (a straight line through an unknown world would give too little time)
         try:
             clock_plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
         except PlanningError:
-            clock_plan = plan
-    else:
-        clock_plan = plan
+            pass
     limit = cfg.time_limit_s or (3.0 * clock_plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps)
                                  + 20.0)
-    loop = ClosedLoop(robot, controller, tracking, start_pose, limit, cfg.plant,
+    loop = ClosedLoop(robot, controller, tracking_for(plan), start_pose, limit, cfg.plant,
                       supervisors=supervisors, collision=collided)
-    loop_box.append(loop)
     if perceiver is not None:
-        perceiver.truth = lambda: loop.plant.state
+        perceiver.bind(loop)
     run = loop.run(seed=seed)
     metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
     metrics["plan_time_ms"] = plan_time * 1e3
     metrics["weight_changes"] = adaptive.changes if adaptive else 0
-    metrics["sensing"] = cfg.sensing.mode
+    metrics["sensing"] = {"mode": cfg.sensing.mode}
     if perceiver is not None:
         metrics["sensing"] = {"mode": cfg.sensing.mode, "laser": cfg.sensing.laser.name,
                               "beams": cfg.sensing.laser.beams, "range_max_m": cfg.sensing.laser.range_max_m,

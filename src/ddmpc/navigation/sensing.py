@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ddmpc.perception import LASER_PRESETS, LaserConfig, LaserWorld, LogOddsMap, cast_scan
+from ddmpc.planning import square_distances
 
 __all__ = ["SENSING_MODES", "SensingConfig", "Perceiver"]
 
@@ -61,17 +62,20 @@ class SensingConfig:
 
 class Perceiver:
     """The sensing supervisor. ``world``: the true world (for the cast); ``live``: the robot's
-    map; ``prior_circles``: exact obstacles of the prior map (BARN), given to the MPC as they
-    are; ``replan(xy) -> tracking or None``: builds a route from ``xy`` on the live map;
-    ``selector``: the obstacle selector whose circles this keeps up to date; ``inflate_m``:
-    the planner's inflation, to test whether the route is blocked."""
+    map; ``replan(pose) -> tracking or None``: a route from ``pose`` on the live map;
+    ``selector``: the obstacle selector whose circles this keeps up to date; ``prior_circles``:
+    exact obstacles of the prior map (BARN), given to the MPC as they are; ``inflate_m``: the
+    planner's inflation, to test whether the route is blocked. :meth:`bind` it to the loop it
+    runs in (its true pose, its route) before the first tick."""
+
+    #: scans kept for the figure: when full, every other one is dropped and the stride doubles
+    KEEP_SCANS = 200
 
     def __init__(self, cfg: SensingConfig, world: LaserWorld, live: LogOddsMap, dt_s: float, seed: int,
-                 truth, replan, selector, prior_circles: np.ndarray, inflate_m: float, reach_m: float) -> None:
+                 replan, selector, prior_circles: np.ndarray, inflate_m: float, reach_m: float) -> None:
         self.cfg = cfg
         self.world = world
         self.live = live
-        self.truth = truth
         self.replan_fn = replan
         self.selector = selector
         self.prior_circles = np.asarray(prior_circles, dtype=float).reshape(-1, 3)
@@ -79,8 +83,8 @@ class Perceiver:
         self.reach_m = reach_m
         self.every = max(1, int(round(1.0 / (cfg.laser.rate_hz * dt_s))))
         self.rng = np.random.default_rng(seed)
-        self.tracking = None         # the route being followed (set by the navigator)
-        self.scans: list = []        # a few kept for the figure
+        self.loop = None
+        self.scans: list = []        # spread over the run, for the figure
         self.scan_times_s: list[float] = []
         self.map_times_s: list[float] = []
         self.replan_times_s: list[float] = []
@@ -88,30 +92,40 @@ class Perceiver:
         self.replan_failures = 0
         self.closest_m = math.inf
         self._k = 0
+        self._keep_every = 1
         self._last_replan_t = -math.inf
         self._blocked_pending = False
-        self.snapshots: list[np.ndarray] = []     # the map's occupied cells, for --animate
 
-    def sense(self, t_s: float, measured_pose) -> int:
-        """One scan: cast, fold into the map; returns the number of newly occupied cells."""
+    def bind(self, loop) -> None:
+        """Run in ``loop`` (a :class:`~ddmpc.sim.ClosedLoop`): cast from its plant's true pose,
+        check and replace its route."""
+        self.loop = loop
+
+    def sense(self, t_s: float, true_pose, measured_pose) -> int:
+        """One scan cast from ``true_pose`` and mapped from ``measured_pose`` (where the robot
+        thinks it is); returns the number of newly occupied cells."""
         t0 = time.perf_counter()
-        scan = cast_scan(self.world, self.truth(), self.cfg.laser, t_s, self.rng)
-        scan.pose = np.asarray(measured_pose, dtype=float).copy()   # the robot maps from where it thinks it is
+        scan = cast_scan(self.world, true_pose, self.cfg.laser, t_s, self.rng)
+        scan.pose = np.asarray(measured_pose, dtype=float).copy()
         t1 = time.perf_counter()
         flipped = self.live.update(scan)
         t2 = time.perf_counter()
         self.scan_times_s.append(t1 - t0)
         self.map_times_s.append(t2 - t1)
         self.closest_m = min(self.closest_m, scan.closest_m())
-        self.last_scan = scan
-        if len(self.scans) < 200:
+        if (len(self.scan_times_s) - 1) % self._keep_every == 0:
             self.scans.append(scan)
+            if len(self.scans) > self.KEEP_SCANS:
+                self.scans = self.scans[::2]
+                self._keep_every *= 2
+        if self.selector is not None:
+            self.refresh_obstacles(measured_pose[:2])
         return flipped
 
     def refresh_obstacles(self, xy) -> None:
-        """The controller's obstacles: what the map knows within reach."""
-        if self.selector is None:
-            return
+        """The controller's obstacles: what the map knows within reach. Done after each scan
+        only (the map changes nothing in between); the selector measures the reach from the
+        robot's pose every tick, and the reach's 0.5 m slack covers the drive between scans."""
         if not self.cfg.constraints:
             self.selector.circles = self.prior_circles
             return
@@ -119,39 +133,28 @@ class Perceiver:
         self.selector.circles = np.vstack([self.prior_circles, sensed]) if len(self.prior_circles) else sensed
 
     def route_blocked(self, xy) -> bool:
-        """Does the rest of the route (up to ``check_ahead_m``) pass through a cell the live
-        map now blocks? Samples within the inflation of the robot itself are not counted (the
-        robot is there, so the route from it is not what is blocked)."""
-        path = self.tracking.path
-        i0 = int(getattr(self.tracking, "_index", 0))
-        s = path.s_m
-        sel = (s >= s[i0]) & (s <= s[i0] + self.cfg.check_ahead_m)
-        pts = path.xy_m[sel]
+        """Does the rest of the route (up to ``check_ahead_m``) come within the planner's
+        inflation of an obstacle the live map now holds? Samples within the inflation of the
+        robot itself are not counted (the robot is there, so the route from it is not what is
+        blocked)."""
+        tracking = self.loop.tracking
+        path, s0 = tracking.path, tracking.progress_m
+        pts = path.xy_m[(path.s_m >= s0) & (path.s_m <= s0 + self.cfg.check_ahead_m)]
         pts = pts[np.hypot(pts[:, 0] - xy[0], pts[:, 1] - xy[1]) > self.inflate_m + self.live.cell_size_m]
         if not len(pts):
             return False
-        # only the obstacle cells in the route's bounding box (grown by the inflation) matter
-        live, cell = self.live, self.live.cell_size_m
-        occ = live.occupied
-        lo = np.floor((pts.min(axis=0) - self.inflate_m - live.origin_m) / cell).astype(int).clip(0, np.array(occ.shape) - 1)
-        hi = np.ceil((pts.max(axis=0) + self.inflate_m - live.origin_m) / cell).astype(int).clip(0, np.array(occ.shape) - 1) + 1
-        cells = np.argwhere(occ[lo[0]:hi[0], lo[1]:hi[1]]) + lo
+        # only the obstacle cells in the route's bounding box, grown by the inflation, matter
+        cells = self.live.occupied_cells(pts.min(axis=0) - self.inflate_m, pts.max(axis=0) + self.inflate_m)
         if not len(cells):
             return False
-        lower = live.origin_m + cells * cell                 # each occupied square's lower corner
-        gap = np.maximum(np.maximum(lower[None] - pts[:, None], pts[:, None] - (lower[None] + cell)), 0.0)
-        return bool(np.any(np.hypot(gap[..., 0], gap[..., 1]) < self.inflate_m))
+        return bool(np.any(square_distances(pts, cells, self.live.origin_m, self.live.cell_size_m) < self.inflate_m))
 
     def __call__(self, t_s, obs, window, controller) -> None:
         k = self._k
         self._k += 1
-        if k % self.every == 0:
-            if self.sense(t_s, obs):
-                self._blocked_pending = True
-            if len(self.snapshots) < 400 and k % (4 * self.every) == 0:
-                self.snapshots.append(np.argwhere(self.live.occupied))
-        self.refresh_obstacles(obs[:2])
-        if (self.cfg.replan and self._blocked_pending and self.tracking is not None
+        if k % self.every == 0 and self.sense(t_s, self.loop.plant.state, obs):
+            self._blocked_pending = True
+        if (self.cfg.replan and self._blocked_pending
                 and t_s - self._last_replan_t >= self.cfg.replan_interval_s):
             self._blocked_pending = False
             if self.route_blocked(obs[:2]):
@@ -164,4 +167,4 @@ class Perceiver:
                     self._blocked_pending = True     # try again after the interval
                 else:
                     self.replans += 1
-                    self.tracking = new
+                    self.loop.replace_tracking(new)

@@ -183,6 +183,22 @@ def cast_scan(world: LaserWorld, pose, laser: LaserConfig, time_s: float = 0.0,
 
 
 @nb.njit(cache=True, inline="always")
+def dda_start(px, py, dx, dy):
+    """The start of an Amanatides-Woo grid walk from ``(px, py)`` (in cells) along the unit
+    direction ``(dx, dy)``: ``(i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj)``, the
+    cell, the step signs, the ray length (in cells) to the first crossing of each axis and
+    between crossings."""
+    i, j = int(math.floor(px)), int(math.floor(py))
+    step_i = 1 if dx > 0 else -1
+    step_j = 1 if dy > 0 else -1
+    t_max_i = ((i + (step_i > 0)) - px) / dx if abs(dx) > 1e-12 else np.inf
+    t_max_j = ((j + (step_j > 0)) - py) / dy if abs(dy) > 1e-12 else np.inf
+    t_di = 1.0 / abs(dx) if abs(dx) > 1e-12 else np.inf
+    t_dj = 1.0 / abs(dy) if abs(dy) > 1e-12 else np.inf
+    return i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj
+
+
+@nb.njit(cache=True, inline="always")
 def dda_step(i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj):
     """One cell of an Amanatides-Woo grid walk: into the neighbour the ray reaches first.
     Returns ``(t at that crossing, i, j, t_max_i, t_max_j)``."""
@@ -247,21 +263,13 @@ def _cast(ox, oy, heading, a0, da, full, rmax, circles, occ, gx, gy, cell, x0, x
         for k in range(n):
             a = heading + a0 + k * da
             dx, dy = math.cos(a), math.sin(a)
-            limit = min(out[k], rmax)
-            px, py = (ox - gx) / cell, (oy - gy) / cell
-            i, j = int(math.floor(px)), int(math.floor(py))
-            step_i = 1 if dx > 0 else -1
-            step_j = 1 if dy > 0 else -1
-            t_max_i = ((i + (step_i > 0)) - px) / dx * cell if abs(dx) > 1e-12 else np.inf
-            t_max_j = ((j + (step_j > 0)) - py) / dy * cell if abs(dy) > 1e-12 else np.inf
-            t_di = cell / abs(dx) if abs(dx) > 1e-12 else np.inf
-            t_dj = cell / abs(dy) if abs(dy) > 1e-12 else np.inf
+            limit = min(out[k], rmax) / cell           # the walk runs in cells
+            i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj = dda_start((ox - gx) / cell, (oy - gy) / cell, dx, dy)
             t = 0.0
             while t <= limit:
                 if 0 <= i < nx and 0 <= j < ny:
                     if occ[i, j]:
-                        if t < out[k]:
-                            out[k] = t
+                        out[k] = min(out[k], t * cell)
                         break
                 elif (i < 0 and step_i < 0) or (i >= nx and step_i > 0) or (j < 0 and step_j < 0) or \
                         (j >= ny and step_j > 0):

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from ddmpc.perception.laser import Scan, dda_step
-from ddmpc.planning import OccupancyGrid
+from ddmpc.perception.laser import Scan, dda_start, dda_step
+from ddmpc.planning import OccupancyGrid, cell_circles
 
 __all__ = ["LogOddsConfig", "LogOddsMap"]
 
@@ -52,7 +52,6 @@ class LogOddsMap:
         self.hit_count = np.zeros(tuple(shape), dtype=np.int64)
         self.ever_occupied = np.zeros(tuple(shape), dtype=np.bool_)   # for "newly seen" obstacles
         self.free_range_m = free_range_m
-        self.prior = prior
         if prior is not None:
             if prior.shape != self.log_odds.shape:
                 raise ValueError(f"--prior-map: its grid is {prior.shape[0]}x{prior.shape[1]} cells, the world's "
@@ -94,24 +93,32 @@ class LogOddsMap:
         """The map as the planner sees it: believed obstacles, unknown as free."""
         return OccupancyGrid(self.occupied, self.cell_size_m, self.origin_m.copy())
 
+    def box(self, lo_xy, hi_xy) -> tuple[slice, slice]:
+        """Index slices of the cells that the world box ``lo_xy``-``hi_xy`` (m) touches."""
+        shape = np.array(self.log_odds.shape) - 1
+        lo = np.floor((np.asarray(lo_xy) - self.origin_m) / self.cell_size_m).astype(int).clip(0, shape)
+        hi = np.ceil((np.asarray(hi_xy) - self.origin_m) / self.cell_size_m).astype(int).clip(0, shape) + 1
+        return slice(lo[0], hi[0]), slice(lo[1], hi[1])
+
+    def occupied_cells(self, lo_xy, hi_xy) -> np.ndarray:
+        """Indices ``(k, 2)`` of the occupied cells in the world box ``lo_xy``-``hi_xy`` (m)."""
+        bi, bj = self.box(lo_xy, hi_xy)
+        return np.argwhere(self.occupied[bi, bj]) + [bi.start, bj.start]
+
     def obstacle_points(self, xy, reach_m: float, prior_cells: bool = True) -> np.ndarray:
         """Obstacle circles ``(k, 3)`` within ``reach_m`` of ``xy``: the mean return of each
         occupied cell that has returns (radius 0), and (with ``prior_cells``) for obstacle
         cells that no return has confirmed (the prior map's), the circles that cover them."""
-        occ = self.occupied
-        lo = np.floor((np.asarray(xy) - reach_m - self.origin_m) / self.cell_size_m).astype(int).clip(0, np.array(occ.shape) - 1)
-        hi = np.ceil((np.asarray(xy) + reach_m - self.origin_m) / self.cell_size_m).astype(int).clip(0, np.array(occ.shape) - 1) + 1
-        sub = occ[lo[0]:hi[0], lo[1]:hi[1]]
-        count = self.hit_count[lo[0]:hi[0], lo[1]:hi[1]]
+        xy = np.asarray(xy, dtype=float)
+        bi, bj = self.box(xy - reach_m, xy + reach_m)
+        sub = self.occupied[bi, bj]
+        count = self.hit_count[bi, bj]
         seen = sub & (count > 0)
-        pts = self.hit_sum[lo[0]:hi[0], lo[1]:hi[1]][seen] / count[seen][:, None]
+        pts = self.hit_sum[bi, bj][seen] / count[seen][:, None]
         out = [np.column_stack([pts, np.zeros(len(pts))])]
         unseen = sub & (count == 0)
         if prior_cells and unseen.any():
-            cells = np.argwhere(unseen) + lo
-            quarter = np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]]) * self.cell_size_m
-            centres = (self.origin_m + (cells + 0.5) * self.cell_size_m)[:, None, :] + quarter[None]
-            out.append(np.column_stack([centres.reshape(-1, 2), np.full(4 * len(cells), self.cell_size_m * math.sqrt(2) / 4)]))
+            out.append(cell_circles(np.argwhere(unseen) + [bi.start, bj.start], self.origin_m, self.cell_size_m))
         circles = np.vstack(out)
         d = np.hypot(circles[:, 0] - xy[0], circles[:, 1] - xy[1]) - circles[:, 2]
         return circles[d < reach_m]
@@ -134,14 +141,8 @@ def _integrate(lo, hit_sum, hit_count, ever, px, py, heading, angles, ranges, fr
         length = r / cell if hit else free_cells
         a = heading + angles[k]
         dx, dy = math.cos(a), math.sin(a)
-        i, j = int(math.floor(px)), int(math.floor(py))
+        i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj = dda_start(px, py, dx, dy)
         end_i, end_j = int(math.floor(px + dx * length)), int(math.floor(py + dy * length))
-        step_i = 1 if dx > 0 else -1
-        step_j = 1 if dy > 0 else -1
-        t_max_i = ((i + (step_i > 0)) - px) / dx if abs(dx) > 1e-12 else np.inf
-        t_max_j = ((j + (step_j > 0)) - py) / dy if abs(dy) > 1e-12 else np.inf
-        t_di = 1.0 / abs(dx) if abs(dx) > 1e-12 else np.inf
-        t_dj = 1.0 / abs(dy) if abs(dy) > 1e-12 else np.inf
         t = 0.0
         while t < length:
             if i == end_i and j == end_j:

@@ -5,12 +5,14 @@ from ddmpc.planning.grid import (
                                  BarnWorld,
                                  MapError,
                                  OccupancyGrid,
+                                 cell_circles,
                                  from_array,
                                  from_ascii,
                                  from_png,
                                  load_barn,
                                  load_map,
                                  random_grid,
+                                 square_distances,
 )
 from ddmpc.planning.search import PlanningError, astar, line_of_sight, shortcut
 from ddmpc.planning.waypoints import (
@@ -23,6 +25,6 @@ from ddmpc.planning.waypoints import (
                                  variable_resolution,
 )
 
-__all__ = ["MAX_MAP_CELLS", "OccupancyGrid", "BarnWorld", "MapError", "from_array", "from_ascii", "from_png", "load_barn",
+__all__ = ["MAX_MAP_CELLS", "OccupancyGrid", "cell_circles", "square_distances", "BarnWorld", "MapError", "from_array", "from_ascii", "from_png", "load_barn",
            "load_map", "random_grid", "PlanningError", "astar", "line_of_sight", "shortcut", "corners",
            "polyline_path", "rounded_path", "speed_profile", "turn_angles", "uniform_resolution", "variable_resolution"]

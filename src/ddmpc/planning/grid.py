@@ -112,38 +112,12 @@ class OccupancyGrid:
         occ = np.argwhere(self.occupied)
         if len(occ):
             # (as before: with occupied cells the border is not counted; see the closing note)
-            best = self._square_distances(xy, occ)
+            best = square_distances(xy, occ, self.origin_m, self.cell_size_m)
         if self.circles is not None and len(self.circles):
             c = self.circles
             d = np.hypot(xy[:, None, 0] - c[None, :, 0], xy[:, None, 1] - c[None, :, 1]) - c[None, :, 2]
             best = np.minimum(best, d.min(axis=1))
         return best
-
-    def _square_distances(self, xy: np.ndarray, occ: np.ndarray) -> np.ndarray:
-        """Exact distance from each point to the nearest occupied square. The nearest square is
-        within (distance to the nearest square's centre) + half a diagonal of the point's
-        nearest centre, so only squares whose centres lie within that radius plus another half
-        diagonal are measured (found with a KD-tree); small problems measure all squares."""
-        lo_all = self.origin_m + occ * self.cell_size_m
-        half_diag = 0.5 * math.sqrt(2.0) * self.cell_size_m
-
-        def to_squares(p, lo):
-            d = np.maximum(np.maximum(lo - p, p - (lo + self.cell_size_m)), 0.0)
-            return np.hypot(d[..., 0], d[..., 1])
-
-        if len(xy) * len(occ) <= 250_000:
-            return to_squares(xy[:, None, :], lo_all[None]).min(axis=1)
-        from scipy.spatial import cKDTree
-
-        tree = cKDTree(lo_all + 0.5 * self.cell_size_m)
-        r, _ = tree.query(xy)
-        near = tree.query_ball_point(xy, r + 2.0 * half_diag + 1e-12)
-        counts = np.fromiter((len(n) for n in near), dtype=int, count=len(near))
-        point = np.repeat(np.arange(len(xy)), counts)
-        square = np.concatenate([np.asarray(n, dtype=int) for n in near])
-        out = np.full(len(xy), np.inf)
-        np.minimum.at(out, point, to_squares(xy[point], lo_all[square]))
-        return out
 
     def obstacle_circles(self) -> np.ndarray:
         """Obstacles as circles ``(k, 3)`` for the MPC: the exact ones where given, otherwise four
@@ -151,18 +125,52 @@ class OccupancyGrid:
         circle round the whole square would close the free cells beside it)."""
         if self.circles is not None:
             return np.asarray(self.circles, dtype=float)
-        occ = np.argwhere(self.occupied)
-        if not len(occ):
-            return np.zeros((0, 3))
-        quarter = np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]]) * self.cell_size_m
-        centers = (self.cell_center(occ)[:, None, :] + quarter[None]).reshape(-1, 2)
-        return np.column_stack([centers, np.full(len(centers), self.cell_size_m * math.sqrt(2) / 4)])
+        return cell_circles(np.argwhere(self.occupied), self.origin_m, self.cell_size_m)
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:
         """``(x_min, x_max, y_min, y_max)`` of the grid (m)."""
         x0, y0 = self.origin_m
         return (x0, x0 + self.shape[0] * self.cell_size_m, y0, y0 + self.shape[1] * self.cell_size_m)
+
+
+def square_distances(xy: np.ndarray, cells: np.ndarray, origin_m, cell_size_m: float) -> np.ndarray:
+    """Exact distance (m) from each point ``xy`` ``(n, 2)`` to the nearest of the square
+    ``cells`` ``(k, 2)`` (indices of a grid with ``origin_m`` and ``cell_size_m``; 0 inside).
+    The nearest square is within (distance to the nearest square's centre) + half a diagonal of
+    the point's nearest centre, so only squares whose centres lie within that radius plus
+    another half diagonal are measured (found with a KD-tree); small problems measure all."""
+    lo_all = np.asarray(origin_m) + cells * cell_size_m
+    half_diag = 0.5 * math.sqrt(2.0) * cell_size_m
+
+    def to_squares(p, lo):
+        d = np.maximum(np.maximum(lo - p, p - (lo + cell_size_m)), 0.0)
+        return np.hypot(d[..., 0], d[..., 1])
+
+    if len(xy) * len(cells) <= 250_000:
+        return to_squares(xy[:, None, :], lo_all[None]).min(axis=1)
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(lo_all + 0.5 * cell_size_m)
+    r, _ = tree.query(xy)
+    near = tree.query_ball_point(xy, r + 2.0 * half_diag + 1e-12)
+    counts = np.fromiter((len(n) for n in near), dtype=int, count=len(near))
+    point = np.repeat(np.arange(len(xy)), counts)
+    square = np.concatenate([np.asarray(n, dtype=int) for n in near])
+    out = np.full(len(xy), np.inf)
+    np.minimum.at(out, point, to_squares(xy[point], lo_all[square]))
+    return out
+
+
+def cell_circles(cells: np.ndarray, origin_m, cell_size_m: float) -> np.ndarray:
+    """Circles ``(4k, 3)`` covering the square ``cells`` ``(k, 2)`` for the MPC: one on each
+    quarter, whose union covers the square (one circle round the whole square would close the
+    free cells beside it)."""
+    if not len(cells):
+        return np.zeros((0, 3))
+    quarter = np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]]) * cell_size_m
+    centres = (np.asarray(origin_m) + (cells + 0.5) * cell_size_m)[:, None, :] + quarter[None]
+    return np.column_stack([centres.reshape(-1, 2), np.full(4 * len(cells), cell_size_m * math.sqrt(2) / 4)])
 
 
 def from_ascii(text: str, cell_size_m: float = 1.0) -> OccupancyGrid:
@@ -352,13 +360,16 @@ def random_grid(n: int, k: int, seed: int, start=(0, 0), goal=None, connectivity
     raise MapError(f"map: no connected {n}x{n} grid with {k} obstacles found in {max_tries} draws")
 
 
-def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_occupied: bool = True):
+def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_occupied: bool = True,
+             option: str = "--map"):
     """Load ``path`` by its extension: ``.txt``/``.map`` ASCII, ``.png`` image, ``.npy`` array,
     ``.yaml``/``.yml`` ROS map_server map (its own resolution; ``unknown_occupied`` says what
-    its unknown cells are), ``.json`` BARN file (needs ``world``; returns a :class:`BarnWorld`)."""
+    its unknown cells are), ``.json`` BARN file (needs ``world``; returns a :class:`BarnWorld`).
+    Errors name ``option`` (the command-line option that gave the file) and the file's fields
+    under its name: ``map.image`` for ``--map``, ``prior-map.image`` for ``--prior-map``."""
     p = Path(path)
     if not p.exists():
-        raise MapError(f"--map: no such file {str(p)!r}")
+        raise MapError(f"{option}: no such file {str(p)!r}")
     suffix = p.suffix.lower()
     try:
         if suffix == ".json":
@@ -373,9 +384,12 @@ def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_o
             # memory-mapped: a header claiming a huge shape is refused before anything is read
             return from_array(np.load(p, allow_pickle=False, mmap_mode="r"), cell_size_m)
         if p.stat().st_size > MAX_MAP_CELLS:
-            raise MapError(f"--map: {str(p)!r} is larger than an ASCII map of {MAX_MAP_CELLS} cells")
+            raise MapError(f"{option}: {str(p)!r} is larger than an ASCII map of {MAX_MAP_CELLS} cells")
         return from_ascii(p.read_text(encoding="utf-8"), cell_size_m)
-    except MapError:
+    except MapError as exc:
+        msg = str(exc)
+        if msg.startswith("map"):      # a field of the file: named under the option's name
+            raise MapError(option.lstrip("-") + msg[len("map"):]) from None
         raise
     except (UnicodeDecodeError, ValueError, OSError, EOFError, SyntaxError) as exc:
-        raise MapError(f"--map: cannot read {str(p)!r} as a {suffix or 'text'} map ({type(exc).__name__})") from None
+        raise MapError(f"{option}: cannot read {str(p)!r} as a {suffix or 'text'} map ({type(exc).__name__})") from None

@@ -163,6 +163,11 @@ class PathTracking(TrackingMode):
     def reset(self):
         self._index = 0
 
+    @property
+    def progress_m(self) -> float:
+        """Arc length (m) of the robot's last projection onto the path."""
+        return float(self.path.s_m[self._index])
+
     def project(self, xy: np.ndarray) -> float:
         """Arc length (m) of the robot's projection on the path, monotone over a run."""
         p = self.path

@@ -116,8 +116,7 @@ class ClosedLoop:
     def reset(self, seed: int | None = 0):
         """Start a run; returns ``(observation (3,), info)``."""
         self.controller.reset()
-        self.tracking.reset()
-        self.tracking.prepare(self.dt_s, self.n_steps + self.delay_compensation_steps + self.controller.horizon + 1)
+        self.replace_tracking(self.tracking)
         self._obs = self.plant.reset(self.initial_state, seed)
         n, h = self.n_steps, self.controller.horizon
         self._rec = {
