@@ -103,7 +103,7 @@ class LogOddsMap:
     def occupied_cells(self, lo_xy, hi_xy) -> np.ndarray:
         """Indices ``(k, 2)`` of the occupied cells in the world box ``lo_xy``-``hi_xy`` (m)."""
         bi, bj = self.box(lo_xy, hi_xy)
-        return np.argwhere(self.occupied[bi, bj]) + [bi.start, bj.start]
+        return np.argwhere(self.log_odds[bi, bj] > self._threshold) + [bi.start, bj.start]
 
     def obstacle_points(self, xy, reach_m: float, prior_cells: bool = True) -> np.ndarray:
         """Obstacle circles ``(k, 3)`` within ``reach_m`` of ``xy``: the mean return of each
@@ -111,7 +111,7 @@ class LogOddsMap:
         cells that no return has confirmed (the prior map's), the circles that cover them."""
         xy = np.asarray(xy, dtype=float)
         bi, bj = self.box(xy - reach_m, xy + reach_m)
-        sub = self.occupied[bi, bj]
+        sub = self.log_odds[bi, bj] > self._threshold     # the box only, not the whole map
         count = self.hit_count[bi, bj]
         seen = sub & (count > 0)
         pts = self.hit_sum[bi, bj][seen] / count[seen][:, None]
