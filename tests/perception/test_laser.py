@@ -30,6 +30,39 @@ def test_a_cylinder_returns_its_analytic_range_on_every_beam_that_meets_it():
     assert hit >= 15     # 2 asin(0.5 / 3.16) = 18 degrees of the 360 beams
 
 
+def _brute_force_ranges(circles, origin, angles_rad, range_max_m):
+    """Every beam against every circle, by the quadratic: the reference for the compiled cast."""
+    d = np.column_stack([np.cos(angles_rad), np.sin(angles_rad)])
+    cx, cy = circles[:, 0] - origin[0], circles[:, 1] - origin[1]
+    b = d[:, :1] * cx + d[:, 1:] * cy
+    disc = b ** 2 - (cx ** 2 + cy ** 2 - circles[:, 2] ** 2)
+    t = np.where(disc >= 0, b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+    t = np.where(t >= 0, t, np.inf).min(axis=1)
+    return np.where(t <= range_max_m, t, np.inf)
+
+
+@pytest.mark.parametrize("preset", ["jackal", "burger"])
+def test_every_circle_in_the_field_of_view_is_seen_at_any_heading(preset):
+    # A partial field of view (the Jackal's 270 degrees) must find circles at every bearing,
+    # including those whose bearing from the first beam wraps past a full turn.
+    laser = LaserConfig(preset, LASER_PRESETS[preset].fov_rad, LASER_PRESETS[preset].beams, 0.0,
+                        LASER_PRESETS[preset].range_max_m, 5.0, mount_m=LASER_PRESETS[preset].mount_m)
+    rng = np.random.default_rng(3)
+    circles = np.column_stack([rng.uniform(-3, 3, 40), rng.uniform(-3, 3, 40), rng.uniform(0.05, 0.3, 40)])
+    world = LaserWorld(circles)
+    checked = 0
+    for heading in np.linspace(-math.pi, math.pi, 37):
+        pose = np.array([0.0, 0.0, heading])
+        scan = cast_scan(world, pose, laser)
+        origin = scan.origin()
+        if np.any(np.hypot(circles[:, 0] - origin[0], circles[:, 1] - origin[1]) <= circles[:, 2]):
+            continue
+        expected = _brute_force_ranges(circles, origin, scan.angles_rad + heading, laser.range_max_m)
+        np.testing.assert_allclose(scan.ranges_m, expected, atol=1e-9)
+        checked += 1
+    assert checked >= 30
+
+
 def test_a_wall_of_cells_and_the_border_give_their_analytic_ranges():
     grid = from_ascii("\n".join(["#........."] * 5), 1.0)     # wall cells at x in [0, 1]
     world = LaserWorld.from_grid(grid)

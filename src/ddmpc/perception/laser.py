@@ -239,24 +239,25 @@ def _cast(ox, oy, heading, a0, da, full, rmax, circles, occ, gx, gy, cell, x0, x
                 out[k] = 0.0
             continue
         half = math.asin(r / dist)
-        rel = math.atan2(cy, cx) - heading - a0      # the circle's bearing from the first beam
-        if full:
-            rel = rel - 2.0 * math.pi * math.floor(rel / (2.0 * math.pi))
-        k0 = int(math.ceil((rel - half) / da))
-        k1 = int(math.floor((rel + half) / da))
-        for kk in range(k0, k1 + 1):
-            k = kk % n if full else kk
-            if k < 0 or k >= n:
-                continue
-            a = heading + a0 + k * da
-            dx, dy = math.cos(a), math.sin(a)
-            b = dx * cx + dy * cy
-            disc = b * b - (dist * dist - r * r)
-            if disc < 0.0:
-                continue
-            t = b - math.sqrt(disc)
-            if 0.0 <= t < out[k]:
-                out[k] = t
+        # the circle's bearing from the first beam, in [0, 2 pi); with a partial field of view
+        # an interval that straddles the first beam is also looked for one turn lower
+        rel = math.atan2(cy, cx) - heading - a0
+        rel = rel - 2.0 * math.pi * math.floor(rel / (2.0 * math.pi))
+        for turn in range(1 if full else 2):
+            centre = rel - 2.0 * math.pi * turn
+            for kk in range(int(math.ceil((centre - half) / da)), int(math.floor((centre + half) / da)) + 1):
+                k = kk % n if full else kk
+                if k < 0 or k >= n:
+                    continue
+                a = heading + a0 + k * da
+                dx, dy = math.cos(a), math.sin(a)
+                b = dx * cx + dy * cy
+                disc = b * b - (dist * dist - r * r)
+                if disc < 0.0:
+                    continue
+                t = b - math.sqrt(disc)
+                if 0.0 <= t < out[k]:
+                    out[k] = t
     # grid cells: walk each beam through the cells (Amanatides-Woo) to its current range
     if occ.shape[0] > 0:
         nx, ny = occ.shape
