@@ -66,9 +66,11 @@ def test_an_added_obstacle_on_the_route_is_driven_round_in_reasonable_time(rooms
 
 @pytest.mark.skipif(BARN_FILE is None, reason="../shared/datasets/barn not present")
 def test_a_barn_world_from_the_laser_alone_and_it_needs_both_parts():
-    """BARN world 0 with no map, as the challenge runs it: crossed without contact; with the
-    obstacle constraints or the re-planning switched off the Jackal hits a cylinder."""
-    w = load_barn(BARN_FILE, 0)
+    """BARN world 37 with no map, as the challenge runs it: crossed without contact; with the
+    obstacle constraints or the re-planning switched off the Jackal hits a cylinder (on all
+    150 worlds: 98 % success with both, 66 % without re-planning, 35 % without the
+    constraints; README)."""
+    w = load_barn(BARN_FILE, 37)
     robot = preset("jackal")
 
     def run(**kw):

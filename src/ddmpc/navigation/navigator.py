@@ -37,7 +37,7 @@ from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.metrics import cross_track_errors_m, jerk, summary_stats_ms
 from ddmpc.model import RobotParams, wheels_to_twist
 from ddmpc.navigation.footprint import Footprint
-from ddmpc.navigation.sensing import Perceiver, SensingConfig
+from ddmpc.navigation.sensing import Perceiver, SensingConfig, SimulatedLaser
 from ddmpc.planning import (
     MAX_MAP_CELLS,
     OccupancyGrid,
@@ -368,17 +368,17 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
             return tracking_for(p)
 
         prior_circles = prior.circles if prior is not None and prior.circles is not None else np.zeros((0, 3))
-        perceiver = Perceiver(cfg.sensing, LaserWorld.from_grid(grid, extra), live, cfg.dt_s, seed, replan,
-                              selector, prior_circles, inflate_m=fp.inscribed_radius_m + cfg.inflation_margin_m,
-                              reach_m=reach)
-        perceiver.sense(0.0, start_pose, start_pose)           # look before planning
+        perceiver = Perceiver(cfg.sensing, live, replan, selector, prior_circles,
+                              inflate_m=fp.inscribed_radius_m + cfg.inflation_margin_m, reach_m=reach)
+        laser = SimulatedLaser(perceiver, LaserWorld.from_grid(grid, extra), cfg.sensing.laser, cfg.dt_s, seed)
+        laser.sense(0.0, start_pose, start_pose)           # look before planning
         plan = plan_route(live.planning_grid(), start_pose[:2], goal_xy, robot, cfg)
     else:
         plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
     plan_time = time.perf_counter() - t_plan
     plans.append(plan)
     if perceiver is not None:
-        supervisors.append(perceiver)        # before the selector: it sees this tick's map
+        supervisors.append(laser)            # before the selector: it sees this tick's map
     if selector is not None:
         supervisors.append(selector)
 
@@ -399,7 +399,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     loop = ClosedLoop(robot, controller, tracking_for(plan), start_pose, limit, cfg.plant,
                       supervisors=supervisors, collision=collided)
     if perceiver is not None:
-        perceiver.bind(loop)
+        laser.bind(loop)
     run = loop.run(seed=seed)
     metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
     metrics["plan_time_ms"] = plan_time * 1e3

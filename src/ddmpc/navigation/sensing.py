@@ -1,11 +1,12 @@
 """Navigation from what the robot senses: the laser, the map it builds, re-planning.
 
-A :class:`Perceiver` runs in the control loop (a supervisor, before the controller): at the
-laser's rate it casts a scan from the true pose into the true world (the simulator's side),
-folds it into the robot's :class:`~ddmpc.perception.LogOddsMap` (the robot's side, from its
-measured pose), hands the controller the obstacles near the horizon *as the map knows them*
-(returns seen, prior obstacles), and re-plans when newly seen obstacles block the rest of the
-route, at most once per ``replan_interval_s``. The true world is never shown to the
+Two halves. The robot's side, :class:`Perceiver`, takes scans from any source (the ROS 2
+node's ``scan`` topic, or the simulated laser), folds them into the robot's
+:class:`~ddmpc.perception.LogOddsMap` at the measured pose, hands the controller the obstacles
+near the horizon *as the map knows them* (returns seen, prior obstacles), and re-plans when
+newly seen obstacles block the rest of the route, at most once per ``replan_interval_s``. The
+simulator's side, :class:`SimulatedLaser` (a supervisor in the control loop, before the
+controller), casts the scans from the true pose into the true world at the laser's rate. The true world is never shown to the
 controller or the planner; the simulator still checks collisions against it.
 """
 
@@ -20,7 +21,7 @@ import numpy as np
 from ddmpc.perception import LASER_PRESETS, LaserConfig, LaserWorld, LogOddsMap, cast_scan
 from ddmpc.planning import square_distances
 
-__all__ = ["SENSING_MODES", "SensingConfig", "Perceiver"]
+__all__ = ["SENSING_MODES", "SensingConfig", "Perceiver", "SimulatedLaser"]
 
 SENSING_MODES = ("none", "lidar")
 
@@ -61,29 +62,26 @@ class SensingConfig:
 
 
 class Perceiver:
-    """The sensing supervisor. ``world``: the true world (for the cast); ``live``: the robot's
-    map; ``replan(pose) -> tracking or None``: a route from ``pose`` on the live map;
-    ``selector``: the obstacle selector whose circles this keeps up to date; ``prior_circles``:
-    exact obstacles of the prior map (BARN), given to the MPC as they are; ``inflate_m``: the
-    planner's inflation, to test whether the route is blocked. :meth:`bind` it to the loop it
-    runs in (its true pose, its route) before the first tick."""
+    """The robot's side of sensing, for any source of scans (the simulated laser below, or a
+    ROS 2 ``scan`` topic): fold scans into ``live`` (a
+    :class:`~ddmpc.perception.LogOddsMap`), keep ``selector``'s obstacle circles to what the
+    map knows within ``reach_m`` (plus the exact ``prior_circles`` of a prior map, BARN's), and
+    say when newly seen obstacles block the route. ``replan(pose) -> tracking or None``: a
+    route from ``pose`` on the live map; ``inflate_m``: the planner's inflation, to test
+    whether the route is blocked."""
 
     #: scans kept for the figure: when full, every other one is dropped and the stride doubles
     KEEP_SCANS = 200
 
-    def __init__(self, cfg: SensingConfig, world: LaserWorld, live: LogOddsMap, dt_s: float, seed: int,
-                 replan, selector, prior_circles: np.ndarray, inflate_m: float, reach_m: float) -> None:
+    def __init__(self, cfg: SensingConfig, live: LogOddsMap, replan, selector, prior_circles: np.ndarray,
+                 inflate_m: float, reach_m: float) -> None:
         self.cfg = cfg
-        self.world = world
         self.live = live
         self.replan_fn = replan
         self.selector = selector
         self.prior_circles = np.asarray(prior_circles, dtype=float).reshape(-1, 3)
         self.inflate_m = inflate_m
         self.reach_m = reach_m
-        self.every = max(1, int(round(1.0 / (cfg.laser.rate_hz * dt_s))))
-        self.rng = np.random.default_rng(seed)
-        self.loop = None
         self.scans: list = []        # spread over the run, for the figure
         self.scan_times_s: list[float] = []
         self.map_times_s: list[float] = []
@@ -91,27 +89,19 @@ class Perceiver:
         self.replans = 0
         self.replan_failures = 0
         self.closest_m = math.inf
-        self._k = 0
         self._keep_every = 1
         self._last_replan_t = -math.inf
         self._blocked_pending = False
 
-    def bind(self, loop) -> None:
-        """Run in ``loop`` (a :class:`~ddmpc.sim.ClosedLoop`): cast from its plant's true pose,
-        check and replace its route."""
-        self.loop = loop
-
-    def sense(self, t_s: float, true_pose, measured_pose) -> int:
-        """One scan cast from ``true_pose`` and mapped from ``measured_pose`` (where the robot
-        thinks it is); returns the number of newly occupied cells."""
-        t0 = time.perf_counter()
-        scan = cast_scan(self.world, true_pose, self.cfg.laser, t_s, self.rng)
+    def observe(self, scan, measured_pose, cast_time_s: float = 0.0) -> int:
+        """Fold ``scan`` in, placed at ``measured_pose`` (where the robot thinks it is);
+        ``cast_time_s``: what producing it cost (the simulated laser's cast). Returns the
+        number of newly occupied cells; any makes the next :meth:`step` check the route."""
         scan.pose = np.asarray(measured_pose, dtype=float).copy()
-        t1 = time.perf_counter()
+        t0 = time.perf_counter()
         flipped = self.live.update(scan)
-        t2 = time.perf_counter()
-        self.scan_times_s.append(t1 - t0)
-        self.map_times_s.append(t2 - t1)
+        self.map_times_s.append(time.perf_counter() - t0)
+        self.scan_times_s.append(cast_time_s)
         self.closest_m = min(self.closest_m, scan.closest_m())
         if (len(self.scan_times_s) - 1) % self._keep_every == 0:
             self.scans.append(scan)
@@ -119,7 +109,9 @@ class Perceiver:
                 self.scans = self.scans[::2]
                 self._keep_every *= 2
         if self.selector is not None:
-            self.refresh_obstacles(measured_pose[:2])
+            self.refresh_obstacles(scan.pose[:2])
+        if flipped:
+            self._blocked_pending = True
         return flipped
 
     def refresh_obstacles(self, xy) -> None:
@@ -132,12 +124,11 @@ class Perceiver:
         sensed = self.live.obstacle_points(xy, self.reach_m, prior_cells=not len(self.prior_circles))
         self.selector.circles = np.vstack([self.prior_circles, sensed]) if len(self.prior_circles) else sensed
 
-    def route_blocked(self, xy) -> bool:
-        """Does the rest of the route (up to ``check_ahead_m``) come within the planner's
-        inflation of an obstacle the live map now holds? Samples within the inflation of the
-        robot itself are not counted (the robot is there, so the route from it is not what is
-        blocked)."""
-        tracking = self.loop.tracking
+    def route_blocked(self, tracking, xy) -> bool:
+        """Does the rest of ``tracking``'s route (up to ``check_ahead_m``) come within the
+        planner's inflation of an obstacle the live map now holds? Samples within the inflation
+        of the robot itself are not counted (the robot is there, so the route from it is not
+        what is blocked)."""
         path, s0 = tracking.path, tracking.progress_m
         pts = path.xy_m[(path.s_m >= s0) & (path.s_m <= s0 + self.cfg.check_ahead_m)]
         pts = pts[np.hypot(pts[:, 0] - xy[0], pts[:, 1] - xy[1]) > self.inflate_m + self.live.cell_size_m]
@@ -149,22 +140,58 @@ class Perceiver:
             return False
         return bool(np.any(square_distances(pts, cells, self.live.origin_m, self.live.cell_size_m) < self.inflate_m))
 
+    def step(self, t_s: float, pose, tracking):
+        """A new tracking mode when newly seen obstacles block ``tracking``'s route and the last
+        re-plan is ``replan_interval_s`` old; else None. A failed re-plan is tried again after
+        the interval."""
+        if not (self.cfg.replan and self._blocked_pending and tracking is not None
+                and getattr(tracking, "path", None) is not None
+                and t_s - self._last_replan_t >= self.cfg.replan_interval_s):
+            return None
+        self._blocked_pending = False
+        if not self.route_blocked(tracking, pose[:2]):
+            return None
+        t0 = time.perf_counter()
+        new = self.replan_fn(np.asarray(pose, dtype=float))
+        self.replan_times_s.append(time.perf_counter() - t0)
+        self._last_replan_t = t_s
+        if new is None:
+            self.replan_failures += 1
+            self._blocked_pending = True     # try again after the interval
+        else:
+            self.replans += 1
+        return new
+
+
+class SimulatedLaser:
+    """The simulator's side: a supervisor of a :class:`~ddmpc.sim.ClosedLoop` that casts
+    ``laser`` from the plant's true pose into the true ``world`` at the laser's rate, hands
+    the scan to ``perceiver`` at the measured pose, and puts a re-planned route into the loop.
+    :meth:`bind` it to the loop before the first tick."""
+
+    def __init__(self, perceiver: Perceiver, world: LaserWorld, laser: LaserConfig, dt_s: float, seed: int) -> None:
+        self.perceiver = perceiver
+        self.world = world
+        self.laser = laser
+        self.every = max(1, int(round(1.0 / (laser.rate_hz * dt_s))))
+        self.rng = np.random.default_rng(seed)
+        self.loop = None
+        self._k = 0
+
+    def bind(self, loop) -> None:
+        self.loop = loop
+
+    def sense(self, t_s: float, true_pose, measured_pose) -> int:
+        """One scan cast from ``true_pose``, observed at ``measured_pose``."""
+        t0 = time.perf_counter()
+        scan = cast_scan(self.world, true_pose, self.laser, t_s, self.rng)
+        return self.perceiver.observe(scan, measured_pose, time.perf_counter() - t0)
+
     def __call__(self, t_s, obs, window, controller) -> None:
         k = self._k
         self._k += 1
-        if k % self.every == 0 and self.sense(t_s, self.loop.plant.state, obs):
-            self._blocked_pending = True
-        if (self.cfg.replan and self._blocked_pending
-                and t_s - self._last_replan_t >= self.cfg.replan_interval_s):
-            self._blocked_pending = False
-            if self.route_blocked(obs[:2]):
-                t0 = time.perf_counter()
-                new = self.replan_fn(np.asarray(obs, dtype=float))
-                self.replan_times_s.append(time.perf_counter() - t0)
-                self._last_replan_t = t_s
-                if new is None:
-                    self.replan_failures += 1
-                    self._blocked_pending = True     # try again after the interval
-                else:
-                    self.replans += 1
-                    self.loop.replace_tracking(new)
+        if k % self.every == 0:
+            self.sense(t_s, self.loop.plant.state, obs)
+        new = self.perceiver.step(t_s, obs, self.loop.tracking)
+        if new is not None:
+            self.loop.replace_tracking(new)
