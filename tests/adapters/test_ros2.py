@@ -143,16 +143,19 @@ def test_goal_is_planned_around_an_obstacle_on_a_map(graph, tmp_path, order):
     from the pose once it is known (it once fell back to a straight line through the wall)."""
     start, probe = graph
     grid = tmp_path / "map.txt"
-    # 0.1 m cells, 14 rows (the first line is the top row): a wall at x in [0.5, 0.6] m,
-    # y in [0.1, 0.8] m, straight across the line from the start to the goal
-    rows = ["." * 20 for _ in range(14)]
-    for j in range(6, 13):
+    # 0.1 m cells, 20 rows (the first line is the top row): a wall at x in [0.5, 0.6] m,
+    # y in [0.1, 0.8] m, straight across the line from the start to the goal; 1.2 m above it
+    # (the sim's laser sees the map's border too, and the planner keeps clear of it)
+    rows = ["." * 20 for _ in range(20)]
+    for j in range(12, 19):
         rows[j] = rows[j][:5] + "#" + rows[j][6:]
     grid.write_text("\n".join(rows) + "\n")
     bag = tmp_path / "plan.mcap"
     controller = start("ddmpc.adapters.ros2.controller_node", f"map_file:={grid}", "map_cell_size_m:=0.1",
                        "goal_position_tolerance_m:=0.05", f"bag_path:={bag}")
-    sim_args = ("ddmpc.adapters.ros2.sim_node", "initial_pose:=[0.25, 0.75, 0.0]")
+    # the sim's world is the map (its laser would otherwise show the wall gone, and rightly so)
+    sim_args = ("ddmpc.adapters.ros2.sim_node", "initial_pose:=[0.25, 0.75, 0.0]", f"world_file:={grid}",
+                "world_cell_size_m:=0.1")
     if order == "goal first":
         probe.spin_until(lambda: probe.goal_pub.get_subscription_count() > 0, 30, "the controller")
         _send_goal(probe, 1.0, 0.75, 0.0)
@@ -204,15 +207,33 @@ def test_a_signal_stops_the_robot_with_a_zero_command_and_exit_0(graph, sig):
     ("controller:=nmcp-rti", "controller"), ("robot:=roomba", "robot"), ("weights.q:=[1.0]", "weights.q"),
     ("weights.r:=[-1.0, 1.0]", "weights.r"), ("map_file:=/nonexistent/map.txt", "map"),
     ("reference_speed_mps:=1e9", "reference_speed_mps"), ("cmd_vel_stamped:=3", "cmd_vel_stamped"),
+    ("scan_mount_m:=[1.0]", "scan_mount_m"), ("scan_mount_m:=[1e9, 0.0]", "scan_mount_m"),
+    ("replan_interval_s:=-1.0", "replan_interval_s"), ("local_map_size_m:=1e9", "local_map_size_m"),
 ])
 def test_bad_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
+    _assert_refused("controller", param, field)
+
+
+@pytest.mark.parametrize("param, field", [
+    ("world_file:=/nonexistent/map.yaml", "world_file"), ("world_index:=-1", "world_index"),
+    ("obstacles:=[1.0, 2.0]", "obstacles"), ("obstacles:=[0.0, 0.0, 0.5]", "obstacles"),
+    ("obstacles:=[1.0, 2.0, -0.5]", "obstacles"), ("obstacles:=[1, 2, 300]", "obstacles"),
+    ("obstacles:=fast", "obstacles"), ("obstacles:=[true, false, true]", "obstacles"),
+    ("laser:=velodyne", "laser"), ("laser_range_m:=1e9", "laser_range_m"),
+    ("initial_pose:=[0.0, 0.0]", "initial_pose"), ("rate_hz:=0.0", "rate_hz"),
+])
+def test_bad_sim_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
+    _assert_refused("sim", param, field)
+
+
+def _assert_refused(node: str, param: str, field: str):
     env = {**os.environ, "ROS_DOMAIN_ID": str(_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    proc = subprocess.run([sys.executable, "-m", "ddmpc.adapters.ros2.controller_node", "--ros-args", "-p", param],
+    proc = subprocess.run([sys.executable, "-m", f"ddmpc.adapters.ros2.{node}_node", "--ros-args", "-p", param],
                           capture_output=True, text=True, timeout=60, env=env)
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert lines[0].startswith(f"ddmpc-ros2-controller: error: {field}"), lines[0]
+    assert lines[0].startswith(f"ddmpc-ros2-{node}: error: {field}"), lines[0]
 
 
 def test_path_is_tracked(graph):
@@ -279,3 +300,68 @@ def test_weight_parameter_changes_at_run_time_without_rebuild(graph):
         probe.spin_until(future.done, 10, "the parameter service")
         assert not future.result().results[0].successful, name
     assert probe.status[-1]["weights.q"] == "[50.0, 50.0, 0.5]"     # still running, unchanged
+
+
+def _room(cells_x: int, cells_y: int, cell_m: float):
+    """An empty room with a one-cell wall round it."""
+    from ddmpc.planning import from_array
+
+    occ = np.zeros((cells_x, cells_y), dtype=bool)
+    occ[[0, -1], :] = occ[:, [0, -1]] = True
+    return from_array(occ, cell_m)
+
+
+def test_an_obstacle_the_map_lacks_is_seen_by_the_laser_and_driven_round(graph, tmp_path):
+    """The sim's world has a post that the controller's map (map_server YAML) lacks, beyond
+    the laser's 1 m at the start and on the straight route to the goal: the scan shows it,
+    the controller re-plans and reaches the goal without contact, as the sim's own check of
+    its world says; its status shows the re-plan and the closest return."""
+    from ddmpc.planning.mapfile import save_map_yaml
+
+    start, probe = graph
+    map_yaml = save_map_yaml(_room(32, 20, 0.1), tmp_path / "room.yaml")     # 3.2 x 2.0 m
+    post = (1.9, 1.0, 0.15)
+    sim_status = []
+    probe.create_subscription(DiagnosticStatus, "/ddmpc_sim/status",
+                              lambda m: sim_status.append({kv.key: kv.value for kv in m.values}), 50)
+    start("ddmpc.adapters.ros2.sim_node", f"world_file:={map_yaml}", f"obstacles:=[{post[0]}, {post[1]}, {post[2]}]",
+          "laser_range_m:=1.0", "initial_pose:=[0.4, 1.0, 0.0]")
+    start("ddmpc.adapters.ros2.controller_node", f"map_file:={map_yaml}", "goal_position_tolerance_m:=0.05")
+    probe.wait_for_graph()
+    probe.spin_until(lambda: probe.status and int(probe.status[-1].get("scans", "0")) > 0, 20, "the first scan")
+    _send_goal(probe, 2.8, 1.0, 0.0)
+    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "goal reached", 90, "goal reached")
+    xy = np.array([(x, y) for _, x, y, _ in probe.odom])
+    assert np.hypot(xy[-1, 0] - 2.8, xy[-1, 1] - 1.0) < 0.06
+    assert np.min(np.hypot(xy[:, 0] - post[0], xy[:, 1] - post[1])) > post[2] + 0.105    # the burger's radius
+    probe.spin_until(lambda: len(sim_status) > 0, 5, "the sim's status")
+    assert sim_status[-1]["contact_steps"] == "0" and float(sim_status[-1]["min_clearance_m"]) > 0.0
+    status = probe.status[-1]
+    assert int(status["replans"]) >= 1, status
+    assert float(status["closest_scan_m"]) < 1.0
+
+
+def test_a_map_on_the_map_topic_is_planned_on(graph):
+    """No map_file: the map comes on ``map`` (transient local, published before the controller
+    starts, as map_server does); a goal behind a wall is planned round it."""
+    from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from ddmpc.adapters.ros2.messages import grid_msg
+    from ddmpc.planning import from_array
+
+    start, probe = graph
+    occ = np.zeros((20, 14), dtype=bool)
+    occ[5, 1:9] = True                    # a wall at x in [0.5, 0.6] m, y in [0.1, 0.9] m
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+    pub = probe.create_publisher(OccupancyGridMsg, "map", latched)
+    pub.publish(grid_msg(from_array(occ, 0.1), "odom", probe.get_clock().now().to_msg()))
+    start("ddmpc.adapters.ros2.sim_node", "initial_pose:=[0.25, 0.5, 0.0]", "laser:=none")
+    start("ddmpc.adapters.ros2.controller_node", "goal_position_tolerance_m:=0.05")
+    probe.wait_for_graph()
+    probe.spin_until(lambda: probe.status and "map_obstacles" in probe.status[-1], 20, "the map to arrive")
+    _send_goal(probe, 1.0, 0.5, 0.0)
+    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "goal reached", 90, "goal reached")
+    xy = np.array([(x, y) for _, x, y, _ in probe.odom])
+    crossing = xy[np.abs(xy[:, 0] - 0.55) < 0.03]
+    assert len(crossing) and np.all(crossing[:, 1] > 0.9 + 0.105)     # over the wall's open end

@@ -83,3 +83,26 @@ def test_a_barn_world_from_the_laser_alone_and_it_needs_both_parts():
     assert m["scans"] > 100 and m["closest_scan_m"] < 1.0
     assert run(constraints=False)["collided"]
     assert run(replan=False)["collided"]
+
+
+def test_the_animation_shows_the_map_as_it_grew(tmp_path):
+    """``--animate`` with the laser draws the robot's map at each instant: the first frame knows
+    less of the world than the last (more of it is no longer the unknown grey)."""
+    from PIL import Image
+
+    from ddmpc.adapters.cli import main
+
+    m = tmp_path / "map.txt"
+    m.write_text(TWO_ROUTES + "\n")
+    gif = tmp_path / "nav.gif"
+    assert main(["navigate", "--map", str(m), "--cell-size", "0.5", "--sensing", "lidar", "--lidar-range", "2",
+                 "--animate", str(gif), "--quiet"]) == 0
+    im = Image.open(gif)
+    assert im.n_frames > 10
+
+    def grey_fraction(frame: int) -> float:
+        im.seek(frame)
+        px = np.asarray(im.convert("L"), dtype=int)
+        return float(np.mean(np.abs(px - 0.8 * 255 * 0.85 - 255 * 0.15) < 6))    # the unknown grey over white
+
+    assert grey_fraction(0) > grey_fraction(im.n_frames - 1) + 0.02

@@ -414,34 +414,22 @@ def _cmd_navigate(args) -> int:
         from ddmpc.adapters.plots import animate_run
 
         _ensure_parent(args.animate)
-        animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate, grid=grid)
+        animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate, grid=grid,
+                    perceiver=result.perceiver)
     return 0
-
-
-#: the most cylinders --add-obstacle may add
-MAX_ADDED_OBSTACLES = 1000
 
 
 def _sensing_options(args, robot, grid, start, goal):
     """``(SensingConfig, prior map or None, added obstacles (k, 3))`` from the navigate options."""
-    import numpy as np
-
     from ddmpc.navigation import SensingConfig
+    from ddmpc.navigation.sensing import added_obstacles
     from ddmpc.perception import laser_from_options
     from ddmpc.planning import BarnWorld, load_map
 
-    extra = np.array(args.add_obstacle, dtype=float).reshape(-1, 3)
-    if len(extra) > MAX_ADDED_OBSTACLES:
-        raise ConfigError(f"--add-obstacle: at most {MAX_ADDED_OBSTACLES}, got {len(extra)}")
-    x0, x1, y0, y1 = grid.extent_m
-    for x, y, r in extra:
-        if not 0.0 < r <= 100.0:
-            raise ConfigError(f"--add-obstacle: the radius must be in (0, 100] m, got {r:g}")
-        if not (x0 - 100 <= x <= x1 + 100 and y0 - 100 <= y <= y1 + 100):
-            raise ConfigError(f"--add-obstacle: ({x:g}, {y:g}) is more than 100 m outside the map")
-        for name, p in (("start", start), ("goal", goal)):
-            if np.hypot(p[0] - x, p[1] - y) <= r:
-                raise ConfigError(f"--add-obstacle: {x:g},{y:g},{r:g} covers the {name}")
+    try:
+        extra = added_obstacles(args.add_obstacle, grid.extent_m, (("start", start), ("goal", goal)))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     lidar_opts = (args.lidar, args.lidar_range, args.lidar_beams, args.lidar_fov, args.lidar_rate, args.prior_map)
     if args.sensing == "none":
         if any(o is not None for o in lidar_opts) or args.no_replan:

@@ -128,10 +128,12 @@ def _draw_map(ax, grid) -> None:
                                    grid.cell_size_m, color="0.3"))
 
 
-def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None) -> None:
+def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None, perceiver=None) -> None:
     """Write an animated GIF of the robot (body and heading), its trail and its predicted
-    horizon to ``path`` (over the map ``grid`` when given). The title gives the simulated time
-    and the playback speed; the view holds the whole run, its reference and every prediction."""
+    horizon to ``path`` (over the map ``grid`` when given). With a ``perceiver`` (a run with the
+    laser) the robot's own map is drawn as it grew (black: seen obstacles, white: seen free,
+    grey: unknown), the true world faint beneath it. The title gives the simulated time and
+    the playback speed; the view holds the whole run, its reference and every prediction."""
     pts = [run.states[:, :2], run.predicted[np.isfinite(run.predicted[:, 0, 0])][:, :, :2].reshape(-1, 2)]
     if run.path is not None:
         pts.append(run.path.xy_m)
@@ -146,6 +148,15 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None)
     fig, ax = _figure_for_extent(x0, x1, y0, y1, width_in=7.0, extra_h_in=0.8)
     if grid is not None:
         _draw_map(ax, grid)
+    live_image = None
+    if perceiver is not None and perceiver.map_snapshots:
+        live = perceiver.live
+        lx0, ly0 = live.origin_m
+        nx, ny = live.log_odds.shape
+        live_image = ax.imshow(np.full((ny, nx), 0.8), origin="lower", cmap="gray", vmin=0, vmax=1, alpha=0.85,
+                               interpolation="nearest", zorder=2,
+                               extent=(lx0, lx0 + nx * live.cell_size_m, ly0, ly0 + ny * live.cell_size_m))
+        snapshot_times = np.array([t for t, _, _ in perceiver.map_snapshots])
     if run.path is not None:
         ax.plot(run.path.xy_m[:, 0], run.path.xy_m[:, 1], "k--", lw=1, label="reference path")
     if run.goal is not None:
@@ -155,9 +166,9 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    trail, = ax.plot([], [], "C0", lw=1.5, label="driven")
-    body, = ax.plot([], [], "C0", lw=2)
-    pred, = ax.plot([], [], "C3.-", lw=1, ms=3, label="predicted horizon")
+    trail, = ax.plot([], [], "C0", lw=1.5, label="driven", zorder=3)
+    body, = ax.plot([], [], "C0", lw=2, zorder=3)
+    pred, = ax.plot([], [], "C3.-", lw=1, ms=3, label="predicted horizon", zorder=3)
     ax.legend(loc="upper right", fontsize=8)
     stride = max(1, math.ceil(run.steps / max_frames))
     frames = list(range(0, run.steps, stride))
@@ -170,6 +181,10 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None)
         p = run.predicted[k]
         pred.set_data(p[:, 0], p[:, 1])
         ax.set_title(f"{run.controller}: t = {run.t_s[k]:5.1f} s  (playback x{speed:g})")
+        if live_image is not None:
+            i = max(0, int(np.searchsorted(snapshot_times, run.t_s[k], side="right")) - 1)
+            _, occupied, known = perceiver.map_at(i)
+            live_image.set_data(np.where(occupied, 0.0, np.where(known, 1.0, 0.8)).T)
         return trail, body, pred
 
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)

@@ -33,8 +33,11 @@ class PathFollower:
         self.mode: TrackingMode | None = None
         self.goal_reached = False
 
-    def set_plan(self, path: np.ndarray | PathTable, speed_profile_mps: np.ndarray | None = None) -> None:
-        """Follow ``path``: points ``(n, 2+)`` (a polyline) or a :class:`PathTable`."""
+    def set_plan(self, path: np.ndarray | PathTable, speed_profile_mps: np.ndarray | None = None,
+                 restart: bool = True) -> None:
+        """Follow ``path``: points ``(n, 2+)`` (a polyline) or a :class:`PathTable`.
+        ``restart=False`` (a re-planned route to the same goal, mid-drive): the controller keeps
+        its warm start instead of being reset."""
         if not isinstance(path, PathTable):
             from ddmpc.planning import polyline_path
 
@@ -46,7 +49,8 @@ class PathFollower:
             except ValueError:
                 raise ValueError("plan: all points coincide") from None
         self._start(PathTracking(path, self.speed_mps, self.controller.robot.wheel_base_m,
-                                 goal_tolerance_m=self.position_tolerance_m, speed_profile_mps=speed_profile_mps))
+                                 goal_tolerance_m=self.position_tolerance_m, speed_profile_mps=speed_profile_mps),
+                    restart)
 
     def set_goal(self, pose) -> None:
         """Drive to ``pose`` ``(3,)`` ``[x_m, y_m, theta_rad]`` and stop there."""
@@ -56,10 +60,11 @@ class PathFollower:
     def cancel(self) -> None:
         self.mode = None
 
-    def _start(self, mode: TrackingMode) -> None:
+    def _start(self, mode: TrackingMode, restart: bool = True) -> None:
         self.mode = mode
         self.goal_reached = False
-        self.controller.reset()
+        if restart:
+            self.controller.reset()
 
     def compute_velocity_commands(self, pose, t_s: float = 0.0) -> tuple[float, float, StepRecord | None, object]:
         """``(v_mps, omega_radps, record, window)`` for the measured ``pose`` ``(3,)``; zero with no

@@ -1,8 +1,9 @@
 """Navigation in grid worlds: route planning with the hacks, obstacle-aware MPC, collision checks."""
 
 from ddmpc.navigation.footprint import Footprint
-from ddmpc.navigation.sensing import SENSING_MODES, SensingConfig
-from ddmpc.navigation.navigator import HACKS, NavConfig, NavPlan, NavResult, navigate, parse_hacks, plan_route
+from ddmpc.navigation.sensing import SENSING_MODES, Perceiver, SensingConfig
+from ddmpc.navigation.navigator import (HACKS, NAV_CONTROLLERS, NavConfig, NavPlan, NavResult, ObstacleSelector,
+                                       controller_spec, navigate, parse_hacks, plan_route)
 
-__all__ = ["Footprint", "HACKS", "NavConfig", "NavPlan", "NavResult", "navigate", "parse_hacks", "plan_route",
-           "SENSING_MODES", "SensingConfig"]
+__all__ = ["Footprint", "HACKS", "NAV_CONTROLLERS", "NavConfig", "NavPlan", "NavResult", "ObstacleSelector",
+           "Perceiver", "controller_spec", "navigate", "parse_hacks", "plan_route", "SENSING_MODES", "SensingConfig"]

@@ -26,6 +26,7 @@ a separate switch, ``obstacle_avoidance``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -55,7 +56,8 @@ from ddmpc.planning import (
 from ddmpc.reference import PathTracking
 from ddmpc.sim import ClosedLoop, PlantConfig, RunResult
 
-__all__ = ["HACKS", "NavConfig", "NavPlan", "NavResult", "plan_route", "navigate", "parse_hacks"]
+__all__ = ["HACKS", "NAV_CONTROLLERS", "NavConfig", "NavPlan", "NavResult", "ObstacleSelector", "controller_spec",
+           "plan_route", "navigate", "parse_hacks"]
 
 HACKS = ("resolution", "corrective", "adaptive")
 NAV_CONTROLLERS = ("nmpc-rti", "nmpc-ms", "lmpc", "pure-pursuit")
@@ -246,7 +248,7 @@ def corner_radii(grid: OccupancyGrid, vertices: np.ndarray, angles: np.ndarray, 
     return radii
 
 
-def _controller_spec(cfg: NavConfig, fp: Footprint) -> dict:
+def controller_spec(cfg: NavConfig, fp: Footprint) -> dict:
     """The registry spec of the navigation controller: the footprint's circles and the
     obstacle constraints (rows in the dense QP, or circles in the NLP) on top of the weights."""
     w = cfg.weights
@@ -341,7 +343,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         return PathTracking(plan.path, float(np.max(plan.speed_mps)), robot.wheel_base_m, goal_tolerance_m=tol,
                             speed_profile_mps=plan.speed_mps, arrival_radius_m=arrival_radius_m)
 
-    controller = build_controller(_controller_spec(cfg, fp), robot, cfg.dt_s)
+    controller = build_controller(controller_spec(cfg, fp), robot, cfg.dt_s)
     supervisors = []
     adaptive = None
     if "adaptive" in cfg.hacks and hasattr(controller, "set_weights"):
@@ -358,10 +360,14 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     perceiver = None
     t_plan = time.perf_counter()
     if sensing:
+        # the MPC keeps each return's disc clear, so the route keeps that much more room too
+        # (a route nearer than the MPC may go stalls the robot at the corners)
+        plan_cfg = sensed_planning(cfg)
+
         def replan(pose):
             try:
-                p = plan_route(live.planning_grid(), pose[:2], goal_xy, robot, cfg,
-                               free_start_m=fp.bounding_radius_m + cfg.inflation_margin_m)
+                p = plan_route(live.planning_grid(), pose[:2], goal_xy, robot, plan_cfg,
+                               free_start_m=fp.bounding_radius_m + plan_cfg.inflation_margin_m)
             except PlanningError:
                 return None
             plans.append(p)
@@ -369,10 +375,11 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
 
         prior_circles = prior.circles if prior is not None and prior.circles is not None else np.zeros((0, 3))
         perceiver = Perceiver(cfg.sensing, live, replan, selector, prior_circles,
-                              inflate_m=fp.inscribed_radius_m + cfg.inflation_margin_m, reach_m=reach)
+                              inflate_m=fp.inscribed_radius_m + plan_cfg.inflation_margin_m, reach_m=reach)
         laser = SimulatedLaser(perceiver, LaserWorld.from_grid(grid, extra), cfg.sensing.laser, cfg.dt_s, seed)
         laser.sense(0.0, start_pose, start_pose)           # look before planning
-        plan = plan_route(live.planning_grid(), start_pose[:2], goal_xy, robot, cfg)
+        plan = plan_route(live.planning_grid(), start_pose[:2], goal_xy, robot, plan_cfg,
+                          free_start_m=fp.bounding_radius_m + plan_cfg.inflation_margin_m)
     else:
         plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
     plan_time = time.perf_counter() - t_plan
@@ -421,6 +428,12 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         metrics["replans"] = 0
     metrics["added_obstacles"] = int(len(extra))
     return NavResult(run, plan, metrics, controller, plans, perceiver, extra)
+
+
+def sensed_planning(cfg: NavConfig) -> NavConfig:
+    """The configuration to plan on a sensed map with: the inflation grown by the radius of the
+    returns' discs that the MPC keeps clear."""
+    return dataclasses.replace(cfg, inflation_margin_m=cfg.inflation_margin_m + cfg.sensing.return_radius_m)
 
 
 def _map_geometry(grid: OccupancyGrid, cell_size_m: float) -> OccupancyGrid:

@@ -21,9 +21,35 @@ import numpy as np
 from ddmpc.perception import LASER_PRESETS, LaserConfig, LaserWorld, LogOddsMap, cast_scan
 from ddmpc.planning import square_distances
 
-__all__ = ["SENSING_MODES", "SensingConfig", "Perceiver", "SimulatedLaser"]
+__all__ = ["SENSING_MODES", "MAX_ADDED_OBSTACLES", "SensingConfig", "Perceiver", "SimulatedLaser", "added_obstacles"]
 
 SENSING_MODES = ("none", "lidar")
+#: the most cylinders a run may add to the true world
+MAX_ADDED_OBSTACLES = 1000
+
+
+def added_obstacles(values, extent_m, keep_free=(), name: str = "--add-obstacle") -> np.ndarray:
+    """Cylinders ``(k, 3)`` ``[x_m, y_m, r_m]`` to add to the true world, from ``values``
+    (``k`` triples, or a flat list of ``3 k`` numbers), checked: at most
+    ``MAX_ADDED_OBSTACLES``, radius in (0, 100] m, within 100 m of the map's ``extent_m``
+    ``(x0, x1, y0, y1)``, none covering a point of ``keep_free`` (the start, the goal).
+    Raises ValueError naming ``name``."""
+    flat = np.asarray(values if values is not None else [], dtype=float).reshape(-1)
+    if len(flat) % 3:
+        raise ValueError(f"{name}: must be x, y, r triples, got {len(flat)} numbers")
+    extra = flat.reshape(-1, 3)
+    if len(extra) > MAX_ADDED_OBSTACLES:
+        raise ValueError(f"{name}: at most {MAX_ADDED_OBSTACLES}, got {len(extra)}")
+    x0, x1, y0, y1 = extent_m
+    for x, y, r in extra:
+        if not 0.0 < r <= 100.0:
+            raise ValueError(f"{name}: the radius must be in (0, 100] m, got {r:g}")
+        if not (x0 - 100 <= x <= x1 + 100 and y0 - 100 <= y <= y1 + 100):
+            raise ValueError(f"{name}: ({x:g}, {y:g}) is more than 100 m outside the map")
+        for what, p in keep_free:
+            if math.hypot(p[0] - x, p[1] - y) <= r:
+                raise ValueError(f"{name}: {x:g},{y:g},{r:g} covers the {what}")
+    return extra
 
 
 @dataclass(frozen=True)
@@ -38,6 +64,10 @@ class SensingConfig:
     map_resolution_m : cell size of the robot's map (a prior map is resampled onto it); at
         most the world map's own cell size.
     check_ahead_m : how far along the route a newly seen obstacle is looked for.
+    return_radius_m : each return the MPC avoids is a disc of this radius, not a point: it
+        covers the surface between neighbouring returns and the flank of an obstacle that the
+        laser has only seen from the front (a robot turning past it meets that flank). At 0
+        the Jackal brushed 3 of the 150 BARN worlds by 1-5 mm; at 0.02 m none.
     """
 
     mode: str = "none"
@@ -47,6 +77,7 @@ class SensingConfig:
     replan_interval_s: float = 0.5
     check_ahead_m: float = 4.0
     map_resolution_m: float = 0.05
+    return_radius_m: float = 0.01
 
     def __post_init__(self) -> None:
         if self.mode not in SENSING_MODES:
@@ -55,6 +86,8 @@ class SensingConfig:
             raise ValueError("sensing.map_resolution_m: must be in [0.01, 1] m")
         if not (0.0 <= self.replan_interval_s <= 60.0):
             raise ValueError("sensing.replan_interval_s: must be in [0, 60] s")
+        if not (0.0 <= self.return_radius_m <= 1.0):
+            raise ValueError("sensing.return_radius_m: must be in [0, 1] m")
 
     @property
     def enabled(self) -> bool:
@@ -83,6 +116,7 @@ class Perceiver:
         self.inflate_m = inflate_m
         self.reach_m = reach_m
         self.scans: list = []        # spread over the run, for the figure
+        self.map_snapshots: list = []   # (time_s, packed occupied, packed known), as the scans
         self.scan_times_s: list[float] = []
         self.map_times_s: list[float] = []
         self.replan_times_s: list[float] = []
@@ -105,14 +139,24 @@ class Perceiver:
         self.closest_m = min(self.closest_m, scan.closest_m())
         if (len(self.scan_times_s) - 1) % self._keep_every == 0:
             self.scans.append(scan)
+            # the map as it stood, for the animation: two packed bit planes (a BARN map is 5 kB)
+            self.map_snapshots.append((float(scan.time_s), np.packbits(self.live.occupied), np.packbits(self.live.known)))
             if len(self.scans) > self.KEEP_SCANS:
                 self.scans = self.scans[::2]
+                self.map_snapshots = self.map_snapshots[::2]
                 self._keep_every *= 2
         if self.selector is not None:
             self.refresh_obstacles(scan.pose[:2])
         if flipped:
             self._blocked_pending = True
         return flipped
+
+    def map_at(self, k: int) -> tuple[float, np.ndarray, np.ndarray]:
+        """Snapshot ``k``: ``(time_s, occupied, known)``, the bool planes of the live map then."""
+        t, occ, known = self.map_snapshots[k]
+        n = self.live.log_odds.size
+        shape = self.live.log_odds.shape
+        return t, np.unpackbits(occ, count=n).reshape(shape).astype(bool), np.unpackbits(known, count=n).reshape(shape).astype(bool)
 
     def refresh_obstacles(self, xy) -> None:
         """The controller's obstacles: what the map knows within reach. Done after each scan
@@ -121,7 +165,8 @@ class Perceiver:
         if not self.cfg.constraints:
             self.selector.circles = self.prior_circles
             return
-        sensed = self.live.obstacle_points(xy, self.reach_m, prior_cells=not len(self.prior_circles))
+        sensed = self.live.obstacle_points(xy, self.reach_m, prior_cells=not len(self.prior_circles),
+                                           point_radius_m=self.cfg.return_radius_m)
         self.selector.circles = np.vstack([self.prior_circles, sensed]) if len(self.prior_circles) else sensed
 
     def route_blocked(self, tracking, xy) -> bool:

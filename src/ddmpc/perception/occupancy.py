@@ -105,17 +105,18 @@ class LogOddsMap:
         bi, bj = self.box(lo_xy, hi_xy)
         return np.argwhere(self.log_odds[bi, bj] > self._threshold) + [bi.start, bj.start]
 
-    def obstacle_points(self, xy, reach_m: float, prior_cells: bool = True) -> np.ndarray:
+    def obstacle_points(self, xy, reach_m: float, prior_cells: bool = True, point_radius_m: float = 0.0) -> np.ndarray:
         """Obstacle circles ``(k, 3)`` within ``reach_m`` of ``xy``: the mean return of each
-        occupied cell that has returns (radius 0), and (with ``prior_cells``) for obstacle
-        cells that no return has confirmed (the prior map's), the circles that cover them."""
+        occupied cell that has returns (a disc of ``point_radius_m``), and (with
+        ``prior_cells``) for obstacle cells that no return has confirmed (the prior map's),
+        the circles that cover them."""
         xy = np.asarray(xy, dtype=float)
         bi, bj = self.box(xy - reach_m, xy + reach_m)
         sub = self.log_odds[bi, bj] > self._threshold     # the box only, not the whole map
         count = self.hit_count[bi, bj]
         seen = sub & (count > 0)
         pts = self.hit_sum[bi, bj][seen] / count[seen][:, None]
-        out = [np.column_stack([pts, np.zeros(len(pts))])]
+        out = [np.column_stack([pts, np.full(len(pts), float(point_radius_m))])]
         unseen = sub & (count == 0)
         if prior_cells and unseen.any():
             out.append(cell_circles(np.argwhere(unseen) + [bi.start, bj.start], self.origin_m, self.cell_size_m))

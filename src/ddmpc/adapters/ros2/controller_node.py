@@ -1,11 +1,22 @@
 """``ddmpc-ros2-controller``: a ddmpc MPC as a ROS 2 node for TurtleBot3-class robots.
 
-Subscribes ``odom`` (nav_msgs/Odometry), ``plan`` (nav_msgs/Path: path tracking) and
-``goal_pose`` (geometry_msgs/PoseStamped: point tracking, or planning with A* when
-``map_file`` is set); publishes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with
-``cmd_vel_stamped``), ``~/predicted_path`` and ``~/reference_path`` (nav_msgs/Path) and
-``~/status`` (diagnostic_msgs/DiagnosticStatus). The controller (and its solver) is built
-once at start-up; the control loop runs on a timer at ``1 / dt_s``.
+Subscribes ``odom`` (nav_msgs/Odometry), ``plan`` (nav_msgs/Path: path tracking),
+``goal_pose`` (geometry_msgs/PoseStamped: point tracking, or planning with A* when there is a
+map), ``scan`` (sensor_msgs/LaserScan, sensor-data QoS) and ``map`` (nav_msgs/OccupancyGrid,
+transient-local QoS, as map_server latches it); publishes ``cmd_vel`` (geometry_msgs/Twist,
+or TwistStamped with ``cmd_vel_stamped``), ``~/predicted_path`` and ``~/reference_path``
+(nav_msgs/Path) and ``~/status`` (diagnostic_msgs/DiagnosticStatus). The controller (and its
+solver) is built once at start-up; the control loop runs on a timer at ``1 / dt_s``.
+
+Sensing (the same :class:`~ddmpc.navigation.Perceiver` as ``ddmpc navigate --sensing
+lidar``): each scan is folded into the robot's log-odds map at the latest odometry pose; the
+MPC's obstacle constraints are what that map knows near the robot (the map's obstacles and
+the scan's returns); a planned route that newly seen obstacles block is re-planned on the
+live map, at most every ``replan_interval_s``. The map is ``map_file`` (ASCII, PNG, npy or
+map_server YAML) or the last ``map`` message (which replaces what was seen); with neither, a
+``local_map_size_m`` square round the first pose (goals are then driven to directly, the scan
+keeping the robot clear). ``~/status`` reports ``replans``, ``scans`` and
+``closest_scan_m``.
 
 Safety: stale odometry -> zero command and a throttled warning; goal reached -> zero
 command; a goal that needs planning (``map_file``) but arrives before the first odometry is
@@ -22,15 +33,20 @@ import math
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import LaserScan
 
 from ddmpc.adapters.ros2.messages import (
     array_to_path,
+    grid_from_msg,
     make_twist,
     path_to_array,
     pose_from_odometry,
+    scan_from_msg,
     yaw_from_quaternion,
 )
 from ddmpc.adapters.ros2.params import declare, declare_robot
@@ -74,6 +90,22 @@ class ControllerNode(Node):
         self.stamped = p("cmd_vel_stamped", False, "publish TwistStamped instead of Twist", read_only=True)
         self.map_file = p("map_file", "", "optional ASCII/PNG/.npy map: goals are then planned with A*", read_only=True)
         self.map_cell_m = p("map_cell_size_m", 0.05, "cell size of map_file (m)", lo=0.001, hi=10.0, read_only=True)
+        self.avoid = p("obstacle_avoidance", True, "obstacle constraints in the MPC from the map and the scan",
+                       read_only=True)
+        self.scan_frame = p("scan_frame_id", "base_scan", "frame of the scans (others are ignored)", read_only=True)
+        from ddmpc.perception import LASER_PRESETS
+
+        mount = p("scan_mount_m", list(LASER_PRESETS[self.robot.name].mount_m) if self.robot.name in LASER_PRESETS
+                  else [0.0, 0.0], "position [x_m, y_m] of the scan frame in the robot's frame", read_only=True)
+        self.replan_interval_s = p("replan_interval_s", 0.5, "shortest time between two re-plans (s)", lo=0.0,
+                                   hi=60.0, read_only=True)
+        self.local_map_m = p("local_map_size_m", 20.0, "side of the map round the first pose when no map is "
+                             "given (m)", lo=1.0, hi=200.0, read_only=True)
+        self.map_unknown_occupied = p("map_unknown_occupied", True, "unknown cells of a map are obstacles",
+                                      read_only=True)
+        if len(mount) != 2 or not all(math.isfinite(v) and abs(v) <= 10.0 for v in mount):
+            raise ValueError(f"scan_mount_m: must be 2 finite numbers within 10 m, got {list(mount)!r}")
+        self.scan_mount_m = (float(mount[0]), float(mount[1]))
         self.bag_path = p("bag_path", "", "if set, record odom, cmd_vel, plan and predictions to this MCAP file",
                           read_only=True)
         if kind not in CONTROLLERS:
@@ -83,9 +115,17 @@ class ControllerNode(Node):
             if problem:
                 raise ValueError(problem)
         weights = MpcWeights(q=tuple(q), r=tuple(r), r_delta=tuple(rd))
-        self.controller = build_controller({"type": kind, "horizon": horizon,
-                                            "weights": {"q": list(weights.q), "r": list(weights.r),
-                                                        "r_delta": list(weights.r_delta)}}, self.robot, self.dt_s)
+        from ddmpc.navigation import NAV_CONTROLLERS, Footprint, NavConfig, controller_spec
+
+        self.footprint = Footprint.for_robot(self.robot)
+        self.nav_cfg = NavConfig(controller=kind if kind in NAV_CONTROLLERS else "nmpc-rti", horizon=horizon,
+                                 dt_s=self.dt_s, hacks=(), weights=weights, footprint=self.footprint)
+        if self.avoid and kind in NAV_CONTROLLERS:
+            spec = controller_spec(self.nav_cfg, self.footprint)    # navigation's obstacle-aware spec
+        else:
+            spec = {"type": kind, "horizon": horizon,
+                    "weights": {"q": list(weights.q), "r": list(weights.r), "r_delta": list(weights.r_delta)}}
+        self.controller = build_controller(spec, self.robot, self.dt_s)
         self.weights = weights
         self.follower = PathFollower(self.controller, speed, pos_tol, yaw_tol)
         self.grid = None
@@ -109,10 +149,20 @@ class ControllerNode(Node):
         self.create_subscription(Odometry, "odom", self._on_odom, 10)
         self.create_subscription(Path, "plan", self._on_plan, 10)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
+        self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(OccupancyGridMsg, "map", self._on_map, latched)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.state: np.ndarray | None = None
         self.pending_goal: np.ndarray | None = None
         self.last_odom_ns: int | None = None
+        self.goal: np.ndarray | None = None          # the planned goal (for re-planning)
+        self.perceiver = None
+        self.selector = None
+        self._refreshed_xy: np.ndarray | None = None
+        if self.grid is not None:
+            self._start_sensing(self.grid, self.grid)
         self.timer = self.create_timer(self.dt_s, self._tick)
         self.get_logger().info(f"ddmpc controller: {self.controller.name} on {self.robot.name}, N={horizon}, "
                                f"dt={self.dt_s} s, frame '{self.frame_id}'")
@@ -124,6 +174,81 @@ class ControllerNode(Node):
                                       throttle_duration_sec=2.0)
             return False
         return True
+
+    # --- sensing -------------------------------------------------------------------------
+    def _start_sensing(self, geometry, prior) -> None:
+        """A live map on ``geometry``'s cells seeded with ``prior`` (or empty), the perceiver
+        that keeps it, and the selector that hands its obstacles to the controller."""
+        from ddmpc.navigation import ObstacleSelector, Perceiver, SensingConfig
+        from ddmpc.perception import LogOddsMap
+
+        cfg = self.nav_cfg
+        live = LogOddsMap.like(geometry, prior)
+        reach = self.robot.max_wheel_speed_mps * cfg.horizon * cfg.dt_s + self.footprint.bounding_radius_m + 0.5
+        if self.avoid and hasattr(self.controller, "set_obstacles"):
+            limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
+            self.selector = ObstacleSelector(np.zeros((0, 3)), self.footprint, cfg.safety_margin_m, reach, limit)
+        self.perceiver = Perceiver(SensingConfig(mode="lidar", replan_interval_s=self.replan_interval_s), live,
+                                   self._replan, self.selector, np.zeros((0, 3)),
+                                   inflate_m=self.footprint.inscribed_radius_m + cfg.inflation_margin_m,
+                                   reach_m=reach)
+        self._refreshed_xy = None
+
+    @property
+    def _free_start_m(self) -> float:
+        return self.footprint.bounding_radius_m + self.nav_cfg.inflation_margin_m
+
+    def _planning_grid(self):
+        return self.perceiver.live.planning_grid() if self.perceiver is not None else self.grid
+
+    def _replan(self, pose):
+        """A route from ``pose`` to the goal on the live map, or None (the perceiver counts it)."""
+        from ddmpc.navigation import plan_route
+        from ddmpc.planning import PlanningError
+
+        if self.goal is None or self.grid is None:
+            return None
+        try:
+            return plan_route(self._planning_grid(), pose[:2], self.goal[:2], self.robot, self.nav_cfg,
+                              free_start_m=self._free_start_m)
+        except PlanningError as exc:
+            self.get_logger().warning(f"re-plan failed: {exc}", throttle_duration_sec=2.0)
+            return None
+
+    def _on_map(self, msg: OccupancyGridMsg) -> None:
+        try:
+            grid = grid_from_msg(msg, self.map_unknown_occupied)
+        except ValueError as exc:
+            self.get_logger().warning(f"ignoring {exc}", throttle_duration_sec=2.0)
+            return
+        if not self._frame_ok(msg.header.frame_id, "map"):
+            return
+        self.grid = grid
+        self._start_sensing(grid, grid)        # a new map replaces what was seen
+        self.get_logger().info(f"map: {grid.shape[0]}x{grid.shape[1]} cells of {grid.cell_size_m:g} m")
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        if self.state is None:
+            return                           # a scan is placed at the robot's pose: none yet
+        if msg.header.frame_id and msg.header.frame_id != self.scan_frame:
+            self.get_logger().warning(f"ignoring scan in frame '{msg.header.frame_id}' (expected "
+                                      f"'{self.scan_frame}')", throttle_duration_sec=2.0)
+            return
+        try:
+            scan = scan_from_msg(msg, self.scan_mount_m)
+        except ValueError as exc:
+            self.get_logger().warning(f"ignoring {exc}", throttle_duration_sec=2.0)
+            return
+        if self.perceiver is None:
+            # no map: a square round the first pose (the robot stays clear of what it sees)
+            from ddmpc.planning import OccupancyGrid
+
+            cell = self.nav_cfg.sensing.map_resolution_m
+            n = int(math.ceil(self.local_map_m / cell))
+            self._start_sensing(OccupancyGrid(np.zeros((n, n), dtype=bool), cell,
+                                              self.state[:2] - 0.5 * n * cell), None)
+        self.perceiver.observe(scan, self.state)
+        self._refreshed_xy = self.state[:2].copy()
 
     def _on_odom(self, msg: Odometry) -> None:
         state = pose_from_odometry(msg)
@@ -146,6 +271,7 @@ class ControllerNode(Node):
             self.get_logger().warning(f"ignoring {exc}")
             return
         self.pending_goal = None
+        self.goal = None                     # a plan from outside is not re-planned here
         self._record_plan()
         self.get_logger().info(f"new plan: {len(msg.poses)} poses, {self.follower.mode.path.length_m:.2f} m")
 
@@ -168,15 +294,19 @@ class ControllerNode(Node):
 
     def _accept_goal(self, goal: np.ndarray) -> None:
         self.pending_goal = None
+        self.goal = None
         if self.grid is not None:
-            from ddmpc.navigation import NavConfig, plan_route
+            from ddmpc.navigation import plan_route
             from ddmpc.planning import PlanningError
 
             try:
-                plan = plan_route(self.grid, self.state[:2], goal[:2], self.robot, NavConfig(hacks=()))
+                # the robot may stand within the inflation of what it sees (a wall beside it): it may leave
+                plan = plan_route(self._planning_grid(), self.state[:2], goal[:2], self.robot, self.nav_cfg,
+                                  free_start_m=self._free_start_m)
             except PlanningError as exc:
                 self.get_logger().error(f"goal rejected: {exc}")
                 return
+            self.goal = goal
             self.follower.set_plan(plan.path, plan.speed_mps)
             self._record_plan()
         else:
@@ -230,6 +360,11 @@ class ControllerNode(Node):
                            "weights.r_delta": sw.r_delta[0].tolist()})
         if hasattr(self.controller, "build_count"):
             values["solver_builds"] = self.controller.build_count
+        if self.perceiver is not None:
+            pc = self.perceiver
+            values.update(replans=pc.replans, replan_failures=pc.replan_failures, scans=len(pc.scan_times_s),
+                          closest_scan_m=f"{pc.closest_m:.3f}" if math.isfinite(pc.closest_m) else "inf",
+                          map_obstacles=len(self.selector.circles) if self.selector is not None else 0)
         msg.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         self.pub_status.publish(msg)
 
@@ -242,6 +377,8 @@ class ControllerNode(Node):
             self._status(DiagnosticStatus.WARN, "stale odometry")
             return
         state = self.state
+        if self.perceiver is not None:
+            self._sense_tick(now * 1e-9, state)
         was_reached = self.follower.goal_reached
         v, omega, record, window = self.follower.compute_velocity_commands(state)
         self._publish(v, omega)
@@ -262,6 +399,22 @@ class ControllerNode(Node):
         level = DiagnosticStatus.OK if not record.status.is_fallback else DiagnosticStatus.WARN
         self._status(level, record.status.name, solve_time_ms=f"{record.solve_time_s * 1e3:.3f}",
                      fallback_reason=record.message)
+
+    def _sense_tick(self, t_s: float, state: np.ndarray) -> None:
+        """Before the controller: re-plan a blocked route, and keep the obstacles near the
+        robot (after each scan, or every 0.25 m driven when no scans come: a map alone)."""
+        if self.follower.mode is not None and self.goal is not None and not self.follower.goal_reached:
+            plan = self.perceiver.step(t_s, state, self.follower.mode)
+            if plan is not None:
+                self.follower.set_plan(plan.path, plan.speed_mps, restart=False)
+                self._record_plan()
+                self.get_logger().info(f"re-planned round a newly seen obstacle: {plan.path.length_m:.2f} m")
+        if self.selector is None:
+            return
+        if self._refreshed_xy is None or np.hypot(*(state[:2] - self._refreshed_xy)) > 0.25:
+            self.perceiver.refresh_obstacles(state[:2])
+            self._refreshed_xy = state[:2].copy()
+        self.selector(t_s, state, None, self.controller)
 
     def stop(self) -> None:
         """Publish a zero command and close the bag (called on shutdown, SIGINT and SIGTERM

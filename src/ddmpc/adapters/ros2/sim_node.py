@@ -4,22 +4,37 @@ graph without hardware or Gazebo.
 Subscribes ``cmd_vel`` (Twist, or TwistStamped with ``cmd_vel_stamped``), integrates the
 kinematic plant (RK4, wheel limits, optional noise and delay) and publishes ``odom``
 (nav_msgs/Odometry) at ``rate_hz``. A command older than ``cmd_timeout_s`` counts as zero.
+
+The world: ``world_file`` (any map ddmpc reads: ASCII, PNG, npy, map_server YAML, a BARN
+file with ``world_index``) plus ``obstacles`` (``[x, y, r, ...]`` cylinders that no map
+shows). The laser (``laser``: a preset, by default the robot's own, or ``none``) is cast
+from the *true* pose into that world and published on ``scan`` (sensor_msgs/LaserScan,
+sensor-data QoS, frame ``scan_frame_id``) at the laser's rate. ``~/status`` reports the
+footprint's clearance to the world, and the contacts, as the evaluation counts them.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import LaserScan
 
-from ddmpc.adapters.ros2.messages import odometry_msg
+from ddmpc.adapters.ros2.messages import odometry_msg, scan_msg
 from ddmpc.adapters.ros2.params import declare, declare_robot
 from ddmpc.adapters.ros2.runtime import run_node
 from ddmpc.model import twist_to_wheels, wheels_to_twist
 from ddmpc.sim import KinematicPlant, PlantConfig
 
 __all__ = ["SimNode", "main"]
+
+#: ``~/status`` goes out every this many integration steps
+_STATUS_EVERY = 10
 
 
 class SimNode(Node):
@@ -36,14 +51,82 @@ class SimNode(Node):
         self.frame_id = p("frame_id", "odom", "odometry frame", read_only=True)
         self.child_frame_id = p("child_frame_id", "base_footprint", "robot frame", read_only=True)
         stamped = p("cmd_vel_stamped", False, "subscribe TwistStamped instead of Twist", read_only=True)
+        world_file = p("world_file", "", "the true world: any map ddmpc reads (empty: open space)", read_only=True)
+        world_cell = p("world_cell_size_m", 0.05, "cell size of an ASCII/PNG/npy world_file (m)", lo=0.001, hi=100.0,
+                       read_only=True)
+        world_index = p("world_index", 0, "the world of a BARN world_file", lo=0, hi=100_000, read_only=True)
+        from ddmpc.perception import LASER_PRESETS
+
+        laser_name = p("laser", self.robot.name if self.robot.name in LASER_PRESETS else "none",
+                       f"laser preset ({', '.join(LASER_PRESETS)}) or none", read_only=True)
+        laser_range = p("laser_range_m", 0.0, "the laser's maximum range (m); 0: the preset's", lo=0.0, hi=1000.0,
+                        read_only=True)
+        self.scan_frame = p("scan_frame_id", "base_scan", "frame of the published scans", read_only=True)
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
+            raise ValueError(f"initial_pose: must be 3 finite numbers [x_m, y_m, theta_rad], got {list(pose)!r}")
+        self._load_world(world_file, world_cell, world_index, pose)
+        self.laser = None
+        if laser_name != "none":
+            if laser_name not in LASER_PRESETS:
+                raise ValueError(f"laser: unknown {laser_name!r}, allowed: {', '.join(LASER_PRESETS)}, none")
+            from ddmpc.perception import LaserWorld
+
+            from ddmpc.perception import laser_from_options
+
+            try:
+                self.laser = laser_from_options(laser_name, laser_range or None)
+            except ValueError as exc:                  # named after the CLI option
+                raise ValueError(f"laser_range_m: {str(exc).split(': ', 1)[-1]}") from None
+            self.laser_world = (LaserWorld.from_grid(self.world, self.obstacles) if self.world is not None
+                                else LaserWorld(self.obstacles))
+            self.scan_rng = np.random.default_rng(int(seed) + 1)
         self.plant = KinematicPlant(self.robot, PlantConfig(substeps=2, measurement_noise_std=tuple(noise),
                                                             delay_steps=int(delay)), 1.0 / rate)
         self.plant.reset(np.array(pose, dtype=float), seed=int(seed))
+        from ddmpc.navigation import Footprint
+
+        self.footprint = Footprint.for_robot(self.robot)
+        self.min_clearance_m = math.inf
+        self.contacts = 0
+        self._k = 0
         self.command = np.zeros(2)
         self.last_cmd_ns: int | None = None
         self.pub = self.create_publisher(Odometry, "odom", 10)
+        self.pub_scan = self.create_publisher(LaserScan, "scan", qos_profile_sensor_data)
+        self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", 10)
         self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd, 10)
         self.timer = self.create_timer(1.0 / rate, self._tick)
+        if self.laser is not None:
+            self.scan_timer = self.create_timer(1.0 / self.laser.rate_hz, self._scan)
+
+    def _load_world(self, world_file: str, cell_m: float, index: int, pose) -> None:
+        """The true world (``self.world`` grid or None) and the added cylinders."""
+        from ddmpc.navigation.sensing import added_obstacles
+        from ddmpc.planning import BarnWorld, load_map
+
+        self.world = None
+        if world_file:
+            loaded = load_map(world_file, cell_size_m=cell_m, world=index, option="world_file")
+            self.world = loaded.grid if isinstance(loaded, BarnWorld) else loaded
+        extent = self.world.extent_m if self.world is not None else (pose[0], pose[0], pose[1], pose[1])
+        from rcl_interfaces.msg import ParameterDescriptor
+
+        # dynamically typed: [1, 2, 0.5] arrives as integers or doubles, and anything else is
+        # refused below with the parameter's name, not by rclpy with a traceback
+        raw = self.declare_parameter("obstacles", None, ParameterDescriptor(
+            description="cylinders no map shows [x_m, y_m, r_m, ...]", read_only=True, dynamic_typing=True)).value
+        raw = [] if raw is None else raw
+        if isinstance(raw, (str, bytes, bool, int, float)) or any(isinstance(v, (bool, str, bytes)) for v in raw):
+            raise ValueError(f"obstacles: must be a list of numbers [x_m, y_m, r_m, ...], got {raw!r}")
+        values = [float(v) for v in raw]
+        self.obstacles = added_obstacles(values, extent, (("initial_pose", pose),), name="obstacles")
+
+    def clearance_m(self, state) -> float:
+        """The footprint's clearance to the true world (negative: in contact)."""
+        c = self.footprint.clearance_to_circles(state, self.obstacles) if len(self.obstacles) else math.inf
+        if self.world is not None:
+            c = min(c, self.footprint.clearance(state, self.world))
+        return c
 
     def _on_cmd(self, msg) -> None:
         twist = msg.twist if isinstance(msg, TwistStamped) else msg
@@ -54,6 +137,13 @@ class SimNode(Node):
         self.command = twist_to_wheels([v, w], self.robot.wheel_base_m)
         self.last_cmd_ns = self.get_clock().now().nanoseconds
 
+    def _scan(self) -> None:
+        from ddmpc.perception import cast_scan
+
+        now = self.get_clock().now()
+        scan = cast_scan(self.laser_world, self.plant.state, self.laser, now.nanoseconds * 1e-9, self.scan_rng)
+        self.pub_scan.publish(scan_msg(scan, self.scan_frame, now.to_msg()))
+
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
         fresh = self.last_cmd_ns is not None and (now - self.last_cmd_ns) * 1e-9 <= self.cmd_timeout_s
@@ -61,6 +151,19 @@ class SimNode(Node):
         v, w = wheels_to_twist(wheels, self.robot.wheel_base_m)
         self.pub.publish(odometry_msg(self.plant.measure(), v, w, self.frame_id, self.child_frame_id,
                                       self.get_clock().now().to_msg()))
+        if self.world is None and not len(self.obstacles):
+            return
+        clearance = self.clearance_m(self.plant.state)
+        self.min_clearance_m = min(self.min_clearance_m, clearance)
+        self.contacts += clearance < 0.0
+        self._k += 1
+        if self._k % _STATUS_EVERY == 0:
+            level = DiagnosticStatus.OK if self.contacts == 0 else DiagnosticStatus.WARN
+            msg = DiagnosticStatus(level=level, name="ddmpc_sim", message="contact" if clearance < 0 else "clear")
+            msg.values = [KeyValue(key="clearance_m", value=f"{clearance:.4f}"),
+                          KeyValue(key="min_clearance_m", value=f"{self.min_clearance_m:.4f}"),
+                          KeyValue(key="contact_steps", value=str(self.contacts))]
+            self.pub_status.publish(msg)
 
 
 def main(argv=None) -> int:
