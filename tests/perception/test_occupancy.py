@@ -1,9 +1,10 @@
 import math
 
 import numpy as np
+import pytest
 
 from ddmpc.perception import LaserConfig, LaserWorld, LogOddsMap, cast_scan
-from ddmpc.planning import from_ascii
+from ddmpc.planning import cell_circles, from_ascii, square_distances
 
 LASER = LaserConfig("test", 2 * math.pi, 720, 0.05, 6.0, 10.0)
 
@@ -40,3 +41,49 @@ def test_a_prior_obstacle_that_is_gone_is_cleared_and_new_cells_are_counted():
     new = [m.update(cast_scan(world, [0.5, 0.5, 0.0], LASER)) for _ in range(12)]
     assert not m.occupied[20, 5]
     assert new[0] > 0 and new[-1] == 0                 # the post (and walls) appear once
+
+
+def _random_map(seed: int) -> LogOddsMap:
+    """A map with random log-odds, some cells with returns in them, some without (a prior's)."""
+    rng = np.random.default_rng(seed)
+    m = LogOddsMap((60, 40), 0.05, np.array([-1.0, 0.5]))
+    m.log_odds[:] = rng.uniform(-2.0, 3.5, m.log_odds.shape)
+    m.hit_count[:] = rng.integers(0, 3, m.hit_count.shape)
+    corner = m.origin_m + np.indices(m.log_odds.shape).transpose(1, 2, 0) * m.cell_size_m
+    m.hit_sum[:] = (corner + rng.uniform(0, m.cell_size_m, corner.shape)) * m.hit_count[..., None]
+    return m
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_obstacle_points_are_every_occupied_cell_within_reach(seed):
+    """The compiled pass against the plain definition: the mean return of each occupied cell
+    with returns within reach (a disc of the given radius), the covering circles of the
+    occupied cells without."""
+    m = _random_map(seed)
+    xy, reach, radius = np.array([0.3, 1.4]), 0.6, 0.01
+    got = m.obstacle_points(xy, reach, prior_cells=True, point_radius_m=radius)
+    occ = m.log_odds > m._threshold
+    seen = occ & (m.hit_count > 0)
+    pts = m.hit_sum[seen] / m.hit_count[seen][:, None]
+    pts = pts[np.hypot(*(pts - xy).T) - radius < reach]
+    circles = cell_circles(np.argwhere(occ & (m.hit_count == 0)), m.origin_m, m.cell_size_m)
+    circles = circles[np.hypot(*(circles[:, :2] - xy).T) - circles[:, 2] < reach]
+    expected = np.vstack([np.column_stack([pts, np.full(len(pts), radius)]), circles])
+    assert len(got) == len(expected) > 10
+    np.testing.assert_allclose(got[np.lexsort(got.T)], expected[np.lexsort(expected.T)], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_blocks_agrees_with_the_exact_distance_to_the_occupied_squares(seed):
+    m = _random_map(seed)
+    m.log_odds[m.log_odds < 3.3] = -1.0       # a sparse map (about 3 % occupied): some points are blocked, some not
+    occ = np.argwhere(m.log_odds > m._threshold)
+    rng = np.random.default_rng(100 + seed)
+    outcomes = set()
+    for _ in range(40):
+        pts = rng.uniform(m.origin_m, m.origin_m + [3.0, 2.0], (rng.integers(1, 6), 2))
+        clearance = rng.uniform(0.01, 0.2)
+        expected = bool(np.any(square_distances(pts, occ, m.origin_m, m.cell_size_m) < clearance))
+        assert m.blocks(pts, clearance) == expected
+        outcomes.add(expected)
+    assert outcomes == {True, False}

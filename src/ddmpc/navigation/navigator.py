@@ -97,6 +97,7 @@ class NavConfig:
     corner_radius_m: float = 2.0          #: largest arc radius of a corrective turn
     turn_rate_fraction: float = 0.5       #: speed cap on arcs: omega <= this x the robot's limit
     slow_clearance_m: float = 0.2         #: 'adaptive' slows down below this clearance
+    slow_in_turns_only: bool = True       #: 'adaptive' slows for clearance only within turn_zone_m of a turn
     weights: MpcWeights = field(default_factory=lambda: MpcWeights(q=(10, 10, 1), r=(0.1, 0.1),
                                                                    r_delta=(0.05, 0.05)))
     straight_heading_gain: float = 8.0    #: 'adaptive': heading weight x this on straights
@@ -199,6 +200,12 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
     slow = cfg.slow_clearance_m if clearance is not None else 0.0
     turning = angles > math.radians(10)
     corner_s = _arc_length_of(path, vertices[turning])
+    if clearance is not None and cfg.slow_in_turns_only:
+        # on a straight the MPC holds the line at speed; tight places cost time only in turns
+        near_turn = np.zeros(len(path.s_m), dtype=bool)
+        for sc in corner_s:
+            near_turn |= np.abs(path.s_m - sc) <= cfg.turn_zone_m
+        clearance = np.where(near_turn, clearance, np.inf)
     corner_v = np.full(len(corner_s), np.inf)
     omega = None
     if "resolution" in cfg.hacks:

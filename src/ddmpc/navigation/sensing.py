@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ddmpc.perception import LASER_PRESETS, LaserConfig, LaserWorld, LogOddsMap, cast_scan
-from ddmpc.planning import square_distances
 
 __all__ = ["SENSING_MODES", "MAX_ADDED_OBSTACLES", "SensingConfig", "Perceiver", "SimulatedLaser", "added_obstacles"]
 
@@ -177,13 +176,7 @@ class Perceiver:
         path, s0 = tracking.path, tracking.progress_m
         pts = path.xy_m[(path.s_m >= s0) & (path.s_m <= s0 + self.cfg.check_ahead_m)]
         pts = pts[np.hypot(pts[:, 0] - xy[0], pts[:, 1] - xy[1]) > self.inflate_m + self.live.cell_size_m]
-        if not len(pts):
-            return False
-        # only the obstacle cells in the route's bounding box, grown by the inflation, matter
-        cells = self.live.occupied_cells(pts.min(axis=0) - self.inflate_m, pts.max(axis=0) + self.inflate_m)
-        if not len(cells):
-            return False
-        return bool(np.any(square_distances(pts, cells, self.live.origin_m, self.live.cell_size_m) < self.inflate_m))
+        return self.live.blocks(pts, self.inflate_m)
 
     def step(self, t_s: float, pose, tracking):
         """A new tracking mode when newly seen obstacles block ``tracking``'s route and the last

@@ -100,29 +100,81 @@ class LogOddsMap:
         hi = np.ceil((np.asarray(hi_xy) - self.origin_m) / self.cell_size_m).astype(int).clip(0, shape) + 1
         return slice(lo[0], hi[0]), slice(lo[1], hi[1])
 
-    def occupied_cells(self, lo_xy, hi_xy) -> np.ndarray:
-        """Indices ``(k, 2)`` of the occupied cells in the world box ``lo_xy``-``hi_xy`` (m)."""
-        bi, bj = self.box(lo_xy, hi_xy)
-        return np.argwhere(self.log_odds[bi, bj] > self._threshold) + [bi.start, bj.start]
-
     def obstacle_points(self, xy, reach_m: float, prior_cells: bool = True, point_radius_m: float = 0.0) -> np.ndarray:
         """Obstacle circles ``(k, 3)`` within ``reach_m`` of ``xy``: the mean return of each
         occupied cell that has returns (a disc of ``point_radius_m``), and (with
         ``prior_cells``) for obstacle cells that no return has confirmed (the prior map's),
-        the circles that cover them."""
+        the circles that cover them. One compiled pass over the box round ``xy``."""
         xy = np.asarray(xy, dtype=float)
         bi, bj = self.box(xy - reach_m, xy + reach_m)
-        sub = self.log_odds[bi, bj] > self._threshold     # the box only, not the whole map
-        count = self.hit_count[bi, bj]
-        seen = sub & (count > 0)
-        pts = self.hit_sum[bi, bj][seen] / count[seen][:, None]
-        out = [np.column_stack([pts, np.full(len(pts), float(point_radius_m))])]
-        unseen = sub & (count == 0)
-        if prior_cells and unseen.any():
-            out.append(cell_circles(np.argwhere(unseen) + [bi.start, bj.start], self.origin_m, self.cell_size_m))
-        circles = np.vstack(out)
+        points, unseen = _obstacle_points(self.log_odds, self.hit_sum, self.hit_count, self._threshold, bi.start,
+                                          bi.stop, bj.start, bj.stop, float(xy[0]), float(xy[1]), float(reach_m),
+                                          float(point_radius_m), self.origin_m[0], self.origin_m[1], self.cell_size_m,
+                                          bool(prior_cells))
+        if not len(unseen):
+            return points
+        circles = cell_circles(unseen, self.origin_m, self.cell_size_m)
         d = np.hypot(circles[:, 0] - xy[0], circles[:, 1] - xy[1]) - circles[:, 2]
-        return circles[d < reach_m]
+        return np.vstack([points, circles[d < reach_m]])
+
+    def blocks(self, xy: np.ndarray, clearance_m: float) -> bool:
+        """Does an occupied cell come within ``clearance_m`` of any point ``xy`` ``(n, 2)``
+        (point-to-square distance, as :func:`~ddmpc.planning.square_distances`)? Compiled: each
+        point looks only at the cells within reach of it."""
+        pts = np.ascontiguousarray(xy, dtype=float).reshape(-1, 2)
+        return bool(_blocks(self.log_odds, self._threshold, pts, float(clearance_m), self.origin_m[0],
+                            self.origin_m[1], self.cell_size_m))
+
+
+@nb.njit(cache=True)
+def _obstacle_points(lo, hit_sum, hit_count, threshold, i0, i1, j0, j1, x, y, reach, radius, gx, gy, cell,
+                     prior_cells):
+    """The mean returns ``(k, 3)`` of the occupied cells in ``[i0, i1) x [j0, j1)`` within
+    ``reach`` of ``(x, y)``, and the indices ``(m, 2)`` of occupied cells with no return."""
+    n = (i1 - i0) * (j1 - j0)
+    points = np.empty((n, 3))
+    unseen = np.empty((n if prior_cells else 0, 2), dtype=np.int64)
+    k = 0
+    m = 0
+    for i in range(i0, i1):
+        for j in range(j0, j1):
+            if lo[i, j] <= threshold:
+                continue
+            c = hit_count[i, j]
+            if c > 0:
+                px = hit_sum[i, j, 0] / c
+                py = hit_sum[i, j, 1] / c
+                if math.sqrt((px - x) ** 2 + (py - y) ** 2) - radius < reach:
+                    points[k, 0] = px
+                    points[k, 1] = py
+                    points[k, 2] = radius
+                    k += 1
+            elif prior_cells:
+                unseen[m, 0] = i
+                unseen[m, 1] = j
+                m += 1
+    return points[:k], unseen[:m]
+
+
+@nb.njit(cache=True)
+def _blocks(lo, threshold, pts, clearance, gx, gy, cell):
+    nx, ny = lo.shape
+    w = int(math.ceil(clearance / cell)) + 1
+    for p in range(pts.shape[0]):
+        px, py = pts[p, 0], pts[p, 1]
+        ci = int(math.floor((px - gx) / cell))
+        cj = int(math.floor((py - gy) / cell))
+        for i in range(max(ci - w, 0), min(ci + w + 1, nx)):
+            for j in range(max(cj - w, 0), min(cj + w + 1, ny)):
+                if lo[i, j] <= threshold:
+                    continue
+                x0 = gx + i * cell
+                y0 = gy + j * cell
+                dx = max(x0 - px, px - (x0 + cell), 0.0)
+                dy = max(y0 - py, py - (y0 + cell), 0.0)
+                if math.sqrt(dx * dx + dy * dy) < clearance:
+                    return True
+    return False
 
 
 @nb.njit(cache=True)
