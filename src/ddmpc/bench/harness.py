@@ -336,7 +336,7 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
 
 
 def run_bench(suite: str, sensing: str = "none") -> dict:
-    """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop or nav), print its
+    """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, nav or batch), print its
     tables, return the results."""
     start = time.perf_counter()
     info = machine_info()
@@ -359,6 +359,10 @@ def run_bench(suite: str, sensing: str = "none") -> dict:
         from ddmpc.bench.nav import run_nav_bench
 
         results = run_nav_bench(sensing=sensing)
+    elif suite == "batch":
+        from ddmpc.bench.nav import bench_batch
+
+        results = bench_batch()
     else:
         raise ValueError(f"bench: unknown suite {suite!r}")
     print(f"\n({time.perf_counter() - start:.0f} s)")

@@ -18,7 +18,8 @@ from ddmpc.navigation import HACKS, Footprint, NavConfig, SensingConfig, navigat
 from ddmpc.perception import LASER_PRESETS
 from ddmpc.planning import load_barn, random_grid
 
-__all__ = ["sood_worlds", "bench_sood", "bench_barn", "default_barn_file", "run_nav_bench"]
+__all__ = ["sood_worlds", "bench_sood", "bench_barn", "barn_world_row", "flat_metrics", "default_barn_file",
+           "run_nav_bench", "bench_batch"]
 
 SHORT = {"resolution": "AR", "corrective": "TC", "adaptive": "AW"}
 
@@ -84,30 +85,63 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
     return {"sood": rows}
 
 
+def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
+                   hacks: tuple[str, ...] = HACKS, dt_s: float = 0.05, seed: int = 0) -> dict:
+    """One BARN world with the Jackal as the benchmark runs it: success within the file's goal
+    tolerance (1 m) of the goal, without a collision, within the time limit; ``sensing``
+    'none' (the known map) or 'lidar' (the Jackal's laser and no map). A flat row of the
+    navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``); a job of
+    the batch engine (:mod:`ddmpc.evaluation.batch`)."""
+    robot = preset("jackal")
+    b = load_barn(barn_file, int(world))
+    optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
+    cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=b.time_limit_s,
+                    inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
+                    sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]))
+    m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal, seed=seed,
+                 goal_tolerance_m=b.goal_tolerance_m, arrival_radius_m=b.goal_tolerance_m).metrics
+    return flat_metrics(m)
+
+
+def flat_metrics(m: dict) -> dict:
+    """A metrics dict with nested statistics flattened (``step_time_ms`` -> ``step_time_ms_median``
+    ...) and lists joined, so that it is one row of a table."""
+    row = {}
+    for key, value in m.items():
+        if isinstance(value, dict):
+            for stat, v in value.items():
+                row[f"{key}_{stat}"] = v
+        elif isinstance(value, (list, tuple)):
+            row[key] = ",".join(map(str, value))
+        else:
+            row[key] = value
+    return row
+
+
 def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05,
-               sensing: str = "none") -> dict:
+               sensing: str = "none", workers: int = 1) -> dict:
     """Every BARN world with the Jackal: the known map (``sensing='none'``), or the Jackal's
     laser and no map (``'lidar'``). Success is the benchmark's rule: within the file's goal
-    tolerance (1 m) of the goal, without a collision, within the time limit."""
+    tolerance (1 m) of the goal, without a collision, within the time limit. ``workers`` > 1:
+    the worlds run on the batch engine (a Dask LocalCluster of that many processes)."""
     path = barn_file or default_barn_file()
     if path is None:
         print("\n(BARN skipped: ../shared/datasets/barn/barn_0-149.json not found)")
         return {"barn": None}
-    robot = preset("jackal")
-    fp = Footprint.for_robot(robot)
     indices = list(range(150)) if worlds is None else list(worlds)
-    results = []
     start = time.perf_counter()
-    for w in indices:
-        b = load_barn(path, w)
-        optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
-        cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=fp, time_limit_s=b.time_limit_s,
-                        inflation_margin_m=0.02, safety_margin_m=0.02,
-                        sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]))
-        m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal,
-                     goal_tolerance_m=b.goal_tolerance_m, arrival_radius_m=b.goal_tolerance_m).metrics
-        m["world"] = w
-        results.append(m)
+    if workers > 1:
+        from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
+
+        jobs = [Job({"world": w}, "ddmpc.bench.nav:barn_world_row",
+                    {"barn_file": str(path), "world": w, "controller": controller, "sensing": sensing, "dt_s": dt_s})
+                for w in indices]
+        results, batch = run_batch(jobs, None, BatchConfig(workers=workers, progress=False))
+        if batch.failed or batch.interrupted:
+            bad = [r for r in results if r["status"] != "ok"]
+            raise RuntimeError(f"BARN: {batch.failed} runs failed: {bad[:1]}")
+    else:
+        results = [{"world": w, **barn_world_row(str(path), w, controller, sensing, dt_s=dt_s)} for w in indices]
     wall = time.perf_counter() - start
     n = len(results)
     summary = {
@@ -116,13 +150,13 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
         "mean_barn_score": float(np.mean([m["barn_score"] for m in results])),
         "mean_time_s": float(np.mean([m["time_to_goal_s"] for m in results if m["success"]] or [np.nan])),
         "min_clearance_m": float(np.min([m["min_clearance_m"] for m in results])),
-        "step_time_ms_median": float(np.median([m["step_time_ms"]["median"] for m in results])),
+        "step_time_ms_median": float(np.median([m["step_time_ms_median"] for m in results])),
         "replans_mean": float(np.mean([m["replans"] for m in results])),
         "wall_time_s": wall,
     }
     if sensing != "none":
         for key in ("scan_time_ms", "map_update_time_ms", "replan_time_ms"):
-            summary[f"{key}_median"] = float(np.median([m[key]["median"] for m in results]))
+            summary[f"{key}_median"] = float(np.median([m[f"{key}_median"] for m in results]))
     what = "known map" if sensing == "none" else "Jackal laser (270 deg, 720 beams, 10 m, 20 Hz), no map"
     print(f"\n### BARN: {n} worlds, Jackal (0.508 x 0.430 m, 2 m/s), {what}, {controller}, dt {dt_s} s\n")
     print("| worlds | success | collisions | timeouts | mean BARN score (max 0.5) | mean time (s) | min clearance (m) "
@@ -151,3 +185,35 @@ def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none") -> dict:
         print(f"\nlaser / known map, mean BARN score: {ratio:.3f}")
     print(f"\n({time.perf_counter() - start:.0f} s)")
     return out
+
+
+def bench_batch(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None) -> dict:
+    """BARN with the known map through the batch engine, first with 1 worker process, then with
+    2, in one invocation: the wall time of each (cluster start-up included, what the user
+    waits for) and their ratio; the rows of the two must agree."""
+    from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
+
+    path = barn_file or default_barn_file()
+    if path is None:
+        print("\n(batch bench skipped: ../shared/datasets/barn/barn_0-149.json not found)")
+        return {"batch": None}
+    indices = list(range(150)) if worlds is None else list(worlds)
+    jobs = [Job({"world": w}, "ddmpc.bench.nav:barn_world_row", {"barn_file": str(path), "world": w,
+                                                                  "controller": controller}) for w in indices]
+    out = {}
+    scores = {}
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        rows, summary = run_batch(jobs, None, BatchConfig(workers=workers, progress=False))
+        out[workers] = time.perf_counter() - t0
+        scores[workers] = [r.get("barn_score") for r in rows]
+        if summary.failed:
+            raise RuntimeError(f"batch bench: {summary.failed} runs failed with {workers} workers")
+    ratio = out[2] / out[1]
+    same = scores[1] == scores[2]
+    print(f"\n### Batch engine: {len(jobs)} BARN worlds (known map, {controller}) on a LocalCluster\n")
+    print("| workers | wall time (s) |\n|---|---|")
+    print(f"| 1 | {out[1]:.1f} |\n| 2 | {out[2]:.1f} |")
+    print(f"\n2 workers / 1 worker, wall time: {ratio:.2f}; the rows' scores are {'equal' if same else 'DIFFERENT'}")
+    return {"batch": {"worlds": len(jobs), "wall_1_worker_s": out[1], "wall_2_workers_s": out[2], "ratio": ratio,
+                      "scores_equal": same}}

@@ -1,9 +1,7 @@
-"""Monte Carlo sweeps: scenarios x controllers x seeded perturbations, on Dask distributed.
-
-By default a LocalCluster (worker processes on this machine, loopback only, no dashboard) is
-started and closed; ``scheduler`` connects to an existing cluster instead. Results come back
-as one row per run (scenario, controller, perturbation set and seed, the drawn values and the
-metrics) and are written as CSV or Parquet.
+"""Monte Carlo sweeps: scenarios x controllers x seeded perturbations, and navigation worlds x
+controllers, as jobs of the batch engine (:mod:`ddmpc.evaluation.batch`: Dask, rows streamed
+as they finish, resumable, failures as rows). One row per run: its key (scenario or world,
+controller, perturbation set and seed), the drawn values and the metrics.
 
 A run succeeds when, in its second half (after the start-up transient), it has no solver
 failure and its cross-track error stays below 0.05 m, and its final position error is below
@@ -21,7 +19,7 @@ import numpy as np
 from ddmpc.config import load_scenario
 from ddmpc.evaluation.perturb import perturb
 
-__all__ = ["run_one", "sweep", "summarise", "write_results", "SUCCESS_RULE"]
+__all__ = ["run_one", "sweep", "sweep_jobs", "nav_jobs", "summarise", "SUCCESS_RULE"]
 
 SUCCESS_RULE = ("second half: no fallback and cross-track < 0.05 m throughout; final position error < 0.15 m")
 
@@ -62,61 +60,69 @@ def run_one(scenario_name: str, controller: str, perturb_set: str, seed: int, co
     return row
 
 
-def sweep(scenarios, controllers, perturb_set: str = "default", runs: int = 10, scheduler: str | None = None,
-          workers: int = 2, progress: bool = True, seed0: int = 0, compensate_delay: int = 1) -> list[dict]:
-    """Run every (scenario, controller, seed) on Dask; returns the rows."""
-    from dask.distributed import Client, LocalCluster, as_completed
-    from tqdm import tqdm
+def sweep_jobs(scenarios, controllers, perturb_set: str = "default", runs: int = 10, seed0: int = 0,
+               compensate_delay: int = 1) -> list:
+    """The batch jobs of a sweep: every (scenario, controller, seed), keyed by them and the
+    perturbation set."""
+    from ddmpc.evaluation.batch import Job
 
     for name in scenarios:
         load_scenario(name)            # fail fast on a bad scenario, before any worker starts
     perturb(load_scenario(scenarios[0]), perturb_set, 0)
-    cluster = None
-    if scheduler:
-        client = Client(scheduler, timeout="20s")
-    else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None)
-        client = Client(cluster)
-    try:
-        futures = [client.submit(run_one, s, c, perturb_set, seed0 + k, compensate_delay, pure=False)
-                   for s in scenarios for c in controllers for k in range(runs)]
-        rows = []
-        with tqdm(total=len(futures), desc="sweep", unit="run", disable=not progress) as bar:
-            for fut in as_completed(futures):
-                rows.append(fut.result())
-                bar.update()
-        rows.sort(key=lambda r: (r["scenario"], r["controller"], r["seed"]))
-        return rows
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    return [Job({"task": "track", "scenario": s, "controller": c, "perturbation": perturb_set,
+                 "compensate_delay": compensate_delay, "seed": seed0 + k},
+                "ddmpc.evaluation.sweep:run_one",
+                {"scenario_name": s, "controller": c, "perturb_set": perturb_set, "seed": seed0 + k,
+                 "compensate_delay": compensate_delay})
+            for s in scenarios for c in controllers for k in range(runs)]
+
+
+def nav_jobs(barn_file: str, worlds, controllers, sensing: str = "none", hacks=None) -> list:
+    """The batch jobs of a navigation sweep: every (BARN world, controller), keyed by them,
+    the sensing and the hacks."""
+    from ddmpc.evaluation.batch import Job
+    from ddmpc.navigation import HACKS
+
+    hacks = tuple(HACKS if hacks is None else hacks)
+    return [Job({"task": "navigate", "map": str(barn_file), "world": int(w), "controller": c, "sensing": sensing,
+                 "hacks": ",".join(hacks) or "none", "seed": 0},
+                "ddmpc.bench.nav:barn_world_row",
+                {"barn_file": str(barn_file), "world": int(w), "controller": c, "sensing": sensing, "hacks": hacks})
+            for w in worlds for c in controllers]
+
+
+def sweep(scenarios, controllers, perturb_set: str = "default", runs: int = 10, scheduler: str | None = None,
+          workers: int = 2, progress: bool = True, seed0: int = 0, compensate_delay: int = 1, out=None,
+          resume: bool = False, time_limit_s: float = 600.0) -> list[dict]:
+    """Run every (scenario, controller, seed) on the batch engine; returns the rows (error rows
+    included, with their ``status``), streaming them to ``out`` when given."""
+    from ddmpc.evaluation.batch import BatchConfig, run_batch
+
+    jobs = sweep_jobs(scenarios, controllers, perturb_set, runs, seed0, compensate_delay)
+    rows, _ = run_batch(jobs, out, BatchConfig(workers=workers, scheduler=scheduler, time_limit_s=time_limit_s,
+                                               progress=progress), resume=resume)
+    return rows
 
 
 def summarise(rows: list[dict]) -> list[dict]:
-    """Success rate and error distribution per (scenario, controller)."""
+    """Success rate and error distribution per (scenario or world set, controller); runs that
+    failed (error, timeout, lost worker) are counted, and count as unsuccessful."""
     groups: dict = {}
     for r in rows:
-        groups.setdefault((r["scenario"], r["controller"]), []).append(r)
+        what = r.get("scenario") or (f"{Path(str(r.get('map', ''))).name} ({r.get('sensing', 'none')})")
+        groups.setdefault((what, r["controller"]), []).append(r)
     out = []
     for (scenario, controller), rs in sorted(groups.items()):
-        cte = np.array([r.get("rms_cross_track_error_m", np.nan) for r in rs], dtype=float)
-        out.append({"scenario": scenario, "controller": controller, "runs": len(rs),
-                    "success_rate": float(np.mean([r["success"] for r in rs])),
-                    "cte_median_m": float(np.nanmedian(cte)), "cte_p95_m": float(np.nanpercentile(cte, 95)),
-                    "cte_max_m": float(np.nanmax(cte)),
-                    "solver_failures": int(sum(r["solver_failures"] for r in rs))})
+        ok = [r for r in rs if r.get("status", "ok") == "ok"]
+        cte = np.array([r.get("rms_cross_track_error_m", np.nan) for r in ok] or [np.nan], dtype=float)
+        row = {"scenario": scenario, "controller": controller, "runs": len(rs),
+               "success_rate": float(np.mean([bool(r.get("success")) for r in rs])),
+               "cte_median_m": float(np.nanmedian(cte)) if np.isfinite(cte).any() else math.nan,
+               "cte_p95_m": float(np.nanpercentile(cte, 95)) if np.isfinite(cte).any() else math.nan,
+               "cte_max_m": float(np.nanmax(cte)) if np.isfinite(cte).any() else math.nan,
+               "solver_failures": int(sum(r.get("solver_failures") or 0 for r in ok)),
+               "failed_runs": len(rs) - len(ok)}
+        if any("barn_score" in r for r in ok):
+            row["mean_barn_score"] = float(np.mean([r.get("barn_score") or 0.0 for r in rs]))
+        out.append(row)
     return out
-
-
-def write_results(rows: list[dict], path: str) -> None:
-    """CSV, or Parquet when ``path`` ends in ``.parquet``."""
-    import pandas as pd
-
-    frame = pd.DataFrame(rows)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    if str(path).endswith(".parquet"):
-        frame.to_parquet(path, index=False)
-    else:
-        frame.to_csv(path, index=False)

@@ -1,0 +1,375 @@
+"""One batch engine for every evaluation job (sweeps, navigation worlds, benchmarks): jobs on
+Dask, each row written as its run finishes, resumable, failures recorded as rows.
+
+A :class:`Job` is a key (the fields that identify the run: task, scenario or world,
+controller, settings, seed) and an importable function with its keyword arguments; the
+function returns one flat row. :func:`run_batch` submits the jobs to a LocalCluster (loopback
+only, no dashboard) or to an existing scheduler and, as each finishes, appends its row to the
+output (:class:`ResultStore`):
+
+* ``.csv``: one line per row, flushed and synced as written; a row with columns the header
+  lacks rewrites the file (atomically) with the union of the columns.
+* ``.jsonl``: one JSON object per line, flushed and synced.
+* ``.parquet``: a folder of one-row part files, each written to a temporary name and renamed,
+  readable at any moment as one dataset (``pandas.read_parquet(folder)``).
+
+Killed at any moment, the output holds every finished row, intact: a line cut short by the
+kill is dropped when the file is next opened. ``resume=True`` skips the jobs whose key is
+already in the output, so a stopped batch picks up where it stopped; the rows do not depend on
+the order or the number of workers (every random thing is seeded by the job's key).
+
+Failures are rows, never crashes: a run that raises gives ``status='error'`` with the
+exception and its traceback; a run past ``time_limit_s`` has its worker process ended (the
+nanny starts a fresh one) and gives ``status='timeout'``; a run whose worker dies is retried
+on another by the scheduler, up to ``retries`` times, then gives ``status='worker_lost'``.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import io
+import json
+import math
+import os
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["Job", "BatchConfig", "BatchSummary", "ResultStore", "run_batch", "job_id", "STATUS_COLUMNS"]
+
+#: the columns every row has besides its key and its results
+STATUS_COLUMNS = ("status", "error", "traceback", "run_wall_s")
+#: how often the client looks for runs past their time limit (s)
+_WATCH_PERIOD_S = 0.5
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: ``key`` (JSON-able scalars: what identifies it), ``fn`` (``'module:function'``,
+    imported in the worker) called with ``kwargs``; the function returns a flat dict."""
+
+    key: dict
+    fn: str
+    kwargs: dict = field(default_factory=dict)
+
+    @property
+    def id(self) -> str:
+        return job_id(self.key)
+
+
+def job_id(key: dict) -> str:
+    """The canonical text of a key: the same fields and values give the same id."""
+    return json.dumps({k: _plain(v) for k, v in key.items()}, sort_keys=True, separators=(",", ":"))
+
+
+def _plain(value):
+    """A key value as JSON and CSV give it back (so that a resumed batch finds its keys)."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, (int, float)) and float(value).is_integer() and abs(value) < 2 ** 53:
+        return int(value)
+    return value
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    """How to run a batch.
+
+    workers : LocalCluster worker processes (one thread each); ignored with ``scheduler``.
+    scheduler : address of an existing Dask scheduler (``tcp://HOST:PORT``).
+    time_limit_s : the longest one run may take; past it the run is a ``timeout`` row.
+    retries : how many times a run whose worker died is started again elsewhere.
+    progress : a progress bar on stderr.
+    """
+
+    workers: int = 2
+    scheduler: str | None = None
+    time_limit_s: float = 600.0
+    retries: int = 2
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.workers <= 256:
+            raise ValueError(f"--workers: must be in [1, 256], got {self.workers}")
+        if not 0.1 <= self.time_limit_s <= 86_400:
+            raise ValueError(f"--run-time-limit: must be in [0.1, 86400] s, got {self.time_limit_s:g}")
+        if not 0 <= self.retries <= 20:
+            raise ValueError(f"--retries: must be in [0, 20], got {self.retries}")
+
+
+@dataclass
+class BatchSummary:
+    """What a batch did: jobs asked for, skipped (already in the output), and the finished
+    rows by status; ``interrupted`` when it was stopped before the end."""
+
+    jobs: int = 0
+    skipped: int = 0
+    ok: int = 0
+    error: int = 0
+    timeout: int = 0
+    worker_lost: int = 0
+    wall_s: float = 0.0
+    interrupted: bool = False
+
+    def count(self, status: str) -> None:
+        setattr(self, status, getattr(self, status) + 1)
+
+    @property
+    def failed(self) -> int:
+        return self.error + self.timeout + self.worker_lost
+
+
+class ResultStore:
+    """The rows of a batch in ``path`` (``.csv``, ``.jsonl`` or a ``.parquet`` folder), appended
+    one at a time and durable as each is written."""
+
+    FORMATS = (".csv", ".jsonl", ".parquet")
+
+    def __init__(self, path) -> None:
+        self.path = Path(path)
+        self.kind = self.path.suffix.lower()
+        if self.kind not in self.FORMATS:
+            raise ValueError(f"--out: must end in {', '.join(self.FORMATS)}, got {str(path)!r}")
+        self._header: list[str] | None = None
+
+    # --- reading --------------------------------------------------------------------------
+    def rows(self) -> list[dict]:
+        """Every complete row in the output (a line cut short by a kill is not one)."""
+        if self.kind == ".parquet":
+            if not self.path.is_dir():
+                return []
+            import pandas as pd
+
+            parts = sorted(self.path.glob("part-*.parquet"))
+            return [r for p in parts for r in pd.read_parquet(p).to_dict("records")]
+        if not self.path.exists():
+            return []
+        text = self.path.read_text(encoding="utf-8")
+        if not text.endswith("\n"):
+            text = text[: text.rfind("\n") + 1]            # a last line cut short
+        if self.kind == ".jsonl":
+            return [json.loads(line) for line in text.splitlines() if line.strip()]
+        return [_typed(r) for r in csv.DictReader(io.StringIO(text))]
+
+    def done_ids(self) -> set[str]:
+        """The ids of the jobs whose rows are already in the output."""
+        return {r["_id"] for r in self.rows() if r.get("_id")}
+
+    # --- writing --------------------------------------------------------------------------
+    def open(self, resume: bool) -> None:
+        """Start writing: a fresh output, or (``resume``) the existing one with any line cut
+        short removed."""
+        if self.kind == ".parquet":
+            if not resume and self.path.exists():
+                for p in self.path.glob("part-*.parquet"):
+                    p.unlink()
+            self.path.mkdir(parents=True, exist_ok=True)
+            for p in self.path.glob(".tmp-*"):
+                p.unlink()                                  # a part a kill left half-written
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if not resume or not self.path.exists():
+            self.path.write_text("", encoding="utf-8")
+            self._header = None
+            return
+        raw = self.path.read_bytes()
+        if raw and not raw.endswith(b"\n"):
+            with open(self.path, "r+b") as f:
+                f.truncate(raw.rfind(b"\n") + 1)
+        if self.kind == ".csv":
+            with open(self.path, encoding="utf-8", newline="") as f:
+                first = f.readline()
+            self._header = next(csv.reader([first])) if first.strip() else None
+
+    def append(self, row: dict) -> None:
+        if self.kind == ".parquet":
+            import pandas as pd
+
+            name = f"part-{time.time_ns():020d}-{os.getpid()}.parquet"
+            tmp = self.path / f".tmp-{name}"
+            pd.DataFrame([row]).to_parquet(tmp, index=False)
+            os.replace(tmp, self.path / name)
+            return
+        if self.kind == ".jsonl":
+            self._write_line(json.dumps(_json_ready(row), allow_nan=True) + "\n")
+            return
+        if self._header is None or not set(row) <= set(self._header):
+            self._rewrite_csv(row)
+            return
+        buf = io.StringIO()
+        csv.DictWriter(buf, self._header).writerow(_csv_ready(row))
+        self._write_line(buf.getvalue())
+
+    def _write_line(self, line: str) -> None:
+        with open(self.path, "a", encoding="utf-8", newline="") as f:
+            f.write(line)
+            f.flush()
+            os.fsync(f.fileno())
+
+    def _rewrite_csv(self, row: dict) -> None:
+        """A row with new columns: the whole file again with the union of the columns, written
+        beside it and renamed over it (a kill leaves the old file or the new, never half)."""
+        rows = self.rows() + [row]
+        header = list(self._header or [])
+        for r in rows:
+            header += [k for k in r if k not in header]
+        tmp = self.path.with_name(f".tmp-{self.path.name}")
+        with open(tmp, "w", encoding="utf-8", newline="") as f:
+            w = csv.DictWriter(f, header)
+            w.writeheader()
+            for r in rows:
+                w.writerow(_csv_ready(r))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+        self._header = header
+
+
+def _json_ready(row: dict) -> dict:
+    return {k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()}
+
+
+def _csv_ready(row: dict) -> dict:
+    return {k: ("" if v is None else v) for k, v in _json_ready(row).items()}
+
+
+def _typed(row: dict) -> dict:
+    """A CSV row's numbers and booleans back from their text."""
+    out = {}
+    for k, v in row.items():
+        if v in ("", None):
+            out[k] = None
+        elif v in ("True", "False"):
+            out[k] = v == "True"
+        else:
+            try:
+                f = float(v)
+                out[k] = int(f) if f.is_integer() and "." not in v and "e" not in v.lower() else f
+            except ValueError:
+                out[k] = v
+    return out
+
+
+# --- the worker side --------------------------------------------------------------------------
+def execute(job: Job) -> dict:
+    """Run ``job`` (in a worker): its key, its id, its results, ``status`` and the time it took.
+    An exception becomes an ``error`` row with its traceback; nothing escapes."""
+    t0 = time.perf_counter()
+    row = {**job.key, "_id": job.id}
+    try:
+        module, name = job.fn.split(":")
+        result = getattr(importlib.import_module(module), name)(**job.kwargs)
+        row.update({k: v for k, v in result.items() if k not in row})
+        row.update(status="ok", error="", traceback="")
+    except Exception as exc:  # noqa: BLE001 - any failure of one run is that run's row
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}"[:2000],
+                   traceback=traceback.format_exc()[-8000:])
+    row["run_wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _executing(dask_worker) -> list[tuple[str, float]]:
+    """(task key, seconds running) of the tasks this worker is executing now."""
+    now = time.time()
+    return [(str(ts.key), now - ts.start_time) for ts in list(dask_worker.state.executing)
+            if ts.start_time is not None]
+
+
+def _end_worker_process() -> None:
+    """Run in a worker whose task is past its time limit: its nanny starts a fresh process."""
+    os._exit(1)
+
+
+# --- the client side --------------------------------------------------------------------------
+def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bool = False) -> tuple[list[dict], BatchSummary]:
+    """Run ``jobs`` on Dask, streaming each row to ``out`` as it finishes (``out=None``: keep
+    the rows in memory only); returns every row of the batch (those already in the output
+    included, with ``resume``), in the order of ``jobs``, and the summary. A KeyboardInterrupt
+    stops it cleanly: the rows written so far stay, and the summary says ``interrupted``."""
+    import dask
+    from dask.distributed import Client, LocalCluster, wait
+    from distributed.scheduler import KilledWorker
+    from tqdm import tqdm
+
+    ids = [j.id for j in jobs]
+    if len(set(ids)) != len(ids):
+        raise ValueError("batch: two jobs have the same key")
+    store = ResultStore(out) if out is not None else None
+    summary = BatchSummary(jobs=len(jobs))
+    rows: dict[str, dict] = {}
+    if store is not None:
+        if resume:
+            for r in store.rows():
+                if r.get("_id") in set(ids):
+                    rows[r["_id"]] = r
+        store.open(resume)
+    summary.skipped = len(rows)
+    pending = [j for j in jobs if j.id not in rows]
+    t_start = time.perf_counter()
+
+    def record(row: dict) -> None:
+        rows[row["_id"]] = row
+        summary.count(row["status"])
+        if store is not None:
+            store.append(row)
+
+    cluster = None
+    with dask.config.set({"distributed.scheduler.allowed-failures": cfg.retries,
+                          "distributed.worker.daemon": False}):
+        if cfg.scheduler:
+            client = Client(cfg.scheduler, timeout="20s")
+        else:
+            cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address=None)
+            client = Client(cluster)
+    bar = tqdm(total=len(jobs), initial=summary.skipped, desc="batch", unit="run", disable=not cfg.progress)
+    try:
+        futures = {}
+        for j in pending:
+            fut = client.submit(execute, j, key=f"ddmpc-run-{len(futures)}-{abs(hash(j.id)) % 10**12}", pure=False)
+            futures[fut.key] = (fut, j)
+        live = dict(futures)
+        last_watch = 0.0
+        while live:
+            try:
+                done, _ = wait([f for f, _ in live.values()], timeout=_WATCH_PERIOD_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:             # nothing finished within the period: look for runs past their limit
+                done = []
+            for fut in done:
+                _, job = live.pop(fut.key)
+                try:
+                    row = fut.result()
+                except KilledWorker:
+                    row = {**job.key, "_id": job.id, "status": "worker_lost",
+                           "error": f"its worker died {cfg.retries + 1} times", "traceback": "", "run_wall_s": math.nan}
+                except Exception as exc:  # noqa: BLE001 - e.g. a job that cannot be sent to a worker
+                    row = {**job.key, "_id": job.id, "status": "error", "error": f"{type(exc).__name__}: {exc}",
+                           "traceback": "", "run_wall_s": math.nan}
+                record(row)
+                bar.update()
+            if time.monotonic() - last_watch >= _WATCH_PERIOD_S and live:
+                last_watch = time.monotonic()
+                for address, running in client.run(_executing).items():
+                    for key, seconds in running:
+                        if key in live and seconds > cfg.time_limit_s:
+                            fut, job = live.pop(key)
+                            fut.cancel()
+                            try:
+                                client.run(_end_worker_process, workers=[address], wait=False)
+                            except Exception:  # noqa: BLE001 - it may be gone already
+                                pass
+                            record({**job.key, "_id": job.id, "status": "timeout",
+                                    "error": f"ran past its time limit of {cfg.time_limit_s:g} s", "traceback": "",
+                                    "run_wall_s": seconds})
+                            bar.update()
+    except KeyboardInterrupt:
+        summary.interrupted = True
+    finally:
+        bar.close()
+        summary.wall_s = time.perf_counter() - t_start
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return [rows[i] for i in ids if i in rows], summary
