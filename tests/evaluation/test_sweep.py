@@ -73,10 +73,15 @@ def test_sweep_cli_bad_input(argv, expected, capsys):
     assert expected in capsys.readouterr().err
 
 
-def test_weight_tuning_improves_the_cost():
+def test_weight_tuning_in_parallel_improves_the_cost_and_reports_held_out_scenarios():
+    """Two generations of differential evolution on a 2-worker LocalCluster find weights better
+    than the defaults on the tuning scenario, and report both on a scenario not tuned on."""
     from ddmpc.evaluation.tuning import tune_weights
 
-    result = tune_weights(["line"], "lmpc", max_evaluations=12)
-    assert result["evaluations"] <= 14
-    assert result["best_cost"] <= result["start_cost"]
-    assert result["improvement"] > 0.0
+    result = tune_weights(["line"], "lmpc", max_evaluations=40, holdout=["circle"], workers=2)
+    assert result["evaluations"] == 41                    # the start, then 2 generations of 20
+    assert result["best_cost"] < result["start_cost"] and result["improvement"] > 0.0
+    assert result["holdout"] == ["circle"]
+    assert result["holdout_start_cost"] > 0 and result["holdout_best_cost"] > 0
+    again = tune_weights(["line"], "lmpc", max_evaluations=40, workers=1)
+    assert again["best_weights"] == result["best_weights"]      # seeded: the same with 1 worker

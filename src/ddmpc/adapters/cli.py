@@ -178,10 +178,16 @@ def _build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--plot", metavar="FILE", help="error distributions per scenario and controller")
     sw.add_argument("--quiet", action="store_true")
 
-    tune = sub.add_parser("tune", help="search controller weights over scenarios (SciPy Nelder-Mead)")
+    tune = sub.add_parser("tune", help="search controller weights over scenarios (SciPy differential evolution on Dask)")
     tune.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     tune.add_argument("--controller", default="nmpc-rti", choices=list(CONTROLLERS))
-    tune.add_argument("--evaluations", type=_positive_int, default=60, help="closed-loop evaluations")
+    tune.add_argument("--evaluations", type=_int_in(1, 100_000), default=60,
+                      help="closed-loop evaluations (whole generations of 20)")
+    tune.add_argument("--holdout", default="", metavar="LIST",
+                      help="comma list of scenarios not tuned on, to report the weights on")
+    tune.add_argument("--workers", type=_int_in(1, 256), default=2, help="LocalCluster worker processes")
+    tune.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler (default: a LocalCluster)")
+    tune.add_argument("--seed", type=_seed, default=0, help="seed of the search")
     tune.add_argument("--json", metavar="FILE")
 
     bench = sub.add_parser("bench", help="benchmarks")
@@ -462,6 +468,8 @@ def check_batch_options(args) -> list[str] | None:
     naming the option); returns the sweep's controller list. The fuzz tests call this."""
     for name in args.scenarios:
         load_scenario(name)
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
     if args.command != "sweep":
         return None
     from ddmpc.control.registry import CONTROLLERS
@@ -475,8 +483,6 @@ def check_batch_options(args) -> list[str] | None:
             raise ConfigError(f"--controllers: unknown {c!r}; allowed: {', '.join(CONTROLLERS)}")
     if args.perturb not in PERTURBATION_SETS:
         raise ConfigError(f"--perturb: must be one of {', '.join(PERTURBATION_SETS)}, got {args.perturb!r}")
-    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-        raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
     return controllers
 
 
@@ -569,12 +575,22 @@ def _cmd_tune(args) -> int:
     from ddmpc.evaluation.tuning import tune_weights
 
     check_batch_options(args)
-    result = tune_weights(args.scenarios, args.controller, args.evaluations)
+    holdout = [h.strip() for h in args.holdout.split(",") if h.strip()]
+    for name in holdout:
+        load_scenario(name)
+    try:
+        result = tune_weights(args.scenarios, args.controller, args.evaluations, holdout=holdout,
+                              workers=args.workers, scheduler=args.scheduler, seed=args.seed)
+    except OSError as exc:
+        raise ConfigError(f"--scheduler: cannot reach {args.scheduler!r} ({exc})") from None
     fmt = lambda w: f"q={[round(v, 4) for v in w['q']]} r={[round(v, 4) for v in w['r']]} " \
                     f"r_delta={[round(v, 5) for v in w['r_delta']]}"  # noqa: E731
     print(f"start: cost {result['start_cost']:.5f}  {fmt(result['start_weights'])}")
     print(f"best:  cost {result['best_cost']:.5f}  {fmt(result['best_weights'])}")
     print(f"improvement {result['improvement']:.1%} in {result['evaluations']} evaluations")
+    if holdout:
+        print(f"held out ({', '.join(holdout)}): cost {result['holdout_start_cost']:.5f} -> "
+              f"{result['holdout_best_cost']:.5f} ({result['holdout_improvement']:.1%})")
     if args.json:
         _write(args.json, json.dumps(_json_ready(result), indent=2))
     return 0

@@ -37,7 +37,7 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Job", "BatchConfig", "BatchSummary", "ResultStore", "run_batch", "job_id", "STATUS_COLUMNS"]
+__all__ = ["Job", "BatchConfig", "BatchSummary", "ResultStore", "run_batch", "open_client", "job_id", "STATUS_COLUMNS"]
 
 #: the columns every row has besides its key and its results
 STATUS_COLUMNS = ("status", "error", "traceback", "run_wall_s")
@@ -270,11 +270,21 @@ def execute(job: Job) -> dict:
     return row
 
 
-def _executing(dask_worker) -> list[tuple[str, float]]:
-    """(task key, seconds running) of the tasks this worker is executing now."""
+def _processing_since(dask_scheduler, keys: list[str]) -> list[tuple[str, str, float]]:
+    """(task key, worker address, seconds) of each of ``keys`` the scheduler has had processing
+    on a worker, and for how long. Asked of the scheduler, not the workers: it answers while a
+    worker is dead or restarting. With one task per worker thread (the worker saturation is 1)
+    processing means running."""
     now = time.time()
-    return [(str(ts.key), now - ts.start_time) for ts in list(dask_worker.state.executing)
-            if ts.start_time is not None]
+    out = []
+    for key in keys:
+        ts = dask_scheduler.tasks.get(key)
+        if ts is None or ts.state != "processing" or ts.processing_on is None:
+            continue
+        since = max((ev.timestamp for ev in dask_scheduler.story(key) if ev.finish == "processing"), default=None)
+        if since is not None:
+            out.append((key, ts.processing_on.address, now - since))
+    return out
 
 
 def _end_worker_process() -> None:
@@ -283,13 +293,29 @@ def _end_worker_process() -> None:
 
 
 # --- the client side --------------------------------------------------------------------------
+def open_client(cfg: BatchConfig):
+    """``(client, cluster)``: a client of ``cfg.scheduler``, or of a fresh LocalCluster of
+    ``cfg.workers`` single-threaded processes on 127.0.0.1 without a dashboard (``cluster`` is
+    then the caller's to close). A worker that dies has its tasks retried ``cfg.retries`` times."""
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    # one task per worker thread at a time, so that a task the scheduler has sent is running
+    with dask.config.set({"distributed.scheduler.allowed-failures": cfg.retries,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        if cfg.scheduler:
+            return Client(cfg.scheduler, timeout="20s"), None
+        cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None)
+        return Client(cluster), cluster
+
+
 def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bool = False) -> tuple[list[dict], BatchSummary]:
     """Run ``jobs`` on Dask, streaming each row to ``out`` as it finishes (``out=None``: keep
     the rows in memory only); returns every row of the batch (those already in the output
     included, with ``resume``), in the order of ``jobs``, and the summary. A KeyboardInterrupt
     stops it cleanly: the rows written so far stay, and the summary says ``interrupted``."""
-    import dask
-    from dask.distributed import Client, LocalCluster, wait
+    from dask.distributed import wait
     from distributed.scheduler import KilledWorker
     from tqdm import tqdm
 
@@ -315,15 +341,7 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
         if store is not None:
             store.append(row)
 
-    cluster = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": cfg.retries,
-                          "distributed.worker.daemon": False}):
-        if cfg.scheduler:
-            client = Client(cfg.scheduler, timeout="20s")
-        else:
-            cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   dashboard_address=None)
-            client = Client(cluster)
+    client, cluster = open_client(cfg)
     bar = tqdm(total=len(jobs), initial=summary.skipped, desc="batch", unit="run", disable=not cfg.progress)
     try:
         futures = {}
@@ -351,19 +369,18 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
                 bar.update()
             if time.monotonic() - last_watch >= _WATCH_PERIOD_S and live:
                 last_watch = time.monotonic()
-                for address, running in client.run(_executing).items():
-                    for key, seconds in running:
-                        if key in live and seconds > cfg.time_limit_s:
-                            fut, job = live.pop(key)
-                            fut.cancel()
-                            try:
-                                client.run(_end_worker_process, workers=[address], wait=False)
-                            except Exception:  # noqa: BLE001 - it may be gone already
-                                pass
-                            record({**job.key, "_id": job.id, "status": "timeout",
-                                    "error": f"ran past its time limit of {cfg.time_limit_s:g} s", "traceback": "",
-                                    "run_wall_s": seconds})
-                            bar.update()
+                for key, address, seconds in client.run_on_scheduler(_processing_since, keys=list(live)):
+                    if key in live and seconds > cfg.time_limit_s:
+                        fut, job = live.pop(key)
+                        fut.cancel()
+                        try:
+                            client.run(_end_worker_process, workers=[address], wait=False)
+                        except Exception:  # noqa: BLE001 - it may be gone already
+                            pass
+                        record({**job.key, "_id": job.id, "status": "timeout",
+                                "error": f"ran past its time limit of {cfg.time_limit_s:g} s", "traceback": "",
+                                "run_wall_s": seconds})
+                        bar.update()
     except KeyboardInterrupt:
         summary.interrupted = True
     finally:
