@@ -67,10 +67,33 @@ def test_sweep_cli_with_an_existing_scheduler(tmp_path, capsys):
     (["sweep", "sine", "--perturb", "chaos"], "--perturb: must be one of"),
     (["sweep", "sine", "--scheduler", "localhost"], "--scheduler: must be an address"),
     (["sweep", "nowhere"], "scenario: 'nowhere' is neither a built-in"),
+    (["sweep"], "sweep: give SCENARIO names or --nav"),
+    (["sweep", "sine", "--resume"], "--resume: needs --out"),
+    (["sweep", "sine", "--out", "rows.txt"], "--out: must end in .csv, .jsonl, .parquet"),
+    (["sweep", "sine", "--run-time-limit", "0"], "--run-time-limit"),
+    (["sweep", "sine", "--retries", "99"], "--retries"),
+    (["sweep", "sine", "--workers", "100000"], "--workers"),
+    (["sweep", "--nav", "nowhere.json"], "--nav: must be a BARN file"),
+    (["sweep", "--nav", "NAV:abc"], "--nav: WORLDS must be N or N-M"),
+    (["sweep", "--nav", "NAV:5-2"], "--nav: WORLDS must be an increasing range"),
+    (["sweep", "--nav", "NAV:0-100000"], "--nav:"),
+    (["sweep", "--nav", "NAV", "--controllers", "nmpc-ms,lmpc-closed-form"], "--controllers:"),
+    (["sweep", "--nav", "NAV", "--hacks", "turbo"], "--hacks: unknown hack"),
+    (["tune", "sine", "--holdout", "nowhere"], "scenario: 'nowhere' is neither a built-in"),
+    (["tune", "sine", "--scheduler", "localhost"], "--scheduler: must be an address"),
 ])
-def test_sweep_cli_bad_input(argv, expected, capsys):
-    assert main(argv + ["--quiet"]) == 2
-    assert expected in capsys.readouterr().err
+def test_sweep_cli_bad_input(argv, expected, capsys, tmp_path):
+    """Each refused before any worker starts: exit 2, one line naming the option."""
+    nav = tmp_path / "barn.json"
+    nav.write_text('{"worlds": [{"no": "fields"}]}')
+    argv = [a.replace("NAV", str(nav)) for a in argv]
+    try:
+        code = main(argv if argv[0] == "tune" else argv + ["--quiet"])
+    except SystemExit as exc:          # the parser's own checks (ranges)
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and expected in err[0], err
 
 
 def test_weight_tuning_in_parallel_improves_the_cost_and_reports_held_out_scenarios():

@@ -183,7 +183,8 @@ def test_map_server_yaml_maps(tmp_path_factory, doc, drop, size, junk, sensing):
 
 
 OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "none", "all", "lmpc,nope", "sine",
-                 "lidar", "jackal", "burger", "1.5,9.5,0.1", "9.35,5,0.2", "0,0,1e9", "examples/maps/rooms.txt"]
+                 "lidar", "jackal", "burger", "1.5,9.5,0.1", "9.35,5,0.2", "0,0,1e9", "examples/maps/rooms.txt",
+                 "rows.txt", "x.jsonl", "nowhere.json:0-3", "examples/maps/rooms.txt:1-2"]
 
 
 @fuzz(120)
@@ -191,7 +192,9 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                                                 "--scheduler", "--compensate-delay", "--evaluations", "--controller",
                                                 "--json", "--dt", "--horizon", "--hacks", "--start", "--goal", "--world",
                                                 "--sensing", "--lidar", "--lidar-range", "--lidar-beams", "--lidar-fov",
-                                                "--lidar-rate", "--prior-map", "--add-obstacle", "--no-replan"]),
+                                                "--lidar-rate", "--prior-map", "--add-obstacle", "--no-replan",
+                                                "--nav", "--resume", "--out", "--run-time-limit", "--retries",
+                                                "--holdout"]),
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
        command=st.sampled_from(["sweep", "tune", "bench", "navigate"]))
 def test_batch_and_navigate_options(argv, command):

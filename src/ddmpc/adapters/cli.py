@@ -498,6 +498,10 @@ def _nav_sweep_jobs(args, controllers):
         if c not in NAV_CONTROLLERS:
             raise ConfigError(f"--controllers: {c!r} cannot navigate; allowed with --nav: {', '.join(NAV_CONTROLLERS)}")
 
+    try:
+        hacks = parse_hacks(args.hacks)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     spec = args.nav
     file, _, worlds = spec.rpartition(":") if ":" in Path(spec).name else (spec, "", "")
     if not Path(file).is_file() or Path(file).suffix.lower() != ".json":
@@ -521,7 +525,6 @@ def _nav_sweep_jobs(args, controllers):
     try:
         load_barn(file, indices[0])
         load_barn(file, indices[-1])          # the range's ends exist: a bad range fails before any run
-        hacks = parse_hacks(args.hacks)
     except ValueError as exc:
         raise ConfigError(f"--nav: {exc}") from None
     return nav_jobs(file, indices, controllers, args.sensing, hacks)
