@@ -95,6 +95,7 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["run", "no-such-scenario"], "scenario: 'no-such-scenario' is neither a built-in"),
     (["run", "sine", "--seed", "-3"], "--seed: must be >= 0"),
     (["bench", "loop", "--sensing", "lidar"], "--sensing: only the nav suite has a sensing variant"),
+    (["bench", "loop", "--workers", "2"], "--workers: only the nav suite runs on the batch engine"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--lidar", "jackal"], "--sensing: the --lidar* options"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--sensing", "lidar", "--prior-map", "no.yaml"],
      "--prior-map: no such file"),

@@ -195,6 +195,9 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
     bench.add_argument("--sensing", default="none", choices=["none", "lidar"],
                        help="nav: also run BARN with the Jackal's laser and no map, beside the known map")
+    bench.add_argument("--workers", type=_int_in(1, 256), default=1,
+                       help="nav: run the BARN worlds on the batch engine with this many worker processes "
+                            "(default 1: in this process, so that the step timings are not shared with other runs)")
     return parser
 
 
@@ -604,7 +607,9 @@ def _cmd_bench(args) -> int:
 
     if args.sensing != "none" and args.suite != "nav":
         raise ConfigError("--sensing: only the nav suite has a sensing variant")
-    results = run_bench(args.suite, sensing=args.sensing)
+    if args.workers != 1 and args.suite != "nav":
+        raise ConfigError("--workers: only the nav suite runs on the batch engine")
+    results = run_bench(args.suite, sensing=args.sensing, workers=args.workers)
     if args.json:
         _write(args.json, json.dumps(_json_ready(results), indent=2))
     return 0

@@ -171,14 +171,15 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
     return {"barn": summary, "barn_runs": results}
 
 
-def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none") -> dict:
+def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: int = 1) -> dict:
     """The Sood ablation and BARN with the known map; with ``sensing='lidar'`` BARN with the
-    laser and no map too, in the same run, and the ratio of their mean scores."""
+    laser and no map too, in the same run, and the ratio of their mean scores. ``workers`` > 1:
+    the BARN worlds on the batch engine."""
     start = time.perf_counter()
     out = bench_sood(controller) if sensing == "none" else {}
-    out.update(bench_barn(controller))
+    out.update(bench_barn(controller, workers=workers))
     if sensing != "none" and out.get("barn"):
-        lidar = bench_barn(controller, sensing=sensing)
+        lidar = bench_barn(controller, sensing=sensing, workers=workers)
         out["barn_lidar"], out["barn_lidar_runs"] = lidar["barn"], lidar["barn_runs"]
         ratio = out["barn_lidar"]["mean_barn_score"] / out["barn"]["mean_barn_score"]
         out["lidar_to_known_score_ratio"] = ratio
