@@ -190,6 +190,21 @@ def _build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--seed", type=_seed, default=0, help="seed of the search")
     tune.add_argument("--json", metavar="FILE")
 
+    st = sub.add_parser("study", help="what one or two MPC settings do to tracking, effort and cost")
+    st.add_argument("scenario", metavar="SCENARIO", help="built-in name or YAML file")
+    st.add_argument("--vary", action="append", required=True, metavar="PARAM",
+                    help="w4, w3, r (weight scales), horizon, control-horizon or dt; once or twice")
+    st.add_argument("--values", action="append", required=True, metavar="LIST",
+                    help="comma list of values, one --values per --vary")
+    st.add_argument("--controller", choices=list(CONTROLLERS), help="controller name (overrides the file)")
+    st.add_argument("--seeds", type=_int_in(1, 100), default=1, help="seeded runs per value")
+    st.add_argument("--perturb", default="none", metavar="SET", help="perturbations drawn per seed (as sweep)")
+    st.add_argument("--workers", type=_int_in(1, 256), default=2, help="LocalCluster worker processes")
+    st.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler (default: a LocalCluster)")
+    st.add_argument("--plot", metavar="FILE")
+    st.add_argument("--json", metavar="FILE")
+    st.add_argument("--quiet", action="store_true")
+
     bench = sub.add_parser("bench", help="benchmarks")
     bench.add_argument("suite", choices=["tracking", "lmpc", "nav", "physics", "soak", "ipopt", "loop", "batch"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
@@ -602,6 +617,52 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _cmd_study(args) -> int:
+    from ddmpc.evaluation.perturb import PERTURBATION_SETS
+    from ddmpc.evaluation.study import MEASURES, STUDY_PARAMS, study, summarise_study
+
+    if len(args.vary) != len(args.values):
+        raise ConfigError("--values: one --values for each --vary")
+    if len(args.vary) > 2:
+        raise ConfigError("--vary: one or two settings")
+    vary = []
+    for param, text in zip(args.vary, args.values):
+        if param not in STUDY_PARAMS:
+            raise ConfigError(f"--vary: must be one of {', '.join(STUDY_PARAMS)}, got {param!r}")
+        try:
+            values = [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise ConfigError(f"--values: a comma list of numbers, got {text!r}") from None
+        vary.append((param, values))
+    if args.perturb not in PERTURBATION_SETS:
+        raise ConfigError(f"--perturb: must be one of {', '.join(PERTURBATION_SETS)}, got {args.perturb!r}")
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
+    try:
+        rows = study(args.scenario, vary, args.controller, args.seeds, args.perturb, args.workers, args.scheduler,
+                     progress=not args.quiet)
+    except OSError as exc:
+        raise ConfigError(f"--scheduler: cannot reach {args.scheduler!r} ({exc})") from None
+    params = [p for p, _ in vary]
+    summary = summarise_study(rows, params)
+    if not args.quiet:
+        cols = list(MEASURES)
+        print("| " + " | ".join(params + ["runs"] + cols) + " |")
+        print("|" + "---|" * (len(params) + 1 + len(cols)))
+        for r in summary:
+            cells = [f"{r[p]:g}" for p in params] + [str(r["runs"])] + [f"{r[c]:.4g}" for c in cols]
+            print("| " + " | ".join(cells) + " |")
+    if args.json:
+        _write(args.json, json.dumps(_json_ready({"scenario": args.scenario, "vary": vary, "summary": summary,
+                                                  "runs": rows}), indent=2))
+    if args.plot:
+        from ddmpc.adapters.plots import plot_study
+
+        _ensure_parent(args.plot)
+        plot_study(summary, params, f"{args.scenario}: " + " x ".join(params)).savefig(args.plot, dpi=120)
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from ddmpc.bench import run_bench
 
@@ -620,7 +681,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return {"run": _cmd_run, "list": _cmd_list, "bench": _cmd_bench,
-                "navigate": _cmd_navigate, "sweep": _cmd_sweep, "tune": _cmd_tune}[args.command](args)
+                "navigate": _cmd_navigate, "sweep": _cmd_sweep, "tune": _cmd_tune,
+                "study": _cmd_study}[args.command](args)
     except ConfigError as exc:
         sys.stderr.write(f"ddmpc: error: {exc}\n")
         return 2

@@ -289,3 +289,44 @@ def plot_sweep(rows):
     ax.set_ylabel("RMS cross-track error (cm)")
     ax.set_title(f"Monte Carlo sweep ({len(rows)} runs)")
     return fig
+
+
+def plot_study(summary: list[dict], params: list[str], title: str = ""):
+    """A study's measures: one panel per measure against the varied value (log axis for the
+    weight scales), or a heat map per measure for two settings."""
+    from ddmpc.evaluation.study import MEASURES
+
+    cols = list(MEASURES)
+    ncols = 3
+    nrows = math.ceil(len(cols) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.2 * nrows), constrained_layout=True)
+    axes = np.atleast_1d(axes).ravel()
+    if len(params) == 1:
+        p = params[0]
+        x = np.array([r[p] for r in summary], dtype=float)
+        for ax, col in zip(axes, cols):
+            ax.plot(x, [r[col] for r in summary], "o-")
+            if p in ("w4", "w3", "r"):
+                ax.set_xscale("log")
+            ax.set_xlabel(p)
+            ax.set_title(MEASURES[col], fontsize=9)
+            ax.grid(alpha=0.3)
+    else:
+        a, b = params
+        xs = sorted({r[a] for r in summary})
+        ys = sorted({r[b] for r in summary})
+        for ax, col in zip(axes, cols):
+            grid = np.full((len(ys), len(xs)), np.nan)
+            for r in summary:
+                grid[ys.index(r[b]), xs.index(r[a])] = r[col]
+            im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+            ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=7)
+            ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=7)
+            ax.set_xlabel(a)
+            ax.set_ylabel(b)
+            ax.set_title(MEASURES[col], fontsize=9)
+            fig.colorbar(im, ax=ax, shrink=0.8)
+    for ax in axes[len(cols):]:
+        ax.set_visible(False)
+    fig.suptitle(title)
+    return fig
