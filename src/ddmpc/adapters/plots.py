@@ -309,6 +309,7 @@ def plot_study(summary: list[dict], params: list[str], title: str = ""):
             if p in ("w4", "w3", "r"):
                 ax.set_xscale("log")
             ax.set_xlabel(p)
+            ax.ticklabel_format(axis="y", useOffset=False)      # a flat measure reads as its value
             ax.set_title(MEASURES[col], fontsize=9)
             ax.grid(alpha=0.3)
     else:
