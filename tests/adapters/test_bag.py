@@ -28,10 +28,16 @@ def test_run_bag_round_trip(tmp_path):
         assert topics["/cmd_vel"].msgtype == "geometry_msgs/msg/Twist"
         assert topics["/plan"].msgtype == "nav_msgs/msg/Path"
         assert topics["/ddmpc/predicted_path"].msgtype == "nav_msgs/msg/Path"
-        odom, cmds = [], []
+        assert topics["/tf"].msgtype == "tf2_msgs/msg/TFMessage"
+        odom, cmds, tf = [], [], []
         for conn, t_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
-            if conn.topic == "/odom":
+            if conn.topic == "/tf":
+                (tr,) = msg.transforms
+                assert (tr.header.frame_id, tr.child_frame_id) == ("odom", "base_footprint")
+                q = tr.transform.rotation
+                tf.append([tr.transform.translation.x, tr.transform.translation.y, 2 * np.arctan2(q.z, q.w)])
+            elif conn.topic == "/odom":
                 q = msg.pose.pose.orientation
                 odom.append([msg.pose.pose.position.x, msg.pose.pose.position.y, 2 * np.arctan2(q.z, q.w)])
                 assert msg.header.frame_id == "odom"
@@ -41,6 +47,7 @@ def test_run_bag_round_trip(tmp_path):
                 assert len(msg.poses) == 21
     assert len(odom) == run.steps == 40
     np.testing.assert_allclose(np.array(odom), run.states[:-1], atol=1e-9)
+    np.testing.assert_allclose(np.array(tf), run.states[:-1], atol=1e-9)      # Foxglove's 3D panel places the robot by it
     from ddmpc.model import wheels_to_twist
 
     np.testing.assert_allclose(np.array(cmds), wheels_to_twist(run.commands, run.robot.wheel_base_m), atol=1e-12)

@@ -1,4 +1,8 @@
-"""Runs as ROS 2 bags: an MCAP file of odometry, commands, plan and predicted paths.
+"""Runs as ROS 2 bags: an MCAP file of odometry, transforms, commands, plan and predicted paths.
+
+``/tf`` (tf2_msgs/TFMessage) carries ``odom`` -> ``base_footprint`` at every odometry message,
+so Foxglove's 3D panel and RViz (``ros2 bag play``) can place the robot and draw the paths in
+the ``odom`` frame.
 
 Written with Foxglove's ``mcap`` / ``mcap-ros2-support`` libraries; the message definitions
 come from ``rosbags``' ROS 2 Kilted type store, so ``ros2 bag``, Foxglove and ``rosbags`` all
@@ -17,7 +21,7 @@ from ddmpc.model import wheels_to_twist
 __all__ = ["BagWriter", "write_run_bag"]
 
 TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist", "geometry_msgs/msg/TwistStamped",
-         "nav_msgs/msg/Path")
+         "nav_msgs/msg/Path", "tf2_msgs/msg/TFMessage")
 
 
 def _stamp(t_s: float) -> dict:
@@ -74,6 +78,13 @@ class BagWriter:
             "pose": {"pose": _pose(*state), "covariance": cov},
             "twist": {"twist": {"linear": _vec(v_mps), "angular": _vec(z=omega_radps)}, "covariance": cov}}, t_s)
 
+    def tf(self, t_s: float, state, child_frame_id: str = "base_footprint") -> None:
+        """The robot's pose as the transform ``frame_id`` -> ``child_frame_id`` on ``/tf``."""
+        x, y, yaw = (float(v) for v in state[:3])
+        self._write("/tf", "tf2_msgs/msg/TFMessage", {"transforms": [{
+            "header": {"stamp": _stamp(t_s), "frame_id": self.frame_id}, "child_frame_id": child_frame_id,
+            "transform": {"translation": _vec(x, y), "rotation": _quat(yaw)}}]}, t_s)
+
     def twist(self, t_s: float, v_mps: float, omega_radps: float, topic: str = "/cmd_vel") -> None:
         self._write(topic, "geometry_msgs/msg/Twist", {"linear": _vec(v_mps), "angular": _vec(z=omega_radps)}, t_s)
 
@@ -96,8 +107,9 @@ def write_run_bag(run, path: str) -> int:
         for k in range(run.steps):
             t = float(run.t_s[k])
             bag.odometry(t, run.states[k], *(achieved[k - 1] if k else (0.0, 0.0)))
+            bag.tf(t, run.states[k])
             bag.twist(t, *twist[k])
-            count += 2
+            count += 3
             if np.all(np.isfinite(run.predicted[k])):
                 bag.path(t, run.predicted[k], "/ddmpc/predicted_path")
                 count += 1

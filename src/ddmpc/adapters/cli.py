@@ -115,6 +115,7 @@ def _build_parser() -> argparse.ArgumentParser:
                      "the physics simulation (uses MUJOCO_GL=egl unless set)")
     run.add_argument("--bag", metavar="FILE.mcap", help="write odometry, commands, plan and predictions as a "
                      "ROS 2 bag (MCAP; needs the 'bags' extra)")
+    _live_options(run)
     run.add_argument("--quiet", action="store_true", help="no table, no progress bar")
 
     sub.add_parser("list", help="list scenarios, controllers and robots")
@@ -150,6 +151,7 @@ def _build_parser() -> argparse.ArgumentParser:
     nav.add_argument("--seed", type=_seed, default=0)
     nav.add_argument("--plot", metavar="FILE")
     nav.add_argument("--animate", metavar="FILE")
+    _live_options(nav)
     nav.add_argument("--json", metavar="FILE", help="write the metrics as JSON ('-' for stdout)")
     nav.add_argument("--quiet", action="store_true")
 
@@ -259,6 +261,31 @@ def _print_table(scenario, metrics: dict) -> None:
         print(f"  {label:<{width}}  {value}")
 
 
+def _live_options(parser) -> None:
+    parser.add_argument("--foxglove", metavar="[HOST:]PORT", help="stream the run live to Foxglove (a WebSocket "
+                        "server, 127.0.0.1 unless HOST is given; needs the 'live' extra)")
+    parser.add_argument("--realtime", action="store_true", help="pace the run at wall-clock speed (to watch it)")
+
+
+def _live_view(args, dt_s: float, **kwargs):
+    """The live view the options ask for, or None."""
+    if args.realtime and not args.foxglove:
+        raise ConfigError("--realtime: needs --foxglove (there is nothing to watch otherwise)")
+    if not args.foxglove:
+        return None
+    from ddmpc.adapters.live import parse_address
+
+    try:
+        parse_address(args.foxglove)
+        from ddmpc.adapters.live import LiveView
+
+        return LiveView(args.foxglove, dt_s, realtime=args.realtime, **kwargs)
+    except ImportError:
+        raise ConfigError("--foxglove: needs the 'live' extra (pip install 'ddmpc[live]')") from None
+    except (ValueError, RuntimeError, OSError) as exc:       # a bad address, a port in use
+        raise ConfigError(f"--foxglove: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+
+
 def _cmd_run(args) -> int:
     from tqdm import tqdm
 
@@ -280,10 +307,17 @@ def _cmd_run(args) -> int:
         if args.render and loop._k % every == 0:
             frames.append(loop.plant.render())
 
+    live = _live_view(args, scenario.dt_s, path=loop.tracking.path,
+                      radius_m=scenario.robot.footprint_radius_m)
     # tqdm's delay keeps short runs silent: the bar appears only after 2 s.
-    with tqdm(total=loop.n_steps, desc=scenario.name, unit="step", delay=2.0, leave=False,
-              disable=args.quiet, file=sys.stderr) as bar:
-        result = loop.run(seed=scenario.seed, progress=lambda: (bar.update(), capture()))
+    try:
+        with tqdm(total=loop.n_steps, desc=scenario.name, unit="step", delay=2.0, leave=False,
+                  disable=args.quiet, file=sys.stderr) as bar:
+            result = loop.run(seed=scenario.seed, progress=lambda: (bar.update(), capture()),
+                              on_step=live.step if live is not None else None)
+    finally:
+        if live is not None:
+            live.close()
     metrics = compute_metrics(result)
     metrics["scenario"] = scenario.name
     metrics["robot"] = scenario.robot.name
@@ -407,13 +441,17 @@ def _cmd_navigate(args) -> int:
                     inflation_margin_m=0.02 if barn else 0.05, safety_margin_m=0.02 if barn else 0.05,
                     sensing=sensing)
     optimal = float(np.sum(np.hypot(*np.diff(loaded.path_xy, axis=0).T))) if barn else None
+    live = _live_view(args, cfg.dt_s, grid=grid if not sensing.enabled else None)
     try:
         result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal,
                           goal_tolerance_m=loaded.goal_tolerance_m if barn else None,
                           arrival_radius_m=loaded.goal_tolerance_m if barn else None, prior=prior,
-                          extra_obstacles=extra)
+                          extra_obstacles=extra, observer=live)
     except (PlanningError, ValueError) as exc:   # ValueError: a bound of the loop, naming its field
         raise ConfigError(str(exc)) from None
+    finally:
+        if live is not None:
+            live.close()
     metrics = result.metrics
     if not args.quiet:
         rows = [("map", args.map + (f" world {args.world}" if barn else "")), ("robot", robot.name),

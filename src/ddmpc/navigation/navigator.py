@@ -324,14 +324,16 @@ class ObstacleSelector:
 def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig,
              seed: int = 0, optimal_path_m: float | None = None, goal_tolerance_m: float | None = None,
              arrival_radius_m: float | None = None, prior: OccupancyGrid | None = None,
-             extra_obstacles=None) -> NavResult:
+             extra_obstacles=None, observer=None) -> NavResult:
     """Plan and drive from ``start_pose`` ``(3,)`` to ``goal_xy`` ``(2,)``; returns the run, the
     plan and the navigation metrics (``barn_score`` when ``optimal_path_m`` is given).
 
     ``grid`` is the true world, and ``extra_obstacles`` ``(k, 3)`` circles in it that no map
     shows. With ``cfg.sensing`` off the planner and the MPC know ``grid`` (not the extras);
     with the laser they know only ``prior`` (default: nothing) and what the laser shows.
-    ``arrival_radius_m``: a benchmark's arrival rule (BARN: within 1 m of the goal)."""
+    ``arrival_radius_m``: a benchmark's arrival rule (BARN: within 1 m of the goal).
+    ``observer``: an object with ``start(context)`` (called before the run with the plan, the
+    perceiver and the added obstacles) and ``step(t_s, info)`` (after each step): a live view."""
     start_pose = np.asarray(start_pose, dtype=float)
     goal_xy = np.asarray(goal_xy, dtype=float)
     extra = np.zeros((0, 3)) if extra_obstacles is None else np.asarray(extra_obstacles, dtype=float).reshape(-1, 3)
@@ -414,7 +416,9 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
                       supervisors=supervisors, collision=collided)
     if perceiver is not None:
         laser.bind(loop)
-    run = loop.run(seed=seed)
+    if observer is not None:
+        observer.start({"plan": plan, "perceiver": perceiver, "extra_obstacles": extra, "footprint": fp})
+    run = loop.run(seed=seed, on_step=observer.step if observer is not None else None)
     metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
     metrics["plan_time_ms"] = plan_time * 1e3
     metrics["weight_changes"] = adaptive.changes if adaptive else 0

@@ -219,14 +219,17 @@ class ClosedLoop:
                          collided=self._collided,
                          messages=dict(self._messages), **rec)
 
-    def run(self, seed: int | None = 0, progress=None) -> RunResult:
+    def run(self, seed: int | None = 0, progress=None, on_step=None) -> RunResult:
         """Reset and run to the end; ``progress`` is an optional callable taking no argument
-        called once per step (a progress bar's ``update``)."""
+        called once per step (a progress bar's ``update``); ``on_step(t_s, info)`` is called
+        after each step with the step's time and :meth:`step`'s info (a live view)."""
         self.reset(seed)
         while True:
-            _, terminated, truncated, _ = self.step()
+            _, terminated, truncated, info = self.step()
             if progress is not None:
                 progress()
+            if on_step is not None:
+                on_step(self._k * self.dt_s, info)
             if terminated or truncated:
                 break
         return self.result()

@@ -394,6 +394,7 @@ class ControllerNode(Node):
         if self.bag is not None:
             t = now * 1e-9
             self.bag.odometry(t, state, v, omega)
+            self.bag.tf(t, state)
             if record.predicted is not None:
                 self.bag.path(t, record.predicted, "/ddmpc/predicted_path")
         level = DiagnosticStatus.OK if not record.status.is_fallback else DiagnosticStatus.WARN
