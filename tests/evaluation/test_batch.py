@@ -86,7 +86,9 @@ def _deterministic(rows):
 
 
 def test_the_cli_stopped_by_sigint_then_resumed_gives_the_uninterrupted_rows(tmp_path):
-    argv = [sys.executable, "-m", "ddmpc", "sweep", "line", "--controllers", "lmpc", "--runs", "40",
+    # circle: about 0.6 s a run, so that 27 runs are still to go when the signal comes, even on a
+    # loaded machine (line's 0.1 s runs could all finish first)
+    argv = [sys.executable, "-m", "ddmpc", "sweep", "circle", "--controllers", "lmpc", "--runs", "30",
             "--workers", "2", "--quiet"]
     stopped = tmp_path / "stopped.csv"
     proc = subprocess.Popen(argv + ["--out", str(stopped)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -103,11 +105,11 @@ def test_the_cli_stopped_by_sigint_then_resumed_gives_the_uninterrupted_rows(tmp
             proc.wait(timeout=10)
     kept = ResultStore(stopped).rows()
     assert proc.returncode == 130, err
-    assert 3 <= len(kept) < 40, len(kept)             # stopped mid-sweep, the finished rows kept
+    assert 3 <= len(kept) < 30, len(kept)             # stopped mid-sweep, the finished rows kept
     resumed = subprocess.run(argv + ["--out", str(stopped), "--resume"], capture_output=True, text=True, timeout=180)
     assert resumed.returncode == 0, resumed.stderr
     whole = tmp_path / "whole.csv"
     subprocess.run(argv + ["--out", str(whole)], capture_output=True, text=True, timeout=180, check=True)
     a, b = ResultStore(stopped).rows(), ResultStore(whole).rows()
-    assert len(a) == len(b) == 40
+    assert len(a) == len(b) == 30
     assert _deterministic(a) == _deterministic(b)
