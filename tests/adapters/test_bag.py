@@ -51,3 +51,30 @@ def test_run_bag_round_trip(tmp_path):
     from ddmpc.model import wheels_to_twist
 
     np.testing.assert_allclose(np.array(cmds), wheels_to_twist(run.commands, run.robot.wheel_base_m), atol=1e-12)
+
+
+def test_a_navigation_bag_draws_the_footprint_and_the_obstacles(tmp_path):
+    """``navigate --bag``: the Jackal's five footprint circles frame-locked to base_footprint and
+    the BARN cylinders (and an added one) in odom, as cylinder markers Foxglove and RViz draw."""
+    from ddmpc.bench.nav import default_barn_file
+
+    barn = default_barn_file()
+    if barn is None:
+        pytest.skip("../shared/datasets/barn not present")
+    bag = tmp_path / "nav.mcap"
+    assert main(["navigate", "--map", str(barn), "--world", "0", "--add-obstacle=-1.5,7.0,0.1", "--bag", str(bag),
+                 "--quiet"]) == 0
+    from ddmpc.planning import load_barn
+
+    cylinders = load_barn(barn, 0).grid.circles
+    markers, tf = {}, 0
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        for conn, _, raw in reader.messages():
+            if conn.msgtype == "visualization_msgs/msg/MarkerArray":
+                markers[conn.topic] = reader.deserialize(raw, conn.msgtype).markers
+            tf += conn.topic == "/tf"
+    body, obstacles = markers["/ddmpc/footprint"], markers["/ddmpc/obstacles"]
+    assert len(body) == 5 and all(m.header.frame_id == "base_footprint" and m.frame_locked and m.type == 3 for m in body)
+    assert len(obstacles) == len(cylinders) + 1 and all(m.header.frame_id == "odom" for m in obstacles)
+    np.testing.assert_allclose([m.scale.x / 2 for m in obstacles[:-1]], cylinders[:, 2])
+    assert tf > 10

@@ -2,7 +2,8 @@
 
 ``/tf`` (tf2_msgs/TFMessage) carries ``odom`` -> ``base_footprint`` at every odometry message,
 so Foxglove's 3D panel and RViz (``ros2 bag play``) can place the robot and draw the paths in
-the ``odom`` frame.
+the ``odom`` frame; ``/ddmpc/footprint`` and ``/ddmpc/obstacles`` (visualization_msgs/MarkerArray,
+cylinders) draw the robot's circles (frame-locked to ``base_footprint``) and the obstacles.
 
 Written with Foxglove's ``mcap`` / ``mcap-ros2-support`` libraries; the message definitions
 come from ``rosbags``' ROS 2 Kilted type store, so ``ros2 bag``, Foxglove and ``rosbags`` all
@@ -21,7 +22,7 @@ from ddmpc.model import wheels_to_twist
 __all__ = ["BagWriter", "write_run_bag"]
 
 TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist", "geometry_msgs/msg/TwistStamped",
-         "nav_msgs/msg/Path", "tf2_msgs/msg/TFMessage")
+         "nav_msgs/msg/Path", "tf2_msgs/msg/TFMessage", "visualization_msgs/msg/MarkerArray")
 
 
 def _stamp(t_s: float) -> dict:
@@ -85,6 +86,23 @@ class BagWriter:
             "header": {"stamp": _stamp(t_s), "frame_id": self.frame_id}, "child_frame_id": child_frame_id,
             "transform": {"translation": _vec(x, y), "rotation": _quat(yaw)}}]}, t_s)
 
+    def cylinders(self, t_s: float, circles, topic: str, frame_id: str, rgba=(0.3, 0.3, 0.3, 0.9),
+                  height_m: float = 0.3) -> None:
+        """Circles ``(k, 3)`` ``[x_m, y_m, r_m]`` in ``frame_id`` as cylinder markers."""
+        header = {"stamp": _stamp(t_s), "frame_id": frame_id}
+        markers = []
+        for i, (x, y, r) in enumerate(np.asarray(circles, dtype=float).reshape(-1, 3)):
+            markers.append({
+                "header": header, "ns": topic.rsplit("/", 1)[-1], "id": i, "type": 3, "action": 0,
+                "pose": {"position": _vec(x, y, 0.5 * height_m), "orientation": _quat(0.0)},
+                "scale": _vec(2 * r, 2 * r, height_m),
+                "color": dict(zip("rgba", map(float, rgba))), "lifetime": {"sec": 0, "nanosec": 0},
+                "frame_locked": frame_id != self.frame_id, "points": [], "colors": [], "texture_resource": "",
+                "texture": {"header": header, "format": "", "data": b""},
+                "uv_coordinates": [], "text": "", "mesh_resource": "",
+                "mesh_file": {"filename": "", "data": b""}, "mesh_use_embedded_materials": False})
+        self._write(topic, "visualization_msgs/msg/MarkerArray", {"markers": markers}, t_s)
+
     def twist(self, t_s: float, v_mps: float, omega_radps: float, topic: str = "/cmd_vel") -> None:
         self._write(topic, "geometry_msgs/msg/Twist", {"linear": _vec(v_mps), "angular": _vec(z=omega_radps)}, t_s)
 
@@ -94,10 +112,21 @@ class BagWriter:
         self._write(topic, "nav_msgs/msg/Path", {"header": header, "poses": poses}, t_s)
 
 
-def write_run_bag(run, path: str) -> int:
-    """Write a :class:`~ddmpc.sim.RunResult` as a bag; returns the number of messages."""
+def write_run_bag(run, path: str, footprint=None, obstacles=None) -> int:
+    """Write a :class:`~ddmpc.sim.RunResult` as a bag; returns the number of messages.
+    ``footprint``: a :class:`~ddmpc.navigation.Footprint` (default: the robot's circle);
+    ``obstacles`` ``(k, 3)``: circles to draw."""
     count = 0
     with BagWriter(path) as bag:
+        if footprint is not None:
+            body = [(ox, oy, footprint.radius_m) for ox, oy in footprint.offsets_m]
+        else:
+            body = [(0.0, 0.0, run.robot.footprint_radius_m)]
+        bag.cylinders(0.0, body, "/ddmpc/footprint", "base_footprint", rgba=(0.1, 0.4, 0.9, 0.5), height_m=0.1)
+        count += 1
+        if obstacles is not None and len(obstacles):
+            bag.cylinders(0.0, obstacles, "/ddmpc/obstacles", bag.frame_id)
+            count += 1
         if run.path is not None:
             plan = np.column_stack([run.path.xy_m, run.path.theta_rad])[:: max(1, len(run.path.s_m) // 500)]
             bag.path(0.0, plan, "/plan")

@@ -151,6 +151,8 @@ def _build_parser() -> argparse.ArgumentParser:
     nav.add_argument("--seed", type=_seed, default=0)
     nav.add_argument("--plot", metavar="FILE")
     nav.add_argument("--animate", metavar="FILE")
+    nav.add_argument("--bag", metavar="FILE.mcap", help="write the run as a ROS 2 bag with /tf, the footprint and "
+                     "the obstacles as markers (needs the 'bags' extra)")
     _live_options(nav)
     nav.add_argument("--json", metavar="FILE", help="write the metrics as JSON ('-' for stdout)")
     nav.add_argument("--quiet", action="store_true")
@@ -487,6 +489,13 @@ def _cmd_navigate(args) -> int:
         _ensure_parent(args.animate)
         animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate, grid=grid,
                     perceiver=result.perceiver)
+    if args.bag:
+        from ddmpc.adapters.bag import write_run_bag
+
+        _ensure_parent(args.bag)
+        known = grid.circles if grid.circles is not None else grid.obstacle_circles()
+        write_run_bag(dataclasses.replace(result.run, path=result.plan.path), args.bag, footprint=footprint,
+                      obstacles=np.vstack([known, result.extra_obstacles]))
     return 0
 
 
