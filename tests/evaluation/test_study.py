@@ -48,3 +48,17 @@ def test_study_cli_bad_input(argv, expected, capsys):
     assert main(argv + ["--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and expected in err[0], err
+
+
+def test_two_settings_give_one_row_per_pair_and_a_heat_map(tmp_path):
+    out = tmp_path / "heat.png"
+    assert main(["study", "line", "--vary", "w4", "--values", "0.1,10", "--vary", "horizon", "--values", "5,20",
+                 "--plot", str(out), "--json", str(tmp_path / "s.json"), "--quiet"]) == 0
+    import json
+
+    summary = json.loads((tmp_path / "s.json").read_text())["summary"]
+    assert sorted((r["w4"], r["horizon"]) for r in summary) == [(0.1, 5), (0.1, 20), (10.0, 5), (10.0, 20)]
+    # both settings reach the runs: each changes the (deterministic) tracking error
+    err = {(r["w4"], r["horizon"]): r["late_rms_tracking_error_m"] for r in summary}
+    assert err[(0.1, 5)] != err[(0.1, 20)] and err[(0.1, 20)] != err[(10.0, 20)]
+    assert out.stat().st_size > 20_000
