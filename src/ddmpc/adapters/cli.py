@@ -528,13 +528,17 @@ def _sensing_options(args, robot, grid, start, goal):
     return SensingConfig(mode="lidar", laser=laser, replan=not args.no_replan), prior, extra
 
 
+def _check_scheduler(address: str | None) -> None:
+    if address and not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {address!r}")
+
+
 def check_batch_options(args) -> list[str] | None:
     """Validate the options of ``sweep`` and ``tune`` before any job starts (a ConfigError
     naming the option); returns the sweep's controller list. The fuzz tests call this."""
     for name in args.scenarios:
         load_scenario(name)
-    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-        raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
+    _check_scheduler(args.scheduler)
     if args.command != "sweep":
         return None
     from ddmpc.control.registry import CONTROLLERS
@@ -683,8 +687,7 @@ def _cmd_study(args) -> int:
         vary.append((param, values))
     if args.perturb not in PERTURBATION_SETS:
         raise ConfigError(f"--perturb: must be one of {', '.join(PERTURBATION_SETS)}, got {args.perturb!r}")
-    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-        raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
+    _check_scheduler(args.scheduler)
     try:
         rows = study(args.scenario, vary, args.controller, args.seeds, args.perturb, args.workers, args.scheduler,
                      progress=not args.quiet)
