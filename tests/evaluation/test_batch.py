@@ -91,8 +91,11 @@ def test_the_cli_stopped_by_sigint_then_resumed_gives_the_uninterrupted_rows(tmp
     argv = [sys.executable, "-m", "ddmpc", "sweep", "circle", "--controllers", "lmpc", "--runs", "30",
             "--workers", "2", "--quiet"]
     stopped = tmp_path / "stopped.csv"
+    # SIGINT at its default in the child: an ignored SIGINT is inherited across exec, and
+    # earlier tests in this process (rclpy's) may have left it ignored
     proc = subprocess.Popen(argv + ["--out", str(stopped)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and (not stopped.exists() or len(ResultStore(stopped).rows()) < 3):
