@@ -37,10 +37,8 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Job", "BatchConfig", "BatchSummary", "ResultStore", "run_batch", "open_client", "job_id", "STATUS_COLUMNS"]
+__all__ = ["Job", "BatchConfig", "BatchSummary", "ResultStore", "run_batch", "open_client", "job_id"]
 
-#: the columns every row has besides its key and its results
-STATUS_COLUMNS = ("status", "error", "traceback", "run_wall_s")
 #: how often the client looks for runs past their time limit (s)
 _WATCH_PERIOD_S = 0.5
 
@@ -152,10 +150,6 @@ class ResultStore:
         if self.kind == ".jsonl":
             return [json.loads(line) for line in text.splitlines() if line.strip()]
         return [_typed(r) for r in csv.DictReader(io.StringIO(text))]
-
-    def done_ids(self) -> set[str]:
-        """The ids of the jobs whose rows are already in the output."""
-        return {r["_id"] for r in self.rows() if r.get("_id")}
 
     # --- writing --------------------------------------------------------------------------
     def open(self, resume: bool) -> None:
@@ -287,6 +281,11 @@ def _processing_since(dask_scheduler, keys: list[str]) -> list[tuple[str, str, f
     return out
 
 
+def _failure_row(job: Job, status: str, error: str, wall_s: float = math.nan) -> dict:
+    """The row of a run that gave no result: its key, why, and how long it had run."""
+    return {**job.key, "_id": job.id, "status": status, "error": error, "traceback": "", "run_wall_s": wall_s}
+
+
 def _end_worker_process() -> None:
     """Run in a worker whose task is past its time limit: its nanny starts a fresh process."""
     os._exit(1)
@@ -327,9 +326,8 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
     rows: dict[str, dict] = {}
     if store is not None:
         if resume:
-            for r in store.rows():
-                if r.get("_id") in set(ids):
-                    rows[r["_id"]] = r
+            wanted = set(ids)
+            rows = {r["_id"]: r for r in store.rows() if r.get("_id") in wanted}
         store.open(resume)
     summary.skipped = len(rows)
     pending = [j for j in jobs if j.id not in rows]
@@ -344,11 +342,10 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
     client, cluster = open_client(cfg)
     bar = tqdm(total=len(jobs), initial=summary.skipped, desc="batch", unit="run", disable=not cfg.progress)
     try:
-        futures = {}
-        for j in pending:
-            fut = client.submit(execute, j, key=f"ddmpc-run-{len(futures)}-{abs(hash(j.id)) % 10**12}", pure=False)
-            futures[fut.key] = (fut, j)
-        live = dict(futures)
+        live = {}                            # task key -> (future, job), until its row is recorded
+        for i, j in enumerate(pending):
+            fut = client.submit(execute, j, key=f"ddmpc-run-{i}-{abs(hash(j.id)) % 10**12}", pure=False)
+            live[fut.key] = (fut, j)
         last_watch = 0.0
         while live:
             try:
@@ -360,11 +357,9 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
                 try:
                     row = fut.result()
                 except KilledWorker:
-                    row = {**job.key, "_id": job.id, "status": "worker_lost",
-                           "error": f"its worker died {cfg.retries + 1} times", "traceback": "", "run_wall_s": math.nan}
+                    row = _failure_row(job, "worker_lost", f"its worker died {cfg.retries + 1} times")
                 except Exception as exc:  # noqa: BLE001 - e.g. a job that cannot be sent to a worker
-                    row = {**job.key, "_id": job.id, "status": "error", "error": f"{type(exc).__name__}: {exc}",
-                           "traceback": "", "run_wall_s": math.nan}
+                    row = _failure_row(job, "error", f"{type(exc).__name__}: {exc}")
                 record(row)
                 bar.update()
             if time.monotonic() - last_watch >= _WATCH_PERIOD_S and live:
@@ -377,9 +372,8 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
                             client.run(_end_worker_process, workers=[address], wait=False)
                         except Exception:  # noqa: BLE001 - it may be gone already
                             pass
-                        record({**job.key, "_id": job.id, "status": "timeout",
-                                "error": f"ran past its time limit of {cfg.time_limit_s:g} s", "traceback": "",
-                                "run_wall_s": seconds})
+                        record(_failure_row(job, "timeout", f"ran past its time limit of {cfg.time_limit_s:g} s",
+                                            seconds))
                         bar.update()
     except KeyboardInterrupt:
         summary.interrupted = True
