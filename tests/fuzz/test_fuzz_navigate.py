@@ -5,6 +5,7 @@ hang. Run with ``-s`` to see the counts (the README quotes them)."""
 import contextlib
 import io
 import json
+import os
 import string
 import struct
 import zlib
@@ -184,7 +185,8 @@ def test_map_server_yaml_maps(tmp_path_factory, doc, drop, size, junk, sensing):
 
 OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "none", "all", "lmpc,nope", "sine",
                  "lidar", "jackal", "burger", "1.5,9.5,0.1", "9.35,5,0.2", "0,0,1e9", "examples/maps/rooms.txt",
-                 "rows.txt", "x.jsonl", "nowhere.json:0-3", "examples/maps/rooms.txt:1-2"]
+                 "rows.txt", "x.jsonl", "nowhere.json:0-3", "examples/maps/rooms.txt:1-2",
+                 "127.0.0.1:0", "host:port", "out.mcap", "w4", "horizon", "control-horizon", "1,10", "0.5,nan"]
 
 
 @fuzz(120)
@@ -194,10 +196,11 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                                                 "--sensing", "--lidar", "--lidar-range", "--lidar-beams", "--lidar-fov",
                                                 "--lidar-rate", "--prior-map", "--add-obstacle", "--no-replan",
                                                 "--nav", "--resume", "--out", "--run-time-limit", "--retries",
-                                                "--holdout"]),
+                                                "--holdout", "--foxglove", "--realtime", "--bag", "--vary",
+                                                "--values", "--seeds"]),
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
-       command=st.sampled_from(["sweep", "tune", "bench", "navigate"]))
-def test_batch_and_navigate_options(argv, command):
+       command=st.sampled_from(["sweep", "tune", "bench", "navigate", "study"]))
+def test_batch_and_navigate_options(tmp_path_factory, argv, command):
     """The options of sweep, tune, bench and navigate: parsing, then the checks sweep and tune run
     before a job starts (a valid combination stops there, so the fuzz never runs a sweep), and
     navigate on a small map."""
@@ -205,7 +208,8 @@ def test_batch_and_navigate_options(argv, command):
     from ddmpc.adapters.cli import _build_parser
 
     head = {"sweep": ["sweep", "sine"], "tune": ["tune", "sine"], "bench": ["bench"],
-            "navigate": ["navigate", "--map", "examples/maps/rooms.txt"]}[command]
+            "navigate": ["navigate", "--map", "examples/maps/rooms.txt"],
+            "study": ["study", "sine", "--vary", "w4", "--values", "1"]}[command]
     full = head + argv
     parser = _build_parser()
     err = io.StringIO()
@@ -221,7 +225,22 @@ def test_batch_and_navigate_options(argv, command):
         assert "\n" not in line and line.startswith(("ddmpc: error: argument ", "ddmpc: error: unrecognized arguments",
                                                       "ddmpc: error: the following arguments are required")), line
     elif command == "navigate":
-        navigate("examples/maps/rooms.txt", *argv)
+        # in a scratch folder: a valid --bag or --out writes its file there
+        rooms = os.path.abspath("examples/maps/rooms.txt")
+        here = os.getcwd()
+        os.chdir(tmp_path_factory.mktemp("nav"))
+        try:
+            navigate(rooms, *argv)
+        finally:
+            os.chdir(here)
+    elif command == "study":
+        from ddmpc.adapters.cli import check_study_options
+        from ddmpc.config import ConfigError
+
+        try:
+            check_study_options(parser.parse_args(full))
+        except ConfigError as exc:
+            assert "\n" not in str(exc) and str(exc).startswith(FIELD_PREFIXES), str(exc)
     elif command in ("sweep", "tune"):
         # the checks each job runs before it starts: a ConfigError naming the option, or none
         from ddmpc.adapters.cli import check_batch_options

@@ -275,16 +275,17 @@ def _live_view(args, dt_s: float, **kwargs):
         raise ConfigError("--realtime: needs --foxglove (there is nothing to watch otherwise)")
     if not args.foxglove:
         return None
-    from ddmpc.adapters.live import parse_address
-
     try:
-        parse_address(args.foxglove)
-        from ddmpc.adapters.live import LiveView
-
-        return LiveView(args.foxglove, dt_s, realtime=args.realtime, **kwargs)
+        from ddmpc.adapters.live import LiveView, parse_address
     except ImportError:
         raise ConfigError("--foxglove: needs the 'live' extra (pip install 'ddmpc[live]')") from None
-    except (ValueError, RuntimeError, OSError) as exc:       # a bad address, a port in use
+    try:
+        parse_address(args.foxglove)
+    except ValueError as exc:                 # names the option already
+        raise ConfigError(str(exc)) from None
+    try:
+        return LiveView(args.foxglove, dt_s, realtime=args.realtime, **kwargs)
+    except (RuntimeError, OSError) as exc:    # e.g. the port in use
         raise ConfigError(f"--foxglove: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
 
 
@@ -668,26 +669,33 @@ def _cmd_tune(args) -> int:
     return 0
 
 
-def _cmd_study(args) -> int:
+def check_study_options(args) -> list[tuple[str, list[float]]]:
+    """Validate the options of ``study`` before any run starts (a ConfigError naming the
+    option); returns ``[(param, values), ...]``. The fuzz tests call this."""
     from ddmpc.evaluation.perturb import PERTURBATION_SETS
-    from ddmpc.evaluation.study import MEASURES, STUDY_PARAMS, study, summarise_study
+    from ddmpc.evaluation.study import STUDY_PARAMS, check_vary
 
     if len(args.vary) != len(args.values):
         raise ConfigError("--values: one --values for each --vary")
-    if len(args.vary) > 2:
-        raise ConfigError("--vary: one or two settings")
     vary = []
     for param, text in zip(args.vary, args.values):
         if param not in STUDY_PARAMS:
             raise ConfigError(f"--vary: must be one of {', '.join(STUDY_PARAMS)}, got {param!r}")
         try:
-            values = [float(v) for v in text.split(",") if v.strip()]
+            vary.append((param, [float(v) for v in text.split(",") if v.strip()]))
         except ValueError:
             raise ConfigError(f"--values: a comma list of numbers, got {text!r}") from None
-        vary.append((param, values))
+    check_vary(args.scenario, vary, args.controller)
     if args.perturb not in PERTURBATION_SETS:
         raise ConfigError(f"--perturb: must be one of {', '.join(PERTURBATION_SETS)}, got {args.perturb!r}")
     _check_scheduler(args.scheduler)
+    return vary
+
+
+def _cmd_study(args) -> int:
+    from ddmpc.evaluation.study import MEASURES, study, summarise_study
+
+    vary = check_study_options(args)
     try:
         rows = study(args.scenario, vary, args.controller, args.seeds, args.perturb, args.workers, args.scheduler,
                      progress=not args.quiet)

@@ -16,7 +16,26 @@ from __future__ import annotations
 import math
 import time
 
+import foxglove
 import numpy as np
+from foxglove.messages import (
+    Color,
+    CylinderPrimitive,
+    FrameTransform,
+    FrameTransforms,
+    Grid,
+    LaserScan,
+    PackedElementField,
+    PackedElementFieldNumericType,
+    Pose,
+    PosesInFrame,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    Timestamp,
+    Vector2,
+    Vector3,
+)
 
 __all__ = ["LiveView", "parse_address"]
 
@@ -38,14 +57,12 @@ def parse_address(text: str, option: str = "--foxglove") -> tuple[str, int]:
 
 
 def _stamp(t_s: float):
-    from foxglove.messages import Timestamp
 
     sec = int(math.floor(t_s))
     return Timestamp(sec, int((t_s - sec) * 1e9))
 
 
 def _pose(x: float, y: float, yaw: float):
-    from foxglove.messages import Pose, Quaternion, Vector3
 
     return Pose(position=Vector3(x=float(x), y=float(y), z=0.0),
                 orientation=Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw)))
@@ -59,8 +76,6 @@ class LiveView:
 
     def __init__(self, address: str, dt_s: float, realtime: bool = False, path=None, grid=None, obstacles=None,
                  perceiver=None, offsets_m=((0.0, 0.0),), radius_m: float = 0.1, navigation: bool = False) -> None:
-        import foxglove
-
         host, port = parse_address(address)
         self.server = foxglove.start_server(name="ddmpc", host=host, port=port)
         self.port = self.server.port
@@ -99,9 +114,6 @@ class LiveView:
     # --- per step ---------------------------------------------------------------------------
     def step(self, t_s: float, info: dict) -> None:
         """After each control step: ``info`` is :meth:`ClosedLoop.step`'s (``state``, ``record``)."""
-        import foxglove
-        from foxglove.messages import FrameTransform, FrameTransforms, PosesInFrame, Quaternion, Vector3
-
         ns = int(t_s * 1e9)
         state = info["state"]
         transforms = [FrameTransform(timestamp=_stamp(t_s), parent_frame_id="odom", child_frame_id="base_link",
@@ -137,9 +149,6 @@ class LiveView:
                 time.sleep(ahead)
 
     def _scan(self, scan, t_s: float) -> None:
-        import foxglove
-        from foxglove.messages import LaserScan
-
         mx, my = scan.laser.mount_m
         ranges = np.where(np.isfinite(scan.ranges_m), scan.ranges_m, 0.0)
         foxglove.log("/scan", LaserScan(timestamp=_stamp(t_s), frame_id="base_link", pose=_pose(mx, my, 0.0),
@@ -147,16 +156,6 @@ class LiveView:
                                         ranges=ranges.tolist()), log_time=int(t_s * 1e9))
 
     def _static(self, t_s: float) -> None:
-        import foxglove
-        from foxglove.messages import (
-            Color,
-            CylinderPrimitive,
-            PosesInFrame,
-            SceneEntity,
-            SceneUpdate,
-            Vector3,
-        )
-
         ns = int(t_s * 1e9)
         d = 2.0 * self.radius_m
         body = [CylinderPrimitive(pose=_pose(ox, oy, 0.0), size=Vector3(x=d, y=d, z=0.1), bottom_scale=1.0,
@@ -183,9 +182,6 @@ class LiveView:
             self._grid(grid, t_s)
 
     def _grid(self, grid, t_s: float) -> None:
-        import foxglove
-        from foxglove.messages import Grid, PackedElementField, PackedElementFieldNumericType, Vector2
-
         occ = grid.occupied.T.astype(np.uint8) * 100          # rows along y, columns along x
         foxglove.log("/map", Grid(timestamp=_stamp(t_s), frame_id="odom",
                                   pose=_pose(grid.origin_m[0], grid.origin_m[1], 0.0), column_count=occ.shape[1],

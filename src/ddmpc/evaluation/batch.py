@@ -58,17 +58,9 @@ class Job:
 
 
 def job_id(key: dict) -> str:
-    """The canonical text of a key: the same fields and values give the same id."""
-    return json.dumps({k: _plain(v) for k, v in key.items()}, sort_keys=True, separators=(",", ":"))
-
-
-def _plain(value):
-    """A key value as JSON and CSV give it back (so that a resumed batch finds its keys)."""
-    if isinstance(value, bool):
-        return value
-    if isinstance(value, (int, float)) and float(value).is_integer() and abs(value) < 2 ** 53:
-        return int(value)
-    return value
+    """The canonical text of a key: the same fields and values give the same id (stored in
+    each row as ``_id``, which is what ``resume`` compares)."""
+    return json.dumps(key, sort_keys=True, separators=(",", ":"))
 
 
 @dataclass(frozen=True)

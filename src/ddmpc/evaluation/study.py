@@ -23,7 +23,7 @@ import numpy as np
 
 from ddmpc.config import ConfigError, load_scenario
 
-__all__ = ["STUDY_PARAMS", "MEASURES", "apply_setting", "study_row", "study", "summarise_study"]
+__all__ = ["STUDY_PARAMS", "MEASURES", "apply_setting", "check_vary", "study_row", "study", "summarise_study"]
 
 STUDY_PARAMS = ("w4", "w3", "r", "horizon", "control-horizon", "dt")
 #: measure -> (column, label with units)
@@ -128,14 +128,9 @@ def study_row(scenario_name: str, settings: dict, controller: str | None = None,
     return row
 
 
-def study(scenario_name: str, vary: list[tuple[str, list[float]]], controller: str | None = None, seeds: int = 1,
-          perturb_set: str = "none", workers: int = 2, scheduler: str | None = None, progress: bool = True) -> list[dict]:
-    """Every combination of the values in ``vary`` (one or two ``(param, values)``) x ``seeds``,
-    on the batch engine; returns one row per run (key columns ``p_<param>`` and ``seed``)."""
-    import itertools
-
-    from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
-
+def check_vary(scenario_name: str, vary: list[tuple[str, list[float]]], controller: str | None = None):
+    """Check a study's settings and every value against the scenario (a ConfigError naming
+    the option) before any run starts; returns the scenario with ``controller`` applied."""
     if not 1 <= len(vary) <= 2:
         raise ConfigError("--vary: one or two settings")
     if len({p for p, _ in vary}) != len(vary):
@@ -147,7 +142,19 @@ def study(scenario_name: str, vary: list[tuple[str, list[float]]], controller: s
         if not values or len(values) > 50:
             raise ConfigError(f"--values: 1 to 50 values for {param}, got {len(values)}")
         for v in values:
-            apply_setting(base, param, v)        # every value checked before a worker starts
+            apply_setting(base, param, v)
+    return base
+
+
+def study(scenario_name: str, vary: list[tuple[str, list[float]]], controller: str | None = None, seeds: int = 1,
+          perturb_set: str = "none", workers: int = 2, scheduler: str | None = None, progress: bool = True) -> list[dict]:
+    """Every combination of the values in ``vary`` (one or two ``(param, values)``) x ``seeds``,
+    on the batch engine; returns one row per run (key columns ``p_<param>`` and ``seed``)."""
+    import itertools
+
+    from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
+
+    base = check_vary(scenario_name, vary, controller)
     jobs = []
     for combo in itertools.product(*[[(p, v) for v in vs] for p, vs in vary]):
         settings = dict(combo)
