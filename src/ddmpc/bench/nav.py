@@ -17,6 +17,7 @@ from ddmpc.model import preset
 from ddmpc.navigation import HACKS, Footprint, NavConfig, SensingConfig, navigate
 from ddmpc.perception import LASER_PRESETS
 from ddmpc.planning import load_barn, random_grid
+from ddmpc.sim import PlantConfig
 
 __all__ = ["sood_worlds", "bench_sood", "bench_barn", "barn_world_row", "flat_metrics", "default_barn_file",
            "run_nav_bench", "bench_batch"]
@@ -86,10 +87,11 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
 
 
 def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
-                   hacks: tuple[str, ...] = HACKS, dt_s: float = 0.05, seed: int = 0) -> dict:
+                   hacks: tuple[str, ...] = HACKS, dt_s: float = 0.05, seed: int = 0, plant: str = "kinematic") -> dict:
     """One BARN world with the Jackal as the benchmark runs it: success within the file's goal
     tolerance (1 m) of the goal, without a collision, within the time limit; ``sensing``
-    'none' (the known map) or 'lidar' (the Jackal's laser and no map). A flat row of the
+    'none' (the known map) or 'lidar' (the Jackal's laser and no map); ``plant``
+    'kinematic' or 'mujoco' (the skid-steer Jackal among solid cylinders). A flat row of the
     navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``); a job of
     the batch engine (:mod:`ddmpc.evaluation.batch`)."""
     robot = preset("jackal")
@@ -97,7 +99,7 @@ def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sen
     optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
     cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=b.time_limit_s,
                     inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
-                    sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]))
+                    sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=PlantConfig(model=plant))
     m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal, seed=seed,
                  goal_tolerance_m=b.goal_tolerance_m, arrival_radius_m=b.goal_tolerance_m).metrics
     return flat_metrics(m)

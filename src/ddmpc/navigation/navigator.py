@@ -39,6 +39,7 @@ from ddmpc.metrics import cross_track_errors_m, jerk, summary_stats_ms
 from ddmpc.model import RobotParams, wheels_to_twist
 from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.sensing import Perceiver, SensingConfig, SimulatedLaser
+from ddmpc.perception import LaserWorld, LogOddsMap
 from ddmpc.planning import (
     MAX_MAP_CELLS,
     OccupancyGrid,
@@ -341,8 +342,6 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     tol = cfg.goal_tolerance_m if goal_tolerance_m is None else goal_tolerance_m
     sensing = cfg.sensing.enabled
     if sensing:
-        from ddmpc.perception import LaserWorld, LogOddsMap
-
         geometry = _map_geometry(grid, min(grid.cell_size_m, cfg.sensing.map_resolution_m))
         if prior is not None:
             prior = _regrid(prior, geometry)
@@ -398,10 +397,14 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     if selector is not None:
         supervisors.append(selector)
 
+    physics = cfg.plant.model == "mujoco"
+
     def collided(states) -> bool:
+        if physics:      # in physics a collision is a contact of the body with an obstacle
+            return loop.plant.pop_contacts() > 0
         return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
 
-    collided([start_pose])     # loads the compiled check now, not in the first tick
+    fp.clearance(start_pose, grid)     # loads the compiled check now, not in the first tick
     clock_plan = plan
     if not cfg.time_limit_s and sensing:
         # the run's clock is the evaluation's, not the robot's knowledge: size it by the route on
@@ -413,7 +416,9 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     limit = cfg.time_limit_s or (3.0 * clock_plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps)
                                  + 20.0)
     loop = ClosedLoop(robot, controller, tracking_for(plan), start_pose, limit, cfg.plant,
-                      supervisors=supervisors, collision=collided)
+                      supervisors=supervisors, collision=collided,
+                      world=LaserWorld.from_grid(grid, extra) if physics else None,
+                      laser_mount_m=cfg.sensing.laser.mount_m)
     if perceiver is not None:
         laser.bind(loop)
     if observer is not None:
@@ -438,6 +443,11 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     else:
         metrics["replans"] = 0
     metrics["added_obstacles"] = int(len(extra))
+    metrics["plant"] = cfg.plant.model
+    if physics:
+        first = loop.plant.contacts[0] if loop.plant.contacts else None
+        metrics["contact"] = None if first is None else {"time_s": first.time_s, "x_m": first.x_m, "y_m": first.y_m,
+                                                         "obstacle": first.obstacle}
     return NavResult(run, plan, metrics, controller, plans, perceiver, extra)
 
 

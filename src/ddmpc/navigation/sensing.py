@@ -220,9 +220,13 @@ class SimulatedLaser:
         self.loop = loop
 
     def sense(self, t_s: float, true_pose, measured_pose) -> int:
-        """One scan cast from ``true_pose``, observed at ``measured_pose``."""
+        """One scan cast from ``true_pose`` (once bound, the plant casts it: a physics plant from
+        the laser's pose in its scene), observed at ``measured_pose``."""
         t0 = time.perf_counter()
-        scan = cast_scan(self.world, true_pose, self.laser, t_s, self.rng)
+        if self.loop is not None:
+            scan = self.loop.plant.scan(self.world, self.laser, t_s, self.rng)
+        else:
+            scan = cast_scan(self.world, true_pose, self.laser, t_s, self.rng)
         return self.perceiver.observe(scan, measured_pose, time.perf_counter() - t0)
 
     def __call__(self, t_s, obs, window, controller) -> None:

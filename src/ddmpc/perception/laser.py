@@ -21,7 +21,7 @@ import numba as nb
 import numpy as np
 
 __all__ = ["LaserConfig", "LASER_PRESETS", "Scan", "LaserWorld", "cast_scan", "laser_from_options",
-           "MAX_BEAMS"]
+           "planar_ranges", "measured_ranges", "MAX_BEAMS"]
 
 #: the most beams a laser may have (a 0.05 degree, 360 degree scanner has 7200)
 MAX_BEAMS = 20_000
@@ -163,23 +163,36 @@ def cast_scan(world: LaserWorld, pose, laser: LaserConfig, time_s: float = 0.0,
     """Cast ``laser`` from robot ``pose`` ``(3,)`` into ``world``; noise and dropouts are drawn
     from ``rng`` (none without one: the exact ranges)."""
     pose = np.asarray(pose, dtype=float)
-    angles = laser.angles_rad()
     c, s = math.cos(pose[2]), math.sin(pose[2])
     mx, my = laser.mount_m
-    ox, oy = pose[0] + c * mx - s * my, pose[1] + s * mx + c * my
+    ranges = planar_ranges(world, (pose[0] + c * mx - s * my, pose[1] + s * mx + c * my), float(pose[2]), laser)
+    return Scan(measured_ranges(ranges, laser, rng), laser.angles_rad(), pose.copy(), float(time_s), laser)
+
+
+def planar_ranges(world: LaserWorld, origin_xy, heading_rad: float, laser: LaserConfig) -> np.ndarray:
+    """Exact ranges ``(beams,)`` (m, ``inf``: nothing within range) of ``laser``'s beams in the
+    plane, from ``origin_xy`` with the laser facing ``heading_rad``."""
+    angles = laser.angles_rad()
     ranges = np.empty(laser.beams)
     occ = world.occupied if world.occupied is not None else np.zeros((0, 0), dtype=np.bool_)
     ext = world.extent_m if world.extent_m is not None else (-np.inf, np.inf, -np.inf, np.inf)
-    _cast(ox, oy, float(pose[2]), float(angles[0]), float(angles[1] - angles[0]), laser.full_turn,
-          laser.range_max_m, np.ascontiguousarray(world.circles, dtype=float).reshape(-1, 3), occ,
+    _cast(float(origin_xy[0]), float(origin_xy[1]), float(heading_rad), float(angles[0]), float(angles[1] - angles[0]),
+          laser.full_turn, laser.range_max_m, np.ascontiguousarray(world.circles, dtype=float).reshape(-1, 3), occ,
           float(world.origin_m[0]), float(world.origin_m[1]), float(world.cell_size_m),
           float(ext[0]), float(ext[1]), float(ext[2]), float(ext[3]), ranges)
+    return ranges
+
+
+def measured_ranges(ranges: np.ndarray, laser: LaserConfig, rng: np.random.Generator | None = None) -> np.ndarray:
+    """What the laser reports for exact ``ranges``: Gaussian noise, ``inf`` outside its
+    range, ``nan`` for dropped beams (noise and dropouts from ``rng``; none without one)."""
+    ranges = np.array(ranges, dtype=float)
     if rng is not None and laser.noise_std_m > 0:
         ranges += rng.normal(0.0, laser.noise_std_m, laser.beams)
     ranges[(ranges < laser.range_min_m) | (ranges > laser.range_max_m)] = np.inf
     if rng is not None and laser.dropout > 0:
         ranges[rng.random(laser.beams) < laser.dropout] = np.nan
-    return Scan(ranges, angles, pose.copy(), float(time_s), laser)
+    return ranges
 
 
 @nb.njit(cache=True, inline="always")

@@ -82,14 +82,17 @@ class ClosedLoop:
     def __init__(self, robot: RobotParams, controller: Controller, tracking: TrackingMode,
                  initial_state, duration_s: float, plant: PlantConfig | None = None,
                  stop_when_finished: bool = True, supervisors=(), collision=None,
-                 delay_compensation_steps: int = 0, hold_at_goal: bool = True) -> None:
+                 delay_compensation_steps: int = 0, hold_at_goal: bool = True, world=None,
+                 laser_mount_m=(0.0, 0.0)) -> None:
         """``supervisors``: callables ``(t_s, observation, window, controller)`` run before each
         controller step (adaptive weights, obstacle selection: they may call the controller's
         ``set_weights`` / ``set_obstacles``). ``collision``: a callable ``(state) -> bool`` on the
         true state after each step; a collision ends the run. ``delay_compensation_steps``: the
         actuator delay the controller assumes; the measured pose is rolled forward through the
         commands still in flight (nominal model) and the controller plans from there, for the
-        time its command will take effect (a Smith-predictor-style compensation)."""
+        time its command will take effect (a Smith-predictor-style compensation). ``world``
+        and ``laser_mount_m``: the obstacles a physics plant makes solid, and its laser's mount
+        (see :func:`~ddmpc.sim.make_plant`)."""
         self.robot = robot
         self.controller = controller
         self.tracking = tracking
@@ -103,7 +106,7 @@ class ClosedLoop:
         if self.n_steps * (controller.horizon + 1) > MAX_PREDICTED_POSES:
             raise ValueError(f"duration_s: {self.n_steps} steps x horizon {controller.horizon} is more than the "
                              f"{MAX_PREDICTED_POSES:g} predicted poses a run may record")
-        self.plant = make_plant(robot, plant or PlantConfig(), self.dt_s)
+        self.plant = make_plant(robot, plant or PlantConfig(), self.dt_s, world=world, laser_mount_m=laser_mount_m)
         self.stop_when_finished = stop_when_finished
         self.supervisors = tuple(supervisors)
         if not (isinstance(delay_compensation_steps, int) and 0 <= delay_compensation_steps <= 100):

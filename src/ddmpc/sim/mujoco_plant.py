@@ -1,102 +1,84 @@
-"""A physics plant: a TurtleBot3-burger-like robot in MuJoCo, driven by wheel-speed commands.
+"""A physics plant: the robot in MuJoCo, driven by wheel-speed commands, among solid obstacles.
 
-The model (built from the robot's parameters): a 1 kg chassis on a free joint, two driven
-wheels on hinges with velocity actuators whose torque is limited (unlimited torque flips the
-chassis), and a frictionless rear caster. Details that matter, found while measuring:
+The scene (:mod:`ddmpc.sim.mujoco_scene`): a two-wheeled TurtleBot3-like body, or the Jackal's
+four-wheeled skid-steer body, on a free joint, with velocity actuators whose torque is
+limited (unlimited torque flips the chassis), and the world's obstacles as static geometry.
+Details that matter, found while measuring the two-wheeled body:
 
 * the caster's contact has priority and ``condim`` 1, otherwise it takes the floor's friction
   and brakes the turn;
 * the wheels' contacts are spheres with elliptic friction cones and ``impratio`` 10: cylinder
   wheels scrub in turns. With these, steady-state speed and turn rate match the unicycle within
-  1-2 % (tested).
+  1-2 % (tested). The skid-steer body scrubs by design (measured in its test).
 
 It implements the same :class:`~ddmpc.sim.plant.Plant` contract as the kinematic plant, so
-every controller, scenario and metric works on it unchanged. Needs the ``mujoco`` extra.
+every controller, scenario and metric works on it unchanged. Each physics step's contacts
+between the chassis and an obstacle are recorded (:attr:`MujocoPlant.contacts`), and
+:meth:`MujocoPlant.cast` casts a laser in the scene from its mounted, tilting pose. Needs the
+``mujoco`` extra.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from ddmpc.model import RobotParams, wrap_angle
+from ddmpc.sim.mujoco_scene import ROBOT_GROUP, body_spec, scene_mjcf
 from ddmpc.sim.plant import Plant, PlantConfig
 
-__all__ = ["MujocoPlant", "robot_mjcf"]
+__all__ = ["MujocoPlant", "Contact"]
 
 
-def robot_mjcf(robot: RobotParams, wheel_base_scale: float = 1.0, wheel_radius_scale: float = 1.0,
-               timestep_s: float = 0.002, max_torque_nm: float | None = None) -> str:
-    """MJCF text of a two-wheeled robot with the geometry of ``robot`` (times the scales).
+@dataclass(frozen=True)
+class Contact:
+    """A touch of the chassis on an obstacle: when (s), where (world ``x_m``, ``y_m``), what."""
 
-    The motors' torque limit defaults to 1.5x what accelerates the robot at its wheel
-    acceleration limit: the motors, not the traction, limit the acceleration (a stall torque
-    far above the traction limit only spins the wheels).
-    """
-    r = robot.wheel_radius_m * wheel_radius_scale
-    if max_torque_nm is None:
-        max_torque_nm = 1.5 * 1.11 * robot.max_wheel_accel_mps2 * r / 2.0
-    half_track = 0.5 * robot.wheel_base_m * wheel_base_scale
-    caster_r = 0.25 * r
-    body_len = max(2.2 * half_track, 0.12)
-    kv = 20.0 * max_torque_nm / (robot.max_wheel_speed_mps / r)   # stiff: little speed droop under load
-    return f"""
-<mujoco model="ddmpc_{robot.name}">
-  <option timestep="{timestep_s}" cone="elliptic" impratio="10" integrator="implicitfast"/>
-  <default>
-    <geom friction="1.0 0.005 0.0001"/>
-  </default>
-  <visual>
-    <global offwidth="640" offheight="480"/>
-  </visual>
-  <asset>
-    <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.85 0.85 0.85" rgb2="0.7 0.7 0.7"/>
-    <material name="grid" texture="grid" texrepeat="40 40"/>
-  </asset>
-  <worldbody>
-    <light pos="0 0 3" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="50 50 0.1" material="grid"/>
-    <body name="chassis" pos="0 0 {r}">
-      <freejoint name="root"/>
-      <camera name="track" mode="trackcom" pos="{-12 * r} {-12 * r} {12 * r}" xyaxes="1 -1 0 0.5 0.5 1"/>
-      <geom name="chassis" type="box" size="{0.5 * body_len} {0.8 * half_track} 0.02" pos="{-0.25 * body_len} 0 0.03"
-            mass="1.0" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0"/>
-      <body name="wheel_left" pos="0 {half_track} 0">
-        <joint name="left" type="hinge" axis="0 1 0" damping="0.0001"/>
-        <geom name="wheel_left" type="sphere" size="{r}" mass="0.05" rgba="0.1 0.1 0.1 1"/>
-      </body>
-      <body name="wheel_right" pos="0 {-half_track} 0">
-        <joint name="right" type="hinge" axis="0 1 0" damping="0.0001"/>
-        <geom name="wheel_right" type="sphere" size="{r}" mass="0.05" rgba="0.1 0.1 0.1 1"/>
-      </body>
-      <geom name="caster" type="sphere" size="{caster_r}" pos="{-0.8 * body_len} 0 {caster_r - r}" mass="0.01"
-            condim="1" priority="1" friction="0 0 0"/>
-    </body>
-  </worldbody>
-  <actuator>
-    <velocity name="left" joint="left" kv="{kv}" forcelimited="true" forcerange="-{max_torque_nm} {max_torque_nm}"/>
-    <velocity name="right" joint="right" kv="{kv}" forcelimited="true" forcerange="-{max_torque_nm} {max_torque_nm}"/>
-  </actuator>
-</mujoco>
-"""
+    time_s: float
+    x_m: float
+    y_m: float
+    obstacle: str
 
 
 class MujocoPlant(Plant):
-    """The robot simulated by MuJoCo; commands are wheel rim speeds for the nominal radius."""
+    """The robot simulated by MuJoCo; commands are wheel rim speeds for the nominal radius.
 
-    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float, timestep_s: float = 0.002) -> None:
+    ``world``: a :class:`~ddmpc.perception.LaserWorld` whose circles, cells and border become
+    solid obstacles (None: an empty floor). ``laser_mount_m``: where the laser site sits on
+    the chassis ``(x, y)``."""
+
+    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float, timestep_s: float = 0.002,
+                 world=None, laser_mount_m=(0.0, 0.0)) -> None:
         super().__init__(robot, config, dt_s)
         import mujoco
 
         self._mj = mujoco
-        self.model = mujoco.MjModel.from_xml_string(robot_mjcf(robot, config.wheel_base_scale,
-                                                               config.wheel_radius_scale, timestep_s))
+        self.spec = body_spec(robot, config.wheel_base_scale, config.wheel_radius_scale)
+        extent = getattr(world, "extent_m", None)
+        floor = 50.0 if extent is None else max(50.0, *(abs(v) + 5.0 for v in extent))
+        self.model = mujoco.MjModel.from_xml_string(scene_mjcf(self.spec, world, timestep_s, tuple(laser_mount_m),
+                                                               floor_half_m=floor))
         self.data = mujoco.MjData(self.model)
         self._steps = max(1, int(round(dt_s / timestep_s)))
+        self.timestep_s = timestep_s
         self._r_nominal = robot.wheel_radius_m
         self._r_true = robot.wheel_radius_m * config.wheel_radius_scale
-        self._qvel_wheels = [self.model.joint(n).dofadr[0] for n in ("left", "right")]
+        names = [self.model.actuator(i).name for i in range(self.model.nu)]
+        # which command drives each actuator (0 left, 1 right), and each side's wheel joints
+        self._side = np.array([0 if n.startswith("left") else 1 for n in names])
+        dof = np.array([self.model.joint(n).dofadr[0] for n in names])
+        self._dofs = (dof[self._side == 0], dof[self._side == 1])
+        self._chassis = self.model.geom("chassis").id
+        self._chassis_body = self.model.body("chassis").id
+        self._laser_site = self.model.site("laser").id
+        self._floor = self.model.geom("floor").id
+        self._seen_groups = np.array([g != ROBOT_GROUP for g in range(6)], dtype=np.uint8)
+        #: every contact of the chassis with an obstacle since the last reset (first per step)
+        self.contacts: list[Contact] = []
+        self._new_contacts = 0
+        self._t_s = 0.0
 
     @property
     def state(self) -> np.ndarray:
@@ -110,6 +92,9 @@ class MujocoPlant(Plant):
         self.data.qpos[0:3] = [state[0], state[1], self._r_true]
         self.data.qpos[3:7] = [math.cos(0.5 * state[2]), 0.0, 0.0, math.sin(0.5 * state[2])]
         self._mj.mj_forward(self.model, self.data)
+        self.contacts = []
+        self._new_contacts = 0
+        self._t_s = 0.0
 
     def _perturb(self, delta):
         s = self.state + delta
@@ -118,25 +103,112 @@ class MujocoPlant(Plant):
         self.data.qpos[3:7] = [math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)]
         self._mj.mj_forward(self.model, self.data)
 
-    def render(self, width: int = 320, height: int = 240) -> np.ndarray:
-        """An RGB frame ``(height, width, 3)`` from a camera following the robot. Offscreen
-        rendering needs ``MUJOCO_GL=egl`` (or ``osmesa``) set before mujoco is imported."""
-        if getattr(self, "_renderer", None) is None:
+    def render(self, width: int = 320, height: int = 240, camera="track", scene_callback=None) -> np.ndarray:
+        """An RGB frame ``(height, width, 3)`` from ``camera`` (a name, or an ``MjvCamera``);
+        ``scene_callback(scene)`` may add decorations (rays, the path). Offscreen rendering
+        needs ``MUJOCO_GL=egl`` (or ``osmesa``) set before mujoco is imported."""
+        key = (width, height)
+        if getattr(self, "_renderer_key", None) != key:
             self._renderer = self._mj.Renderer(self.model, height, width)
-        self._renderer.update_scene(self.data, camera="track")
+            self._renderer_key = key
+        self._renderer.update_scene(self.data, camera=camera)
+        if scene_callback is not None:
+            scene_callback(self._renderer.scene)
         return self._renderer.render().copy()
+
+    def touching(self) -> list[int]:
+        """Ids of the obstacle geoms the chassis touches now."""
+        d = self.data
+        if d.ncon == 0:
+            return []
+        g = d.contact.geom[: d.ncon]
+        hit = (g[:, 0] == self._chassis) | (g[:, 1] == self._chassis)
+        return [int(a if b == self._chassis else b) for a, b in g[hit]]
+
+    def pop_contacts(self) -> int:
+        """How many steps with a new contact since the last call (the loop's collision check)."""
+        n, self._new_contacts = self._new_contacts, 0
+        return n
 
     def _advance(self, target):
         # The command is a rim speed for the nominal radius: the motor turns at target / r_nominal
         # (the radius scale was applied by the base class to the rim speed, so undo it here).
-        rate = target / self.config.wheel_radius_scale / self._r_nominal
-        self.data.ctrl[:] = rate
-        # poses every few physics steps (about 10 ms apart) for the collision check
+        rate = np.asarray(target) / self.config.wheel_radius_scale / self._r_nominal
+        self.data.ctrl[:] = rate[self._side]
+        # poses every few physics steps (about 10 ms apart) for the kinematic collision check
         every = max(1, self._steps // 10)
         path = []
         for i in range(self._steps):
             self._mj.mj_step(self.model, self.data)
+            self._t_s += self.timestep_s
+            if self.data.ncon:
+                touched = self.touching()
+                if touched:
+                    c = self.data.contact
+                    k = int(np.flatnonzero((c.geom[: self.data.ncon] == self._chassis).any(axis=1))[0])
+                    self.contacts.append(Contact(self._t_s, float(c.pos[k][0]), float(c.pos[k][1]),
+                                                 self.model.geom(touched[0]).name))
+                    self._new_contacts += 1
             if (i + 1) % every == 0 or i == self._steps - 1:
                 path.append(self.state)
         self.substep_states = np.array(path)
-        return np.array([self.data.qvel[i] for i in self._qvel_wheels]) * self._r_true
+        qv = self.data.qvel
+        return np.array([np.mean(qv[self._dofs[0]]), np.mean(qv[self._dofs[1]])]) * self._r_true
+
+    def laser_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The laser's world position ``(3,)`` and orientation ``(3, 3)`` (columns: its axes)."""
+        # a physics step leaves the positions of its start: bring them to the pose it ended at
+        self._mj.mj_kinematics(self.model, self.data)
+        return self.data.site_xpos[self._laser_site].copy(), self.data.site_xmat[self._laser_site].reshape(3, 3).copy()
+
+    def beam_directions(self, angles_rad) -> np.ndarray:
+        """World unit vectors ``(n, 3)`` of beams at ``angles_rad`` in the laser's tilted plane."""
+        _, rot = self.laser_pose()
+        a = np.asarray(angles_rad, dtype=float)
+        return (rot @ np.vstack([np.cos(a), np.sin(a), np.zeros_like(a)])).T
+
+    def ray_ranges(self, angles_rad, range_max_m: float) -> np.ndarray:
+        """Ranges (m, ``inf``: no return) of beams at ``angles_rad`` cast by MuJoCo
+        (``mj_multiRay``) against every geom of the scene but the robot's, the floor included:
+        the exact reference for :meth:`scan`."""
+        pos, _ = self.laser_pose()
+        vec = np.ascontiguousarray(self.beam_directions(angles_rad)).reshape(-1)
+        n = len(vec) // 3
+        geomid = np.zeros(n, dtype=np.int32)
+        dist = np.zeros(n)
+        self._mj.mj_multiRay(self.model, self.data, pos, vec, self._seen_groups, 1, -1, geomid, dist, None, n,
+                             float(range_max_m))
+        dist[(geomid < 0) | (dist < 0) | (dist > range_max_m)] = np.inf
+        return dist
+
+    def scan(self, world, laser, time_s: float, rng=None, exact: bool = False):
+        """A scan from the laser's mounted pose in the scene: it moves and tilts with the body.
+
+        The default cast is compiled: the planar cast from the laser's position along its
+        heading (:func:`~ddmpc.perception.planar_ranges`; every obstacle is an upright
+        prism, so a beam meets it at the planar distance over the cosine of its elevation),
+        then each beam's own elevation: it meets the floor first if it is pitched down enough,
+        and passes over the obstacles if it climbs above them. The beams' azimuths are the
+        untilted ones, an error of the order of the tilt squared (0.2 mm at 5 m for a 0.5 degree
+        tilt). It is 20-40 times faster than ``mj_multiRay`` on a BARN world; ``exact=True``
+        uses ``mj_multiRay`` (:meth:`ray_ranges`)."""
+        from ddmpc.perception import Scan, measured_ranges, planar_ranges
+        from ddmpc.sim.mujoco_scene import OBSTACLE_HEIGHT_M
+
+        angles = laser.angles_rad()
+        if exact:
+            ranges = self.ray_ranges(angles, laser.range_max_m)
+        else:
+            pos, rot = self.laser_pose()
+            heading = math.atan2(rot[1, 0], rot[0, 0])
+            planar = planar_ranges(world, pos[:2], heading, laser) if world is not None else np.full(laser.beams, np.inf)
+            dz = self.beam_directions(angles)[:, 2]
+            flat = np.sqrt(np.maximum(1.0 - dz * dz, 1e-12))
+            ranges = planar / flat
+            with np.errstate(divide="ignore", invalid="ignore"):
+                over = pos[2] + ranges * dz > OBSTACLE_HEIGHT_M           # climbs above the obstacles
+                ranges = np.where(over, np.inf, ranges)
+                floor = np.where(dz < -1e-9, -pos[2] / dz, np.inf)        # pitched down: the floor
+            ranges = np.minimum(ranges, floor)
+            ranges[ranges > laser.range_max_m] = np.inf
+        return Scan(measured_ranges(ranges, laser, rng), angles, self.state.copy(), float(time_s), laser)

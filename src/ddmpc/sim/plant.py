@@ -123,6 +123,14 @@ class Plant(ABC):
     def _perturb(self, delta: np.ndarray) -> None:
         """Add ``delta`` ``(3,)`` to the true pose (process noise)."""
 
+    def scan(self, world, laser, time_s: float, rng=None):
+        """A :class:`~ddmpc.perception.Scan` of ``laser`` (mounted on the robot) into ``world``
+        (a :class:`~ddmpc.perception.LaserWorld`) from the true pose: here the planar pose;
+        a physics plant casts from the laser's pose in its scene."""
+        from ddmpc.perception import cast_scan
+
+        return cast_scan(world, self.state, laser, time_s, rng)
+
     def reset(self, state, seed: int | None = 0) -> np.ndarray:
         """Place the robot at ``state`` ``(3,)`` at rest; returns the first measurement."""
         self._rng = np.random.default_rng(seed)
@@ -206,10 +214,13 @@ class KinematicPlant(Plant):
         return wheels
 
 
-def make_plant(robot: RobotParams, config: PlantConfig, dt_s: float) -> Plant:
-    """The plant named by ``config.model``."""
+def make_plant(robot: RobotParams, config: PlantConfig, dt_s: float, world=None,
+               laser_mount_m=(0.0, 0.0)) -> Plant:
+    """The plant named by ``config.model``. ``world`` (a :class:`~ddmpc.perception.LaserWorld`)
+    becomes solid geometry in the physics plant, with a laser site at ``laser_mount_m``; the
+    kinematic plant passes through obstacles (its collisions are the loop's footprint check)."""
     if config.model == "mujoco":
         from ddmpc.sim.mujoco_plant import MujocoPlant
 
-        return MujocoPlant(robot, config, dt_s)
+        return MujocoPlant(robot, config, dt_s, world=world, laser_mount_m=laser_mount_m)
     return KinematicPlant(robot, config, dt_s)
