@@ -145,6 +145,10 @@ def _build_parser() -> argparse.ArgumentParser:
     nav.add_argument("--add-obstacle", type=_floats(3), action="append", default=[], metavar="X,Y,R",
                      help="a cylinder in the true world only (no map shows it); repeatable")
     nav.add_argument("--no-replan", action="store_true", help="with --sensing lidar: never re-plan (ablation)")
+    nav.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"],
+                     help="simulated robot: kinematic, or MuJoCo physics (the Jackal skid-steers; obstacles are solid)")
+    nav.add_argument("--render", metavar="FILE.gif", help="with --plant mujoco: a 3-D rendered GIF of the run "
+                     "(robot, laser rays, obstacles, route)")
     nav.add_argument("--dt", type=_positive_float, help="control period (s)")
     nav.add_argument("--horizon", type=_positive_int, default=20, help="prediction horizon N")
     nav.add_argument("--time-limit", type=_positive_float, help="give up after this long (s)")
@@ -406,6 +410,7 @@ def _cmd_navigate(args) -> int:
     from ddmpc.model import preset
     from ddmpc.navigation import Footprint, NavConfig, navigate, parse_hacks
     from ddmpc.planning import BarnWorld, MapError, PlanningError, load_map
+    from ddmpc.sim import PlantConfig
 
     try:
         loaded = load_map(args.map, cell_size_m=args.cell_size, world=args.world)
@@ -442,14 +447,16 @@ def _cmd_navigate(args) -> int:
                     obstacle_avoidance=not args.no_obstacle_avoidance, footprint=footprint,
                     time_limit_s=args.time_limit or (loaded.time_limit_s if barn else 0.0),
                     inflation_margin_m=0.02 if barn else 0.05, safety_margin_m=0.02 if barn else 0.05,
-                    sensing=sensing)
+                    sensing=sensing, plant=PlantConfig(model=args.plant))
     optimal = float(np.sum(np.hypot(*np.diff(loaded.path_xy, axis=0).T))) if barn else None
+    render = _physics_render(args)
     live = _live_view(args, cfg.dt_s, grid=grid if not sensing.enabled else None)
+    observers = [o for o in (live, render) if o is not None]
     try:
         result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal,
                           goal_tolerance_m=loaded.goal_tolerance_m if barn else None,
                           arrival_radius_m=loaded.goal_tolerance_m if barn else None, prior=prior,
-                          extra_obstacles=extra, observer=live)
+                          extra_obstacles=extra, observer=_Observers(observers) if observers else None)
     except (PlanningError, ValueError) as exc:   # ValueError: a bound of the loop, naming its field
         raise ConfigError(str(exc)) from None
     finally:
@@ -463,6 +470,7 @@ def _cmd_navigate(args) -> int:
                  f"lidar ({sensing.laser.name}, {sensing.laser.beams} beams, {sensing.laser.range_max_m:g} m, "
                  f"{sensing.laser.rate_hz:g} Hz), {'prior map' if prior is not None else 'no map'}, "
                  f"{metrics['replans']} re-plans"),
+                ("plant", args.plant),
                 ("result", "success" if metrics["success"] else ("COLLISION" if metrics["collided"] else "timeout")),
                 ("time", f"{metrics['steps'] * cfg.dt_s:.2f} s"),
                 ("path length", f"{metrics['path_length_m']:.2f} m"),
@@ -470,6 +478,9 @@ def _cmd_navigate(args) -> int:
                 ("min clearance", f"{metrics['min_clearance_m'] * 100:.1f} cm"),
                 ("RMS angular jerk", f"{metrics['rms_angular_jerk']:.2f} rad/s^3"),
                 ("step time median", f"{metrics['step_time_ms']['median']:.3f} ms")]
+        if metrics.get("contact"):
+            c = metrics["contact"]
+            rows.append(("contact", f"{c['obstacle']} at ({c['x_m']:.2f}, {c['y_m']:.2f}) m, t = {c['time_s']:.2f} s"))
         if "barn_score" in metrics:
             rows.append(("BARN score", f"{metrics['barn_score']:.3f}"))
         width = max(len(r[0]) for r in rows)
@@ -490,6 +501,9 @@ def _cmd_navigate(args) -> int:
         _ensure_parent(args.animate)
         animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate, grid=grid,
                     perceiver=result.perceiver)
+    if render is not None:
+        _ensure_parent(args.render)
+        render.save(args.render)
     if args.bag:
         from ddmpc.adapters.bag import write_run_bag
 
@@ -498,6 +512,35 @@ def _cmd_navigate(args) -> int:
         write_run_bag(dataclasses.replace(result.run, path=result.plan.path), args.bag, footprint=footprint,
                       obstacles=np.vstack([known, result.extra_obstacles]))
     return 0
+
+
+class _Observers:
+    """Several navigation observers as one (the live view and the 3-D render)."""
+
+    def __init__(self, observers) -> None:
+        self.observers = list(observers)
+
+    def start(self, context: dict) -> None:
+        for o in self.observers:
+            o.start(context)
+
+    def step(self, t_s: float, info: dict) -> None:
+        for o in self.observers:
+            o.step(t_s, info)
+
+
+def _physics_render(args):
+    """The 3-D render of ``--render`` (None without it); it needs ``--plant mujoco``."""
+    if not args.render:
+        return None
+    if args.plant != "mujoco":
+        raise ConfigError("--render: needs the physics plant (--plant mujoco)")
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")   # must precede the first import of mujoco
+    from ddmpc.adapters.render3d import PhysicsRender
+
+    return PhysicsRender()
 
 
 def _sensing_options(args, robot, grid, start, goal):

@@ -87,11 +87,14 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
 
 
 def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
-                   hacks: tuple[str, ...] = HACKS, dt_s: float = 0.05, seed: int = 0, plant: str = "kinematic") -> dict:
+                   hacks: tuple[str, ...] = HACKS, dt_s: float = 0.05, seed: int = 0, plant: str = "kinematic",
+                   calibrated: bool = True) -> dict:
     """One BARN world with the Jackal as the benchmark runs it: success within the file's goal
     tolerance (1 m) of the goal, without a collision, within the time limit; ``sensing``
     'none' (the known map) or 'lidar' (the Jackal's laser and no map); ``plant``
-    'kinematic' or 'mujoco' (the skid-steer Jackal among solid cylinders). A flat row of the
+    'kinematic' or 'mujoco' (the skid-steer Jackal among solid cylinders; ``calibrated``: its
+    controller's model has the effective track measured on the physics robot, as a Jackal's
+    driver has, else the nominal track). A flat row of the
     navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``); a job of
     the batch engine (:mod:`ddmpc.evaluation.batch`)."""
     robot = preset("jackal")
@@ -99,10 +102,19 @@ def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sen
     optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
     cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=b.time_limit_s,
                     inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
-                    sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=PlantConfig(model=plant))
+                    sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=PlantConfig(model=plant),
+                    model_wheel_base_m=_model_track(robot, plant, calibrated))
     m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal, seed=seed,
                  goal_tolerance_m=b.goal_tolerance_m, arrival_radius_m=b.goal_tolerance_m).metrics
     return flat_metrics(m)
+
+
+def _model_track(robot, plant: str, calibrated: bool) -> float | None:
+    if plant != "mujoco" or not calibrated:
+        return None
+    from ddmpc.sim.mujoco_plant import effective_track_m
+
+    return effective_track_m(robot, PlantConfig(model="mujoco"))
 
 
 def flat_metrics(m: dict) -> dict:

@@ -114,6 +114,10 @@ class NavConfig:
     footprint: Footprint | None = None    #: default: a circle of the robot's footprint radius
     plant: PlantConfig = field(default_factory=PlantConfig)
     sensing: SensingConfig = field(default_factory=SensingConfig)
+    #: the wheel separation of the controller's unicycle model (m); None: the robot's. A
+    #: skid-steer turns less than its track says: its drivers calibrate an effective one
+    #: (Clearpath's Jackal: 1.5 x the track), see :func:`~ddmpc.sim.mujoco_plant.effective_track_m`
+    model_wheel_base_m: float | None = None
 
     def __post_init__(self) -> None:
         if self.controller not in NAV_CONTROLLERS:
@@ -122,6 +126,8 @@ class NavConfig:
         for h in self.hacks:
             if h not in HACKS:
                 raise ValueError(f"--hacks: unknown hack {h!r}; allowed: {', '.join(HACKS)}")
+        if self.model_wheel_base_m is not None and not (0.01 <= self.model_wheel_base_m <= 10.0):
+            raise ValueError(f"--model-track: must be in [0.01, 10] m, got {self.model_wheel_base_m!r}")
 
 
 @dataclass
@@ -334,7 +340,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     with the laser they know only ``prior`` (default: nothing) and what the laser shows.
     ``arrival_radius_m``: a benchmark's arrival rule (BARN: within 1 m of the goal).
     ``observer``: an object with ``start(context)`` (called before the run with the plan, the
-    perceiver and the added obstacles) and ``step(t_s, info)`` (after each step): a live view."""
+    perceiver, the added obstacles, the footprint and the loop) and ``step(t_s, info)`` (after each step): a live view."""
     start_pose = np.asarray(start_pose, dtype=float)
     goal_xy = np.asarray(goal_xy, dtype=float)
     extra = np.zeros((0, 3)) if extra_obstacles is None else np.asarray(extra_obstacles, dtype=float).reshape(-1, 3)
@@ -348,10 +354,11 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         live = LogOddsMap.like(geometry, prior)
 
     def tracking_for(plan: NavPlan) -> PathTracking:
-        return PathTracking(plan.path, float(np.max(plan.speed_mps)), robot.wheel_base_m, goal_tolerance_m=tol,
+        return PathTracking(plan.path, float(np.max(plan.speed_mps)), model.wheel_base_m, goal_tolerance_m=tol,
                             speed_profile_mps=plan.speed_mps, arrival_radius_m=arrival_radius_m)
 
-    controller = build_controller(controller_spec(cfg, fp), robot, cfg.dt_s)
+    model = robot if cfg.model_wheel_base_m is None else dataclasses.replace(robot, wheel_base_m=cfg.model_wheel_base_m)
+    controller = build_controller(controller_spec(cfg, fp), model, cfg.dt_s)
     supervisors = []
     adaptive = None
     if "adaptive" in cfg.hacks and hasattr(controller, "set_weights"):
@@ -422,7 +429,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     if perceiver is not None:
         laser.bind(loop)
     if observer is not None:
-        observer.start({"plan": plan, "perceiver": perceiver, "extra_obstacles": extra, "footprint": fp})
+        observer.start({"plan": plan, "perceiver": perceiver, "extra_obstacles": extra, "footprint": fp, "loop": loop})
     run = loop.run(seed=seed, on_step=observer.step if observer is not None else None)
     metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
     metrics["plan_time_ms"] = plan_time * 1e3

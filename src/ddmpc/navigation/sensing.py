@@ -122,6 +122,7 @@ class Perceiver:
         self.replans = 0
         self.replan_failures = 0
         self.closest_m = math.inf
+        self.last_scan = None
         self._keep_every = 1
         self._last_replan_t = -math.inf
         self._blocked_pending = False
@@ -131,6 +132,7 @@ class Perceiver:
         ``cast_time_s``: what producing it cost (the simulated laser's cast). Returns the
         number of newly occupied cells; any makes the next :meth:`step` check the route."""
         scan.pose = np.asarray(measured_pose, dtype=float).copy()
+        self.last_scan = scan
         t0 = time.perf_counter()
         flipped = self.live.update(scan)
         self.map_times_s.append(time.perf_counter() - t0)

@@ -20,6 +20,7 @@ between the chassis and an obstacle are recorded (:attr:`MujocoPlant.contacts`),
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -29,7 +30,7 @@ from ddmpc.model import RobotParams, wrap_angle
 from ddmpc.sim.mujoco_scene import ROBOT_GROUP, body_spec, scene_mjcf
 from ddmpc.sim.plant import Plant, PlantConfig
 
-__all__ = ["MujocoPlant", "Contact"]
+__all__ = ["MujocoPlant", "Contact", "steady_state", "effective_track_m"]
 
 
 @dataclass(frozen=True)
@@ -212,3 +213,36 @@ class MujocoPlant(Plant):
             ranges = np.minimum(ranges, floor)
             ranges[ranges > laser.range_max_m] = np.inf
         return Scan(measured_ranges(ranges, laser, rng), angles, self.state.copy(), float(time_s), laser)
+
+
+def steady_state(robot: RobotParams, v_mps: float, omega_radps: float, config: PlantConfig | None = None,
+                 dt_s: float = 0.05, settle_s: float = 2.0, measure_s: float = 2.0) -> tuple[float, float]:
+    """Speed (m/s) and turn rate (rad/s) the physics robot settles at under the wheel speeds of
+    the unicycle command ``(v_mps, omega_radps)`` for its nominal track, on an empty floor."""
+    from ddmpc.model import twist_to_wheels
+
+    plant = MujocoPlant(robot, config or PlantConfig(model="mujoco"), dt_s)
+    plant.reset([0.0, 0.0, 0.0])
+    u = twist_to_wheels([v_mps, omega_radps], robot.wheel_base_m)
+    for _ in range(int(round(settle_s / dt_s))):
+        plant.apply(u)
+    xs = [plant.state.copy()]
+    for _ in range(int(round(measure_s / dt_s))):
+        plant.apply(u)
+        xs.append(plant.state.copy())
+    xs = np.array(xs)
+    speed = float(np.sum(np.hypot(*np.diff(xs[:, :2], axis=0).T)) / measure_s)
+    rate = float(np.sum(np.diff(np.unwrap(xs[:, 2]))) / measure_s)
+    return speed, rate
+
+
+@functools.lru_cache(maxsize=16)
+def effective_track_m(robot: RobotParams, config: PlantConfig | None = None) -> float:
+    """The wheel separation of the unicycle that turns as the physics robot does: the nominal
+    one over the measured turn-rate ratio, the mean of a turn in place and of an arc at half
+    speed (each at a quarter of the robot's turn-rate limit). This is the calibration a
+    skid-steer's driver applies (Clearpath ship the Jackal with 1.5 x its track); a two-wheeler
+    gets its own track back, within a per cent or two."""
+    w = 0.25 * robot.max_angular_speed_radps
+    ratios = [steady_state(robot, v, w, config)[1] / w for v in (0.0, 0.5 * robot.max_linear_speed_mps)]
+    return robot.wheel_base_m / float(np.mean(ratios))
