@@ -126,11 +126,12 @@ def robot_mjcf(spec: BodySpec, laser_mount_m: tuple[float, float] = (0.0, 0.0)) 
             f'      <geom name="chassis" type="box" size="{0.5 * length:.6f} {0.5 * width:.6f} {0.5 * height:.6f}"'
             f' pos="0 0 {cz:.6f}" mass="{(1 - ballast) * mass:.4f}" rgba="0.95 0.75 0.1 1" group="{ROBOT_GROUP}"'
             f' contype="{_OBSTACLE}" conaffinity="{_OBSTACLE}"/>\n',
-            # most of the mass sits behind the axle of a two-wheeled robot, so it rests on its caster
-            f'      <geom name="ballast" type="sphere" size="{0.25 * min(length, width):.6f}" pos="{ballast_x:.6f} 0 {cz:.6f}"'
-            f' mass="{max(ballast * mass, 1e-3):.4f}" group="{ROBOT_GROUP}" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1"/>\n',
             f'      <site name="laser" pos="{laser_mount_m[0]:.6f} {laser_mount_m[1]:.6f} {spec.laser_height_m - r:.6f}"'
             ' size="0.02" rgba="0.1 0.3 0.9 1"/>\n']
+    if ballast > 0:     # most of a two-wheeler's mass sits behind its axle: it rests on its caster
+        body.append(f'      <geom name="ballast" type="sphere" size="{0.25 * min(length, width):.6f}" pos="{ballast_x:.6f} 0 '
+                    f'{cz:.6f}" mass="{ballast * mass:.4f}" group="{ROBOT_GROUP}" contype="0" conaffinity="0"'
+                    ' rgba="0.3 0.3 0.3 1"/>\n')
     if spec.drive == "skid_steer":
         a = 0.5 * spec.wheelbase_m
         wheels = {"left_front": (a, half), "left_rear": (-a, half), "right_front": (a, -half), "right_rear": (-a, -half)}

@@ -1,0 +1,200 @@
+"""The physics plant with a world: the skid-steer Jackal, solid obstacles, contacts, the laser in
+the scene, and navigation across a small BARN-format world."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from ddmpc.model import preset, twist_to_wheels  # noqa: E402
+from ddmpc.perception import LASER_PRESETS, LaserWorld, cast_scan  # noqa: E402
+from ddmpc.planning import from_ascii  # noqa: E402
+from ddmpc.sim import PlantConfig  # noqa: E402
+from ddmpc.sim.mujoco_plant import MujocoPlant, effective_track_m, steady_state  # noqa: E402
+from ddmpc.sim.mujoco_scene import body_spec, merge_cells  # noqa: E402
+
+JACKAL = preset("jackal")
+PHYSICS = PlantConfig(model="mujoco")
+
+
+def test_skid_steer_drives_straight_at_the_commanded_speed():
+    speed, rate = steady_state(JACKAL, 1.5, 0.0)
+    assert speed == pytest.approx(1.5, rel=0.01)
+    assert abs(rate) < 0.01
+
+
+@pytest.mark.parametrize("v, omega", [(0.0, 1.0), (0.0, 2.0), (1.0, 1.0)])
+def test_skid_steer_scrubs_in_turns(v, omega):
+    """A rigid four-wheeled skid-steer turns less than the unicycle of its track: with Coulomb
+    friction and equal loads, the moments of the scrubbing wheels balance at a turn-rate ratio
+    of b^2 / (a^2 + b^2) = 0.67 (half-track b = 0.188 m, half-wheelbase a = 0.131 m), and a
+    contact that grips before it slides lowers it further. The tolerance is that band: the
+    ratio must lie in [0.45, 0.70], and the speed must follow the command within 2 %."""
+    speed, rate = steady_state(JACKAL, v, omega)
+    ratio = rate / omega
+    assert 0.45 <= ratio <= 0.70
+    assert speed == pytest.approx(v, abs=0.02 * max(v, 0.5))
+
+
+def test_the_two_wheeler_does_not_scrub():
+    burger = preset("burger")
+    assert effective_track_m(burger, PHYSICS) == pytest.approx(burger.wheel_base_m, rel=0.03)
+    assert effective_track_m(JACKAL, PHYSICS) > 1.3 * JACKAL.wheel_base_m
+
+
+def test_the_jackal_body_is_clearpaths():
+    spec = body_spec(JACKAL)
+    assert spec.drive == "skid_steer" and spec.mass_kg == 17.0
+    assert spec.chassis_m[:2] == (0.508, 0.430)
+    plant = MujocoPlant(JACKAL, PHYSICS, 0.05)
+    assert plant.model.nu == 4
+    total = sum(plant.model.body_mass)
+    assert total == pytest.approx(17.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_merged_cells_cover_the_grid_exactly(seed):
+    occ = np.random.default_rng(seed).random((23, 17)) < 0.4
+    cover = np.zeros(occ.shape, dtype=int)
+    for i0, i1, j0, j1 in merge_cells(occ):
+        cover[i0:i1, j0:j1] += 1
+    assert np.array_equal(cover, occ.astype(int))        # every occupied cell once, nothing else
+    assert len(merge_cells(np.ones((40, 40), dtype=bool))) == 1
+
+
+def drive_into(world, start, speed=1.0, steps=60):
+    plant = MujocoPlant(JACKAL, PHYSICS, 0.05, world=world)
+    plant.reset(start)
+    u = twist_to_wheels([speed, 0.0], JACKAL.wheel_base_m)
+    for k in range(steps):
+        plant.apply(u)
+        if plant.pop_contacts():
+            return plant, k
+    return plant, None
+
+
+def test_a_robot_driven_into_a_cylinder_collides_there():
+    world = LaserWorld(np.array([[2.0, 0.0, 0.15]]))
+    plant, step = drive_into(world, [0.0, 0.0, 0.0])
+    assert step is not None
+    first = plant.contacts[0]
+    assert first.obstacle == "obstacle_0"
+    # the chassis front (0.254 m ahead of the centre) meets the cylinder's face at x = 1.85 m
+    assert first.x_m == pytest.approx(1.85, abs=0.02) and abs(first.y_m) < 0.02
+    assert plant.state[0] == pytest.approx(1.85 - 0.254, abs=0.03)
+    assert first.time_s == pytest.approx((step + 1) * 0.05, abs=0.05 + 1e-9)
+
+
+def test_passing_beside_a_cylinder_is_no_collision():
+    world = LaserWorld(np.array([[2.0, 0.40, 0.15]]))      # 0.40 - 0.15 > 0.215: clear of the body
+    plant, step = drive_into(world, [0.0, 0.0, 0.0], steps=80)
+    assert step is None and plant.contacts == [] and plant.state[0] > 3.0
+
+
+def test_grid_cells_are_solid_boxes():
+    grid = from_ascii("\n".join(["..........", "..........", ".....#....", "..........", ".........."]), 0.5)
+    world = LaserWorld.from_grid(grid)
+    centre = grid.cell_center((5, 2))
+    plant, step = drive_into(world, [centre[0] - 1.5, centre[1], 0.0])
+    assert step is not None and plant.contacts[0].obstacle.startswith("cells_")
+    assert plant.contacts[0].x_m == pytest.approx(centre[0] - 0.25, abs=0.02)
+
+
+def pitched(plant, pitch_deg):
+    """Pitch the plant's body nose-down by ``pitch_deg`` about its own y axis."""
+    half = 0.5 * math.radians(pitch_deg)
+    w1, x1, y1, z1 = plant.data.qpos[3:7].copy()
+    w2, x2, y2, z2 = math.cos(half), 0.0, math.sin(half), 0.0
+    plant.data.qpos[3:7] = [w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2]
+    return plant
+
+
+def scene(border=True):
+    rng = np.random.default_rng(3)
+    circles = np.column_stack([rng.uniform(-4, 4, 25), rng.uniform(-4, 4, 25), np.full(25, 0.1)])
+    circles = circles[np.hypot(circles[:, 0], circles[:, 1]) > 0.8]
+    world = LaserWorld(circles, extent_m=(-5.0, 5.0, -5.0, 5.0) if border else None)
+    laser = LASER_PRESETS["jackal"]
+    plant = MujocoPlant(JACKAL, PHYSICS, 0.05, world=world, laser_mount_m=laser.mount_m)
+    plant.reset([0.0, 0.0, 0.4])
+    return world, laser, plant
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 1.5])
+def test_physics_laser_matches_the_kinematic_laser(tilt_deg):
+    """On a static scene, level or with the body pitched 1.5 degrees, the compiled cast in the
+    scene matches MuJoCo's own ray cast, and both match the planar laser within a
+    beam's resolution: each range equals the planar range of the same beam or of a neighbour
+    within 1 cm (a beam that grazes a cylinder's edge may hit or miss), the tilt lengthening
+    it by 1 / cos(tilt) at most."""
+    world, laser, plant = scene()
+    pitched(plant, tilt_deg)
+    compiled = plant.scan(world, laser, 0.0).ranges_m
+    exact = plant.scan(world, laser, 0.0, exact=True).ranges_m
+    assert np.array_equal(np.isfinite(compiled), np.isfinite(exact))
+    both = np.isfinite(compiled)
+    assert both.sum() > 600                  # the border is seen all round
+    # The compiled cast keeps the beams' untilted azimuths, off by up to 2e-4 rad at this tilt:
+    # 0.6 mm across a cylinder 3 m away, a few mm of range on its flank, and a beam that grazes
+    # an edge may hit in one cast and miss in the other (at most 1 % of the beams).
+    diff = np.abs(compiled[both] - exact[both])
+    assert np.median(diff) < 1e-3
+    assert np.mean(diff > (1e-2 if tilt_deg else 1e-4)) <= (0.01 if tilt_deg else 0.0)
+    planar = cast_scan(world, plant.state, laser).ranges_m
+    slack = 0.01 + (1.0 / math.cos(math.radians(tilt_deg)) - 1.0) * exact
+    near = np.min([np.abs(exact - np.roll(planar, shift)) for shift in (-1, 0, 1)], axis=0)
+    assert np.mean(near[both] > slack[both] + 1e-9) <= (0.01 if tilt_deg else 0.0)
+
+
+def test_a_laser_pitched_down_sees_the_floor():
+    """Without a border, the beams ahead of a laser 0.25 m up pitched 3 degrees down meet the
+    floor 0.25 / sin(3 deg) = 4.8 m out; level, they see nothing there."""
+    world, laser, plant = scene(border=False)
+    ahead = np.abs(laser.angles_rad()) < math.radians(2)
+    free = ~np.isfinite(cast_scan(world, plant.state, laser).ranges_m) & ahead
+    assert free.sum() >= 3
+    pitched(plant, 3.0)
+    _, rot = plant.laser_pose()
+    height = plant.laser_pose()[0][2]
+    for exact in (False, True):
+        r = plant.scan(world, laser, 0.0, exact=exact).ranges_m[free]
+        elevation = np.arcsin(plant.beam_directions(laser.angles_rad()[free])[:, 2])
+        assert np.allclose(r, height / np.sin(-elevation), atol=2e-3)
+        assert np.all((4.5 < r) & (r < 5.1))
+
+
+def barn_file(tmp_path):
+    """A small BARN-format world: a 6 m corridor of cylinders with a post in the middle."""
+    obstacles = [[x, y] for x in np.arange(-1.0, 5.01, 0.3) for y in (-1.2, 1.2)] + [[2.0, 0.0], [2.0, 0.3]]
+    doc = {"source": "test", "units": "m", "cylinder_radius": 0.075, "start_pose": [-0.5, 0.0, 0.0],
+           "goal": [4.5, 0.0], "goal_tolerance": 0.5, "time_limit_s": 40.0,
+           "worlds": {"0": {"obstacles": obstacles, "path": [[-0.5, 0.0], [2.0, -0.7], [4.5, 0.0]]}}}
+    path = tmp_path / "corridor.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_a_short_barn_world_is_crossed_in_physics_with_the_laser(tmp_path):
+    out = tmp_path / "m.json"
+    proc = subprocess.run([sys.executable, "-m", "ddmpc", "navigate", "--map", str(barn_file(tmp_path)), "--world", "0",
+                           "--sensing", "lidar", "--plant", "mujoco", "--json", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(out.read_text())
+    assert m["plant"] == "mujoco"
+    assert m["success"] and not m["collided"] and m["contact"] is None
+    assert m["replans"] >= 1             # the post was seen, not known
+
+
+def test_render_of_a_navigation_needs_the_physics_plant(tmp_path):
+    from ddmpc.adapters.cli import main
+
+    code = main(["navigate", "--map", str(barn_file(tmp_path)), "--world", "0", "--render", str(tmp_path / "x.gif"),
+                 "--quiet"])
+    assert code == 2
