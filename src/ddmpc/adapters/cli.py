@@ -221,6 +221,9 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", type=_int_in(1, 256), default=1,
                        help="nav: run the BARN worlds on the batch engine with this many worker processes "
                             "(default 1: in this process, so that the step timings are not shared with other runs)")
+    bench.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"],
+                       help="nav: also run BARN on the MuJoCo Jackal (skid-steer, solid cylinders), beside the "
+                            "kinematic plant, and compare them world by world")
     return parser
 
 
@@ -771,7 +774,9 @@ def _cmd_bench(args) -> int:
         raise ConfigError("--sensing: only the nav suite has a sensing variant")
     if args.workers != 1 and args.suite != "nav":
         raise ConfigError("--workers: only the nav suite runs on the batch engine")
-    results = run_bench(args.suite, sensing=args.sensing, workers=args.workers)
+    if args.plant != "kinematic" and args.suite != "nav":
+        raise ConfigError("--plant: only the nav suite has a physics variant")
+    results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant)
     if args.json:
         _write(args.json, json.dumps(_json_ready(results), indent=2))
     return 0

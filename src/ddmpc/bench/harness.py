@@ -335,7 +335,7 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
     return {"machine": machine_info(), "ipopt": rows}
 
 
-def run_bench(suite: str, sensing: str = "none", workers: int = 1) -> dict:
+def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic") -> dict:
     """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, nav or batch), print its
     tables, return the results."""
     start = time.perf_counter()
@@ -358,7 +358,7 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1) -> dict:
     elif suite == "nav":
         from ddmpc.bench.nav import run_nav_bench
 
-        results = run_nav_bench(sensing=sensing, workers=workers)
+        results = run_nav_bench(sensing=sensing, workers=workers, plant=plant)
     elif suite == "batch":
         from ddmpc.bench.nav import bench_batch
 

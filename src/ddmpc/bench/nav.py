@@ -86,6 +86,11 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
     return {"sood": rows}
 
 
+#: the MPC's safety margin on the physics plant (m): twice the kinematic plant's 2 cm. The
+#: skid-steer lags its unicycle model in turns; with 2 cm it brushed 15 of the 150 BARN worlds
+PHYSICS_MARGIN_M = 0.04
+
+
 def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
                    hacks: tuple[str, ...] = HACKS, dt_s: float = 0.05, seed: int = 0, plant: str = "kinematic",
                    calibrated: bool = True) -> dict:
@@ -101,7 +106,8 @@ def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sen
     b = load_barn(barn_file, int(world))
     optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
     cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=b.time_limit_s,
-                    inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
+                    inflation_margin_m=0.02, safety_margin_m=PHYSICS_MARGIN_M if plant == "mujoco" else 0.02,
+                    hacks=tuple(hacks),
                     sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=PlantConfig(model=plant),
                     model_wheel_base_m=_model_track(robot, plant, calibrated))
     m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal, seed=seed,
@@ -133,7 +139,7 @@ def flat_metrics(m: dict) -> dict:
 
 
 def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05,
-               sensing: str = "none", workers: int = 1) -> dict:
+               sensing: str = "none", workers: int = 1, plant: str = "kinematic") -> dict:
     """Every BARN world with the Jackal: the known map (``sensing='none'``), or the Jackal's
     laser and no map (``'lidar'``). Success is the benchmark's rule: within the file's goal
     tolerance (1 m) of the goal, without a collision, within the time limit. ``workers`` > 1:
@@ -148,14 +154,16 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
         from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
 
         jobs = [Job({"world": w}, "ddmpc.bench.nav:barn_world_row",
-                    {"barn_file": str(path), "world": w, "controller": controller, "sensing": sensing, "dt_s": dt_s})
+                    {"barn_file": str(path), "world": w, "controller": controller, "sensing": sensing, "dt_s": dt_s,
+                     "plant": plant})
                 for w in indices]
         results, batch = run_batch(jobs, None, BatchConfig(workers=workers, progress=False))
         if batch.failed or batch.interrupted:
             bad = [r for r in results if r["status"] != "ok"]
             raise RuntimeError(f"BARN: {batch.failed} runs failed: {bad[:1]}")
     else:
-        results = [{"world": w, **barn_world_row(str(path), w, controller, sensing, dt_s=dt_s)} for w in indices]
+        results = [{"world": w, **barn_world_row(str(path), w, controller, sensing, dt_s=dt_s, plant=plant)}
+                   for w in indices]
     wall = time.perf_counter() - start
     n = len(results)
     summary = {
@@ -166,13 +174,17 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
         "min_clearance_m": float(np.min([m["min_clearance_m"] for m in results])),
         "step_time_ms_median": float(np.median([m["step_time_ms_median"] for m in results])),
         "replans_mean": float(np.mean([m["replans"] for m in results])),
-        "wall_time_s": wall,
+        "wall_time_s": wall, "plant": plant,
+        # the simulator's own cost (the plant's physics and the laser's casts) per simulated second
+        "simulation_per_simulated_s": float(sum(m["plant_time_total_s"] + m["scan_time_total_s"] for m in results)
+                                            / sum(m["simulated_s"] for m in results)),
     }
     if sensing != "none":
         for key in ("scan_time_ms", "map_update_time_ms", "replan_time_ms"):
             summary[f"{key}_median"] = float(np.median([m[f"{key}_median"] for m in results]))
     what = "known map" if sensing == "none" else "Jackal laser (270 deg, 720 beams, 10 m, 20 Hz), no map"
-    print(f"\n### BARN: {n} worlds, Jackal (0.508 x 0.430 m, 2 m/s), {what}, {controller}, dt {dt_s} s\n")
+    body = "kinematic plant" if plant == "kinematic" else "MuJoCo skid-steer plant, solid cylinders"
+    print(f"\n### BARN: {n} worlds, Jackal (0.508 x 0.430 m, 2 m/s), {what}, {body}, {controller}, dt {dt_s} s\n")
     print("| worlds | success | collisions | timeouts | mean BARN score (max 0.5) | mean time (s) | min clearance (m) "
           "| step median (ms) | re-plans per run | wall time (s) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -182,14 +194,51 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
     failed = [m["world"] for m in results if not m["success"]]
     if failed:
         print(f"\nfailed worlds: {failed}")
+    print(f"\nsimulation (plant + laser) per simulated second: {summary['simulation_per_simulated_s'] * 1e3:.1f} ms "
+          f"({1.0 / summary['simulation_per_simulated_s']:.0f}x real time)")
     return {"barn": summary, "barn_runs": results}
 
 
-def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: int = 1) -> dict:
+def compare_plants(kinematic: list[dict], physics: list[dict], top: int = 10) -> list[dict]:
+    """World by world, the BARN score on the kinematic plant minus that on the physics plant,
+    largest drops first, each with what ended the physics run and where it touched."""
+    by_world = {r["world"]: r for r in kinematic}
+    drops = []
+    for p in physics:
+        k = by_world.get(p["world"])
+        if k is None:
+            continue
+        cause = "collision" if p["collided"] else "timeout" if p["timed_out"] else "slower" if p["barn_score"] < k["barn_score"] else "-"
+        drops.append({"world": p["world"], "kinematic": k["barn_score"], "physics": p["barn_score"],
+                      "drop": k["barn_score"] - p["barn_score"], "cause": cause,
+                      "contact_time_s": p.get("contact_time_s"), "contact_obstacle": p.get("contact_obstacle")})
+    drops.sort(key=lambda d: -d["drop"])
+    print(f"\n### BARN, kinematic -> physics: the {min(top, len(drops))} largest drops in score\n")
+    print("| world | kinematic | physics | drop | cause | contact at (s) |\n|---|---|---|---|---|---|")
+    for d in drops[:top]:
+        at = f"{d['contact_time_s']:.2f}" if d["contact_time_s"] is not None else ""
+        print(f"| {d['world']} | {d['kinematic']:.3f} | {d['physics']:.3f} | {d['drop']:.3f} | {d['cause']} | {at} |")
+    causes = {c: sum(d["cause"] == c for d in drops) for c in ("collision", "timeout", "slower")}
+    print(f"\nworlds worse in physics: {causes['collision']} collisions, {causes['timeout']} timeouts, "
+          f"{causes['slower']} slower; mean drop {np.mean([d['drop'] for d in drops]):.3f}")
+    return drops
+
+
+def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: int = 1,
+                  plant: str = "kinematic") -> dict:
     """The Sood ablation and BARN with the known map; with ``sensing='lidar'`` BARN with the
     laser and no map too, in the same run, and the ratio of their mean scores. ``workers`` > 1:
-    the BARN worlds on the batch engine."""
+    the BARN worlds on the batch engine. ``plant='mujoco'``: BARN (with ``sensing``) on the
+    kinematic plant and on the MuJoCo Jackal in the same run, compared world by world."""
     start = time.perf_counter()
+    if plant == "mujoco":
+        out = bench_barn(controller, sensing=sensing, workers=workers)
+        if out.get("barn"):
+            phys = bench_barn(controller, sensing=sensing, workers=workers, plant="mujoco")
+            out["barn_physics"], out["barn_physics_runs"] = phys["barn"], phys["barn_runs"]
+            out["physics_drops"] = compare_plants(out["barn_runs"], phys["barn_runs"])
+        print(f"\n({time.perf_counter() - start:.0f} s)")
+        return out
     out = bench_sood(controller) if sensing == "none" else {}
     out.update(bench_barn(controller, workers=workers))
     if sensing != "none" and out.get("barn"):

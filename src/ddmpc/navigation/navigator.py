@@ -451,6 +451,9 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         metrics["replans"] = 0
     metrics["added_obstacles"] = int(len(extra))
     metrics["plant"] = cfg.plant.model
+    metrics["simulated_s"] = run.steps * run.dt_s
+    metrics["plant_time_total_s"] = float(np.sum(run.plant_time_s))
+    metrics["scan_time_total_s"] = float(np.sum(perceiver.scan_times_s)) if perceiver is not None else 0.0
     if physics:
         first = loop.plant.contacts[0] if loop.plant.contacts else None
         metrics["contact"] = None if first is None else {"time_s": first.time_s, "x_m": first.x_m, "y_m": first.y_m,

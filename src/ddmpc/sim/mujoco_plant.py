@@ -48,15 +48,18 @@ class MujocoPlant(Plant):
 
     ``world``: a :class:`~ddmpc.perception.LaserWorld` whose circles, cells and border become
     solid obstacles (None: an empty floor). ``laser_mount_m``: where the laser site sits on
-    the chassis ``(x, y)``."""
+    the chassis ``(x, y)``. ``timestep_s``: the physics step (default: the body's, see
+    :class:`~ddmpc.sim.mujoco_scene.BodySpec`)."""
 
-    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float, timestep_s: float = 0.002,
+    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float, timestep_s: float | None = None,
                  world=None, laser_mount_m=(0.0, 0.0)) -> None:
         super().__init__(robot, config, dt_s)
         import mujoco
 
         self._mj = mujoco
         self.spec = body_spec(robot, config.wheel_base_scale, config.wheel_radius_scale)
+        if timestep_s is None:
+            timestep_s = self.spec.timestep_s
         extent = getattr(world, "extent_m", None)
         floor = 50.0 if extent is None else max(50.0, *(abs(v) + 5.0 for v in extent))
         self.model = mujoco.MjModel.from_xml_string(scene_mjcf(self.spec, world, timestep_s, tuple(laser_mount_m),
@@ -139,22 +142,25 @@ class MujocoPlant(Plant):
         # poses every few physics steps (about 10 ms apart) for the kinematic collision check
         every = max(1, self._steps // 10)
         path = []
+        m, d, step, chassis = self.model, self.data, self._mj.mj_step, self._chassis
         for i in range(self._steps):
-            self._mj.mj_step(self.model, self.data)
-            self._t_s += self.timestep_s
-            if self.data.ncon:
-                touched = self.touching()
-                if touched:
-                    c = self.data.contact
-                    k = int(np.flatnonzero((c.geom[: self.data.ncon] == self._chassis).any(axis=1))[0])
-                    self.contacts.append(Contact(self._t_s, float(c.pos[k][0]), float(c.pos[k][1]),
-                                                 self.model.geom(touched[0]).name))
-                    self._new_contacts += 1
+            step(m, d)
+            n = d.ncon      # every physics step: a brush shorter than a control period still counts
+            if n and (d.contact.geom[:n] == chassis).any():
+                self._record_contact(self._t_s + (i + 1) * self.timestep_s)
             if (i + 1) % every == 0 or i == self._steps - 1:
                 path.append(self.state)
+        self._t_s += self._steps * self.timestep_s
         self.substep_states = np.array(path)
-        qv = self.data.qvel
+        qv = d.qvel
         return np.array([np.mean(qv[self._dofs[0]]), np.mean(qv[self._dofs[1]])]) * self._r_true
+
+    def _record_contact(self, t_s: float) -> None:
+        touched = self.touching()
+        c = self.data.contact
+        k = int(np.flatnonzero((c.geom[: self.data.ncon] == self._chassis).any(axis=1))[0])
+        self.contacts.append(Contact(t_s, float(c.pos[k][0]), float(c.pos[k][1]), self.model.geom(touched[0]).name))
+        self._new_contacts += 1
 
     def laser_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The laser's world position ``(3,)`` and orientation ``(3, 3)`` (columns: its axes)."""

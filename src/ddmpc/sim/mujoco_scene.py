@@ -56,6 +56,8 @@ class BodySpec:
     laser_height_m : height of the laser above the ground.
     max_wheel_rate_radps : the wheels' top rate (sizes the velocity servos' gain).
     armature_kgm2 : the motor's rotor inertia reflected through its gearbox, at the wheel.
+    timestep_s : the physics step: 2 ms for a 1 kg two-wheeler on 3 cm wheels; the 17 kg Jackal's
+        steady state is the same at 5 ms as at 2 ms (within 1 %, measured), and 2.5 times cheaper.
     """
 
     drive: str
@@ -71,6 +73,7 @@ class BodySpec:
     laser_height_m: float
     max_wheel_rate_radps: float
     armature_kgm2: float = 0.0
+    timestep_s: float = 0.002
 
 
 def body_spec(robot: RobotParams, wheel_base_scale: float = 1.0, wheel_radius_scale: float = 1.0) -> BodySpec:
@@ -86,7 +89,7 @@ def body_spec(robot: RobotParams, wheel_base_scale: float = 1.0, wheel_radius_sc
         # inertia (0.1 kg m^2 at the wheel) matters: without it the stiff servo and the scrubbing
         # contacts chatter, the wheels hop, and the turn rate halves (measured).
         return BodySpec("skid_steer", r, track, 0.262, 17.0, 0.6, (0.508, 0.430, 0.16), 0.04, 12.0, 0.8, 0.25,
-                        robot.max_wheel_speed_mps / robot.wheel_radius_m, 0.1)
+                        robot.max_wheel_speed_mps / robot.wheel_radius_m, 0.1, 0.005)
     # a TurtleBot3-like body: the torque accelerates it at its wheel acceleration limit x 1.5
     # (the motors, not traction, limit acceleration; more only spins the wheels)
     # (the motors, not traction, limit acceleration; more only spins the wheels). The chassis is
