@@ -365,3 +365,38 @@ def test_a_map_on_the_map_topic_is_planned_on(graph):
     xy = np.array([(x, y) for _, x, y, _ in probe.odom])
     crossing = xy[np.abs(xy[:, 0] - 0.55) < 0.03]
     assert len(crossing) and np.all(crossing[:, 1] > 0.9 + 0.105)     # over the wall's open end
+
+
+def test_the_physics_sim_publishes_its_scene_scan_and_stops_at_a_post(graph):
+    """``plant:=mujoco``: the scan is cast in the physics scene (the post straight ahead at its
+    distance from the burger's laser, mounted 3.2 cm behind the centre), and a robot driven
+    at the post stops against it, touching (the kinematic plant would drive through)."""
+    pytest.importorskip("mujoco")
+    from sensor_msgs.msg import LaserScan
+
+    from ddmpc.adapters.ros2.messages import scan_from_msg
+
+    start, probe = graph
+    scans, sim_status = [], []
+    probe.create_subscription(LaserScan, "scan", scans.append, rclpy.qos.qos_profile_sensor_data)
+    probe.create_subscription(DiagnosticStatus, "/ddmpc_sim/status",
+                              lambda m: sim_status.append({kv.key: kv.value for kv in m.values} | {"_": m.message}), 50)
+    cmd = probe.create_publisher(Twist, "cmd_vel", 10)
+    start("ddmpc.adapters.ros2.sim_node", "plant:=mujoco", "obstacles:=[1.0, 0.0, 0.15]", "initial_pose:=[0.0, 0.0, 0.0]")
+    probe.spin_until(lambda: len(scans) > 0 and len(probe.odom) > 5, 30, "the physics sim's scan")
+    scan = scan_from_msg(scans[-1])
+    ahead = scan.ranges_m[np.argmin(np.abs(scan.angles_rad))]
+    assert ahead == pytest.approx(1.0 - 0.15 + 0.032, abs=0.03)     # 1 cm noise, 1 degree beams
+    forward = Twist()
+    forward.linear.x = 0.2
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and not (sim_status and int(sim_status[-1]["contact_steps"]) > 0):
+        cmd.publish(forward)
+        probe.executor_.spin_once(timeout_sec=0.05)
+    assert sim_status and int(sim_status[-1]["contact_steps"]) > 0, sim_status[-1:]
+    for _ in range(20):                                   # keep pushing: the post holds it
+        cmd.publish(forward)
+        probe.executor_.spin_once(timeout_sec=0.05)
+    x = probe.odom[-1][1]
+    # the chassis (a 0.148 m square) is against the post's face at 0.85 m
+    assert 0.85 - 0.074 - 0.03 < x < 0.85 - 0.074 + 0.01, x

@@ -1,16 +1,20 @@
 """``ddmpc-ros2-sim``: the ddmpc plant as a ROS 2 node, so the whole loop runs on a ROS 2
 graph without hardware or Gazebo.
 
-Subscribes ``cmd_vel`` (Twist, or TwistStamped with ``cmd_vel_stamped``), integrates the
-kinematic plant (RK4, wheel limits, optional noise and delay) and publishes ``odom``
-(nav_msgs/Odometry) at ``rate_hz``. A command older than ``cmd_timeout_s`` counts as zero.
+Subscribes ``cmd_vel`` (Twist, or TwistStamped with ``cmd_vel_stamped``), advances the
+plant (``plant``: ``kinematic``, RK4 with wheel limits, or ``mujoco``, rigid-body physics with
+the world as solid geometry and the Jackal as a skid-steer; optional noise and delay) and
+publishes ``odom`` (nav_msgs/Odometry) at ``rate_hz``. A command older than
+``cmd_timeout_s`` counts as zero.
 
 The world: ``world_file`` (any map ddmpc reads: ASCII, PNG, npy, map_server YAML, a BARN
 file with ``world_index``) plus ``obstacles`` (``[x, y, r, ...]`` cylinders that no map
 shows). The laser (``laser``: a preset, by default the robot's own, or ``none``) is cast
 from the *true* pose into that world and published on ``scan`` (sensor_msgs/LaserScan,
-sensor-data QoS, frame ``scan_frame_id``) at the laser's rate. ``~/status`` reports the
-footprint's clearance to the world, and the contacts, as the evaluation counts them.
+sensor-data QoS, frame ``scan_frame_id``) at the laser's rate; on the physics plant it is cast
+in the physics scene from the laser's mounted, tilting pose. ``~/status`` reports the
+footprint's clearance to the world, and the contacts as the evaluation counts them (on the
+physics plant: physics steps in which the body touched an obstacle).
 """
 
 from __future__ import annotations
@@ -29,7 +33,8 @@ from ddmpc.adapters.ros2.messages import odometry_msg, scan_msg
 from ddmpc.adapters.ros2.params import declare, declare_robot
 from ddmpc.adapters.ros2.runtime import run_node
 from ddmpc.model import twist_to_wheels, wheels_to_twist
-from ddmpc.sim import KinematicPlant, PlantConfig
+from ddmpc.perception import LASER_PRESETS, LaserWorld, laser_from_options
+from ddmpc.sim import PLANT_MODELS, PlantConfig, make_plant
 
 __all__ = ["SimNode", "main"]
 
@@ -55,8 +60,7 @@ class SimNode(Node):
         world_cell = p("world_cell_size_m", 0.05, "cell size of an ASCII/PNG/npy world_file (m)", lo=0.001, hi=100.0,
                        read_only=True)
         world_index = p("world_index", 0, "the world of a BARN world_file", lo=0, hi=100_000, read_only=True)
-        from ddmpc.perception import LASER_PRESETS
-
+        plant_model = p("plant", "kinematic", f"the simulated robot: {', '.join(PLANT_MODELS)}", read_only=True)
         laser_name = p("laser", self.robot.name if self.robot.name in LASER_PRESETS else "none",
                        f"laser preset ({', '.join(LASER_PRESETS)}) or none", read_only=True)
         laser_range = p("laser_range_m", 0.0, "the laser's maximum range (m); 0: the preset's", lo=0.0, hi=1000.0,
@@ -64,24 +68,29 @@ class SimNode(Node):
         self.scan_frame = p("scan_frame_id", "base_scan", "frame of the published scans", read_only=True)
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             raise ValueError(f"initial_pose: must be 3 finite numbers [x_m, y_m, theta_rad], got {list(pose)!r}")
+        if plant_model not in PLANT_MODELS:
+            raise ValueError(f"plant: must be one of {', '.join(PLANT_MODELS)}, got {plant_model!r}")
         self._load_world(world_file, world_cell, world_index, pose)
+        self.laser_world = (LaserWorld.from_grid(self.world, self.obstacles) if self.world is not None
+                            else LaserWorld(self.obstacles))
         self.laser = None
         if laser_name != "none":
             if laser_name not in LASER_PRESETS:
                 raise ValueError(f"laser: unknown {laser_name!r}, allowed: {', '.join(LASER_PRESETS)}, none")
-            from ddmpc.perception import LaserWorld
-
-            from ddmpc.perception import laser_from_options
-
             try:
                 self.laser = laser_from_options(laser_name, laser_range or None)
             except ValueError as exc:                  # named after the CLI option
                 raise ValueError(f"laser_range_m: {str(exc).split(': ', 1)[-1]}") from None
-            self.laser_world = (LaserWorld.from_grid(self.world, self.obstacles) if self.world is not None
-                                else LaserWorld(self.obstacles))
             self.scan_rng = np.random.default_rng(int(seed) + 1)
-        self.plant = KinematicPlant(self.robot, PlantConfig(substeps=2, measurement_noise_std=tuple(noise),
-                                                            delay_steps=int(delay)), 1.0 / rate)
+        config = PlantConfig(substeps=2, measurement_noise_std=tuple(noise), delay_steps=int(delay), model=plant_model)
+        if plant_model == "mujoco":
+            try:
+                import mujoco  # noqa: F401
+            except ImportError:
+                raise ValueError("plant: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')") from None
+        self.physics = plant_model == "mujoco"
+        self.plant = make_plant(self.robot, config, 1.0 / rate, world=self.laser_world,
+                                laser_mount_m=self.laser.mount_m if self.laser is not None else (0.0, 0.0))
         self.plant.reset(np.array(pose, dtype=float), seed=int(seed))
         from ddmpc.navigation import Footprint
 
@@ -138,10 +147,8 @@ class SimNode(Node):
         self.last_cmd_ns = self.get_clock().now().nanoseconds
 
     def _scan(self) -> None:
-        from ddmpc.perception import cast_scan
-
         now = self.get_clock().now()
-        scan = cast_scan(self.laser_world, self.plant.state, self.laser, now.nanoseconds * 1e-9, self.scan_rng)
+        scan = self.plant.scan(self.laser_world, self.laser, now.nanoseconds * 1e-9, self.scan_rng)
         self.pub_scan.publish(scan_msg(scan, self.scan_frame, now.to_msg()))
 
     def _tick(self) -> None:
@@ -155,11 +162,13 @@ class SimNode(Node):
             return
         clearance = self.clearance_m(self.plant.state)
         self.min_clearance_m = min(self.min_clearance_m, clearance)
-        self.contacts += clearance < 0.0
+        # in physics a contact is the body touching an obstacle; else the footprint overlapping one
+        self.contacts += self.plant.pop_contacts() if self.physics else clearance < 0.0
         self._k += 1
         if self._k % _STATUS_EVERY == 0:
             level = DiagnosticStatus.OK if self.contacts == 0 else DiagnosticStatus.WARN
-            msg = DiagnosticStatus(level=level, name="ddmpc_sim", message="contact" if clearance < 0 else "clear")
+            touching = bool(self.plant.touching()) if self.physics else clearance < 0
+            msg = DiagnosticStatus(level=level, name="ddmpc_sim", message="contact" if touching else "clear")
             msg.values = [KeyValue(key="clearance_m", value=f"{clearance:.4f}"),
                           KeyValue(key="min_clearance_m", value=f"{self.min_clearance_m:.4f}"),
                           KeyValue(key="contact_steps", value=str(self.contacts))]
