@@ -186,7 +186,8 @@ def test_map_server_yaml_maps(tmp_path_factory, doc, drop, size, junk, sensing):
 OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "none", "all", "lmpc,nope", "sine",
                  "lidar", "jackal", "burger", "1.5,9.5,0.1", "9.35,5,0.2", "0,0,1e9", "examples/maps/rooms.txt",
                  "rows.txt", "x.jsonl", "nowhere.json:0-3", "examples/maps/rooms.txt:1-2",
-                 "127.0.0.1:0", "host:port", "out.mcap", "w4", "horizon", "control-horizon", "1,10", "0.5,nan"]
+                 "127.0.0.1:0", "host:port", "out.mcap", "w4", "horizon", "control-horizon", "1,10", "0.5,nan",
+                 "mujoco", "kinematic", "run.gif"]
 
 
 @fuzz(120)
@@ -197,7 +198,7 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                                                 "--lidar-rate", "--prior-map", "--add-obstacle", "--no-replan",
                                                 "--nav", "--resume", "--out", "--run-time-limit", "--retries",
                                                 "--holdout", "--foxglove", "--realtime", "--bag", "--vary",
-                                                "--values", "--seeds"]),
+                                                "--values", "--seeds", "--plant", "--render"]),
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
        command=st.sampled_from(["sweep", "tune", "bench", "navigate", "study"]))
 def test_batch_and_navigate_options(tmp_path_factory, argv, command):

@@ -144,7 +144,7 @@ def test_physics_laser_matches_the_kinematic_laser(tilt_deg):
     # 0.6 mm across a cylinder 3 m away, a few mm of range on its flank, and a beam that grazes
     # an edge may hit in one cast and miss in the other (at most 1 % of the beams).
     diff = np.abs(compiled[both] - exact[both])
-    assert np.median(diff) < 1e-3
+    assert np.mean(diff < 5e-4) >= 0.75       # without the tilt's 1 / cos(elevation): 53 %
     assert np.mean(diff > (1e-2 if tilt_deg else 1e-4)) <= (0.01 if tilt_deg else 0.0)
     planar = cast_scan(world, plant.state, laser).ranges_m
     slack = 0.01 + (1.0 / math.cos(math.radians(tilt_deg)) - 1.0) * exact

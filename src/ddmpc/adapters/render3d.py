@@ -46,7 +46,11 @@ class PhysicsRender:
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.distance = self.distance_m
         self.camera.elevation = -55.0
-        self._frame()
+        try:
+            self._frame()
+        except Exception as exc:      # no offscreen OpenGL: MuJoCo raises its own error types
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ValueError(f"--render: offscreen rendering failed ({first}); set MUJOCO_GL=egl or osmesa") from None
 
     def step(self, t_s: float, info: dict) -> None:
         if t_s + 1e-9 >= self._next_t and len(self.frames) < MAX_FRAMES:
