@@ -30,6 +30,7 @@ import csv
 import importlib
 import io
 import json
+import logging
 import math
 import os
 import time
@@ -296,8 +297,10 @@ def open_client(cfg: BatchConfig):
                           "distributed.scheduler.worker-saturation": 1.0}):
         if cfg.scheduler:
             return Client(cfg.scheduler, timeout="20s"), None
+        # the workers' own logs stay quiet: a failure reaches the caller as a row, and a worker's
+        # heartbeat racing the cluster's close would print a traceback that means nothing
         cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         return Client(cluster), cluster
 
 
