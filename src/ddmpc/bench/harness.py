@@ -202,6 +202,37 @@ def _bench_condensing(horizons, repeats: int = 300) -> list[dict]:
     return out
 
 
+def bench_steady_state(robots=("burger", "jackal")) -> list[dict]:
+    """What the physics robots do with the wheel speeds of a unicycle command: steady-state speed
+    and turn rate over the commanded ones (2 s settled, 2 s measured), and the effective track
+    a unicycle model needs to turn as they do."""
+    from ddmpc.model import preset
+    from ddmpc.sim.mujoco_plant import effective_track_m, steady_state
+
+    rows = []
+    print("\n### Physics robots: steady state against the commanded wheel speeds\n")
+    print("| robot | drive | v cmd (m/s) | omega cmd (rad/s) | speed / cmd | turn rate / cmd | scrub (1 - turn ratio) |")
+    print("|---|---|---|---|---|---|---|")
+    for name in robots:
+        robot = preset(name)
+        vmax, wmax = robot.max_linear_speed_mps, robot.max_angular_speed_radps
+        for v, w in ((0.75 * vmax, 0.0), (0.0, 0.25 * wmax), (0.0, 0.5 * wmax), (0.5 * vmax, 0.25 * wmax)):
+            speed, rate = steady_state(robot, v, w)
+            row = {"robot": name, "v_mps": v, "omega_radps": w, "speed_ratio": speed / v if v else None,
+                   "turn_ratio": rate / w if w else None}
+            rows.append(row)
+            drive = "skid-steer" if name == "jackal" else "two-wheel"
+            sr = f"{row['speed_ratio']:.3f}" if v else "-"
+            tr = f"{row['turn_ratio']:.3f}" if w else "-"
+            sc = f"{1 - row['turn_ratio']:.0%}" if w else "-"
+            print(f"| {name} | {drive} | {v:.2f} | {w:.2f} | {sr} | {tr} | {sc} |")
+        track = effective_track_m(robot)
+        rows.append({"robot": name, "effective_track_m": track, "track_m": robot.wheel_base_m})
+        print(f"| {name} | effective track {track:.3f} m | | | (nominal {robot.wheel_base_m:.3f} m: "
+              f"{track / robot.wheel_base_m:.2f}x) | | |")
+    return rows
+
+
 def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure-pursuit"), n_worlds: int = 3) -> dict:
     """Every controller on the reference tasks and a few Sood grid worlds, on the kinematic
     plant and on the MuJoCo physics plant."""
@@ -215,6 +246,7 @@ def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure
     from ddmpc.navigation import NavConfig, navigate
     from ddmpc.sim import PlantConfig
 
+    steady = bench_steady_state()
     rows = []
     for task in tasks:
         for name in controllers:
@@ -248,7 +280,7 @@ def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure
         p = f"{r['mujoco_rms_m']:.4f}" if not r["task"].startswith("sood") else \
             (f"{r['mujoco_rms_m']:.1f} s" if r["mujoco_ok"] == "ok" else r["mujoco_ok"])
         print(f"| {r['task']} | {r['controller']} | {k} | {r['kinematic_cte_m']:.4f} | {p} | {r['mujoco_cte_m']:.4f} |")
-    return {"machine": machine_info(), "physics": rows}
+    return {"machine": machine_info(), "physics": rows, "steady_state": steady}
 
 
 def bench_soak(steps: int = 100_000, controller: str = "nmpc-rti", block: int = 10_000) -> dict:
