@@ -12,6 +12,7 @@ $(PY):
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test,cvxpy,bags,ros2,mujoco,sweep,live]"
+	$(VENV)/bin/ddmpc-ros2-interfaces      # tf2_msgs and nav2_msgs, which PyPI lacks (about 30 s)
 	touch $(STAMP)
 
 demo: $(STAMP)
