@@ -24,6 +24,15 @@ kept and planned when the pose is known, never driven blind; solver failure -> t
 controller's safe command; NaN or wrong-frame messages are ignored with a warning; shutdown
 (SIGINT, SIGTERM) publishes a zero command, then exits 0. Weight parameters may be changed
 at run time (``ros2 param set``) and take effect at the next tick, without a rebuild.
+
+Nav2 (with the interfaces of ``ddmpc-ros2-interfaces``): the pose may come from TF
+(``pose_source: tf``: ``frame_id`` <- ``robot_base_frame`` through ``/tf`` and ``/tf_static``,
+e.g. ``map`` -> ``odom`` from AMCL and ``odom`` -> ``base_link`` from the driver), so that plans
+and goals in ``map`` are followed while odometry drifts; a stale or missing transform stops the
+robot as stale odometry does. ``follow_path`` (nav2_msgs/action/FollowPath) is served beside the
+topics (:mod:`ddmpc.adapters.ros2.follow_path`), and ``speed_limit`` (nav2_msgs/msg/SpeedLimit)
+caps the speed. :class:`LifecycleControllerNode` (``ddmpc-ros2-controller-server``) is the same
+controller as a lifecycle node, for Nav2's lifecycle manager.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
@@ -55,7 +65,11 @@ from ddmpc.control.follower import PathFollower
 from ddmpc.control.registry import CONTROLLERS, build_controller
 from ddmpc.control.weights import MpcWeights
 
-__all__ = ["ControllerNode", "main"]
+__all__ = ["ControllerNode", "LifecycleControllerNode", "main", "main_lifecycle"]
+
+#: the most poses a plan or a FollowPath goal may have
+MAX_PLAN_POSES = 100_000
+POSE_SOURCES = ("odom", "tf")
 
 _WEIGHT_SIZES = {"weights.q": 3, "weights.r": 2, "weights.r_delta": 2}
 
@@ -70,9 +84,15 @@ def _weight_problem(name: str, values) -> str:
     return "" if ok else f"{name}: must be {size} finite numbers >= 0, got {values!r}"
 
 
-class ControllerNode(Node):
-    def __init__(self, **kwargs) -> None:
-        super().__init__("ddmpc_controller", **kwargs)
+class ControllerCore:
+    """What the plain and the lifecycle controller nodes share (a mixin on a ``Node``):
+    :meth:`_declare` reads and checks the parameters, :meth:`_build` makes the controller, its
+    solver and the node's interfaces, :meth:`_start_loop` / :meth:`_halt_loop` run and stop
+    the control timer, :meth:`_release` frees what :meth:`_build` made."""
+
+    timer = None
+
+    def _declare(self) -> None:
         p = lambda *a, **k: declare(self, *a, **k)  # noqa: E731
         self.robot = declare_robot(self)
         kind = p("controller", "nmpc-rti", f"controller: {', '.join(CONTROLLERS)}", read_only=True)
@@ -108,13 +128,37 @@ class ControllerNode(Node):
         self.scan_mount_m = (float(mount[0]), float(mount[1]))
         self.bag_path = p("bag_path", "", "if set, record odom, cmd_vel, plan and predictions to this MCAP file",
                           read_only=True)
+        self.pose_source = p("pose_source", "odom", "where the pose comes from: odom (the odometry message) or "
+                             "tf (frame_id <- robot_base_frame)", read_only=True)
+        self.base_frame = p("robot_base_frame", "base_footprint", "the robot's frame in TF", read_only=True)
+        self.tf_timeout_s = p("transform_timeout_s", 0.5, "a transform not updated for this long is stale (s)",
+                              lo=0.01, hi=10.0, read_only=True)
+        self.controller_id = p("controller_id", "FollowPath", "the controller name FollowPath goals may ask for",
+                               read_only=True)
+        self.progress_radius_m = p("required_movement_radius_m", 0.5, "FollowPath: the robot must move this far ...",
+                                   lo=0.0, hi=100.0, read_only=True)
+        self.progress_time_s = p("movement_time_allowance_s", 10.0, "... within this time, or the goal is aborted "
+                                 "(s)", lo=0.1, hi=3600.0, read_only=True)
+        self.failure_tolerance_s = p("failure_tolerance_s", 0.5, "FollowPath: a stale pose or a failing solver "
+                                     "for this long aborts the goal (s)", lo=0.0, hi=60.0, read_only=True)
+        if self.pose_source not in POSE_SOURCES:
+            raise ValueError(f"pose_source: must be one of {', '.join(POSE_SOURCES)}, got {self.pose_source!r}")
+        for name, frame in (("frame_id", self.frame_id), ("robot_base_frame", self.base_frame)):
+            if not frame.strip("/"):
+                raise ValueError(f"{name}: must be a frame name, got {frame!r}")
         if kind not in CONTROLLERS:
             raise ValueError(f"controller: unknown {kind!r}, allowed: {', '.join(CONTROLLERS)}")
         for name, values in (("weights.q", q), ("weights.r", r), ("weights.r_delta", rd)):
             problem = _weight_problem(name, values)
             if problem:
                 raise ValueError(problem)
-        weights = MpcWeights(q=tuple(q), r=tuple(r), r_delta=tuple(rd))
+        self.weights = MpcWeights(q=tuple(q), r=tuple(r), r_delta=tuple(rd))
+        self._kind, self._horizon, self._speed, self._tolerances = kind, horizon, speed, (pos_tol, yaw_tol)
+
+    def _build(self) -> None:
+        """The controller (its solver built once, here), the map, the bag, and the node's
+        publishers, subscriptions, action server and TF listener."""
+        kind, horizon, weights = self._kind, self._horizon, self.weights
         from ddmpc.navigation import NAV_CONTROLLERS, Footprint, NavConfig, controller_spec
 
         self.footprint = Footprint.for_robot(self.robot)
@@ -126,8 +170,7 @@ class ControllerNode(Node):
             spec = {"type": kind, "horizon": horizon,
                     "weights": {"q": list(weights.q), "r": list(weights.r), "r_delta": list(weights.r_delta)}}
         self.controller = build_controller(spec, self.robot, self.dt_s)
-        self.weights = weights
-        self.follower = PathFollower(self.controller, speed, pos_tol, yaw_tol)
+        self.follower = PathFollower(self.controller, self._speed, *self._tolerances)
         self.grid = None
         if self.map_file:
             from ddmpc.planning import load_map
@@ -146,26 +189,98 @@ class ControllerNode(Node):
         self.pub_pred = self.create_publisher(Path, "~/predicted_path", 10)
         self.pub_ref = self.create_publisher(Path, "~/reference_path", 10)
         self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", 10)
-        self.create_subscription(Odometry, "odom", self._on_odom, 10)
-        self.create_subscription(Path, "plan", self._on_plan, 10)
-        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
-        self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(OccupancyGridMsg, "map", self._on_map, latched)
-        self.add_on_set_parameters_callback(self._on_parameters)
+        self._subs = [self.create_subscription(Odometry, "odom", self._on_odom, 10),
+                      self.create_subscription(Path, "plan", self._on_plan, 10),
+                      self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10),
+                      self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data),
+                      self.create_subscription(OccupancyGridMsg, "map", self._on_map, latched)]
+        self._param_callback = self.add_on_set_parameters_callback(self._on_parameters)
+        self.tf = None
+        if self.pose_source == "tf":
+            self._listen_to_tf()
+        self.follow_path = None
+        self.speed_limit_mps: float | None = None
+        self._nav2_interfaces()
         self.state: np.ndarray | None = None
+        self.odom_v_mps = 0.0
         self.pending_goal: np.ndarray | None = None
         self.last_odom_ns: int | None = None
         self.goal: np.ndarray | None = None          # the planned goal (for re-planning)
         self.perceiver = None
         self.selector = None
         self._refreshed_xy: np.ndarray | None = None
+        self._pose_lost_since_ns: int | None = None
         if self.grid is not None:
             self._start_sensing(self.grid, self.grid)
-        self.timer = self.create_timer(self.dt_s, self._tick)
         self.get_logger().info(f"ddmpc controller: {self.controller.name} on {self.robot.name}, N={horizon}, "
-                               f"dt={self.dt_s} s, frame '{self.frame_id}'")
+                               f"dt={self.dt_s} s, frame '{self.frame_id}', pose from {self.pose_source}")
+
+    def _listen_to_tf(self) -> None:
+        """``/tf`` and ``/tf_static`` into a transform graph (needs tf2_msgs)."""
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            raise ValueError("pose_source: tf needs tf2_msgs (run ddmpc-ros2-interfaces)") from None
+        from ddmpc.adapters.ros2.tf import TransformGraph
+
+        self.tf = TransformGraph(self.tf_timeout_s)
+        static = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                            reliability=ReliabilityPolicy.RELIABLE)
+        now = lambda: self.get_clock().now().nanoseconds  # noqa: E731
+        self._subs += [self.create_subscription(TFMessage, "/tf", lambda m: self.tf.update(m, now()), 100),
+                       self.create_subscription(TFMessage, "/tf_static", lambda m: self.tf.update(m, now(), True),
+                                                static)]
+
+    def _nav2_interfaces(self) -> None:
+        """``follow_path`` and ``speed_limit``, where nav2_msgs is importable."""
+        try:
+            from nav2_msgs.msg import SpeedLimit
+        except ImportError:
+            self.get_logger().info("nav2_msgs not found: no follow_path action (run ddmpc-ros2-interfaces)")
+            return
+        from ddmpc.adapters.ros2.follow_path import FollowPathServer, ProgressChecker
+
+        self.follow_path = FollowPathServer(self, self.controller_id,
+                                            ProgressChecker(self.progress_radius_m, self.progress_time_s),
+                                            self.failure_tolerance_s)
+        self._subs.append(self.create_subscription(SpeedLimit, "speed_limit", self._on_speed_limit, 10))
+
+    def _start_loop(self) -> None:
+        if self.timer is None:
+            self.timer = self.create_timer(self.dt_s, self._tick)
+        if self.follow_path is not None:
+            self.follow_path.enabled = True
+
+    def _halt_loop(self) -> None:
+        """Stop ticking: end any FollowPath goal, cancel what is followed, send a zero."""
+        if self.follow_path is not None:
+            self.follow_path.enabled = False
+            self.follow_path.finish("abort", 0, "the controller was deactivated")
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+            self.timer = None
+        if getattr(self, "follower", None) is not None:
+            self.follower.cancel()
+        if getattr(self, "pub_cmd", None) is not None:
+            self._send_stop()
+
+    def _release(self) -> None:
+        """Free what :meth:`_build` made (the lifecycle's cleanup)."""
+        if self.follow_path is not None:
+            self.follow_path.destroy()
+            self.follow_path = None
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        for pub in (self.pub_cmd, self.pub_pred, self.pub_ref, self.pub_status):
+            self.destroy_publisher(pub)
+        self.remove_on_set_parameters_callback(self._param_callback)
+        self._subs, self.pub_cmd = [], None
+        if self.bag is not None:
+            self.bag.close()
+            self.bag = None
+        self.controller = self.follower = self.perceiver = self.selector = None
 
     # --- inputs ------------------------------------------------------------------------
     def _frame_ok(self, frame: str, what: str) -> bool:
@@ -255,6 +370,9 @@ class ControllerNode(Node):
         if not np.all(np.isfinite(state)):
             self.get_logger().warning("ignoring odometry with NaN/inf", throttle_duration_sec=2.0)
             return
+        self.odom_v_mps = float(msg.twist.twist.linear.x) if math.isfinite(msg.twist.twist.linear.x) else 0.0
+        if self.pose_source != "odom":
+            return                           # the pose comes from TF; odometry gives the speed only
         if not self._frame_ok(msg.header.frame_id, "odometry"):
             return
         self.state = state
@@ -262,17 +380,64 @@ class ControllerNode(Node):
         if self.pending_goal is not None:
             self._accept_goal(self.pending_goal)
 
-    def _on_plan(self, msg: Path) -> None:
-        if not self._frame_ok(msg.header.frame_id, "plan"):
-            return
-        try:
-            self.follower.set_plan(path_to_array(msg))
-        except ValueError as exc:
-            self.get_logger().warning(f"ignoring {exc}")
-            return
+    def _pose(self, now_ns: int) -> tuple[np.ndarray | None, str]:
+        """The robot's pose now, or ``(None, why not)``: odometry older than ``odom_timeout_s``,
+        or no fresh transform from ``robot_base_frame`` to ``frame_id``."""
+        if self.pose_source == "tf":
+            pose, problem = self.tf.lookup(self.frame_id.lstrip("/"), self.base_frame.lstrip("/"), now_ns)
+            if pose is not None:
+                self.state = pose
+                self.last_odom_ns = now_ns
+                if self.pending_goal is not None:
+                    self._accept_goal(self.pending_goal)
+            return pose, problem
+        if self.last_odom_ns is None or (now_ns - self.last_odom_ns) * 1e-9 > self.odom_timeout_s:
+            return None, "odometry is stale"
+        return self.state, ""
+
+    def follow(self, poses: np.ndarray) -> None:
+        """Follow ``poses`` ``(n, 3)`` from outside (a ``plan`` message, a FollowPath goal): a
+        path, or a single pose as a goal to drive to. Raises ValueError naming what is wrong."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        if len(poses) > MAX_PLAN_POSES:
+            raise ValueError(f"plan: at most {MAX_PLAN_POSES} poses, got {len(poses)}")
+        if len(poses) == 0 or not np.all(np.isfinite(poses)):
+            raise ValueError("plan: needs at least one pose, all finite")
+        if len(poses) == 1:
+            self.follower.set_goal(poses[0])
+        else:
+            self.follower.set_plan(poses)
         self.pending_goal = None
         self.goal = None                     # a plan from outside is not re-planned here
         self._record_plan()
+
+    def zero_command(self) -> None:
+        self._publish(0.0, 0.0)
+
+    def _on_speed_limit(self, msg) -> None:
+        """nav2_msgs/SpeedLimit: a percentage of the top speed, or m/s; 0 lifts the limit."""
+        limit = float(msg.speed_limit)
+        if not math.isfinite(limit) or limit < 0 or (msg.percentage and limit > 100.0):
+            self.get_logger().warning(f"ignoring speed_limit {limit!r}", throttle_duration_sec=2.0)
+            return
+        if limit == 0.0:
+            self.speed_limit_mps = None
+        else:
+            self.speed_limit_mps = limit / 100.0 * self.robot.max_linear_speed_mps if msg.percentage else limit
+        self.get_logger().info(f"speed limit: {self.speed_limit_mps or 'none'}")
+
+    def _on_plan(self, msg: Path) -> None:
+        if not self._frame_ok(msg.header.frame_id, "plan"):
+            return
+        if len(msg.poses) < 2:
+            self.get_logger().warning("ignoring plan: needs at least two poses")
+            return
+        try:
+            self.follow(path_to_array(msg))
+        except ValueError as exc:
+            self.get_logger().warning(f"ignoring {exc}")
+            return
+        self._end_action_goal("replaced by a plan on the plan topic")
         self.get_logger().info(f"new plan: {len(msg.poses)} poses, {self.follower.mode.path.length_m:.2f} m")
 
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -292,7 +457,12 @@ class ControllerNode(Node):
             return
         self._accept_goal(goal)
 
+    def _end_action_goal(self, why: str) -> None:
+        if self.follow_path is not None:
+            self.follow_path.finish("abort", 0, why)
+
     def _accept_goal(self, goal: np.ndarray) -> None:
+        self._end_action_goal("replaced by a goal on the goal_pose topic")
         self.pending_goal = None
         self.goal = None
         if self.grid is not None:
@@ -370,18 +540,26 @@ class ControllerNode(Node):
 
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
-        if self.last_odom_ns is None or (now - self.last_odom_ns) * 1e-9 > self.odom_timeout_s:
+        state, problem = self._pose(now)
+        if state is None:
             self._publish(0.0, 0.0)
             if self.follower.mode is not None or self.last_odom_ns is not None:
-                self.get_logger().warning("odometry is stale: stopping", throttle_duration_sec=2.0)
-            self._status(DiagnosticStatus.WARN, "stale odometry")
+                self.get_logger().warning(f"{problem}: stopping", throttle_duration_sec=2.0)
+            self._status(DiagnosticStatus.WARN, "stale odometry" if self.pose_source == "odom" else "stale transform",
+                         reason=problem)
+            if self.follow_path is not None:
+                self.follow_path.tick(None, 0.0, pose_problem=problem)
             return
-        state = self.state
         if self.perceiver is not None:
             self._sense_tick(now * 1e-9, state)
         was_reached = self.follower.goal_reached
         v, omega, record, window = self.follower.compute_velocity_commands(state)
+        if self.speed_limit_mps is not None and abs(v) > self.speed_limit_mps:
+            scale = self.speed_limit_mps / abs(v)         # the same curvature, slower
+            v, omega = v * scale, omega * scale
         self._publish(v, omega)
+        if self.follow_path is not None:
+            self.follow_path.tick(state, v, fallback=record is not None and record.status.is_fallback)
         if record is None:
             if self.follower.goal_reached and not was_reached:
                 self.get_logger().info("goal reached")
@@ -417,23 +595,87 @@ class ControllerNode(Node):
             self._refreshed_xy = state[:2].copy()
         self.selector(t_s, state, None, self.controller)
 
-    def stop(self) -> None:
-        """Publish a zero command and close the bag (called on shutdown, SIGINT and SIGTERM
-        included). The zero goes out a few times over 0.2 s so that it reaches subscribers
-        on other processes before the context closes."""
+    def _send_stop(self) -> None:
+        """A zero command, a few times over 0.2 s, so that it reaches subscribers on other
+        processes before a context closes or the timer stops."""
         import time
 
+        for _ in range(4):
+            self._publish(0.0, 0.0)
+            time.sleep(0.05)
+
+    def stop(self) -> None:
+        """Publish a zero command and close the bag (called on shutdown, SIGINT and SIGTERM
+        included; a lifecycle node that was never configured has nothing to stop)."""
         try:
-            for _ in range(4):
-                self._publish(0.0, 0.0)
-                time.sleep(0.05)
+            if getattr(self, "pub_cmd", None) is not None:
+                self._send_stop()
         finally:
-            if self.bag is not None:
+            if getattr(self, "bag", None) is not None:
                 self.bag.close()
+                self.bag = None
+
+
+class ControllerNode(ControllerCore, Node):
+    """The controller as a plain node: built and ticking from start-up."""
+
+    def __init__(self, **kwargs) -> None:
+        Node.__init__(self, "ddmpc_controller", **kwargs)
+        self._declare()
+        self._build()
+        self._start_loop()
+
+
+class LifecycleControllerNode(ControllerCore, LifecycleNode):
+    """The controller as a lifecycle node (named ``controller_server``, as Nav2's): parameters
+    at construction; ``configure`` builds the controller and its solver and the interfaces;
+    ``activate`` starts the control timer and accepts FollowPath goals; ``deactivate`` ends any
+    goal, publishes a zero command and stops the timer; ``cleanup`` releases what configure
+    made. Inactive, it publishes no command."""
+
+    def __init__(self, **kwargs) -> None:
+        LifecycleNode.__init__(self, "controller_server", **kwargs)
+        self._declare()
+        self._configured = False
+
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        try:
+            self._build()
+        except ValueError as exc:       # e.g. an unreadable map: the transition fails, named
+            self.get_logger().error(f"configure failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        if self.follow_path is not None:
+            self.follow_path.enabled = False        # until activated
+        self._configured = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self._start_loop()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._halt_loop()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._release()
+        self._configured = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        if self._configured:
+            self._halt_loop()
+            self._release()
+            self._configured = False
+        return TransitionCallbackReturn.SUCCESS
 
 
 def main(argv=None) -> int:
     return run_node(ControllerNode, "ddmpc-ros2-controller", argv)
+
+
+def main_lifecycle(argv=None) -> int:
+    return run_node(LifecycleControllerNode, "ddmpc-ros2-controller-server", argv)
 
 
 if __name__ == "__main__":

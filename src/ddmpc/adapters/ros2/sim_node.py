@@ -15,6 +15,11 @@ sensor-data QoS, frame ``scan_frame_id``) at the laser's rate; on the physics pl
 in the physics scene from the laser's mounted, tilting pose. ``~/status`` reports the
 footprint's clearance to the world, and the contacts as the evaluation counts them (on the
 physics plant: physics steps in which the body touched an obstacle).
+
+TF (``publish_tf``, needs tf2_msgs from ``ddmpc-ros2-interfaces``): ``/tf`` carries
+``frame_id`` -> ``child_frame_id`` (the odometry's pose) with every odometry message, and
+``/tf_static`` ``child_frame_id`` -> ``scan_frame_id`` (the laser's mount), as a robot's driver
+and its URDF do.
 """
 
 from __future__ import annotations
@@ -66,6 +71,7 @@ class SimNode(Node):
         laser_range = p("laser_range_m", 0.0, "the laser's maximum range (m); 0: the preset's", lo=0.0, hi=1000.0,
                         read_only=True)
         self.scan_frame = p("scan_frame_id", "base_scan", "frame of the published scans", read_only=True)
+        publish_tf = p("publish_tf", True, "publish /tf (odometry) and /tf_static (the laser's mount)", read_only=True)
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             raise ValueError(f"initial_pose: must be 3 finite numbers [x_m, y_m, theta_rad], got {list(pose)!r}")
         if plant_model not in PLANT_MODELS:
@@ -104,9 +110,30 @@ class SimNode(Node):
         self.pub_scan = self.create_publisher(LaserScan, "scan", qos_profile_sensor_data)
         self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", 10)
         self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd, 10)
+        self.pub_tf = None
+        if publish_tf:
+            self._start_tf()
         self.timer = self.create_timer(1.0 / rate, self._tick)
         if self.laser is not None:
             self.scan_timer = self.create_timer(1.0 / self.laser.rate_hz, self._scan)
+
+    def _start_tf(self) -> None:
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            self.get_logger().info("tf2_msgs not found: no /tf (run ddmpc-ros2-interfaces)")
+            return
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        from ddmpc.adapters.ros2.tf import transforms_msg
+
+        self.pub_tf = self.create_publisher(TFMessage, "/tf", 100)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_tf_static = self.create_publisher(TFMessage, "/tf_static", latched)
+        mount = self.laser.mount_m if self.laser is not None else (0.0, 0.0)
+        self.pub_tf_static.publish(transforms_msg([(self.child_frame_id, self.scan_frame, (mount[0], mount[1], 0.0))],
+                                                  self.get_clock().now().to_msg()))
+        self._transforms_msg = transforms_msg
 
     def _load_world(self, world_file: str, cell_m: float, index: int, pose) -> None:
         """The true world (``self.world`` grid or None) and the added cylinders."""
@@ -156,8 +183,11 @@ class SimNode(Node):
         fresh = self.last_cmd_ns is not None and (now - self.last_cmd_ns) * 1e-9 <= self.cmd_timeout_s
         wheels = self.plant.apply(self.command if fresh else np.zeros(2))
         v, w = wheels_to_twist(wheels, self.robot.wheel_base_m)
-        self.pub.publish(odometry_msg(self.plant.measure(), v, w, self.frame_id, self.child_frame_id,
-                                      self.get_clock().now().to_msg()))
+        stamp = self.get_clock().now().to_msg()
+        measured = self.plant.measure()
+        self.pub.publish(odometry_msg(measured, v, w, self.frame_id, self.child_frame_id, stamp))
+        if self.pub_tf is not None:
+            self.pub_tf.publish(self._transforms_msg([(self.frame_id, self.child_frame_id, measured)], stamp))
         if self.world is None and not len(self.obstacles):
             return
         clearance = self.clearance_m(self.plant.state)

@@ -1,0 +1,195 @@
+"""Nav2's controller-server action, ``follow_path`` (nav2_msgs/action/FollowPath, Kilted), on
+ddmpc's controller node.
+
+A goal's path is validated, handed to the node's :class:`~ddmpc.control.PathFollower`, and
+tracked by the node's control tick, which calls :meth:`FollowPathServer.tick` with what it
+did. The goal ends, with Nav2's result codes:
+
+* succeeded (``NONE``) when the follower reaches the path's end;
+* aborted with ``INVALID_PATH`` for an empty or non-finite path or one in another frame,
+  ``INVALID_CONTROLLER`` for a ``controller_id`` the node does not have,
+  ``FAILED_TO_MAKE_PROGRESS`` when the robot has not moved ``required_movement_m`` in
+  ``movement_time_allowance_s`` (Nav2's simple progress checker), ``NO_VALID_CONTROL`` when the
+  controller has only its safe fallback for longer than ``failure_tolerance_s``, ``TF_ERROR``
+  when the robot's pose (TF or odometry) is stale that long;
+* canceled when the client cancels: the robot gets a zero command at once;
+* preempted by a new goal: the running goal is aborted (``NONE``, "preempted"), as Nav2's
+  simple action server does, and the new path is followed from where the robot is.
+
+The execute callback is a coroutine that waits on a future the tick completes, so one
+single-threaded executor runs the timer and the action together.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FollowPathServer", "ProgressChecker"]
+
+
+@dataclass
+class ProgressChecker:
+    """Nav2's simple progress checker: the robot must move ``required_movement_m`` from where it
+    was last checked within ``time_allowance_s``."""
+
+    required_movement_m: float = 0.5
+    time_allowance_s: float = 10.0
+
+    def reset(self, xy, t_s: float) -> None:
+        self._xy, self._t_s = np.asarray(xy, dtype=float).copy(), t_s
+
+    def check(self, xy, t_s: float) -> bool:
+        """False when the robot has stayed within the radius for longer than the allowance."""
+        if np.hypot(*(np.asarray(xy) - self._xy)) >= self.required_movement_m:
+            self.reset(xy, t_s)
+            return True
+        return t_s - self._t_s <= self.time_allowance_s
+
+
+class _Goal:
+    def __init__(self, handle) -> None:
+        from rclpy.task import Future
+
+        self.handle = handle
+        self.done = Future()
+        self.started = False
+        self.failing_since_s: float | None = None
+
+
+class FollowPathServer:
+    """The ``follow_path`` action of ``node`` (the controller node: its ``follower``,
+    ``frame_id``, ``get_logger``, ``zero_command``). ``controller_id``: the one plugin name
+    this server answers to (an empty request means it)."""
+
+    def __init__(self, node, controller_id: str, progress: ProgressChecker, failure_tolerance_s: float,
+                 name: str = "follow_path") -> None:
+        from nav2_msgs.action import FollowPath
+        from rclpy.action import ActionServer, CancelResponse, GoalResponse
+
+        self.node = node
+        self.FollowPath = FollowPath
+        self.controller_id = controller_id
+        self.progress = progress
+        self.failure_tolerance_s = failure_tolerance_s
+        self.enabled = True
+        self.goal: _Goal | None = None
+        self._GoalResponse = GoalResponse
+        self.server = ActionServer(node, FollowPath, name, execute_callback=self._execute,
+                                   goal_callback=self._on_goal, handle_accepted_callback=self._on_accepted,
+                                   cancel_callback=lambda _handle: CancelResponse.ACCEPT)
+
+    @property
+    def active(self) -> bool:
+        return self.goal is not None and self.goal.started and not self.goal.done.done()
+
+    def destroy(self) -> None:
+        self.finish("abort", self.FollowPath.Result.NONE, "the controller is shutting down")
+        self.server.destroy()
+
+    # --- the action's callbacks -----------------------------------------------------------
+    def _on_goal(self, _request):
+        return self._GoalResponse.ACCEPT if self.enabled else self._GoalResponse.REJECT
+
+    def _on_accepted(self, handle) -> None:
+        if self.goal is not None and not self.goal.done.done():
+            self.finish("abort", self.FollowPath.Result.NONE, "preempted by a new goal")
+        self.goal = _Goal(handle)
+        handle.execute()
+
+    async def _execute(self, handle):
+        goal = self.goal if self.goal is not None and self.goal.handle is handle else None
+        result = self.FollowPath.Result()
+        if goal is None:                       # preempted before it ran
+            handle.abort()
+            result.error_msg = "preempted by a new goal"
+            return result
+        problem = self._start(handle.request)
+        if problem:
+            code, message = problem
+            goal.done.set_result(("abort", code, message))
+        outcome, code, message = await goal.done
+        result.error_code, result.error_msg = int(code), message
+        if outcome == "succeed":
+            handle.succeed()
+        elif outcome == "cancel" and handle.is_cancel_requested:
+            handle.canceled()
+        else:
+            handle.abort()
+        self.node.get_logger().info(f"follow_path: {outcome} ({code}{': ' + message if message else ''})")
+        return result
+
+    def _start(self, request):
+        """Follow the request's path; ``(code, message)`` when it cannot be."""
+        codes = self.FollowPath.Result
+        if request.controller_id and request.controller_id != self.controller_id:
+            return codes.INVALID_CONTROLLER, f"no controller '{request.controller_id}' (this server has " \
+                                             f"'{self.controller_id}')"
+        path = request.path
+        frame = path.header.frame_id.lstrip("/")
+        if frame and frame != self.node.frame_id:
+            return codes.INVALID_PATH, f"path in frame '{frame}', expected '{self.node.frame_id}'"
+        from ddmpc.adapters.ros2.messages import path_to_array
+
+        try:
+            pts = path_to_array(path)
+            self.node.follow(pts)
+        except ValueError as exc:
+            return codes.INVALID_PATH, str(exc)
+        self.goal.started = True
+        self.progress.reset(self.node.state[:2] if self.node.state is not None else pts[0, :2], _now_s())
+        return None
+
+    # --- from the control tick ------------------------------------------------------------
+    def finish(self, outcome: str, code: int, message: str = "") -> None:
+        """End the running goal: ``outcome`` 'succeed', 'abort' or 'cancel'."""
+        if self.goal is not None and not self.goal.done.done():
+            self.goal.done.set_result((outcome, code, message))
+
+    def tick(self, pose, v_mps: float, pose_problem: str = "", fallback: bool = False) -> None:
+        """After the node's control step: feedback, and the goal's end when it has one.
+        ``pose``: the pose the step used (None when stale: ``pose_problem`` says why)."""
+        if not self.active:
+            return
+        codes = self.FollowPath.Result
+        goal, follower, t = self.goal, self.node.follower, _now_s()
+        if goal.handle.is_cancel_requested:
+            follower.cancel()
+            self.node.zero_command()
+            self.finish("cancel", codes.NONE, "canceled")
+            return
+        trouble = pose_problem or ("the controller has only its safe fallback" if fallback else "")
+        if trouble:
+            goal.failing_since_s = goal.failing_since_s if goal.failing_since_s is not None else t
+            if t - goal.failing_since_s > self.failure_tolerance_s:
+                follower.cancel()
+                self.node.zero_command()
+                self.finish("abort", codes.TF_ERROR if pose_problem else codes.NO_VALID_CONTROL, trouble)
+            return
+        goal.failing_since_s = None
+        if follower.goal_reached:
+            self.finish("succeed", codes.NONE)
+            return
+        if not self.progress.check(pose[:2], t):
+            follower.cancel()
+            self.node.zero_command()
+            self.finish("abort", codes.FAILED_TO_MAKE_PROGRESS,
+                        f"moved less than {self.progress.required_movement_m:g} m in "
+                        f"{self.progress.time_allowance_s:g} s")
+            return
+        feedback = self.FollowPath.Feedback()
+        mode = follower.mode
+        if mode is not None and getattr(mode, "path", None) is not None:
+            remaining = max(0.0, mode.path.length_m - mode.progress_m)
+        else:
+            remaining = 0.0
+        feedback.distance_to_goal = float(remaining)
+        feedback.speed = float(v_mps) if math.isfinite(v_mps) else 0.0
+        goal.handle.publish_feedback(feedback)
+
+
+def _now_s() -> float:
+    return time.monotonic()
