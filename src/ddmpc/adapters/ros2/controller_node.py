@@ -196,7 +196,7 @@ class ControllerCore:
                       self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10),
                       self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data),
                       self.create_subscription(OccupancyGridMsg, "map", self._on_map, latched)]
-        self._param_callback = self.add_on_set_parameters_callback(self._on_parameters)
+        self.add_on_set_parameters_callback(self._on_parameters)
         self.tf = None
         if self.pose_source == "tf":
             self._listen_to_tf()
@@ -275,7 +275,7 @@ class ControllerCore:
             self.destroy_subscription(sub)
         for pub in (self.pub_cmd, self.pub_pred, self.pub_ref, self.pub_status):
             self.destroy_publisher(pub)
-        self.remove_on_set_parameters_callback(self._param_callback)
+        self.remove_on_set_parameters_callback(self._on_parameters)
         self._subs, self.pub_cmd = [], None
         if self.bag is not None:
             self.bag.close()

@@ -1,0 +1,286 @@
+"""ddmpc in place of Nav2's controller server, on a live graph of separate processes: the
+generated interfaces, FollowPath goals from another process's action client (feedback,
+success, preemption, cancel, no progress), lifecycle transitions through lifecycle_msgs
+services, and a goal in ``map`` reached while ``map`` -> ``odom`` shifts.
+
+The graph fixture (private domain, localhost discovery, every process ended by its handle)
+is test_ros2's."""
+
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("nav2_msgs.action", reason="run ddmpc-ros2-interfaces (make test does)")
+pytest.importorskip("tf2_msgs.msg", reason="run ddmpc-ros2-interfaces (make test does)")
+
+from geometry_msgs.msg import TransformStamped  # noqa: E402
+from lifecycle_msgs.msg import State, Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from nav2_msgs.action import FollowPath  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
+from tf2_msgs.msg import TFMessage  # noqa: E402
+
+from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
+from tests.adapters.test_ros2 import graph  # noqa: E402,F401 - the fixture
+
+pytestmark = [pytest.mark.ros2, pytest.mark.timeout(150)]
+
+CONTROLLER = "ddmpc.adapters.ros2.controller_node"
+SERVER = "ddmpc.adapters.ros2.controller_server"
+SIM = "ddmpc.adapters.ros2.sim_node"
+STATUS_OK = 4        # action_msgs/GoalStatus: SUCCEEDED
+STATUS_CANCELED = 5
+STATUS_ABORTED = 6
+
+
+def straight(x0, x1, y=0.0, n=30, frame="odom"):
+    xs = np.linspace(x0, x1, n)
+    return array_to_path(np.column_stack([xs, np.full(n, y), np.zeros(n)]), frame, rclpy.time.Time().to_msg())
+
+
+class Nav2Client:
+    """The test's FollowPath client, on the probe node."""
+
+    def __init__(self, probe, name="follow_path"):
+        self.probe = probe
+        self.client = ActionClient(probe, FollowPath, name)
+        self.feedback = []
+
+    def wait_for_server(self, timeout_s=30):
+        self.probe.spin_until(self.client.server_is_ready, timeout_s, "the follow_path server")
+
+    def send(self, path, controller_id=""):
+        goal = FollowPath.Goal(path=path, controller_id=controller_id)
+        future = self.client.send_goal_async(goal, feedback_callback=lambda fb: self.feedback.append(fb.feedback))
+        self.probe.spin_until(future.done, 10, "the goal's answer")
+        return future.result()
+
+    def result(self, handle, timeout_s=90):
+        future = handle.get_result_async()
+        self.probe.spin_until(future.done, timeout_s, "the goal's result")
+        r = future.result()
+        return r.status, r.result
+
+
+def test_the_interfaces_are_installed_and_match_ros2_kilted():
+    """What ddmpc-ros2-interfaces built imports, is idempotent, and has the type hashes of a real
+    Kilted installation (rosbags' type store), so it talks to real nodes."""
+    import json
+    from pathlib import Path
+
+    from rosbags.typesys import Stores, get_typestore
+
+    out = subprocess.run([sys.executable, "-m", "ddmpc.adapters.ros2.interfaces"], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0 and "already importable: tf2_msgs, nav2_msgs" in out.stdout, out.stdout + out.stderr
+    store = get_typestore(Stores.ROS2_KILTED)
+    for name in ("TFMessage", "TF2Error"):
+        described = json.loads((Path(sys.prefix) / "share" / "tf2_msgs" / "msg" / f"{name}.json").read_text())
+        ours = {h["type_name"]: h["hash_string"] for h in described["type_hashes"]}[f"tf2_msgs/msg/{name}"]
+        assert ours == store.hash_rihs01(f"tf2_msgs/msg/{name}")
+    assert FollowPath.Result.FAILED_TO_MAKE_PROGRESS == 105 and FollowPath.Result.NO_VALID_CONTROL == 106
+    assert [f for f in FollowPath.Goal.get_fields_and_field_types()] == ["path", "controller_id", "goal_checker_id",
+                                                                         "progress_checker_id"]
+
+
+def test_a_missing_compiler_is_named(monkeypatch):
+    import shutil
+
+    from ddmpc.adapters.ros2 import interfaces
+
+    real = shutil.which
+    monkeypatch.setattr(interfaces.shutil, "which", lambda name: None if name in ("c++", "cc") else real(name))
+    with pytest.raises(interfaces.InterfaceError, match=r"^c\+\+: no C/C\+\+ compiler"):
+        interfaces.check_toolchain()
+
+
+def test_a_follow_path_goal_is_tracked_with_feedback_and_succeeds(graph):  # noqa: F811
+    start, probe = graph
+    start(SIM)
+    start(CONTROLLER, "goal_position_tolerance_m:=0.05")
+    probe.wait_for_graph()
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    handle = nav2.send(straight(0.0, 1.0), controller_id="FollowPath")
+    assert handle.accepted
+    status, result = nav2.result(handle)
+    assert status == STATUS_OK and result.error_code == FollowPath.Result.NONE, result
+    assert len(nav2.feedback) > 10
+    remaining = [f.distance_to_goal for f in nav2.feedback]
+    assert remaining[0] > 0.8 and remaining[-1] < 0.2            # the feedback counts down ...
+    assert max(f.speed for f in nav2.feedback) > 0.05            # ... while the robot drives
+    x = probe.odom[-1][1]
+    assert abs(x - 1.0) < 0.06
+
+
+def test_a_second_goal_preempts_the_first(graph):  # noqa: F811
+    start, probe = graph
+    start(SIM)
+    start(CONTROLLER, "goal_position_tolerance_m:=0.05")
+    probe.wait_for_graph()
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    first = nav2.send(straight(0.0, 3.0))
+    probe.spin_until(lambda: len(nav2.feedback) > 5, 20, "feedback on the first goal")
+    second = nav2.send(straight(0.0, 0.5, y=0.0))
+    status, result = nav2.result(first, 20)
+    assert status == STATUS_ABORTED and "preempted" in result.error_msg
+    status, result = nav2.result(second)
+    assert status == STATUS_OK, result
+    assert abs(probe.odom[-1][1] - 0.5) < 0.06       # the second goal's end, not the first's
+
+
+def test_cancel_stops_the_robot_with_a_zero_command(graph):  # noqa: F811
+    start, probe = graph
+    start(SIM)
+    start(CONTROLLER)
+    probe.wait_for_graph()
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    handle = nav2.send(straight(0.0, 3.0))
+    probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds), 20, "motion")
+    t_cancel = time.monotonic()
+    future = handle.cancel_goal_async()
+    probe.spin_until(future.done, 10, "the cancel's answer")
+    status, _ = nav2.result(handle, 10)
+    assert status == STATUS_CANCELED
+    probe.spin_until(lambda: time.monotonic() - t_cancel > 1.0, 2, "")
+    after = [c for c in probe.cmds if c[0] > t_cancel + 0.3]
+    assert after and all(c[1:] == (0.0, 0.0) for c in after), after[-3:]
+
+
+def test_a_path_into_a_wall_aborts_with_no_progress(graph, tmp_path):  # noqa: F811
+    """The controller knows the wall (its map); the path runs through it. The MPC keeps the
+    robot off the wall, so it stops short and makes no progress: after the allowance the goal
+    is aborted with Nav2's FAILED_TO_MAKE_PROGRESS, and the robot is stopped."""
+    start, probe = graph
+    grid = tmp_path / "wall.txt"
+    rows = ["." * 20 for _ in range(12)]
+    rows = [r[:8] + "#" + r[9:] for r in rows]       # a wall across x in [0.8, 0.9] m
+    grid.write_text("\n".join(rows) + "\n")
+    start(SIM, "initial_pose:=[0.2, 0.6, 0.0]", f"world_file:={grid}", "world_cell_size_m:=0.1", "laser:=none")
+    start(CONTROLLER, f"map_file:={grid}", "map_cell_size_m:=0.1", "movement_time_allowance_s:=3.0",
+          "required_movement_radius_m:=0.1")
+    probe.wait_for_graph()
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    handle = nav2.send(straight(0.2, 1.8, y=0.6))
+    status, result = nav2.result(handle, 60)
+    assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.FAILED_TO_MAKE_PROGRESS, result
+    assert probe.odom[-1][1] < 0.8 - 0.105            # it stopped short of the wall
+    t_end = time.monotonic()
+    probe.spin_until(lambda: time.monotonic() - t_end > 0.5, 1, "")
+    assert probe.cmds[-1][1:] == (0.0, 0.0)
+
+
+def test_an_invalid_path_and_an_unknown_controller_are_refused(graph):  # noqa: F811
+    start, probe = graph
+    start(SIM)
+    start(CONTROLLER)
+    probe.wait_for_graph()
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    status, result = nav2.result(nav2.send(straight(0.0, 1.0, frame="map")), 10)
+    assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.INVALID_PATH
+    status, result = nav2.result(nav2.send(straight(0.0, 1.0), controller_id="MPPI"), 10)
+    assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.INVALID_CONTROLLER
+
+
+def _transition(probe, node, transition_id):
+    client = probe.create_client(ChangeState, f"/{node}/change_state")
+    probe.spin_until(client.service_is_ready, 30, f"{node}'s change_state")
+    future = client.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
+    probe.spin_until(future.done, 30, "the transition")
+    return future.result().success
+
+
+def _state(probe, node):
+    client = probe.create_client(GetState, f"/{node}/get_state")
+    probe.spin_until(client.service_is_ready, 30, f"{node}'s get_state")
+    future = client.call_async(GetState.Request())
+    probe.spin_until(future.done, 10, "the state")
+    return future.result().current_state.id
+
+
+def test_lifecycle_transitions_from_another_process_take_effect(graph):  # noqa: F811
+    """Unconfigured and inactive: no command at all, goals refused. Active: a FollowPath goal is
+    tracked. Deactivated mid-goal: the goal ends, a zero command, then silence."""
+    start, probe = graph
+    start(SIM)
+    start(SERVER)
+    probe.spin_until(lambda: len(probe.odom) > 5, 30, "the sim")
+    assert _state(probe, "controller_server") == State.PRIMARY_STATE_UNCONFIGURED
+    assert _transition(probe, "controller_server", Transition.TRANSITION_CONFIGURE)
+    assert _state(probe, "controller_server") == State.PRIMARY_STATE_INACTIVE
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    assert not nav2.send(straight(0.0, 2.0)).accepted          # inactive: refused
+    t0 = time.monotonic()
+    probe.spin_until(lambda: time.monotonic() - t0 > 1.0, 2, "")
+    assert not probe.cmds                                       # and nothing on cmd_vel
+    assert _transition(probe, "controller_server", Transition.TRANSITION_ACTIVATE)
+    handle = nav2.send(straight(0.0, 2.0))
+    assert handle.accepted
+    probe.spin_until(lambda: probe.odom[-1][1] > 0.1, 20, "tracking")
+    assert _transition(probe, "controller_server", Transition.TRANSITION_DEACTIVATE)
+    t_off = time.monotonic()
+    status, _ = nav2.result(handle, 10)
+    assert status == STATUS_ABORTED
+    probe.spin_until(lambda: time.monotonic() - t_off > 1.5, 2, "")
+    assert probe.cmds[-1][1:] == (0.0, 0.0)
+    assert all(c[0] < t_off + 0.5 for c in probe.cmds)          # silent once deactivated
+    assert _transition(probe, "controller_server", Transition.TRANSITION_CLEANUP)
+    assert _state(probe, "controller_server") == State.PRIMARY_STATE_UNCONFIGURED
+
+
+def test_a_goal_in_map_is_reached_while_map_to_odom_shifts(graph):  # noqa: F811
+    """The sim publishes odom -> base_footprint; the test plays AMCL and publishes map -> odom,
+    which slides 0.3 m sideways during the run. The controller (frame_id map, pose from TF)
+    reaches the goal in map: the final odometry pose put through the final correction is the
+    goal. Then the correction stops coming: the transform goes stale and the robot is stopped."""
+    start, probe = graph
+    start(SIM, "initial_pose:=[0.0, 0.0, 0.0]")
+    start(CONTROLLER, "frame_id:=map", "pose_source:=tf", "goal_position_tolerance_m:=0.05")
+    pub = probe.create_publisher(TFMessage, "/tf", 10)
+    shift = {"y": 0.0, "on": True}
+
+    def correction():
+        if not shift["on"]:
+            return
+        shift["y"] = min(0.3, shift["y"] + 0.006)        # 0.3 m over 5 s
+        ts = TransformStamped()
+        ts.header.frame_id, ts.child_frame_id = "map", "odom"
+        ts.header.stamp = probe.get_clock().now().to_msg()
+        ts.transform.translation.y = shift["y"]
+        ts.transform.rotation.w = 1.0
+        pub.publish(TFMessage(transforms=[ts]))
+
+    probe.create_timer(0.1, correction)
+    probe.spin_until(lambda: len(probe.odom) > 5, 30, "the sim")
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    goal = (1.2, 0.4)
+    path = array_to_path(np.column_stack([np.linspace(0.0, goal[0], 30), np.linspace(0.0, goal[1], 30),
+                                          np.full(30, math.atan2(goal[1], goal[0]))]), "map",
+                         rclpy.time.Time().to_msg())
+    handle = nav2.send(path)
+    assert handle.accepted
+    status, result = nav2.result(handle)
+    assert status == STATUS_OK, result
+    assert shift["y"] == pytest.approx(0.3)
+    _, x, y, _ = probe.odom[-1]
+    assert math.hypot(x - goal[0], y + shift["y"] - goal[1]) < 0.06      # in map, not in odom
+    assert math.hypot(x - goal[0], y - goal[1]) > 0.2                     # (odom alone is 0.3 m off)
+    # AMCL stops: the correction goes stale, the controller says so and sends zeros
+    nav2.send(straight(0.0, 3.0, y=0.3, frame="map"))
+    probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds[-5:]), 20, "motion")
+    shift["on"] = False
+    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "stale transform", 10, "a stale transform")
+    t_stale = time.monotonic()
+    probe.spin_until(lambda: time.monotonic() - t_stale > 0.5, 1, "")
+    assert probe.cmds[-1][1:] == (0.0, 0.0)
