@@ -284,3 +284,27 @@ def test_a_goal_in_map_is_reached_while_map_to_odom_shifts(graph):  # noqa: F811
     t_stale = time.monotonic()
     probe.spin_until(lambda: time.monotonic() - t_stale > 0.5, 1, "")
     assert probe.cmds[-1][1:] == (0.0, 0.0)
+
+
+def test_a_speed_limit_caps_the_commands(graph):  # noqa: F811
+    """nav2_msgs/SpeedLimit at 40 % of the burger's 0.22 m/s: every command after it is at most
+    0.088 m/s (the path is driven at 0.2 m/s before it); 0 lifts it again."""
+    from nav2_msgs.msg import SpeedLimit
+
+    start, probe = graph
+    start(SIM)
+    start(CONTROLLER, "reference_speed_mps:=0.2")
+    probe.wait_for_graph()
+    limit_pub = probe.create_publisher(SpeedLimit, "speed_limit", 10)
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    nav2.send(straight(0.0, 4.0))
+    probe.spin_until(lambda: any(v > 0.15 for _, v, _ in probe.cmds), 20, "full speed")
+    limit_pub.publish(SpeedLimit(percentage=True, speed_limit=40.0))
+    t_limit = time.monotonic()
+    probe.spin_until(lambda: time.monotonic() - t_limit > 2.0, 3, "")
+    later = [v for t, v, _ in probe.cmds if t > t_limit + 0.3]
+    assert later and max(abs(v) for v in later) <= 0.088 + 1e-6 and max(later) > 0.05
+    limit_pub.publish(SpeedLimit(percentage=False, speed_limit=0.0))
+    t_free = time.monotonic()
+    probe.spin_until(lambda: any(v > 0.15 for t, v, _ in probe.cmds if t > t_free), 10, "the limit lifted")

@@ -209,9 +209,20 @@ def test_a_signal_stops_the_robot_with_a_zero_command_and_exit_0(graph, sig):
     ("reference_speed_mps:=1e9", "reference_speed_mps"), ("cmd_vel_stamped:=3", "cmd_vel_stamped"),
     ("scan_mount_m:=[1.0]", "scan_mount_m"), ("scan_mount_m:=[1e9, 0.0]", "scan_mount_m"),
     ("replan_interval_s:=-1.0", "replan_interval_s"), ("local_map_size_m:=1e9", "local_map_size_m"),
+    ("pose_source:=gps", "pose_source"), ("frame_id:=/", "frame_id"), ("robot_base_frame:=//", "robot_base_frame"),
+    ("transform_timeout_s:=0.0", "transform_timeout_s"), ("movement_time_allowance_s:=-1.0",
+                                                           "movement_time_allowance_s"),
+    ("required_movement_radius_m:=1e9", "required_movement_radius_m"), ("failure_tolerance_s:=1e9",
+                                                                        "failure_tolerance_s"),
+    ("controller_id:=[1]", "controller_id"),
 ])
 def test_bad_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
     _assert_refused("controller", param, field)
+
+
+@pytest.mark.parametrize("param, field", [("pose_source:=gps", "pose_source"), ("horizon:=0", "horizon")])
+def test_the_lifecycle_server_refuses_bad_parameters_too(param, field):
+    _assert_refused("controller", param, field, module="controller_server", program="controller-server")
 
 
 @pytest.mark.parametrize("param, field", [
@@ -221,19 +232,20 @@ def test_bad_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, fie
     ("obstacles:=fast", "obstacles"), ("obstacles:=[true, false, true]", "obstacles"),
     ("laser:=velodyne", "laser"), ("laser_range_m:=1e9", "laser_range_m"),
     ("initial_pose:=[0.0, 0.0]", "initial_pose"), ("rate_hz:=0.0", "rate_hz"),
+    ("plant:=gazebo", "plant"), ("publish_tf:=3", "publish_tf"),
 ])
 def test_bad_sim_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
     _assert_refused("sim", param, field)
 
 
-def _assert_refused(node: str, param: str, field: str):
+def _assert_refused(node: str, param: str, field: str, module: str | None = None, program: str | None = None):
     env = {**os.environ, "ROS_DOMAIN_ID": str(_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    proc = subprocess.run([sys.executable, "-m", f"ddmpc.adapters.ros2.{node}_node", "--ros-args", "-p", param],
-                          capture_output=True, text=True, timeout=60, env=env)
+    proc = subprocess.run([sys.executable, "-m", f"ddmpc.adapters.ros2.{module or node + '_node'}", "--ros-args",
+                           "-p", param], capture_output=True, text=True, timeout=60, env=env)
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert lines[0].startswith(f"ddmpc-ros2-{node}: error: {field}"), lines[0]
+    assert lines[0].startswith(f"ddmpc-ros2-{program or node}: error: {field}"), lines[0]
 
 
 def test_path_is_tracked(graph):

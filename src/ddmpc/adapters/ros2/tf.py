@@ -109,7 +109,8 @@ def transforms_msg(edges, stamp):
     msg = TFMessage()
     for parent, child, (x, y, yaw) in edges:
         ts = TransformStamped()
-        ts.header.stamp = stamp
+        if stamp is not None:
+            ts.header.stamp = stamp
         ts.header.frame_id, ts.child_frame_id = parent, child
         ts.transform.translation.x, ts.transform.translation.y = float(x), float(y)
         ts.transform.rotation.z, ts.transform.rotation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
