@@ -308,3 +308,31 @@ def test_a_speed_limit_caps_the_commands(graph):  # noqa: F811
     limit_pub.publish(SpeedLimit(percentage=False, speed_limit=0.0))
     t_free = time.monotonic()
     probe.spin_until(lambda: any(v > 0.15 for t, v, _ in probe.cmds if t > t_free), 10, "the limit lifted")
+
+
+def test_the_nav2_parameter_file_configures_the_server():
+    """``params/nav2_burger.yaml`` names only parameters the server declares, with valid values:
+    the lifecycle node takes it and configures."""
+    from pathlib import Path
+
+    import yaml
+    from rclpy.parameter import Parameter
+
+    from ddmpc.adapters.ros2.controller_node import LifecycleControllerNode
+
+    path = Path(__file__).parents[2] / "src/ddmpc/adapters/ros2/params/nav2_burger.yaml"
+    params = yaml.safe_load(path.read_text())["controller_server"]["ros__parameters"]
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=99)
+    try:
+        node = LifecycleControllerNode(context=context, parameter_overrides=[Parameter(k, value=v)
+                                                                             for k, v in params.items()])
+        try:
+            declared = {name for name in node._parameters}
+            assert set(params) <= declared, set(params) - declared
+            assert node.trigger_configure().name == "SUCCESS"
+            assert node.pose_source == "tf" and node.frame_id == "map" and node.follow_path is not None
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
