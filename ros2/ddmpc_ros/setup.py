@@ -18,5 +18,6 @@ setup(
     ],
     install_requires=["setuptools"],
     zip_safe=True,
-    entry_points={"console_scripts": ["controller = ddmpc_ros.controller:main", "sim = ddmpc_ros.sim:main"]},
+    entry_points={"console_scripts": ["controller = ddmpc_ros.controller:main", "sim = ddmpc_ros.sim:main",
+                                    "controller_server = ddmpc_ros.controller_server:main"]},
 )

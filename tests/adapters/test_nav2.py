@@ -67,6 +67,16 @@ class Nav2Client:
         return r.status, r.result
 
 
+def bring_up(start, probe, *controller_params, sim_params=()):
+    """The sim and the plain controller node, up and serving follow_path; the test's client."""
+    start(SIM, *sim_params)
+    start(CONTROLLER, *controller_params)
+    probe.wait_for_graph()
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    return nav2
+
+
 def test_the_interfaces_are_installed_and_match_ros2_kilted():
     """What ddmpc-ros2-interfaces built imports, is idempotent, and has the type hashes of a real
     Kilted installation (rosbags' type store), so it talks to real nodes."""
@@ -101,11 +111,7 @@ def test_a_missing_compiler_is_named(monkeypatch):
 
 def test_a_follow_path_goal_is_tracked_with_feedback_and_succeeds(graph):  # noqa: F811
     start, probe = graph
-    start(SIM)
-    start(CONTROLLER, "goal_position_tolerance_m:=0.05")
-    probe.wait_for_graph()
-    nav2 = Nav2Client(probe)
-    nav2.wait_for_server()
+    nav2 = bring_up(start, probe, "goal_position_tolerance_m:=0.05")
     handle = nav2.send(straight(0.0, 1.0), controller_id="FollowPath")
     assert handle.accepted
     status, result = nav2.result(handle)
@@ -120,11 +126,7 @@ def test_a_follow_path_goal_is_tracked_with_feedback_and_succeeds(graph):  # noq
 
 def test_a_second_goal_preempts_the_first(graph):  # noqa: F811
     start, probe = graph
-    start(SIM)
-    start(CONTROLLER, "goal_position_tolerance_m:=0.05")
-    probe.wait_for_graph()
-    nav2 = Nav2Client(probe)
-    nav2.wait_for_server()
+    nav2 = bring_up(start, probe, "goal_position_tolerance_m:=0.05")
     first = nav2.send(straight(0.0, 3.0))
     probe.spin_until(lambda: len(nav2.feedback) > 5, 20, "feedback on the first goal")
     second = nav2.send(straight(0.0, 0.5, y=0.0))
@@ -137,11 +139,7 @@ def test_a_second_goal_preempts_the_first(graph):  # noqa: F811
 
 def test_cancel_stops_the_robot_with_a_zero_command(graph):  # noqa: F811
     start, probe = graph
-    start(SIM)
-    start(CONTROLLER)
-    probe.wait_for_graph()
-    nav2 = Nav2Client(probe)
-    nav2.wait_for_server()
+    nav2 = bring_up(start, probe)
     handle = nav2.send(straight(0.0, 3.0))
     probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds), 20, "motion")
     t_cancel = time.monotonic()
@@ -163,12 +161,10 @@ def test_a_path_into_a_wall_aborts_with_no_progress(graph, tmp_path):  # noqa: F
     rows = ["." * 20 for _ in range(12)]
     rows = [r[:8] + "#" + r[9:] for r in rows]       # a wall across x in [0.8, 0.9] m
     grid.write_text("\n".join(rows) + "\n")
-    start(SIM, "initial_pose:=[0.2, 0.6, 0.0]", f"world_file:={grid}", "world_cell_size_m:=0.1", "laser:=none")
-    start(CONTROLLER, f"map_file:={grid}", "map_cell_size_m:=0.1", "movement_time_allowance_s:=3.0",
-          "required_movement_radius_m:=0.1")
-    probe.wait_for_graph()
-    nav2 = Nav2Client(probe)
-    nav2.wait_for_server()
+    nav2 = bring_up(start, probe, f"map_file:={grid}", "map_cell_size_m:=0.1", "movement_time_allowance_s:=3.0",
+                    "required_movement_radius_m:=0.1",
+                    sim_params=("initial_pose:=[0.2, 0.6, 0.0]", f"world_file:={grid}", "world_cell_size_m:=0.1",
+                                "laser:=none"))
     handle = nav2.send(straight(0.2, 1.8, y=0.6))
     status, result = nav2.result(handle, 60)
     assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.FAILED_TO_MAKE_PROGRESS, result
@@ -180,11 +176,7 @@ def test_a_path_into_a_wall_aborts_with_no_progress(graph, tmp_path):  # noqa: F
 
 def test_an_invalid_path_and_an_unknown_controller_are_refused(graph):  # noqa: F811
     start, probe = graph
-    start(SIM)
-    start(CONTROLLER)
-    probe.wait_for_graph()
-    nav2 = Nav2Client(probe)
-    nav2.wait_for_server()
+    nav2 = bring_up(start, probe)
     status, result = nav2.result(nav2.send(straight(0.0, 1.0, frame="map")), 10)
     assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.INVALID_PATH
     status, result = nav2.result(nav2.send(straight(0.0, 1.0), controller_id="MPPI"), 10)
@@ -292,12 +284,8 @@ def test_a_speed_limit_caps_the_commands(graph):  # noqa: F811
     from nav2_msgs.msg import SpeedLimit
 
     start, probe = graph
-    start(SIM)
-    start(CONTROLLER, "reference_speed_mps:=0.2")
-    probe.wait_for_graph()
+    nav2 = bring_up(start, probe, "reference_speed_mps:=0.2")
     limit_pub = probe.create_publisher(SpeedLimit, "speed_limit", 10)
-    nav2 = Nav2Client(probe)
-    nav2.wait_for_server()
     nav2.send(straight(0.0, 4.0))
     probe.spin_until(lambda: any(v > 0.15 for _, v, _ in probe.cmds), 20, "full speed")
     limit_pub.publish(SpeedLimit(percentage=True, speed_limit=40.0))
