@@ -213,3 +213,17 @@ def test_the_burger_in_physics_drives_round_a_post_its_map_lacks(tmp_path):
     m = json.loads(out.read_text())
     assert m["success"] and m["contact"] is None and m["replans"] >= 1
     assert m["min_clearance_m"] > 0.0
+
+
+def test_a_robot_pressed_against_a_post_keeps_a_bounded_contact_list():
+    from ddmpc.sim.mujoco_plant import MAX_CONTACTS_KEPT
+
+    world = LaserWorld(np.array([[1.0, 0.0, 0.15]]))
+    plant = MujocoPlant(JACKAL, PHYSICS, 0.05, world=world)
+    plant.reset([0.0, 0.0, 0.0])
+    u = twist_to_wheels([0.5, 0.0], JACKAL.wheel_base_m)
+    for _ in range(int(8.0 / 0.05)):          # 8 s, mostly pushing against the post
+        plant.apply(u)
+    assert plant.contact_steps > MAX_CONTACTS_KEPT
+    assert len(plant.contacts) == MAX_CONTACTS_KEPT
+    assert plant.state[0] < 1.0 - 0.15 - 0.254 + 0.03      # held by the post, not through it

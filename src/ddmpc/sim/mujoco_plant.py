@@ -30,7 +30,11 @@ from ddmpc.model import RobotParams, wrap_angle
 from ddmpc.sim.mujoco_scene import ROBOT_GROUP, body_spec, scene_mjcf
 from ddmpc.sim.plant import Plant, PlantConfig
 
-__all__ = ["MujocoPlant", "Contact", "steady_state", "effective_track_m"]
+__all__ = ["MujocoPlant", "Contact", "steady_state", "effective_track_m", "MAX_CONTACTS_KEPT"]
+
+#: contacts kept in :attr:`MujocoPlant.contacts` (a long-running sim pushed against a wall touches
+#: in every physics step; later ones are counted in ``contact_steps`` only)
+MAX_CONTACTS_KEPT = 1000
 
 
 @dataclass(frozen=True)
@@ -79,8 +83,10 @@ class MujocoPlant(Plant):
         self._laser_site = self.model.site("laser").id
         self._floor = self.model.geom("floor").id
         self._seen_groups = np.array([g != ROBOT_GROUP for g in range(6)], dtype=np.uint8)
-        #: every contact of the chassis with an obstacle since the last reset (first per step)
+        #: the chassis' contacts with obstacles since the last reset, one per physics step (the
+        #: first MAX_CONTACTS_KEPT), and how many steps had one
         self.contacts: list[Contact] = []
+        self.contact_steps = 0
         self._new_contacts = 0
         self._t_s = 0.0
 
@@ -97,6 +103,7 @@ class MujocoPlant(Plant):
         self.data.qpos[3:7] = [math.cos(0.5 * state[2]), 0.0, 0.0, math.sin(0.5 * state[2])]
         self._mj.mj_forward(self.model, self.data)
         self.contacts = []
+        self.contact_steps = 0
         self._new_contacts = 0
         self._t_s = 0.0
 
@@ -156,11 +163,14 @@ class MujocoPlant(Plant):
         return np.array([np.mean(qv[self._dofs[0]]), np.mean(qv[self._dofs[1]])]) * self._r_true
 
     def _record_contact(self, t_s: float) -> None:
+        self._new_contacts += 1
+        self.contact_steps += 1
+        if len(self.contacts) >= MAX_CONTACTS_KEPT:
+            return
         touched = self.touching()
         c = self.data.contact
         k = int(np.flatnonzero((c.geom[: self.data.ncon] == self._chassis).any(axis=1))[0])
         self.contacts.append(Contact(t_s, float(c.pos[k][0]), float(c.pos[k][1]), self.model.geom(touched[0]).name))
-        self._new_contacts += 1
 
     def laser_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The laser's world position ``(3,)`` and orientation ``(3, 3)`` (columns: its axes)."""
