@@ -309,7 +309,10 @@ def _cmd_run(args) -> int:
         import os
 
         os.environ.setdefault("MUJOCO_GL", "egl")   # must precede the first import of mujoco
-    loop = build_loop(scenario)
+    try:
+        loop = build_loop(scenario)
+    except ValueError as exc:         # a bound of the loop or the plant, naming its field
+        raise ConfigError(str(exc)) from None
     frames: list = []
     every = max(1, int(round(0.1 / scenario.dt_s)))   # 10 frames per simulated second
 
@@ -776,6 +779,11 @@ def _cmd_bench(args) -> int:
         raise ConfigError("--workers: only the nav suite runs on the batch engine")
     if args.plant != "kinematic" and args.suite != "nav":
         raise ConfigError("--plant: only the nav suite has a physics variant")
+    if args.plant == "mujoco":
+        import importlib.util
+
+        if importlib.util.find_spec("mujoco") is None:
+            raise ConfigError("--plant: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
     results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant)
     if args.json:
         _write(args.json, json.dumps(_json_ready(results), indent=2))

@@ -220,6 +220,10 @@ def make_plant(robot: RobotParams, config: PlantConfig, dt_s: float, world=None,
     becomes solid geometry in the physics plant, with a laser site at ``laser_mount_m``; the
     kinematic plant passes through obstacles (its collisions are the loop's footprint check)."""
     if config.model == "mujoco":
+        try:
+            import mujoco  # noqa: F401
+        except ImportError:
+            raise ValueError("plant.model: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')") from None
         from ddmpc.sim.mujoco_plant import MujocoPlant
 
         return MujocoPlant(robot, config, dt_s, world=world, laser_mount_m=laser_mount_m)
