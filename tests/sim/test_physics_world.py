@@ -227,3 +227,20 @@ def test_a_robot_pressed_against_a_post_keeps_a_bounded_contact_list():
     assert plant.contact_steps > MAX_CONTACTS_KEPT
     assert len(plant.contacts) == MAX_CONTACTS_KEPT
     assert plant.state[0] < 1.0 - 0.15 - 0.254 + 0.03      # held by the post, not through it
+
+
+def test_a_navigation_that_hits_a_post_in_physics_fails_with_the_contact(tmp_path):
+    """Blind to the post (a 1 m laser that does not see it at the start, no re-planning, no
+    obstacle constraints), the Jackal drives the first straight route into it: the run ends as
+    a collision, with the contact's time and place."""
+    out = tmp_path / "m.json"
+    proc = subprocess.run([sys.executable, "-m", "ddmpc", "navigate", "--map", str(barn_file(tmp_path)), "--world", "0",
+                           "--sensing", "lidar", "--lidar-range", "1", "--no-replan", "--no-obstacle-avoidance",
+                           "--plant", "mujoco",
+                           "--json", str(out), "--quiet"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(out.read_text())
+    assert m["collided"] and not m["success"]
+    c = m["contact"]
+    assert c["obstacle"].startswith("obstacle_") and abs(c["x_m"] - 2.0) < 0.2 and c["time_s"] > 0.5
+    assert m["steps"] * 0.05 == pytest.approx(c["time_s"], abs=0.06)      # the run ended there
