@@ -180,12 +180,21 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
     if free_start_m > 0:
         ij = np.indices(grid.shape).transpose(1, 2, 0)
         near = np.hypot(*(grid.cell_center(ij) - np.asarray(start_xy[:2])).transpose(2, 0, 1)) <= free_start_m
+        near &= ~grid.occupied
         # leave, never approach: of the inflated cells near the start only those at least as clear
         # as the robot's own (within half a cell) are passable. Freeing them all let a route run
-        # along a wall within the MPC's margin, which the MPC would not follow: a stall.
+        # along a wall within the MPC's margin, which the MPC would not follow: a stall. Where no
+        # route leaves that way (boxed in), every free cell near the start is passable, as before.
         clear = grid.clearance_grid()
-        blocked &= ~(near & ~grid.occupied & (clear >= clear[start_cell] - 0.5 * grid.cell_size_m))
-    cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)
+        try:
+            blocked_leaving = blocked & ~(near & (clear >= clear[start_cell] - 0.5 * grid.cell_size_m))
+            cells = astar(blocked_leaving, start_cell, goal_cell, connectivity=cfg.connectivity)
+            blocked = blocked_leaving
+        except PlanningError:
+            blocked = blocked & ~near
+            cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)
+    else:
+        cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)
     if cfg.shortcut:
         cells = shortcut(blocked, cells)
     pts = grid.cell_center(np.array(cells, dtype=float))
