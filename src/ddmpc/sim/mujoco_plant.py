@@ -127,14 +127,20 @@ class MujocoPlant(Plant):
             scene_callback(self._renderer.scene)
         return self._renderer.render().copy()
 
+    def _chassis_contacts(self) -> np.ndarray:
+        """Indices into ``data.contact`` of the contacts the chassis is in (only obstacles can
+        touch it: the contact bits keep it off the floor)."""
+        g = self.data.contact.geom[: self.data.ncon]
+        return np.flatnonzero((g == self._chassis).any(axis=1))
+
+    def _obstacle_of(self, k: int) -> int:
+        """The geom that is not the chassis in contact ``k``."""
+        a, b = self.data.contact.geom[k]
+        return int(b if a == self._chassis else a)
+
     def touching(self) -> list[int]:
         """Ids of the obstacle geoms the chassis touches now."""
-        d = self.data
-        if d.ncon == 0:
-            return []
-        g = d.contact.geom[: d.ncon]
-        hit = (g[:, 0] == self._chassis) | (g[:, 1] == self._chassis)
-        return [int(a if b == self._chassis else b) for a, b in g[hit]]
+        return [self._obstacle_of(k) for k in self._chassis_contacts()]
 
     def pop_contacts(self) -> int:
         """How many steps with a new contact since the last call (the loop's collision check)."""
@@ -167,10 +173,9 @@ class MujocoPlant(Plant):
         self.contact_steps += 1
         if len(self.contacts) >= MAX_CONTACTS_KEPT:
             return
-        touched = self.touching()
         c = self.data.contact
-        k = int(np.flatnonzero((c.geom[: self.data.ncon] == self._chassis).any(axis=1))[0])
-        self.contacts.append(Contact(t_s, float(c.pos[k][0]), float(c.pos[k][1]), self.model.geom(touched[0]).name))
+        k = int(self._chassis_contacts()[0])
+        self.contacts.append(Contact(t_s, float(c.pos[k][0]), float(c.pos[k][1]), self.model.geom(self._obstacle_of(k)).name))
 
     def laser_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The laser's world position ``(3,)`` and orientation ``(3, 3)`` (columns: its axes)."""
