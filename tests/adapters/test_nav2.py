@@ -98,6 +98,18 @@ def test_the_interfaces_are_installed_and_match_ros2_kilted():
                                                                          "progress_checker_id"]
 
 
+@pytest.mark.parametrize("args, code, says", [
+    (["--check"], 0, "already importable"),
+    (["--keep", "pyproject.toml"], 2, "ddmpc-ros2-interfaces: error: --keep: pyproject.toml is not a folder"),
+    (["--frobnicate"], 2, "unrecognized arguments"),
+])
+def test_the_interfaces_command_options(args, code, says):
+    out = subprocess.run([sys.executable, "-m", "ddmpc.adapters.ros2.interfaces", *args], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == code and says in out.stdout + out.stderr, out.stdout + out.stderr
+    assert "Traceback" not in out.stderr
+
+
 def test_a_missing_compiler_is_named(monkeypatch):
     import shutil
 

@@ -260,6 +260,9 @@ def main(argv=None) -> int:
     parser.add_argument("--check", action="store_true", help="only say which packages are missing (exit 1 if any)")
     parser.add_argument("--keep", metavar="DIR", help="build in DIR and keep it (default: a temporary folder)")
     args = parser.parse_args(argv)
+    if args.keep and Path(args.keep).exists() and not Path(args.keep).is_dir():
+        print(f"ddmpc-ros2-interfaces: error: --keep: {args.keep} is not a folder", file=sys.stderr)
+        return 2
     missing = missing_packages()
     present = [p.name for p in PACKAGES if p not in missing]
     if present:
@@ -277,6 +280,9 @@ def main(argv=None) -> int:
                 build_package(pkg, tools, work)
     except InterfaceError as exc:
         print(f"ddmpc-ros2-interfaces: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:          # --keep not writable, a full disk
+        print(f"ddmpc-ros2-interfaces: error: {exc.filename or '--keep'}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     still = missing_packages()
     if still:

@@ -37,6 +37,7 @@ from sensor_msgs.msg import LaserScan
 from ddmpc.adapters.ros2.messages import odometry_msg, scan_msg
 from ddmpc.adapters.ros2.params import declare, declare_robot
 from ddmpc.adapters.ros2.runtime import run_node
+from ddmpc.adapters.ros2.tf import transforms_msg   # tf2_msgs is imported only when it is called
 from ddmpc.model import twist_to_wheels, wheels_to_twist
 from ddmpc.perception import LASER_PRESETS, LaserWorld, laser_from_options
 from ddmpc.sim import PLANT_MODELS, PlantConfig, make_plant
@@ -125,15 +126,12 @@ class SimNode(Node):
             return
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-        from ddmpc.adapters.ros2.tf import transforms_msg
-
         self.pub_tf = self.create_publisher(TFMessage, "/tf", 100)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_tf_static = self.create_publisher(TFMessage, "/tf_static", latched)
         mount = self.laser.mount_m if self.laser is not None else (0.0, 0.0)
         self.pub_tf_static.publish(transforms_msg([(self.child_frame_id, self.scan_frame, (mount[0], mount[1], 0.0))],
                                                   self.get_clock().now().to_msg()))
-        self._transforms_msg = transforms_msg
 
     def _load_world(self, world_file: str, cell_m: float, index: int, pose) -> None:
         """The true world (``self.world`` grid or None) and the added cylinders."""
@@ -187,7 +185,7 @@ class SimNode(Node):
         measured = self.plant.measure()
         self.pub.publish(odometry_msg(measured, v, w, self.frame_id, self.child_frame_id, stamp))
         if self.pub_tf is not None:
-            self.pub_tf.publish(self._transforms_msg([(self.frame_id, self.child_frame_id, measured)], stamp))
+            self.pub_tf.publish(transforms_msg([(self.frame_id, self.child_frame_id, measured)], stamp))
         if self.world is None and not len(self.obstacles):
             return
         clearance = self.clearance_m(self.plant.state)
