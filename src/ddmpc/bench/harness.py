@@ -233,6 +233,57 @@ def bench_steady_state(robots=("burger", "jackal")) -> list[dict]:
     return rows
 
 
+def bench_physics_laser(scans: int = 200) -> dict:
+    """The physics laser: the compiled cast against ``mj_multiRay`` on the same scene (BARN world 0
+    where ``../shared`` is present, else 40 seeded cylinders in a 10 m square), the Jackal's
+    720 beams, timed in the same run; and, with the body pitched 1.5 degrees, the fraction of
+    beams on which the two agree within 0.5 mm."""
+    import math
+    import time
+
+    from ddmpc.bench.nav import default_barn_file
+    from ddmpc.model import preset
+    from ddmpc.perception import LASER_PRESETS, LaserWorld
+    from ddmpc.planning import load_barn
+    from ddmpc.sim import PlantConfig
+    from ddmpc.sim.mujoco_plant import MujocoPlant
+
+    laser, robot = LASER_PRESETS["jackal"], preset("jackal")
+    barn = default_barn_file()
+    if barn is not None:
+        b = load_barn(barn, 0)
+        world, pose, where = LaserWorld.from_grid(b.grid), b.start_pose, "BARN world 0"
+    else:
+        rng = np.random.default_rng(0)
+        xy = rng.uniform(-5, 5, (40, 2))
+        xy = xy[np.hypot(*xy.T) > 1.0]
+        world = LaserWorld(np.column_stack([xy, np.full(len(xy), 0.1)]), extent_m=(-5.0, 5.0, -5.0, 5.0))
+        pose, where = np.zeros(3), "40 seeded cylinders"
+    plant = MujocoPlant(robot, PlantConfig(model="mujoco"), 0.05, world=world, laser_mount_m=laser.mount_m)
+    plant.reset(pose)
+    times = {}
+    for exact in (False, True):
+        plant.scan(world, laser, 0.0, exact=exact)            # load the compiled code first
+        t0 = time.perf_counter()
+        for _ in range(scans):
+            plant.scan(world, laser, 0.0, exact=exact)
+        times[exact] = (time.perf_counter() - t0) / scans
+    half = 0.5 * math.radians(1.5)                            # pitch the body nose-down
+    w, x, y, z = plant.data.qpos[3:7].copy()
+    c, s_ = math.cos(half), math.sin(half)
+    plant.data.qpos[3:7] = [w * c - y * s_, x * c - z * s_, w * s_ + y * c, x * s_ + z * c]
+    a, b_ = plant.scan(world, laser, 0.0).ranges_m, plant.scan(world, laser, 0.0, exact=True).ranges_m
+    both = np.isfinite(a) & np.isfinite(b_)
+    agree = float(np.mean(np.abs(a[both] - b_[both]) < 5e-4))
+    print(f"\n### Physics laser ({where}, 720 beams, {scans} scans each)\n")
+    print("| cast | ms per scan |\n|---|---|")
+    print(f"| compiled (default) | {times[False] * 1e3:.3f} |\n| mj_multiRay (exact=True) | {times[True] * 1e3:.3f} |")
+    print(f"\nmj_multiRay / compiled: {times[True] / times[False]:.1f}x; pitched 1.5 degrees, {agree:.0%} of the "
+          f"beams agree within 0.5 mm")
+    return {"scene": where, "compiled_ms": times[False] * 1e3, "mj_multiray_ms": times[True] * 1e3,
+            "pitched_agree_fraction": agree}
+
+
 def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure-pursuit"), n_worlds: int = 3) -> dict:
     """Every controller on the reference tasks and a few Sood grid worlds, on the kinematic
     plant and on the MuJoCo physics plant."""
@@ -247,6 +298,7 @@ def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure
     from ddmpc.sim import PlantConfig
 
     steady = bench_steady_state()
+    laser = bench_physics_laser()
     rows = []
     for task in tasks:
         for name in controllers:
@@ -280,7 +332,7 @@ def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure
         p = f"{r['mujoco_rms_m']:.4f}" if not r["task"].startswith("sood") else \
             (f"{r['mujoco_rms_m']:.1f} s" if r["mujoco_ok"] == "ok" else r["mujoco_ok"])
         print(f"| {r['task']} | {r['controller']} | {k} | {r['kinematic_cte_m']:.4f} | {p} | {r['mujoco_cte_m']:.4f} |")
-    return {"machine": machine_info(), "physics": rows, "steady_state": steady}
+    return {"machine": machine_info(), "physics": rows, "steady_state": steady, "laser": laser}
 
 
 def bench_soak(steps: int = 100_000, controller: str = "nmpc-rti", block: int = 10_000) -> dict:
