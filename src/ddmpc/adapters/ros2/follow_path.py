@@ -163,7 +163,8 @@ class FollowPathServer:
             return
         trouble = pose_problem or ("the controller has only its safe fallback" if fallback else "")
         if trouble:
-            goal.failing_since_s = goal.failing_since_s if goal.failing_since_s is not None else t
+            if goal.failing_since_s is None:
+                goal.failing_since_s = t
             if t - goal.failing_since_s > self.failure_tolerance_s:
                 follower.cancel()
                 self.node.zero_command()
