@@ -414,7 +414,7 @@ def _cmd_navigate(args) -> int:
     import numpy as np
 
     from ddmpc.model import preset
-    from ddmpc.navigation import Footprint, NavConfig, navigate, parse_hacks
+    from ddmpc.navigation import Footprint, NavConfig, for_physics, navigate, parse_hacks
     from ddmpc.planning import BarnWorld, MapError, PlanningError, load_map
     from ddmpc.sim import PlantConfig
 
@@ -454,6 +454,10 @@ def _cmd_navigate(args) -> int:
                     time_limit_s=args.time_limit or (loaded.time_limit_s if barn else 0.0),
                     inflation_margin_m=0.02 if barn else 0.05, safety_margin_m=0.02 if barn else 0.05,
                     sensing=sensing, plant=PlantConfig(model=args.plant))
+    try:
+        cfg = for_physics(cfg, robot)        # the bench's set-up on the physics plant
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     optimal = float(np.sum(np.hypot(*np.diff(loaded.path_xy, axis=0).T))) if barn else None
     render = _physics_render(args)
     live = _live_view(args, cfg.dt_s, grid=grid if not sensing.enabled else None)

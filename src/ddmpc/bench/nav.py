@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ddmpc.model import preset
-from ddmpc.navigation import HACKS, Footprint, NavConfig, SensingConfig, navigate
+from ddmpc.navigation import HACKS, Footprint, NavConfig, SensingConfig, for_physics, navigate
 from ddmpc.perception import LASER_PRESETS
 from ddmpc.planning import load_barn, random_grid
 from ddmpc.sim import PlantConfig
@@ -86,41 +86,28 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
     return {"sood": rows}
 
 
-#: the MPC's safety margin on the physics plant (m): twice the kinematic plant's 2 cm. The
-#: skid-steer lags its unicycle model in turns; with 2 cm it brushed 15 of the 150 BARN worlds
-PHYSICS_MARGIN_M = 0.04
-
-
 def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
                    hacks: tuple[str, ...] = HACKS, dt_s: float = 0.05, seed: int = 0, plant: str = "kinematic",
                    calibrated: bool = True) -> dict:
     """One BARN world with the Jackal as the benchmark runs it: success within the file's goal
     tolerance (1 m) of the goal, without a collision, within the time limit; ``sensing``
     'none' (the known map) or 'lidar' (the Jackal's laser and no map); ``plant``
-    'kinematic' or 'mujoco' (the skid-steer Jackal among solid cylinders; ``calibrated``: its
-    controller's model has the effective track measured on the physics robot, as a Jackal's
-    driver has, else the nominal track). A flat row of the
+    'kinematic' or 'mujoco' (the skid-steer Jackal among solid cylinders; ``calibrated``: set up
+    for physics as :func:`~ddmpc.navigation.for_physics` does, the effective track and the 4 cm
+    margin, else the kinematic plant's settings). A flat row of the
     navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``); a job of
     the batch engine (:mod:`ddmpc.evaluation.batch`)."""
     robot = preset("jackal")
     b = load_barn(barn_file, int(world))
     optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
     cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=b.time_limit_s,
-                    inflation_margin_m=0.02, safety_margin_m=PHYSICS_MARGIN_M if plant == "mujoco" else 0.02,
-                    hacks=tuple(hacks),
-                    sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=PlantConfig(model=plant),
-                    model_wheel_base_m=_model_track(robot, plant, calibrated))
+                    inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
+                    sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=PlantConfig(model=plant))
+    if calibrated:
+        cfg = for_physics(cfg, robot)
     m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal, seed=seed,
                  goal_tolerance_m=b.goal_tolerance_m, arrival_radius_m=b.goal_tolerance_m).metrics
     return flat_metrics(m)
-
-
-def _model_track(robot, plant: str, calibrated: bool) -> float | None:
-    if plant != "mujoco" or not calibrated:
-        return None
-    from ddmpc.sim.mujoco_plant import effective_track_m
-
-    return effective_track_m(robot, PlantConfig(model="mujoco"))
 
 
 def flat_metrics(m: dict) -> dict:

@@ -3,7 +3,8 @@
 from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.sensing import SENSING_MODES, Perceiver, SensingConfig
 from ddmpc.navigation.navigator import (HACKS, NAV_CONTROLLERS, NavConfig, NavPlan, NavResult, ObstacleSelector,
-                                       controller_spec, navigate, parse_hacks, plan_route)
+                                       PHYSICS_MARGIN_M, controller_spec, for_physics, navigate, parse_hacks,
+                                       plan_route)
 
 __all__ = ["Footprint", "HACKS", "NAV_CONTROLLERS", "NavConfig", "NavPlan", "NavResult", "ObstacleSelector",
-           "Perceiver", "controller_spec", "navigate", "parse_hacks", "plan_route", "SENSING_MODES", "SensingConfig"]
+           "Perceiver", "PHYSICS_MARGIN_M", "controller_spec", "for_physics", "navigate", "parse_hacks", "plan_route", "SENSING_MODES", "SensingConfig"]

@@ -58,7 +58,7 @@ from ddmpc.reference import PathTracking
 from ddmpc.sim import ClosedLoop, PlantConfig, RunResult
 
 __all__ = ["HACKS", "NAV_CONTROLLERS", "NavConfig", "NavPlan", "NavResult", "ObstacleSelector", "controller_spec",
-           "plan_route", "navigate", "parse_hacks"]
+           "plan_route", "navigate", "parse_hacks", "for_physics", "PHYSICS_MARGIN_M"]
 
 HACKS = ("resolution", "corrective", "adaptive")
 NAV_CONTROLLERS = ("nmpc-rti", "nmpc-ms", "lmpc", "pure-pursuit")
@@ -127,7 +127,7 @@ class NavConfig:
             if h not in HACKS:
                 raise ValueError(f"--hacks: unknown hack {h!r}; allowed: {', '.join(HACKS)}")
         if self.model_wheel_base_m is not None and not (0.01 <= self.model_wheel_base_m <= 10.0):
-            raise ValueError(f"--model-track: must be in [0.01, 10] m, got {self.model_wheel_base_m!r}")
+            raise ValueError(f"navigation.model_wheel_base_m: must be in [0.01, 10] m, got {self.model_wheel_base_m!r}")
 
 
 @dataclass
@@ -472,6 +472,28 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         metrics["contact"] = None if first is None else {"time_s": first.time_s, "x_m": first.x_m, "y_m": first.y_m,
                                                          "obstacle": first.obstacle}
     return NavResult(run, plan, metrics, controller, plans, perceiver, extra)
+
+
+#: the MPC's safety margin on the physics plant, at least (m): the skid-steer lags its unicycle
+#: model in turns; with BARN's 2 cm it brushed 15 of the 150 worlds, with 4 cm 3
+PHYSICS_MARGIN_M = 0.04
+
+
+def for_physics(cfg: NavConfig, robot: RobotParams) -> NavConfig:
+    """``cfg`` as a robot's driver sets it up on the physics plant: the controller's unicycle gets
+    the effective track measured on the physics robot (a skid-steer turns less than its track
+    says; a two-wheeler gets its own track back) and the safety margin is at least
+    :data:`PHYSICS_MARGIN_M`. Unchanged for the kinematic plant."""
+    if cfg.plant.model != "mujoco":
+        return cfg
+    import importlib.util
+
+    if importlib.util.find_spec("mujoco") is None:
+        raise ValueError("plant.model: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
+    from ddmpc.sim.mujoco_plant import effective_track_m
+
+    return dataclasses.replace(cfg, model_wheel_base_m=effective_track_m(robot, cfg.plant),
+                               safety_margin_m=max(cfg.safety_margin_m, PHYSICS_MARGIN_M))
 
 
 def sensed_planning(cfg: NavConfig) -> NavConfig:
