@@ -408,19 +408,32 @@ def _cmd_list(_args) -> int:
     return 0
 
 
+#: the navigation config's field paths and the options of ``navigate`` that set them
+_NAV_FLAGS = {"navigation.controller": "--controller", "navigation.hacks": "--hacks", "navigation.horizon": "--horizon",
+              "navigation.dt_s": "--dt", "navigation.time_limit_s": "--time-limit", "sensing.mode": "--sensing"}
+
+
+def _flag_error(exc: Exception) -> str:
+    """A core error, its field path (``navigation.horizon: ...``) named as the option that sets it."""
+    text = str(exc)
+    field, sep, rest = text.partition(": ")
+    return f"{_NAV_FLAGS[field]}: {rest}" if sep and field in _NAV_FLAGS else text
+
+
 def _cmd_navigate(args) -> int:
     import dataclasses
 
     import numpy as np
 
     from ddmpc.model import preset
-    from ddmpc.navigation import Footprint, NavConfig, for_physics, navigate, parse_hacks
+    from ddmpc.navigation import navigate, parse_hacks
+    from ddmpc.navigation.tasks import task_config
     from ddmpc.planning import BarnWorld, MapError, PlanningError, load_map
     from ddmpc.sim import PlantConfig
 
     try:
         loaded = load_map(args.map, cell_size_m=args.cell_size, world=args.world)
-        hacks = parse_hacks(args.hacks)
+        hacks = parse_hacks(args.hacks, "--hacks")
     except (MapError, ValueError) as exc:
         raise ConfigError(str(exc)) from None
     barn = isinstance(loaded, BarnWorld)
@@ -442,33 +455,32 @@ def _cmd_navigate(args) -> int:
         goal = grid.cell_center(grid.goal_cell)
     else:
         raise ConfigError("--goal: required, the map marks no goal cell 'G'")
-    footprint = Footprint.for_robot(robot)
     sensing, prior, extra = _sensing_options(args, robot, grid, start, goal)
     if args.dt is not None and args.dt > 1.0:
         raise ConfigError(f"--dt: must be in (0, 1] s for navigation, got {args.dt:g}")
     if args.time_limit is not None and not 0.5 <= args.time_limit <= 1e5:
         raise ConfigError(f"--time-limit: must be in [0.5, 1e5] s, got {args.time_limit:g}")
-    cfg = NavConfig(controller=args.controller, hacks=hacks, horizon=args.horizon,
-                    dt_s=args.dt or (0.05 if robot.max_wheel_speed_mps > 1.0 else 0.1),
-                    obstacle_avoidance=not args.no_obstacle_avoidance, footprint=footprint,
-                    time_limit_s=args.time_limit or (loaded.time_limit_s if barn else 0.0),
-                    inflation_margin_m=0.02 if barn else 0.05, safety_margin_m=0.02 if barn else 0.05,
-                    sensing=sensing, plant=PlantConfig(model=args.plant))
-    try:
-        cfg = for_physics(cfg, robot)        # the bench's set-up on the physics plant
+    fields = {"controller": args.controller, "hacks": hacks, "horizon": args.horizon, "sensing": sensing,
+              "obstacle_avoidance": not args.no_obstacle_avoidance, "plant": PlantConfig(model=args.plant)}
+    if args.dt:
+        fields["dt_s"] = args.dt
+    if barn:
+        fields.update(goal_tolerance_m=loaded.goal_tolerance_m, time_limit_s=loaded.time_limit_s)
+    if args.time_limit:
+        fields["time_limit_s"] = args.time_limit
+    try:      # the task's set-up (BARN's, or a map file's), the bench's on the physics plant too
+        cfg = task_config("barn" if barn else "default", robot, **fields)
     except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+        raise ConfigError(_flag_error(exc)) from None
     optimal = float(np.sum(np.hypot(*np.diff(loaded.path_xy, axis=0).T))) if barn else None
     render = _physics_render(args)
     live = _live_view(args, cfg.dt_s, grid=grid if not sensing.enabled else None)
     observers = [o for o in (live, render) if o is not None]
     try:
-        result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal,
-                          goal_tolerance_m=loaded.goal_tolerance_m if barn else None,
-                          arrival_radius_m=loaded.goal_tolerance_m if barn else None, prior=prior,
+        result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal, prior=prior,
                           extra_obstacles=extra, observer=_Observers(observers) if observers else None)
     except (PlanningError, ValueError) as exc:   # ValueError: a bound of the loop, naming its field
-        raise ConfigError(str(exc)) from None
+        raise ConfigError(_flag_error(exc)) from None
     finally:
         if live is not None:
             live.close()
@@ -519,7 +531,7 @@ def _cmd_navigate(args) -> int:
 
         _ensure_parent(args.bag)
         known = grid.circles if grid.circles is not None else grid.obstacle_circles()
-        write_run_bag(dataclasses.replace(result.run, path=result.plan.path), args.bag, footprint=footprint,
+        write_run_bag(dataclasses.replace(result.run, path=result.plan.path), args.bag, footprint=cfg.footprint,
                       obstacles=np.vstack([known, result.extra_obstacles]))
     return 0
 
@@ -622,7 +634,7 @@ def _nav_sweep_jobs(args, controllers):
             raise ConfigError(f"--controllers: {c!r} cannot navigate; allowed with --nav: {', '.join(NAV_CONTROLLERS)}")
 
     try:
-        hacks = parse_hacks(args.hacks)
+        hacks = parse_hacks(args.hacks, "--hacks")
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     spec = args.nav

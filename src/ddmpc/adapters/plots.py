@@ -156,7 +156,7 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None,
         live_image = ax.imshow(np.full((ny, nx), 0.8), origin="lower", cmap="gray", vmin=0, vmax=1, alpha=0.85,
                                interpolation="nearest", zorder=2,
                                extent=(lx0, lx0 + nx * live.cell_size_m, ly0, ly0 + ny * live.cell_size_m))
-        snapshot_times = np.array([t for t, _, _ in perceiver.map_snapshots])
+        snapshot_times = np.array([snap[0] for snap in perceiver.map_snapshots])
     if run.path is not None:
         ax.plot(run.path.xy_m[:, 0], run.path.xy_m[:, 1], "k--", lw=1, label="reference path")
     if run.goal is not None:

@@ -241,7 +241,7 @@ def bench_physics_laser(scans: int = 200) -> dict:
     import math
     import time
 
-    from ddmpc.bench.nav import default_barn_file
+    from ddmpc.navigation.tasks import default_barn_file
     from ddmpc.model import preset
     from ddmpc.perception import LASER_PRESETS, LaserWorld
     from ddmpc.planning import load_barn
@@ -292,9 +292,9 @@ def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure
     if importlib.util.find_spec("mujoco") is None:
         print("\n(physics skipped: mujoco not installed)")
         return {"physics": None}
-    from ddmpc.bench.nav import sood_worlds
     from ddmpc.model import preset
-    from ddmpc.navigation import NavConfig, navigate
+    from ddmpc.navigation import for_physics, navigate
+    from ddmpc.navigation.tasks import SOOD_GOAL, SOOD_START, sood_config, sood_worlds
     from ddmpc.sim import PlantConfig
 
     steady = bench_steady_state()
@@ -316,8 +316,9 @@ def bench_physics(tasks=TASKS, controllers=("lmpc", "nmpc-rti", "nmpc-ms", "pure
         for name in ("nmpc-rti", "nmpc-ms", "pure-pursuit"):
             row = {"task": f"sood world {seed}", "controller": name}
             for model in ("kinematic", "mujoco"):
-                cfg = NavConfig(controller=name, connectivity=4, plant=PlantConfig(model=model), time_limit_s=200.0)
-                m = navigate(grid, [-4.5, -4.5, 0.0], [4.5, 4.5], robot, cfg).metrics
+                # as a robot's driver sets it up on that plant (the navigate command and the BARN bench do too)
+                cfg = for_physics(sood_config(name, plant=PlantConfig(model=model)), robot)
+                m = navigate(grid, SOOD_START, SOOD_GOAL, robot, cfg).metrics
                 row[f"{model}_rms_m"] = m["time_to_goal_s"] if m["success"] else float("nan")
                 row[f"{model}_cte_m"] = m["rms_cross_track_error_m"]
                 row[f"{model}_ok"] = "ok" if m["success"] else ("collision" if m["collided"] else "timeout")

@@ -43,20 +43,18 @@ def _tracking_task(name: str, overrides: dict):
 
 
 def _navigation_task(controller: str):
-    from ddmpc.bench.nav import default_barn_file
     from ddmpc.model import preset
-    from ddmpc.navigation import Footprint, NavConfig, navigate
+    from ddmpc.navigation import NavConfig, navigate
+    from ddmpc.navigation.tasks import barn_run, default_barn_file
     from ddmpc.planning import load_barn, load_map
 
     t0 = time.perf_counter()
     barn = default_barn_file()
     if barn is not None:
         b = load_barn(barn, 0)
-        robot = preset("jackal")
-        cfg = NavConfig(controller=controller, dt_s=0.05, footprint=Footprint.for_robot(robot),
-                        time_limit_s=b.time_limit_s, inflation_margin_m=0.02, safety_margin_m=0.02)
+        run = barn_run(b, controller=controller)
         label = "BARN world 0 (jackal)"
-        result = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, goal_tolerance_m=b.goal_tolerance_m)
+        result = navigate(b.grid, b.start_pose, b.goal_xy, run.robot, run.cfg)
     else:
         from pathlib import Path
 

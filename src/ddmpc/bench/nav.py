@@ -14,37 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from ddmpc.model import preset
-from ddmpc.navigation import HACKS, Footprint, NavConfig, SensingConfig, for_physics, navigate
-from ddmpc.perception import LASER_PRESETS
-from ddmpc.planning import load_barn, random_grid
-from ddmpc.sim import PlantConfig
+from ddmpc.navigation import HACKS, navigate
+from ddmpc.navigation.tasks import SOOD_GOAL, SOOD_START, barn_world_row, default_barn_file, sood_config, sood_worlds
 
-__all__ = ["sood_worlds", "bench_sood", "bench_barn", "barn_world_row", "flat_metrics", "default_barn_file",
-           "run_nav_bench", "bench_batch"]
+__all__ = ["bench_sood", "bench_barn", "run_nav_bench", "bench_batch"]
+
+#: the batch engine's job: one BARN world (the task preset's, not a copy)
+BARN_JOB = "ddmpc.navigation.tasks:barn_world_row"
 
 SHORT = {"resolution": "AR", "corrective": "TC", "adaptive": "AW"}
-
-
-def default_barn_file() -> Path | None:
-    """``../shared/datasets/barn/barn_0-149.json`` next to the project, if present."""
-    here = Path(__file__).resolve()
-    for root in [Path.cwd(), *here.parents]:
-        candidate = root.parent / "shared" / "datasets" / "barn" / "barn_0-149.json"
-        if candidate.exists():
-            return candidate
-    return None
-
-
-def sood_worlds(n_worlds: int = 10, seed0: int = 0):
-    """The Sood setting: 10 x 10 cells of 1 m centred on the origin, 25-35 random obstacle
-    cells (seeded), start cell (0, 0) facing +x, goal cell (9, 9), connected 4-way."""
-    worlds = []
-    for seed in range(seed0, seed0 + n_worlds):
-        rng = np.random.default_rng(seed)
-        grid = random_grid(10, int(rng.integers(25, 36)), seed=seed, connectivity=4)
-        grid.origin_m = np.array([-5.0, -5.0])
-        worlds.append((seed, grid))
-    return worlds
 
 
 def _row(label, results):
@@ -68,8 +46,8 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
     rows = []
     for n in range(len(HACKS) + 1):
         for combo in itertools.combinations(HACKS, n):
-            cfg = NavConfig(controller=controller, hacks=combo, connectivity=4, dt_s=dt_s, time_limit_s=200.0)
-            results = [navigate(grid, [-4.5, -4.5, 0.0], [4.5, 4.5], robot, cfg, seed=seed).metrics
+            cfg = sood_config(controller, combo, dt_s)
+            results = [navigate(grid, SOOD_START, SOOD_GOAL, robot, cfg, seed=seed).metrics
                        for seed, grid in worlds]
             label = "+".join(SHORT[h] for h in combo) or "none"
             rows.append(_row(label, results))
@@ -84,45 +62,6 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
               f"{r['traversal_time_s']:.1f} | {r['rms_linear_jerk']:.2f} | {r['rms_angular_jerk']:.2f} | "
               f"{r['min_clearance_m']:.3f} | {r['control_frequency_hz']:.0f} |")
     return {"sood": rows}
-
-
-def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
-                   hacks: tuple[str, ...] = HACKS, dt_s: float = 0.05, seed: int = 0, plant: str = "kinematic",
-                   calibrated: bool = True) -> dict:
-    """One BARN world with the Jackal as the benchmark runs it: success within the file's goal
-    tolerance (1 m) of the goal, without a collision, within the time limit; ``sensing``
-    'none' (the known map) or 'lidar' (the Jackal's laser and no map); ``plant``
-    'kinematic' or 'mujoco' (the skid-steer Jackal among solid cylinders; ``calibrated``: set up
-    for physics as :func:`~ddmpc.navigation.for_physics` does, the effective track and the 4 cm
-    margin, else the kinematic plant's settings). A flat row of the
-    navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``); a job of
-    the batch engine (:mod:`ddmpc.evaluation.batch`)."""
-    robot = preset("jackal")
-    b = load_barn(barn_file, int(world))
-    optimal = float(np.sum(np.hypot(*np.diff(b.path_xy, axis=0).T)))
-    cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=b.time_limit_s,
-                    inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
-                    sensing=SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=PlantConfig(model=plant))
-    if calibrated:
-        cfg = for_physics(cfg, robot)
-    m = navigate(b.grid, b.start_pose, b.goal_xy, robot, cfg, optimal_path_m=optimal, seed=seed,
-                 goal_tolerance_m=b.goal_tolerance_m, arrival_radius_m=b.goal_tolerance_m).metrics
-    return flat_metrics(m)
-
-
-def flat_metrics(m: dict) -> dict:
-    """A metrics dict with nested statistics flattened (``step_time_ms`` -> ``step_time_ms_median``
-    ...) and lists joined, so that it is one row of a table."""
-    row = {}
-    for key, value in m.items():
-        if isinstance(value, dict):
-            for stat, v in value.items():
-                row[f"{key}_{stat}"] = v
-        elif isinstance(value, (list, tuple)):
-            row[key] = ",".join(map(str, value))
-        else:
-            row[key] = value
-    return row
 
 
 def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05,
@@ -140,7 +79,7 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
     if workers > 1:
         from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
 
-        jobs = [Job({"world": w}, "ddmpc.bench.nav:barn_world_row",
+        jobs = [Job({"world": w}, BARN_JOB,
                     {"barn_file": str(path), "world": w, "controller": controller, "sensing": sensing, "dt_s": dt_s,
                      "plant": plant})
                 for w in indices]
@@ -249,7 +188,7 @@ def bench_batch(controller: str = "nmpc-rti", worlds=None, barn_file: Path | Non
         print("\n(batch bench skipped: ../shared/datasets/barn/barn_0-149.json not found)")
         return {"batch": None}
     indices = list(range(150)) if worlds is None else list(worlds)
-    jobs = [Job({"world": w}, "ddmpc.bench.nav:barn_world_row", {"barn_file": str(path), "world": w,
+    jobs = [Job({"world": w}, BARN_JOB, {"barn_file": str(path), "world": w,
                                                                   "controller": controller}) for w in indices]
     out = {}
     scores = {}

@@ -86,7 +86,7 @@ def nav_jobs(barn_file: str, worlds, controllers, sensing: str = "none", hacks=N
     hacks = tuple(HACKS if hacks is None else hacks)
     return [Job({"task": "navigate", "map": str(barn_file), "world": int(w), "controller": c, "sensing": sensing,
                  "hacks": ",".join(hacks) or "none", "seed": 0},
-                "ddmpc.bench.nav:barn_world_row",
+                "ddmpc.navigation.tasks:barn_world_row",
                 {"barn_file": str(barn_file), "world": int(w), "controller": c, "sensing": sensing, "hacks": hacks})
             for w in worlds for c in controllers]
 

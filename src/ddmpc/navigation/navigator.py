@@ -1,5 +1,11 @@
-"""Navigation in a grid world: plan with A*, shape the reference (the "hacks"), drive it
-with an MPC that avoids the obstacles, check the footprint against the map.
+"""The navigation stack in one object, with the verbs of Nav2's ``nav2_core::Controller``.
+
+:class:`Navigator` owns everything between what the robot senses and the wheel command: the
+route planner (A* and the hacks), the perceiver and its live map, the obstacles handed to the
+MPC, the adaptive weights, the tracking of the route and the controller. It knows nothing of
+a simulator or of ROS: the simulator's driver (:func:`ddmpc.navigation.simulate.navigate`),
+the benchmarks and both ROS 2 nodes only feed it poses, scans, maps, goals and plans and
+publish what it returns, so a feature added here reaches all of them at once.
 
 The three hacks of Sood et al. 2022, as ddmpc implements them (each can be switched off):
 
@@ -22,6 +28,14 @@ The three hacks of Sood et al. 2022, as ddmpc implements them (each can be switc
 Without any hack the reference runs at a constant cruise speed through uniform waypoints.
 Obstacle avoidance in the MPC (soft distance constraints to the nearest obstacle circles) is
 a separate switch, ``obstacle_avoidance``.
+
+Maps. With ``sensing.mode`` ``'none'`` the map given (``prior`` or :meth:`observe_map`) is
+taken as the truth: planned on, and its obstacles handed to the MPC. With ``'lidar'`` the
+robot's map is a :class:`~ddmpc.perception.LogOddsMap` seeded with that map (or empty),
+updated by each scan; routes are planned on it and re-planned when newly seen obstacles block
+them. Without a map it covers the box round the poses and goals given, ``map_margin_m``
+wider, and grows as they move (whole cells, so the order of scans and goals does not change
+the cells).
 """
 
 from __future__ import annotations
@@ -29,477 +43,338 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from ddmpc.control.base import StepRecord
 from ddmpc.control.registry import build_controller
-from ddmpc.control.weights import MpcWeights, StageWeights
-from ddmpc.metrics import cross_track_errors_m, jerk, summary_stats_ms
+from ddmpc.control.weights import MpcWeights
 from ddmpc.model import RobotParams, wheels_to_twist
-from ddmpc.navigation.footprint import Footprint
-from ddmpc.navigation.sensing import Perceiver, SensingConfig, SimulatedLaser
-from ddmpc.perception import LaserWorld, LogOddsMap
-from ddmpc.planning import (
-    MAX_MAP_CELLS,
-    OccupancyGrid,
-    PlanningError,
-    astar,
-    corners,
-    polyline_path,
-    rounded_path,
-    shortcut,
-    speed_profile,
-    turn_angles,
-    uniform_resolution,
-    variable_resolution,
-)
-from ddmpc.reference import PathTracking
-from ddmpc.sim import ClosedLoop, PlantConfig, RunResult
+from ddmpc.navigation.config import NavConfig, controller_spec, footprint_of, sensed_planning
+from ddmpc.navigation.route import NavPlan, plan_route
+from ddmpc.navigation.sensing import Perceiver
+from ddmpc.navigation.shaping import AdaptiveWeights, ObstacleSelector
+from ddmpc.perception import LogOddsMap
+from ddmpc.planning import MAX_MAP_CELLS, OccupancyGrid, PlanningError, polyline_path
+from ddmpc.reference import PathTracking, PointTracking, RefWindow, TrackingMode
 
-__all__ = ["HACKS", "NAV_CONTROLLERS", "NavConfig", "NavPlan", "NavResult", "ObstacleSelector", "controller_spec",
-           "plan_route", "navigate", "parse_hacks", "for_physics", "PHYSICS_MARGIN_M"]
+__all__ = ["Command", "NavRecord", "Navigator", "MAX_PLAN_POINTS"]
 
-HACKS = ("resolution", "corrective", "adaptive")
-NAV_CONTROLLERS = ("nmpc-rti", "nmpc-ms", "lmpc", "pure-pursuit")
-
-
-def parse_hacks(text: str) -> tuple[str, ...]:
-    """``'all'``, ``'none'`` or a comma list of :data:`HACKS`."""
-    text = text.strip().lower()
-    if text == "all":
-        return HACKS
-    if text in ("none", ""):
-        return ()
-    names = tuple(h.strip() for h in text.split(","))
-    for h in names:
-        if h not in HACKS:
-            raise ValueError(f"--hacks: unknown hack {h!r}; allowed: {', '.join(HACKS)}, all, none")
-    return names
+#: the most points a plan from outside may have
+MAX_PLAN_POINTS = 100_000
+#: without scans, the MPC's obstacles are refreshed from the map after this much driving (m)
+REFRESH_DISTANCE_M = 0.25
 
 
 @dataclass(frozen=True)
-class NavConfig:
-    """How to navigate. Speeds default to fractions of the robot's top speed."""
+class Command:
+    """One tick's command: the twist to publish and the wheel speeds it stands for (in the
+    controller's model: a skid-steer's effective track)."""
 
-    controller: str = "nmpc-rti"
-    horizon: int = 20
-    dt_s: float = 0.1
-    hacks: tuple[str, ...] = HACKS
-    cruise_fraction: float = 0.5          #: constant reference speed without 'resolution' (x v_max)
-    straight_fraction: float = 0.9        #: speed on straights with 'resolution'
-    corner_fraction: float = 0.3          #: speed at corners with 'resolution'
-    accel_fraction: float = 0.25          #: reference acceleration (x the wheel acceleration limit)
-    uniform_spacing_m: float = 0.25
-    dense_spacing_m: float = 0.1
-    sparse_spacing_m: float = 0.5
-    turn_zone_m: float = 0.6
-    corner_depth_m: float = 0.124         #: deepest cut of a corrective arc inside its corner (0.3 m radius at 90 deg)
-    corner_radius_m: float = 2.0          #: largest arc radius of a corrective turn
-    turn_rate_fraction: float = 0.5       #: speed cap on arcs: omega <= this x the robot's limit
-    slow_clearance_m: float = 0.2         #: 'adaptive' slows down below this clearance
-    slow_in_turns_only: bool = True       #: 'adaptive' slows for clearance only within turn_zone_m of a turn
-    weights: MpcWeights = field(default_factory=lambda: MpcWeights(q=(10, 10, 1), r=(0.1, 0.1),
-                                                                   r_delta=(0.05, 0.05)))
-    straight_heading_gain: float = 8.0    #: 'adaptive': heading weight x this on straights
-    turn_position_gain: float = 3.0       #: 'adaptive': position weight x this in turns
-    obstacle_avoidance: bool = True
-    safety_margin_m: float = 0.05
-    inflation_margin_m: float = 0.05
-    connectivity: int = 8
-    shortcut: bool = False
-    goal_tolerance_m: float = 0.1
-    time_limit_s: float = 0.0             #: 0: three times the planned length at cruise speed, + 20 s
-    n_obstacles: int = 6                  #: obstacle circles passed to the NLP (nmpc-ms)
-    footprint: Footprint | None = None    #: default: a circle of the robot's footprint radius
-    plant: PlantConfig = field(default_factory=PlantConfig)
-    sensing: SensingConfig = field(default_factory=SensingConfig)
-    #: the wheel separation of the controller's unicycle model (m); None: the robot's. A
-    #: skid-steer turns less than its track says: its drivers calibrate an effective one
-    #: (Clearpath's Jackal: 1.5 x the track), see :func:`~ddmpc.sim.mujoco_plant.effective_track_m`
-    model_wheel_base_m: float | None = None
+    v_mps: float
+    omega_radps: float
+    wheels_mps: np.ndarray
 
-    def __post_init__(self) -> None:
-        if self.controller not in NAV_CONTROLLERS:
-            raise ValueError(f"--controller: must be one of {', '.join(NAV_CONTROLLERS)} for navigation, "
-                             f"got {self.controller!r}")
-        for h in self.hacks:
-            if h not in HACKS:
-                raise ValueError(f"--hacks: unknown hack {h!r}; allowed: {', '.join(HACKS)}")
-        if self.model_wheel_base_m is not None and not (0.01 <= self.model_wheel_base_m <= 10.0):
-            raise ValueError(f"navigation.model_wheel_base_m: must be in [0.01, 10] m, got {self.model_wheel_base_m!r}")
+    @staticmethod
+    def zero() -> Command:
+        return Command(0.0, 0.0, np.zeros(2))
 
 
 @dataclass
-class NavPlan:
-    """The planned route: ``cells`` from A*, ``vertices`` (corners), ``waypoints`` kept,
-    ``path`` the reference, ``speed_mps`` along it, ``corner_radii_m`` of the corrective turns."""
+class NavRecord:
+    """What one :meth:`Navigator.compute_velocity_commands` did.
 
-    cells: list
-    vertices: np.ndarray
-    waypoints: np.ndarray
-    path: object
-    speed_mps: np.ndarray
-    corner_radii_m: np.ndarray
-
-
-@dataclass
-class NavResult:
-    """A navigation run: the closed-loop record, the plan, the metrics and the controller."""
-
-    run: RunResult
-    plan: NavPlan
-    metrics: dict
-    controller: object = None
-    plans: list = field(default_factory=list)     #: every route driven, the first plan first
-    perceiver: Perceiver | None = None            #: the sensing pipeline (its map, scans, timings)
-    extra_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-
-
-def _footprint(robot: RobotParams, cfg: NavConfig) -> Footprint:
-    return cfg.footprint or Footprint.circle(robot.footprint_radius_m)
-
-
-def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: NavConfig,
-               free_start_m: float = 0.0) -> NavPlan:
-    """A* on the grid inflated by the footprint's inscribed radius and the margin (the MPC keeps
-    the whole footprint clear, so a long robot may still plan through a gap it fits through
-    lengthwise), then the reference. ``free_start_m``: inflated (not occupied) cells this
-    close to the start are passable, so a re-plan from beside an obstacle can leave it."""
-    fp = _footprint(robot, cfg)
-    blocked = grid.inflated(fp.inscribed_radius_m + cfg.inflation_margin_m)
-    start_cell, goal_cell = grid.cell_of(start_xy), grid.cell_of(goal_xy)
-    for name, c in (("start", start_cell), ("goal", goal_cell)):
-        if not grid.inside(c):
-            x, y = (start_xy if name == "start" else goal_xy)[:2]
-            raise PlanningError(f"{name}: ({x:g}, {y:g}) is outside the map")
-        if grid.occupied[c]:
-            raise PlanningError(f"{name}: cell {c} is an obstacle")
-    blocked = blocked.copy()
-    blocked[start_cell] = blocked[goal_cell] = False   # the robot is there already / must get there
-    if free_start_m > 0:
-        ij = np.indices(grid.shape).transpose(1, 2, 0)
-        near = np.hypot(*(grid.cell_center(ij) - np.asarray(start_xy[:2])).transpose(2, 0, 1)) <= free_start_m
-        near &= ~grid.occupied
-        # leave, never approach: of the inflated cells near the start only those at least as clear
-        # as the robot's own (within half a cell) are passable. Freeing them all let a route run
-        # along a wall within the MPC's margin, which the MPC would not follow: a stall. Where no
-        # route leaves that way (boxed in), every free cell near the start is passable, as before.
-        clear = grid.clearance_grid()
-        try:
-            blocked_leaving = blocked & ~(near & (clear >= clear[start_cell] - 0.5 * grid.cell_size_m))
-            cells = astar(blocked_leaving, start_cell, goal_cell, connectivity=cfg.connectivity)
-            blocked = blocked_leaving
-        except PlanningError:
-            blocked = blocked & ~near
-            cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)
-    else:
-        cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)
-    if cfg.shortcut:
-        cells = shortcut(blocked, cells)
-    pts = grid.cell_center(np.array(cells, dtype=float))
-    pts[0], pts[-1] = start_xy, goal_xy
-    vertices = corners(pts)
-    if "resolution" in cfg.hacks:
-        waypoints, _ = variable_resolution(vertices, cfg.dense_spacing_m, cfg.sparse_spacing_m, cfg.turn_zone_m)
-    else:
-        waypoints = uniform_resolution(vertices, cfg.uniform_spacing_m)
-    angles = turn_angles(vertices)
-    radii = np.zeros(len(vertices))
-    if "corrective" in cfg.hacks:
-        radii = corner_radii(grid, vertices, angles, fp.bounding_radius_m + cfg.safety_margin_m,
-                             cfg.corner_radius_m, cfg.corner_depth_m)
-        path = rounded_path(vertices, radii)
-    else:
-        path = polyline_path(waypoints)
-    vmax = robot.max_wheel_speed_mps
-    accel = cfg.accel_fraction * robot.max_wheel_accel_mps2
-    clearance = None
-    if "adaptive" in cfg.hacks:
-        clearance = grid.clearance_at(path.xy_m) - fp.bounding_radius_m
-    slow = cfg.slow_clearance_m if clearance is not None else 0.0
-    turning = angles > math.radians(10)
-    corner_s = _arc_length_of(path, vertices[turning])
-    if clearance is not None and cfg.slow_in_turns_only:
-        # on a straight the MPC holds the line at speed; tight places cost time only in turns
-        near_turn = np.zeros(len(path.s_m), dtype=bool)
-        for sc in corner_s:
-            near_turn |= np.abs(path.s_m - sc) <= cfg.turn_zone_m
-        clearance = np.where(near_turn, clearance, np.inf)
-    corner_v = np.full(len(corner_s), np.inf)
-    omega = None
-    if "resolution" in cfg.hacks:
-        # dense waypoints mark the turns: the reference slows there and runs on the straights
-        top = cfg.straight_fraction * vmax
-        corner_v[:] = cfg.corner_fraction * vmax
-    else:
-        top = cfg.cruise_fraction * vmax
-    if "corrective" in cfg.hacks:
-        # Slow into each corner so that the turn rate stays within the cap on its arc. Where no
-        # arc fits, the turn is sized as half the nominal arc for its angle (a slight jog still
-        # needs no slowing, a right angle does); the MPC's obstacle constraints keep the cut safe.
-        omega = cfg.turn_rate_fraction * robot.max_angular_speed_radps
-        phi = angles[turning]
-        nominal = np.minimum(cfg.corner_radius_m, cfg.corner_depth_m / (1.0 / np.cos(0.5 * phi) - 1.0))
-        corner_v = np.minimum(corner_v, omega * np.maximum(radii[turning], np.maximum(0.5 * nominal, 0.1)))
-    speed = speed_profile(path, top, accel, corner_s_m=corner_s, corner_speed_mps=corner_v,
-                          clearance_m=clearance, slow_clearance_m=slow, max_omega_radps=omega)
-    return NavPlan(cells, vertices, waypoints, path, speed, radii)
-
-
-def _arc_length_of(path, points: np.ndarray) -> np.ndarray:
-    """Arc length of the path sample nearest to each point (the arcs' midpoints for rounded corners)."""
-    if not len(points):
-        return np.zeros(0)
-    d = np.hypot(path.xy_m[None, :, 0] - points[:, None, 0], path.xy_m[None, :, 1] - points[:, None, 1])
-    return path.s_m[np.argmin(d, axis=1)]
-
-
-def corner_radii(grid: OccupancyGrid, vertices: np.ndarray, angles: np.ndarray, keep_clear_m: float,
-                 max_radius_m: float, max_depth_m: float) -> np.ndarray:
-    """Arc radius at each vertex: the largest whose midpoint, ``R (1/cos(phi/2) - 1)`` inside
-    the vertex, is at most ``max_depth_m`` deep (so a slight jog gets a wide, fast arc and a
-    right angle a tight one), at most ``max_radius_m``, and whose whole arc keeps
-    ``keep_clear_m`` from every obstacle (checked against the map, halving R until it fits)."""
-    radii = np.zeros(len(vertices))
-    for i in range(1, len(vertices) - 1):
-        if angles[i] < 1e-3:
-            continue
-        r = min(max_radius_m, max_depth_m / (1.0 / math.cos(0.5 * angles[i]) - 1.0))
-        while r > 0.02:
-            arc = rounded_path(vertices[i - 1:i + 2], [0.0, r, 0.0], spacing_m=0.02)
-            if np.min(grid.clearance_at(arc.xy_m)) >= keep_clear_m:
-                break
-            r *= 0.5
-        radii[i] = r if r > 0.02 else 0.0
-    return radii
-
-
-def controller_spec(cfg: NavConfig, fp: Footprint) -> dict:
-    """The registry spec of the navigation controller: the footprint's circles and the
-    obstacle constraints (rows in the dense QP, or circles in the NLP) on top of the weights."""
-    w = cfg.weights
-    spec = {"type": cfg.controller, "horizon": cfg.horizon,
-            "weights": {"q": list(w.q), "r": list(w.r), "r_delta": list(w.r_delta), "q_e": list(w.q_e)},
-            "footprint_offsets_m": [list(o) for o in fp.offsets_m]}
-    if cfg.controller == "nmpc-ms":
-        spec.update(max_iter=50, n_obstacles=cfg.n_obstacles if cfg.obstacle_avoidance else 0)
-    elif cfg.controller in ("nmpc-rti", "lmpc"):
-        spec.update(qp_solver="daqp", obstacle_rows=cfg.obstacle_avoidance)
-    return spec
-
-
-class AdaptiveWeights:
-    """The 'adaptive' hack: weights from the window ahead, passed at run time.
-
-    The turn in the window (the spread of its reference headings) blends two weight sets:
-    on a straight the heading weight is raised (the robot holds its course between sparse
-    waypoints); through a turn the position weight and the input-change weight are raised
-    (stay on the path, turn smoothly). Blending, rather than switching, keeps the weights
-    from jumping, which would show up as jerk.
+    state : ``'idle'`` (nothing to follow), ``'arrived'``, or ``'following'``.
+    step : the controller's :class:`~ddmpc.control.base.StepRecord` (None unless following).
+    window : the reference window the controller tracked.
+    replanned : the route planned this tick (a re-plan round a newly seen obstacle, or a
+        goal kept until the first pose), else None.
+    event : what a front end should log ('' when nothing happened).
+    sense_time_s, window_time_s, shape_time_s, control_time_s : the tick's parts (re-plan
+        check, reference window, weights and obstacles, controller step).
     """
 
-    def __init__(self, base: MpcWeights, horizon: int, heading_gain: float, position_gain: float,
-                 full_turn_rad: float = 1.0, smooth_gain: float = 4.0) -> None:
-        q, r, rd = np.array(base.q), np.array(base.r), np.array(base.r_delta)
-        # both sets tiled over the horizon once: a step then costs three blends, no tiling
-        tile = lambda x: np.tile(x, (horizon, 1))  # noqa: E731
-        self._straight = tuple(map(tile, (q * [1.0, 1.0, heading_gain], r, rd)))
-        self._turn = tuple(map(tile, (q * [position_gain, position_gain, 1.0], r, rd * smooth_gain + 1e-3)))
-        self.horizon = horizon
-        self.full_turn_rad = full_turn_rad
-        self.changes = 0
-
-    def weights_for(self, turn_rad: float) -> StageWeights:
-        a = min(1.0, turn_rad / self.full_turn_rad)
-        return StageWeights(*(s + a * (t - s) for s, t in zip(self._straight, self._turn)))
-
-    def __call__(self, t_s, obs, window, controller) -> None:
-        controller.set_weights(self.weights_for(float(np.ptp(window.states[:, 2]))))
-        self.changes += 1
+    state: str
+    step: StepRecord | None = None
+    window: RefWindow | None = None
+    replanned: NavPlan | None = None
+    event: str = ""
+    sense_time_s: float = 0.0
+    window_time_s: float = 0.0
+    shape_time_s: float = 0.0
+    control_time_s: float = 0.0
 
 
-class ObstacleSelector:
-    """Pass the obstacle circles within reach of the horizon to the controller, nearest first."""
+class Navigator:
+    """The navigation stack for ``robot`` with ``cfg``; ``prior``: a map to start from.
 
-    def __init__(self, circles: np.ndarray, fp: Footprint, margin_m: float, reach_m: float, limit: int | None):
-        self.circles = np.asarray(circles, dtype=float).reshape(-1, 3)
-        self.grow = fp.radius_m + margin_m
-        self.reach = reach_m
-        self.limit = limit
+    Drive it as Nav2 drives a controller: :meth:`set_goal` or :meth:`set_plan`, then per tick
+    :meth:`observe_scan` for each new scan and :meth:`compute_velocity_commands`. The controller
+    and its solver are built here, once.
+    """
 
-    def __call__(self, t_s, obs, window, controller) -> None:
-        if not len(self.circles):
-            return
-        d = np.hypot(self.circles[:, 0] - obs[0], self.circles[:, 1] - obs[1]) - self.circles[:, 2]
-        near = np.flatnonzero(d < self.reach)          # sort only what is within reach
-        order = near[np.argsort(d[near], kind="stable")]
-        if self.limit is not None:
-            order = order[: self.limit]
-        chosen = self.circles[order].copy()
-        chosen[:, 2] += self.grow
-        controller.set_obstacles(chosen)
-
-
-def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig,
-             seed: int = 0, optimal_path_m: float | None = None, goal_tolerance_m: float | None = None,
-             arrival_radius_m: float | None = None, prior: OccupancyGrid | None = None,
-             extra_obstacles=None, observer=None) -> NavResult:
-    """Plan and drive from ``start_pose`` ``(3,)`` to ``goal_xy`` ``(2,)``; returns the run, the
-    plan and the navigation metrics (``barn_score`` when ``optimal_path_m`` is given).
-
-    ``grid`` is the true world, and ``extra_obstacles`` ``(k, 3)`` circles in it that no map
-    shows. With ``cfg.sensing`` off the planner and the MPC know ``grid`` (not the extras);
-    with the laser they know only ``prior`` (default: nothing) and what the laser shows.
-    ``arrival_radius_m``: a benchmark's arrival rule (BARN: within 1 m of the goal).
-    ``observer``: an object with ``start(context)`` (called before the run with the plan, the
-    perceiver, the added obstacles, the footprint and the loop) and ``step(t_s, info)`` (after each step): a live view."""
-    start_pose = np.asarray(start_pose, dtype=float)
-    goal_xy = np.asarray(goal_xy, dtype=float)
-    extra = np.zeros((0, 3)) if extra_obstacles is None else np.asarray(extra_obstacles, dtype=float).reshape(-1, 3)
-    fp = _footprint(robot, cfg)
-    tol = cfg.goal_tolerance_m if goal_tolerance_m is None else goal_tolerance_m
-    sensing = cfg.sensing.enabled
-    if sensing:
-        geometry = _map_geometry(grid, min(grid.cell_size_m, cfg.sensing.map_resolution_m))
+    def __init__(self, robot: RobotParams, cfg: NavConfig, prior: OccupancyGrid | None = None) -> None:
+        self.robot = robot
+        self.cfg = cfg
+        self.footprint = footprint_of(robot, cfg)
+        self.model = (robot if cfg.model_wheel_base_m is None
+                      else dataclasses.replace(robot, wheel_base_m=cfg.model_wheel_base_m))
+        self.controller = build_controller(controller_spec(cfg, self.footprint), self.model, cfg.dt_s)
+        self.sensing = cfg.sensing.enabled
+        self.plan_cfg = sensed_planning(cfg) if self.sensing else cfg
+        # the MPC's obstacles: within what the horizon can reach at top speed, and 0.5 m of slack
+        # for the drive between two refreshes
+        self.reach_m = robot.max_wheel_speed_mps * cfg.horizon * cfg.dt_s + self.footprint.bounding_radius_m + 0.5
+        self.adaptive = None
+        if "adaptive" in cfg.hacks and hasattr(self.controller, "set_weights"):
+            self.adaptive = AdaptiveWeights(cfg.weights, cfg.horizon, cfg.straight_heading_gain, cfg.turn_position_gain)
+        self.selector = None
+        if cfg.obstacle_avoidance and hasattr(self.controller, "set_obstacles"):
+            limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
+            self.selector = ObstacleSelector(np.zeros((0, 3)), self.footprint, cfg.safety_margin_m, self.reach_m, limit)
+        self.known: OccupancyGrid | None = None      # the map taken as the truth (sensing 'none')
+        self.prior: OccupancyGrid | None = None
+        self.perceiver: Perceiver | None = None
+        self.plans: list[NavPlan] = []
+        self.speed_limit_mps: float | None = None
+        self._clear_goal()
+        self.pose: np.ndarray | None = None
+        self._refreshed_xy: np.ndarray | None = None
         if prior is not None:
-            prior = _regrid(prior, geometry)
-        live = LogOddsMap.like(geometry, prior)
+            self.observe_map(prior)
 
-    def tracking_for(plan: NavPlan) -> PathTracking:
-        return PathTracking(plan.path, float(np.max(plan.speed_mps)), model.wheel_base_m, goal_tolerance_m=tol,
-                            speed_profile_mps=plan.speed_mps, arrival_radius_m=arrival_radius_m)
+    # --- what to follow ------------------------------------------------------------------
+    def set_goal(self, goal, pose=None) -> NavPlan | None:
+        """Plan to ``goal`` ``(2,)`` or ``(3,)`` from ``pose`` (default: the last pose seen) and
+        follow the route (re-planned as the map changes). Without a map and without sensing,
+        the goal is driven to directly. Before any pose the goal is kept and planned at the next
+        tick. Returns the route (None when
+        kept or driven to directly); raises PlanningError when no route exists, ValueError on a
+        goal that is not finite."""
+        goal = np.asarray(goal, dtype=float).reshape(-1)
+        if goal.shape not in ((2,), (3,)) or not np.all(np.isfinite(goal)):
+            raise ValueError(f"goal: must be 2 or 3 finite numbers [x_m, y_m(, theta_rad)], got {goal.tolist()!r}")
+        self._clear_goal()
+        self.goal = goal
+        if pose is not None:
+            self.pose = np.asarray(pose, dtype=float).copy()
+        if self.pose is None:
+            self.pending = True
+            return None
+        return self._plan_to_goal()
 
-    model = robot if cfg.model_wheel_base_m is None else dataclasses.replace(robot, wheel_base_m=cfg.model_wheel_base_m)
-    controller = build_controller(controller_spec(cfg, fp), model, cfg.dt_s)
-    supervisors = []
-    adaptive = None
-    if "adaptive" in cfg.hacks and hasattr(controller, "set_weights"):
-        adaptive = AdaptiveWeights(cfg.weights, cfg.horizon, cfg.straight_heading_gain, cfg.turn_position_gain)
-        supervisors.append(adaptive)
-    selector = None
-    reach = robot.max_wheel_speed_mps * cfg.horizon * cfg.dt_s + fp.bounding_radius_m + 0.5
-    if cfg.obstacle_avoidance and hasattr(controller, "set_obstacles"):
-        limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
-        # with the laser the circles come from the robot's map (the perceiver sets them)
-        selector = ObstacleSelector(np.zeros((0, 3)) if sensing else grid.obstacle_circles(), fp,
-                                    cfg.safety_margin_m, reach, limit)
-    plans: list[NavPlan] = []
-    perceiver = None
-    t_plan = time.perf_counter()
-    if sensing:
-        # the MPC keeps each return's disc clear, so the route keeps that much more room too
-        # (a route nearer than the MPC may go stalls the robot at the corners)
-        plan_cfg = sensed_planning(cfg)
-
-        def replan(pose):
-            try:
-                p = plan_route(live.planning_grid(), pose[:2], goal_xy, robot, plan_cfg,
-                               free_start_m=fp.bounding_radius_m + plan_cfg.inflation_margin_m)
-            except PlanningError:
-                return None
-            plans.append(p)
-            return tracking_for(p)
-
-        prior_circles = prior.circles if prior is not None and prior.circles is not None else np.zeros((0, 3))
-        perceiver = Perceiver(cfg.sensing, live, replan, selector, prior_circles,
-                              inflate_m=fp.inscribed_radius_m + plan_cfg.inflation_margin_m, reach_m=reach)
-        laser = SimulatedLaser(perceiver, LaserWorld.from_grid(grid, extra), cfg.sensing.laser, cfg.dt_s, seed)
-        laser.sense(0.0, start_pose, start_pose)           # look before planning
-        plan = plan_route(live.planning_grid(), start_pose[:2], goal_xy, robot, plan_cfg,
-                          free_start_m=fp.bounding_radius_m + plan_cfg.inflation_margin_m)
-    else:
-        plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
-    plan_time = time.perf_counter() - t_plan
-    plans.append(plan)
-    if perceiver is not None:
-        supervisors.append(laser)            # before the selector: it sees this tick's map
-    if selector is not None:
-        supervisors.append(selector)
-
-    physics = cfg.plant.model == "mujoco"
-
-    def collided(states) -> bool:
-        if physics:      # in physics a collision is a contact of the body with an obstacle
-            return loop.plant.pop_contacts() > 0
-        return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
-
-    fp.clearance(start_pose, grid)     # loads the compiled check now, not in the first tick
-    clock_plan = plan
-    if not cfg.time_limit_s and sensing:
-        # the run's clock is the evaluation's, not the robot's knowledge: size it by the route on
-        # the true map (a straight line through an unknown world would give too little time)
+    def set_plan(self, points) -> None:
+        """Follow a route planned elsewhere (Nav2's planner): points ``(n, 2+)``, at
+        ``cfg.plan_speed_mps``; a single pose ``(1, 3)`` is driven to directly. Not re-planned.
+        Raises ValueError naming what is wrong."""
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] < 2:
+            raise ValueError(f"plan: must be points (n, 2) or poses (n, 3), got shape {pts.shape}")
+        if len(pts) > MAX_PLAN_POINTS:
+            raise ValueError(f"plan: at most {MAX_PLAN_POINTS} poses, got {len(pts)}")
+        if len(pts) == 0 or not np.all(np.isfinite(pts)):
+            raise ValueError("plan: needs at least one pose, all finite")
+        self._clear_goal()
+        if len(pts) == 1:
+            goal = pts[0] if pts.shape[1] >= 3 else np.array([pts[0, 0], pts[0, 1], 0.0])
+            self._follow(self._point_tracking(goal[:3]))
+            return
         try:
-            clock_plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
+            path = polyline_path(pts[:, :2])
+        except ValueError:
+            raise ValueError("plan: all points coincide") from None
+        speed = self.cfg.plan_speed_mps or self.cfg.cruise_fraction * self.robot.max_wheel_speed_mps
+        self._follow(PathTracking(path, speed, self.model.wheel_base_m, goal_tolerance_m=self.cfg.goal_tolerance_m,
+                                  arrival_radius_m=self.cfg.arrival_radius_m))
+
+    def cancel(self) -> None:
+        """Stop following; the next ticks command zero."""
+        self._clear_goal()
+
+    def reset(self) -> None:
+        """Forget the goal, what was sensed (back to the prior map) and the controller's warm start."""
+        self._clear_goal()
+        self.controller.reset()
+        self.plans = []
+        self.perceiver = None
+        if self.prior is not None:
+            self.observe_map(self.prior)
+
+    def set_speed_limit(self, limit_mps: float | None) -> None:
+        """Cap the speed (m/s; None lifts it): a faster command is scaled down, its curvature kept."""
+        if limit_mps is not None and not (math.isfinite(limit_mps) and limit_mps > 0):
+            raise ValueError(f"speed_limit: must be > 0 m/s or none, got {limit_mps!r}")
+        self.speed_limit_mps = limit_mps
+
+    def set_weights(self, weights: MpcWeights) -> None:
+        """New base weights at run time (no rebuild); the 'adaptive' hack blends from them."""
+        self.cfg = dataclasses.replace(self.cfg, weights=weights)
+        if self.adaptive is not None:
+            changes = self.adaptive.changes
+            self.adaptive = AdaptiveWeights(weights, self.cfg.horizon, self.cfg.straight_heading_gain,
+                                            self.cfg.turn_position_gain)
+            self.adaptive.changes = changes
+        self.controller.set_weights(weights)
+
+    @property
+    def goal_reached(self) -> bool:
+        return self._arrived
+
+    # --- what the robot knows ------------------------------------------------------------
+    def observe_map(self, grid: OccupancyGrid) -> None:
+        """A map (a ``map`` message, a map file): it replaces what was seen."""
+        self.prior = grid
+        if not self.sensing:
+            self.known = grid
+            if self.selector is not None:
+                self.selector.circles = np.asarray(grid.obstacle_circles(), dtype=float).reshape(-1, 3)
+            return
+        geometry = _map_geometry(grid, min(grid.cell_size_m, self.cfg.sensing.map_resolution_m))
+        self._start_perceiver(LogOddsMap.like(geometry, _regrid(grid, geometry)),
+                              grid.circles if grid.circles is not None else np.zeros((0, 3)))
+
+    def observe_scan(self, scan, pose, stamp_s: float, cast_time_s: float = 0.0) -> None:
+        """Fold a :class:`~ddmpc.perception.Scan` taken at ``pose`` (where the robot believes it
+        was) into the robot's map; ``cast_time_s``: what producing it cost (a simulated laser).
+        Ignored without sensing."""
+        if not self.sensing:
+            return
+        pose = np.asarray(pose, dtype=float)
+        self.pose = pose.copy()
+        self._cover(pose[:2])
+        self.perceiver.observe(scan, pose, cast_time_s)
+        self._refreshed_xy = pose[:2].copy()
+
+    # --- the tick ------------------------------------------------------------------------
+    def compute_velocity_commands(self, pose, velocity=None, stamp_s: float = 0.0) -> tuple[Command, NavRecord]:
+        """The command for the measured ``pose`` ``(3,)`` at ``stamp_s``: re-plan if the map now
+        blocks the route, the reference window, the weights and obstacles, the controller's
+        step. ``velocity`` (the measured twist) is accepted for the interface's sake and not
+        used. Zero, with no step, when idle or arrived."""
+        pose = np.asarray(pose, dtype=float)
+        self.pose = pose.copy()
+        event, replanned = "", None
+        if self.pending:
+            self.pending = False
+            try:
+                replanned = self._plan_to_goal()
+            except (PlanningError, ValueError) as exc:
+                self._clear_goal()
+                event = f"goal rejected: {exc}"
+        if self.tracking is None:
+            return Command.zero(), NavRecord("idle", event=event)
+        if self._arrived or self.tracking.finished(stamp_s, pose):
+            self._arrived = True
+            return Command.zero(), NavRecord("arrived", event=event or "goal reached")
+        t0 = time.perf_counter()
+        if self.perceiver is not None:
+            self._cover(pose[:2])
+            if self.goal is not None:       # a route of ours, not one from outside
+                plan = self.perceiver.step(stamp_s, pose, self.tracking)
+                if plan is not None:
+                    self._follow(self._tracking_for(plan), restart=False)
+                    replanned = plan
+                    event = f"re-planned round a newly seen obstacle: {plan.path.length_m:.2f} m"
+            if self.selector is not None and (self._refreshed_xy is None or
+                                              math.hypot(*(pose[:2] - self._refreshed_xy)) > REFRESH_DISTANCE_M):
+                self.perceiver.refresh_obstacles(pose[:2])     # a map alone, no scans: keep up with the drive
+                self._refreshed_xy = pose[:2].copy()
+        t1 = time.perf_counter()
+        window = self.tracking.window(stamp_s, pose, self.controller.horizon, self.controller.dt_s)
+        t2 = time.perf_counter()
+        if self.adaptive is not None:
+            self.adaptive(stamp_s, pose, window, self.controller)
+        if self.selector is not None:
+            self.selector(stamp_s, pose, window, self.controller)
+        t3 = time.perf_counter()
+        u, step = self.controller.step(pose, window)
+        t4 = time.perf_counter()
+        v, omega = wheels_to_twist(u, self.model.wheel_base_m)
+        v, omega, u = float(v), float(omega), np.asarray(u, dtype=float)
+        if self.speed_limit_mps is not None and abs(v) > self.speed_limit_mps:
+            scale = self.speed_limit_mps / abs(v)
+            v, omega, u = v * scale, omega * scale, u * scale
+        return Command(v, omega, u), NavRecord("following", step, window, replanned, event,
+                                               t1 - t0, t2 - t1, t3 - t2, t4 - t3)
+
+    # --- inside --------------------------------------------------------------------------
+    def _clear_goal(self) -> None:
+        self.goal: np.ndarray | None = None
+        self.pending = False
+        self.tracking: TrackingMode | None = None
+        self._arrived = False
+
+    def _point_tracking(self, goal) -> PointTracking:
+        return PointTracking.for_robot(goal, self.model, position_tolerance_m=self.cfg.goal_tolerance_m,
+                                       heading_tolerance_rad=self.cfg.goal_heading_tolerance_rad)
+
+    def _tracking_for(self, plan: NavPlan) -> PathTracking:
+        return PathTracking(plan.path, float(np.max(plan.speed_mps)), self.model.wheel_base_m,
+                            goal_tolerance_m=self.cfg.goal_tolerance_m, speed_profile_mps=plan.speed_mps,
+                            arrival_radius_m=self.cfg.arrival_radius_m)
+
+    def _follow(self, tracking: TrackingMode, restart: bool = True) -> None:
+        self.tracking = tracking
+        self._arrived = False
+        if restart:
+            self.controller.reset()
+
+    @property
+    def _free_start_m(self) -> float:
+        return self.footprint.bounding_radius_m + self.plan_cfg.inflation_margin_m
+
+    def _plan_to_goal(self) -> NavPlan | None:
+        goal, pose = self.goal, self.pose
+        if self.sensing:
+            self._cover(pose[:2], goal[:2])
+            # the robot may stand within the inflation of what it sees (a wall beside it): it may leave
+            plan = plan_route(self.perceiver.live.planning_grid(), pose[:2], goal[:2], self.robot, self.plan_cfg,
+                              free_start_m=self._free_start_m)
+        elif self.known is not None:
+            plan = plan_route(self.known, pose[:2], goal[:2], self.robot, self.cfg)
+        else:       # no map, no laser: straight to the goal
+            heading = goal[2] if len(goal) == 3 else math.atan2(goal[1] - pose[1], goal[0] - pose[0])
+            self._follow(self._point_tracking(np.array([goal[0], goal[1], heading])))
+            return None
+        self.plans.append(plan)
+        self._follow(self._tracking_for(plan))
+        return plan
+
+    def _replan(self, pose) -> NavPlan | None:
+        """A route from ``pose`` to the goal on the live map, or None (the perceiver counts it)."""
+        try:
+            plan = plan_route(self.perceiver.live.planning_grid(), pose[:2], self.goal[:2], self.robot, self.plan_cfg,
+                              free_start_m=self._free_start_m)
         except PlanningError:
-            pass
-    limit = cfg.time_limit_s or (3.0 * clock_plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps)
-                                 + 20.0)
-    loop = ClosedLoop(robot, controller, tracking_for(plan), start_pose, limit, cfg.plant,
-                      supervisors=supervisors, collision=collided,
-                      world=LaserWorld.from_grid(grid, extra) if physics else None,
-                      laser_mount_m=cfg.sensing.laser.mount_m)
-    if perceiver is not None:
-        laser.bind(loop)
-    if observer is not None:
-        observer.start({"plan": plan, "perceiver": perceiver, "extra_obstacles": extra, "footprint": fp, "loop": loop})
-    run = loop.run(seed=seed, on_step=observer.step if observer is not None else None)
-    metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
-    metrics["plan_time_ms"] = plan_time * 1e3
-    metrics["weight_changes"] = adaptive.changes if adaptive else 0
-    metrics["sensing"] = {"mode": cfg.sensing.mode}
-    if perceiver is not None:
-        metrics["sensing"] = {"mode": cfg.sensing.mode, "laser": cfg.sensing.laser.name,
-                              "beams": cfg.sensing.laser.beams, "range_max_m": cfg.sensing.laser.range_max_m,
-                              "rate_hz": cfg.sensing.laser.rate_hz, "prior_map": prior is not None,
-                              "replan": cfg.sensing.replan, "constraints": cfg.sensing.constraints}
-        metrics["replans"] = perceiver.replans
-        metrics["replan_failures"] = perceiver.replan_failures
-        metrics["scans"] = len(perceiver.scan_times_s)
-        metrics["closest_scan_m"] = perceiver.closest_m if math.isfinite(perceiver.closest_m) else None
-        metrics["scan_time_ms"] = summary_stats_ms(np.array(perceiver.scan_times_s))
-        metrics["map_update_time_ms"] = summary_stats_ms(np.array(perceiver.map_times_s))
-        metrics["replan_time_ms"] = summary_stats_ms(np.array(perceiver.replan_times_s or [0.0]))
-    else:
-        metrics["replans"] = 0
-    metrics["added_obstacles"] = int(len(extra))
-    metrics["plant"] = cfg.plant.model
-    metrics["simulated_s"] = run.steps * run.dt_s
-    metrics["plant_time_total_s"] = float(np.sum(run.plant_time_s))
-    metrics["scan_time_total_s"] = float(np.sum(perceiver.scan_times_s)) if perceiver is not None else 0.0
-    if physics:
-        first = loop.plant.contacts[0] if loop.plant.contacts else None
-        metrics["contact"] = None if first is None else {"time_s": first.time_s, "x_m": first.x_m, "y_m": first.y_m,
-                                                         "obstacle": first.obstacle}
-    return NavResult(run, plan, metrics, controller, plans, perceiver, extra)
+            return None
+        self.plans.append(plan)
+        return plan
 
+    def _start_perceiver(self, live: LogOddsMap, prior_circles) -> None:
+        self.perceiver = Perceiver(self.cfg.sensing, live, self._replan, self.selector, prior_circles,
+                                   inflate_m=self.footprint.inscribed_radius_m + self.plan_cfg.inflation_margin_m,
+                                   reach_m=self.reach_m)
+        self._refreshed_xy = None
 
-#: the MPC's safety margin on the physics plant, at least (m): the skid-steer lags its unicycle
-#: model in turns; with BARN's 2 cm it brushed 15 of the 150 worlds, with 4 cm 3
-PHYSICS_MARGIN_M = 0.04
-
-
-def for_physics(cfg: NavConfig, robot: RobotParams) -> NavConfig:
-    """``cfg`` as a robot's driver sets it up on the physics plant: the controller's unicycle gets
-    the effective track measured on the physics robot (a skid-steer turns less than its track
-    says; a two-wheeler gets its own track back) and the safety margin is at least
-    :data:`PHYSICS_MARGIN_M`. Unchanged for the kinematic plant."""
-    if cfg.plant.model != "mujoco":
-        return cfg
-    import importlib.util
-
-    if importlib.util.find_spec("mujoco") is None:
-        raise ValueError("plant.model: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
-    from ddmpc.sim.mujoco_plant import effective_track_m
-
-    return dataclasses.replace(cfg, model_wheel_base_m=effective_track_m(robot, cfg.plant),
-                               safety_margin_m=max(cfg.safety_margin_m, PHYSICS_MARGIN_M))
-
-
-def sensed_planning(cfg: NavConfig) -> NavConfig:
-    """The configuration to plan on a sensed map with: the inflation grown by the radius of the
-    returns' discs that the MPC keeps clear."""
-    return dataclasses.replace(cfg, inflation_margin_m=cfg.inflation_margin_m + cfg.sensing.return_radius_m)
+    def _cover(self, *points) -> None:
+        """Without a prior map: make (or grow) the robot's map to cover ``points`` with the margin."""
+        if self.prior is not None:
+            return
+        pts = np.array([np.asarray(p, dtype=float)[:2] for p in points])
+        margin = self.cfg.sensing.map_margin_m
+        c = self.cfg.sensing.map_resolution_m
+        lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+        if self.perceiver is None:
+            # on the lattice of whole cells from the origin, so that growing keeps every cell
+            lo, hi = np.floor(lo / c) * c, np.ceil(hi / c) * c
+            shape = np.round((hi - lo) / c).astype(int)
+            if int(shape[0]) * int(shape[1]) > MAX_MAP_CELLS:
+                raise ValueError(f"map: the box round the pose and the goal takes more than {MAX_MAP_CELLS} cells "
+                                 f"of {c:g} m")
+            self._start_perceiver(LogOddsMap(tuple(shape), c, lo), np.zeros((0, 3)))
+        else:
+            self.perceiver.live.grown(lo, hi, MAX_MAP_CELLS)
 
 
 def _map_geometry(grid: OccupancyGrid, cell_size_m: float) -> OccupancyGrid:
@@ -523,41 +398,3 @@ def _regrid(prior: OccupancyGrid, grid: OccupancyGrid) -> OccupancyGrid:
     occ = np.zeros(grid.shape, dtype=bool)
     occ[inside] = prior.occupied[ij[inside][:, 0], ij[inside][:, 1]]
     return OccupancyGrid(occ, grid.cell_size_m, grid.origin_m.copy(), circles=prior.circles)
-
-
-def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprint, cfg: NavConfig,
-                optimal_path_m: float | None = None, extra_obstacles=None) -> dict:
-    """The navigation metrics of a run (keys carry units); clearance is to the true world,
-    ``grid`` and the ``extra_obstacles`` circles."""
-    xy = run.states[:, :2]
-    steps = run.steps
-    duration = steps * run.dt_s
-    success = bool(run.finished and not run.collided)
-    timed_out = bool(not run.finished and not run.collided)
-    driven = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
-    extra = np.zeros((0, 3)) if extra_obstacles is None else extra_obstacles
-    clear = np.array([min(fp.clearance(s, grid), fp.clearance_to_circles(s, extra)) for s in run.states])
-    twist = wheels_to_twist(run.commands, run.robot.wheel_base_m)
-    cte = cross_track_errors_m(xy[1:], plan.vertices)          # to the planned grid path
-    ref_err = cross_track_errors_m(xy[1:], plan.path.xy_m)     # to the (possibly rounded) reference
-    m = {
-        "success": success, "collided": bool(run.collided), "timed_out": timed_out,
-        "time_to_goal_s": duration if success else None,
-        "path_length_m": driven, "planned_length_m": float(plan.path.length_m),
-        "rms_cross_track_error_m": float(np.sqrt(np.mean(cte ** 2))) if len(cte) else 0.0,
-        "max_cross_track_error_m": float(cte.max()) if len(cte) else 0.0,
-        "rms_reference_error_m": float(np.sqrt(np.mean(ref_err ** 2))) if len(ref_err) else 0.0,
-        "min_clearance_m": float(clear.min()),
-        "rms_linear_jerk": float(np.sqrt(np.mean(jerk(twist[:, 0], run.dt_s) ** 2))) if steps > 2 else 0.0,
-        "rms_angular_jerk": float(np.sqrt(np.mean(jerk(twist[:, 1], run.dt_s) ** 2))) if steps > 2 else 0.0,
-        "mean_speed_mps": driven / duration if duration > 0 else 0.0,
-        "step_time_ms": summary_stats_ms(run.step_time_s),
-        "control_frequency_hz": float(1.0 / np.mean(run.step_time_s)) if steps else 0.0,
-        "solver_failures": int(sum(1 for s in run.status if s >= 2)),
-        "steps": steps, "waypoints": int(len(plan.waypoints)), "rounded_corners": int(np.count_nonzero(plan.corner_radii_m)),
-        "controller": run.controller, "hacks": list(cfg.hacks),
-    }
-    if optimal_path_m is not None:
-        optimal = optimal_path_m / 2.0
-        m["barn_score"] = float(success * optimal / np.clip(duration, 2 * optimal, 8 * optimal))
-    return m

@@ -1,13 +1,11 @@
 """Navigation from what the robot senses: the laser, the map it builds, re-planning.
 
-Two halves. The robot's side, :class:`Perceiver`, takes scans from any source (the ROS 2
-node's ``scan`` topic, or the simulated laser), folds them into the robot's
+The robot's side, :class:`Perceiver`, takes scans from any source (the ROS 2
+node's ``scan`` topic, or the simulated laser of :mod:`ddmpc.navigation.simulate`), folds them into the robot's
 :class:`~ddmpc.perception.LogOddsMap` at the measured pose, hands the controller the obstacles
 near the horizon *as the map knows them* (returns seen, prior obstacles), and re-plans when
-newly seen obstacles block the rest of the route, at most once per ``replan_interval_s``. The
-simulator's side, :class:`SimulatedLaser` (a supervisor in the control loop, before the
-controller), casts the scans from the true pose into the true world at the laser's rate. The true world is never shown to the
-controller or the planner; the simulator still checks collisions against it.
+newly seen obstacles block the rest of the route, at most once per ``replan_interval_s``. It is
+a part of the :class:`~ddmpc.navigation.Navigator`; the true world is never shown to it.
 """
 
 from __future__ import annotations
@@ -18,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ddmpc.perception import LASER_PRESETS, LaserConfig, LaserWorld, LogOddsMap, cast_scan
+from ddmpc.perception import LASER_PRESETS, LaserConfig, LogOddsMap
 
-__all__ = ["SENSING_MODES", "MAX_ADDED_OBSTACLES", "SensingConfig", "Perceiver", "SimulatedLaser", "added_obstacles"]
+__all__ = ["SENSING_MODES", "MAX_ADDED_OBSTACLES", "SensingConfig", "Perceiver", "added_obstacles"]
 
 SENSING_MODES = ("none", "lidar")
 #: the most cylinders a run may add to the true world
@@ -67,6 +65,9 @@ class SensingConfig:
         covers the surface between neighbouring returns and the flank of an obstacle that the
         laser has only seen from the front (a robot turning past it meets that flank). At 0
         the Jackal brushed 3 of the 150 BARN worlds by 1-5 mm; at 0.02 m none.
+    map_margin_m : without a prior map the robot's map is the box round the poses and goals it
+        has been given, this much wider on every side (it grows as they do); with a prior map,
+        the prior's extent.
     """
 
     mode: str = "none"
@@ -77,16 +78,19 @@ class SensingConfig:
     check_ahead_m: float = 4.0
     map_resolution_m: float = 0.05
     return_radius_m: float = 0.01
+    map_margin_m: float = 4.0
 
     def __post_init__(self) -> None:
         if self.mode not in SENSING_MODES:
-            raise ValueError(f"--sensing: must be one of {', '.join(SENSING_MODES)}, got {self.mode!r}")
+            raise ValueError(f"sensing.mode: must be one of {', '.join(SENSING_MODES)}, got {self.mode!r}")
         if not (0.01 <= self.map_resolution_m <= 1.0):
             raise ValueError("sensing.map_resolution_m: must be in [0.01, 1] m")
         if not (0.0 <= self.replan_interval_s <= 60.0):
             raise ValueError("sensing.replan_interval_s: must be in [0, 60] s")
         if not (0.0 <= self.return_radius_m <= 1.0):
             raise ValueError("sensing.return_radius_m: must be in [0, 1] m")
+        if not (0.5 <= self.map_margin_m <= 100.0):
+            raise ValueError(f"sensing.map_margin_m: must be in [0.5, 100] m, got {self.map_margin_m!r}")
 
     @property
     def enabled(self) -> bool:
@@ -98,7 +102,7 @@ class Perceiver:
     ROS 2 ``scan`` topic): fold scans into ``live`` (a
     :class:`~ddmpc.perception.LogOddsMap`), keep ``selector``'s obstacle circles to what the
     map knows within ``reach_m`` (plus the exact ``prior_circles`` of a prior map, BARN's), and
-    say when newly seen obstacles block the route. ``replan(pose) -> tracking or None``: a
+    say when newly seen obstacles block the route. ``replan(pose) -> route or None``: a
     route from ``pose`` on the live map; ``inflate_m``: the planner's inflation, to test
     whether the route is blocked."""
 
@@ -141,7 +145,8 @@ class Perceiver:
         if (len(self.scan_times_s) - 1) % self._keep_every == 0:
             self.scans.append(scan)
             # the map as it stood, for the animation: two packed bit planes (a BARN map is 5 kB)
-            self.map_snapshots.append((float(scan.time_s), np.packbits(self.live.occupied), np.packbits(self.live.known)))
+            self.map_snapshots.append((float(scan.time_s), np.packbits(self.live.occupied), np.packbits(self.live.known),
+                                       self.live.log_odds.shape))
             if len(self.scans) > self.KEEP_SCANS:
                 self.scans = self.scans[::2]
                 self.map_snapshots = self.map_snapshots[::2]
@@ -154,9 +159,8 @@ class Perceiver:
 
     def map_at(self, k: int) -> tuple[float, np.ndarray, np.ndarray]:
         """Snapshot ``k``: ``(time_s, occupied, known)``, the bool planes of the live map then."""
-        t, occ, known = self.map_snapshots[k]
-        n = self.live.log_odds.size
-        shape = self.live.log_odds.shape
+        t, occ, known, shape = self.map_snapshots[k]     # the map may have grown since
+        n = int(np.prod(shape))
         return t, np.unpackbits(occ, count=n).reshape(shape).astype(bool), np.unpackbits(known, count=n).reshape(shape).astype(bool)
 
     def refresh_obstacles(self, xy) -> None:
@@ -181,7 +185,7 @@ class Perceiver:
         return self.live.blocks(pts, self.inflate_m)
 
     def step(self, t_s: float, pose, tracking):
-        """A new tracking mode when newly seen obstacles block ``tracking``'s route and the last
+        """A new route (``replan``'s) when newly seen obstacles block ``tracking``'s route and the last
         re-plan is ``replan_interval_s`` old; else None. A failed re-plan is tried again after
         the interval."""
         if not (self.cfg.replan and self._blocked_pending and tracking is not None
@@ -201,41 +205,3 @@ class Perceiver:
         else:
             self.replans += 1
         return new
-
-
-class SimulatedLaser:
-    """The simulator's side: a supervisor of a :class:`~ddmpc.sim.ClosedLoop` that casts
-    ``laser`` from the plant's true pose into the true ``world`` at the laser's rate, hands
-    the scan to ``perceiver`` at the measured pose, and puts a re-planned route into the loop.
-    :meth:`bind` it to the loop before the first tick."""
-
-    def __init__(self, perceiver: Perceiver, world: LaserWorld, laser: LaserConfig, dt_s: float, seed: int) -> None:
-        self.perceiver = perceiver
-        self.world = world
-        self.laser = laser
-        self.every = max(1, int(round(1.0 / (laser.rate_hz * dt_s))))
-        self.rng = np.random.default_rng(seed)
-        self.loop = None
-        self._k = 0
-
-    def bind(self, loop) -> None:
-        self.loop = loop
-
-    def sense(self, t_s: float, true_pose, measured_pose) -> int:
-        """One scan cast from ``true_pose`` (once bound, the plant casts it: a physics plant from
-        the laser's pose in its scene), observed at ``measured_pose``."""
-        t0 = time.perf_counter()
-        if self.loop is not None:
-            scan = self.loop.plant.scan(self.world, self.laser, t_s, self.rng)
-        else:
-            scan = cast_scan(self.world, true_pose, self.laser, t_s, self.rng)
-        return self.perceiver.observe(scan, measured_pose, time.perf_counter() - t0)
-
-    def __call__(self, t_s, obs, window, controller) -> None:
-        k = self._k
-        self._k += 1
-        if k % self.every == 0:
-            self.sense(t_s, self.loop.plant.state, obs)
-        new = self.perceiver.step(t_s, obs, self.loop.tracking)
-        if new is not None:
-            self.loop.replace_tracking(new)

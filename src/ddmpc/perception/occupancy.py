@@ -54,7 +54,7 @@ class LogOddsMap:
         self.free_range_m = free_range_m
         if prior is not None:
             if prior.shape != self.log_odds.shape:
-                raise ValueError(f"--prior-map: its grid is {prior.shape[0]}x{prior.shape[1]} cells, the world's "
+                raise ValueError(f"prior: its grid is {prior.shape[0]}x{prior.shape[1]} cells, the world's "
                                  f"{self.log_odds.shape[0]}x{self.log_odds.shape[1]}")
             self.log_odds[:] = np.where(prior.occupied, config.prior_occupied, config.prior_free)
             self.ever_occupied[:] = prior.occupied
@@ -65,6 +65,30 @@ class LogOddsMap:
     def like(cls, grid: OccupancyGrid, prior: OccupancyGrid | None = None, **kw) -> LogOddsMap:
         """A map on ``grid``'s geometry (only its geometry: not its obstacles)."""
         return cls(grid.shape, grid.cell_size_m, grid.origin_m, prior, **kw)
+
+    def grown(self, lo_xy, hi_xy, max_cells: int) -> bool:
+        """Grow the map in whole cells (its lattice kept, what it holds kept) until it covers the
+        box ``lo_xy``-``hi_xy`` (m); returns whether it grew. Raises ValueError past
+        ``max_cells``."""
+        c = self.cell_size_m
+        shape = np.array(self.log_odds.shape)
+        add_lo = np.maximum(0, np.ceil((self.origin_m - np.asarray(lo_xy, dtype=float)) / c - 1e-9)).astype(int)
+        end = self.origin_m + shape * c
+        add_hi = np.maximum(0, np.ceil((np.asarray(hi_xy, dtype=float) - end) / c - 1e-9)).astype(int)
+        if not (add_lo.any() or add_hi.any()):
+            return False
+        new = shape + add_lo + add_hi
+        if int(new[0]) * int(new[1]) > max_cells:
+            raise ValueError(f"map: covering ({lo_xy[0]:g}, {lo_xy[1]:g})-({hi_xy[0]:g}, {hi_xy[1]:g}) m takes more than "
+                             f"{max_cells} cells of {c:g} m")
+        inner = (slice(add_lo[0], add_lo[0] + shape[0]), slice(add_lo[1], add_lo[1] + shape[1]))
+        for name in ("log_odds", "hit_sum", "hit_count", "ever_occupied"):
+            old = getattr(self, name)
+            grown = np.zeros(tuple(new) + old.shape[2:], dtype=old.dtype)
+            grown[inner] = old
+            setattr(self, name, grown)
+        self.origin_m = self.origin_m - add_lo * c
+        return True
 
     @property
     def occupied(self) -> np.ndarray:

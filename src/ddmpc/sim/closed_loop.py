@@ -4,6 +4,12 @@
 observation and ``step()`` advances one control period and returns
 ``(observation, terminated, truncated, info)``. :meth:`ClosedLoop.run` drives it to the
 end and returns a :class:`RunResult` of plain arrays.
+
+What the robot computes each tick is either a controller along a fixed tracking mode (with
+``supervisors`` before it), or a *policy*: an object with ``controller``, ``tracking`` (what it
+follows now) and ``compute_velocity_commands(pose, velocity, stamp_s) -> (command, record)``,
+as :class:`~ddmpc.navigation.Navigator` and its simulator driver have. The loop then only
+applies, records and checks: it never re-implements what the policy does.
 """
 
 from __future__ import annotations
@@ -13,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ddmpc.control.base import Controller
-from ddmpc.model import RobotParams, rollout, wrap_angle
+from ddmpc.control.base import Controller, SolveStatus, StepRecord
+from ddmpc.model import RobotParams, rollout, wheels_to_twist, wrap_angle
 from ddmpc.reference import PathTable, TrackingMode
 from ddmpc.sim.plant import PlantConfig, make_plant
 
@@ -83,7 +89,7 @@ class ClosedLoop:
                  initial_state, duration_s: float, plant: PlantConfig | None = None,
                  stop_when_finished: bool = True, supervisors=(), collision=None,
                  delay_compensation_steps: int = 0, hold_at_goal: bool = True, world=None,
-                 laser_mount_m=(0.0, 0.0)) -> None:
+                 laser_mount_m=(0.0, 0.0), policy=None) -> None:
         """``supervisors``: callables ``(t_s, observation, window, controller)`` run before each
         controller step (adaptive weights, obstacle selection: they may call the controller's
         ``set_weights`` / ``set_obstacles``). ``collision``: a callable ``(state) -> bool`` on the
@@ -92,10 +98,15 @@ class ClosedLoop:
         commands still in flight (nominal model) and the controller plans from there, for the
         time its command will take effect (a Smith-predictor-style compensation). ``world``
         and ``laser_mount_m``: the obstacles a physics plant makes solid, and its laser's mount
-        (see :func:`~ddmpc.sim.make_plant`)."""
+        (see :func:`~ddmpc.sim.make_plant`). ``policy``: computes each tick's command in place of
+        ``controller`` x ``tracking`` x ``supervisors`` (see the module's doc); ``controller``
+        must then be the policy's."""
         self.robot = robot
         self.controller = controller
-        self.tracking = tracking
+        self.policy = policy
+        if policy is not None and supervisors:
+            raise ValueError("supervisors: a policy computes the whole tick; give it none")
+        self._tracking = tracking
         self.dt_s = controller.dt_s
         self.initial_state = np.asarray(initial_state, dtype=float)
         if self.initial_state.shape != (3,) or not np.all(np.isfinite(self.initial_state)):
@@ -116,10 +127,18 @@ class ClosedLoop:
         self.hold_at_goal = hold_at_goal
         self._k = -1
 
+    @property
+    def tracking(self) -> TrackingMode:
+        """What is followed now (a policy's current route)."""
+        if self.policy is not None and self.policy.tracking is not None:
+            return self.policy.tracking
+        return self._tracking
+
     def reset(self, seed: int | None = 0):
         """Start a run; returns ``(observation (3,), info)``."""
         self.controller.reset()
-        self.replace_tracking(self.tracking)
+        if self.policy is None:
+            self.replace_tracking(self._tracking)
         self._obs = self.plant.reset(self.initial_state, seed)
         n, h = self.n_steps, self.controller.horizon
         self._rec = {
@@ -139,6 +158,7 @@ class ClosedLoop:
         self._finished_step: int | None = None
         self._collided = False
         self._in_flight = np.zeros((self.delay_compensation_steps, 2))
+        self._velocity = np.zeros(2)
         return self._obs.copy(), {"state": self.plant.state.copy()}
 
     def replace_tracking(self, tracking: TrackingMode) -> None:
@@ -146,7 +166,7 @@ class ClosedLoop:
         record and its clock go on."""
         tracking.reset()
         tracking.prepare(self.dt_s, self.n_steps + self.delay_compensation_steps + self.controller.horizon + 1)
-        self.tracking = tracking
+        self._tracking = tracking
 
     def step(self):
         """One control period. Returns ``(observation, terminated, truncated, info)``."""
@@ -162,12 +182,21 @@ class ClosedLoop:
             plan_from = rollout(self._obs, self._in_flight, self.dt_s, self.robot.wheel_base_m)[-1]
             plan_from[2] = wrap_angle(plan_from[2])
             t_plan = t + self.delay_compensation_steps * self.dt_s
-        window = self.tracking.window(t_plan, plan_from, self.controller.horizon, self.dt_s)
-        t_window = time.perf_counter()
-        for supervise in self.supervisors:
-            supervise(t, plan_from, window, self.controller)
-        t_supervise = time.perf_counter()
-        u, record = self.controller.step(plan_from, window)
+        if self.policy is not None:
+            command, nav = self.policy.compute_velocity_commands(plan_from, self._velocity, t_plan)
+            u = np.asarray(command.wheels_mps, dtype=float)
+            record = nav.step if nav.step is not None else _idle_record(u)
+            reference = nav.window.states[0] if nav.window is not None else plan_from
+            t_window = t0 + nav.sense_time_s + nav.window_time_s
+            t_supervise = t_window + nav.shape_time_s
+        else:
+            window = self.tracking.window(t_plan, plan_from, self.controller.horizon, self.dt_s)
+            reference = window.states[0]
+            t_window = time.perf_counter()
+            for supervise in self.supervisors:
+                supervise(t, plan_from, window, self.controller)
+            t_supervise = time.perf_counter()
+            u, record = self.controller.step(plan_from, window)
         if self._finished and self.hold_at_goal:
             u = np.zeros(2)  # goal reached: hold still (Nav2's goal checker does the same)
         t_step = time.perf_counter()
@@ -178,7 +207,7 @@ class ClosedLoop:
             self._in_flight = np.vstack([self._in_flight[1:], u])
         rec["t_s"][k] = t
         rec["measured"][k] = self._obs
-        rec["reference"][k] = window.states[0]
+        rec["reference"][k] = reference
         rec["commands"][k] = u
         rec["planned"][k] = record.planned if record.planned is not None else u
         rec["clipped"][k] = record.clipped
@@ -197,6 +226,7 @@ class ClosedLoop:
         if record.message:
             self._messages[k] = record.message
         self._obs = self.plant.measure()
+        self._velocity = np.array(wheels_to_twist(u, self.robot.wheel_base_m), dtype=float)
         self._k += 1
         t_check = time.perf_counter()
         if not self._finished and self.tracking.finished(t + self.dt_s, self._obs):
@@ -237,3 +267,7 @@ class ClosedLoop:
                 break
         return self.result()
 
+
+def _idle_record(u: np.ndarray) -> StepRecord:
+    """The record of a tick on which a policy stepped no controller (idle, or arrived)."""
+    return StepRecord(SolveStatus.OK, 0.0, 0, None, planned=u)

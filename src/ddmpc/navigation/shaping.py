@@ -1,0 +1,65 @@
+"""What the navigator feeds its controller each tick besides the reference: the obstacle
+circles within reach of the horizon, and the 'adaptive' hack's weights."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ddmpc.control.weights import MpcWeights, StageWeights
+from ddmpc.navigation.footprint import Footprint
+
+__all__ = ["AdaptiveWeights", "ObstacleSelector"]
+
+
+class AdaptiveWeights:
+    """The 'adaptive' hack: weights from the window ahead, passed at run time.
+
+    The turn in the window (the spread of its reference headings) blends two weight sets:
+    on a straight the heading weight is raised (the robot holds its course between sparse
+    waypoints); through a turn the position weight and the input-change weight are raised
+    (stay on the path, turn smoothly). Blending, rather than switching, keeps the weights
+    from jumping, which would show up as jerk.
+    """
+
+    def __init__(self, base: MpcWeights, horizon: int, heading_gain: float, position_gain: float,
+                 full_turn_rad: float = 1.0, smooth_gain: float = 4.0) -> None:
+        q, r, rd = np.array(base.q), np.array(base.r), np.array(base.r_delta)
+        # both sets tiled over the horizon once: a step then costs three blends, no tiling
+        tile = lambda x: np.tile(x, (horizon, 1))  # noqa: E731
+        self._straight = tuple(map(tile, (q * [1.0, 1.0, heading_gain], r, rd)))
+        self._turn = tuple(map(tile, (q * [position_gain, position_gain, 1.0], r, rd * smooth_gain + 1e-3)))
+        self.horizon = horizon
+        self.full_turn_rad = full_turn_rad
+        self.changes = 0
+
+    def weights_for(self, turn_rad: float) -> StageWeights:
+        a = min(1.0, turn_rad / self.full_turn_rad)
+        return StageWeights(*(s + a * (t - s) for s, t in zip(self._straight, self._turn)))
+
+    def __call__(self, t_s, obs, window, controller) -> None:
+        controller.set_weights(self.weights_for(float(np.ptp(window.states[:, 2]))))
+        self.changes += 1
+
+
+class ObstacleSelector:
+    """Pass the obstacle circles within reach of the horizon to the controller, nearest first."""
+
+    def __init__(self, circles: np.ndarray, fp: Footprint, margin_m: float, reach_m: float, limit: int | None):
+        self.circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+        self.grow = fp.radius_m + margin_m
+        self.reach = reach_m
+        self.limit = limit
+
+    def __call__(self, t_s, obs, window, controller) -> None:
+        if not len(self.circles):
+            return
+        d = np.hypot(self.circles[:, 0] - obs[0], self.circles[:, 1] - obs[1]) - self.circles[:, 2]
+        near = np.flatnonzero(d < self.reach)          # sort only what is within reach
+        order = near[np.argsort(d[near], kind="stable")]
+        if self.limit is not None:
+            order = order[: self.limit]
+        chosen = self.circles[order].copy()
+        chosen[:, 2] += self.grow
+        controller.set_obstacles(chosen)
+
+

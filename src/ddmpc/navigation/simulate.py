@@ -1,0 +1,218 @@
+"""The simulator's driver of the navigation stack: a plant, a simulated laser, the
+:class:`~ddmpc.navigation.Navigator`, scoring. It computes nothing the robot computes: the
+navigator does, exactly as it does under the ROS 2 nodes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ddmpc.metrics import cross_track_errors_m, jerk, summary_stats_ms
+from ddmpc.model import RobotParams, wheels_to_twist
+from ddmpc.navigation.config import NavConfig
+from ddmpc.navigation.footprint import Footprint
+from ddmpc.navigation.navigator import Navigator
+from ddmpc.navigation.route import NavPlan, plan_route
+from ddmpc.navigation.sensing import Perceiver
+from ddmpc.perception import LaserConfig, LaserWorld, cast_scan
+from ddmpc.planning import OccupancyGrid, PlanningError
+from ddmpc.sim import ClosedLoop, RunResult
+
+__all__ = ["NavResult", "SimulatedRobot", "navigate", "nav_metrics"]
+
+
+@dataclass
+class NavResult:
+    """A navigation run: the closed-loop record, the first plan, the metrics and the stack."""
+
+    run: RunResult
+    plan: NavPlan
+    metrics: dict
+    controller: object = None
+    plans: list = field(default_factory=list)     #: every route driven, the first plan first
+    perceiver: Perceiver | None = None            #: the sensing pipeline (its map, scans, timings)
+    extra_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    navigator: Navigator | None = None
+    #: with ``record_inputs``: per tick ``(stamp_s, pose (3,), scan or None)``, what the navigator was fed
+    inputs: list | None = None
+
+
+class SimulatedRobot:
+    """The robot's side of a simulated tick, a policy of :class:`~ddmpc.sim.ClosedLoop`: the
+    laser cast from the plant's true pose into the true ``world`` at its rate (every
+    ``round(1 / (rate dt))`` ticks), folded into the navigator at the measured pose, then the
+    navigator's command. :meth:`bind` it to the loop before the first tick."""
+
+    def __init__(self, navigator: Navigator, world: LaserWorld, laser: LaserConfig | None, dt_s: float, seed: int,
+                 record_inputs: bool = False) -> None:
+        self.navigator = navigator
+        self.world = world
+        self.laser = laser
+        self.every = max(1, int(round(1.0 / (laser.rate_hz * dt_s)))) if laser is not None else 0
+        self.rng = np.random.default_rng(seed)
+        self.inputs: list | None = [] if record_inputs else None
+        self.loop = None
+        self._k = 0
+
+    @property
+    def controller(self):
+        return self.navigator.controller
+
+    @property
+    def tracking(self):
+        return self.navigator.tracking
+
+    def bind(self, loop: ClosedLoop) -> None:
+        self.loop = loop
+
+    def look(self, t_s: float, true_pose, measured_pose):
+        """One scan: cast by the bound plant (a physics plant from its laser's mounted pose),
+        else from ``true_pose``; folded in at ``measured_pose``."""
+        t0 = time.perf_counter()
+        if self.loop is not None:
+            scan = self.loop.plant.scan(self.world, self.laser, t_s, self.rng)
+        else:
+            scan = cast_scan(self.world, np.asarray(true_pose, dtype=float), self.laser, t_s, self.rng)
+        self.navigator.observe_scan(scan, measured_pose, t_s, cast_time_s=time.perf_counter() - t0)
+        return scan
+
+    def compute_velocity_commands(self, pose, velocity, stamp_s: float):
+        k = self._k
+        self._k += 1
+        scan = None
+        # the scan at t = 0 was taken before planning (see navigate)
+        if self.laser is not None and k > 0 and k % self.every == 0:
+            scan = self.look(stamp_s, self.loop.plant.state, pose)
+        if self.inputs is not None:
+            self.inputs.append((stamp_s, np.array(pose, dtype=float), scan))
+        return self.navigator.compute_velocity_commands(pose, velocity, stamp_s)
+
+
+def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig, seed: int = 0,
+             optimal_path_m: float | None = None, prior: OccupancyGrid | None = None, extra_obstacles=None,
+             observer=None, record_inputs: bool = False) -> NavResult:
+    """Plan and drive from ``start_pose`` ``(3,)`` to ``goal_xy`` ``(2,)`` on the plant of
+    ``cfg.plant``; returns the run, the plan and the navigation metrics (``barn_score`` when
+    ``optimal_path_m`` is given).
+
+    ``grid`` is the true world, and ``extra_obstacles`` ``(k, 3)`` circles in it that no map
+    shows. With ``cfg.sensing`` off the navigator knows ``grid`` (not the extras); with the
+    laser it knows only ``prior`` (default: nothing) and what the laser shows.
+    ``observer``: an object with ``start(context)`` (called before the run with the plan, the
+    perceiver, the added obstacles, the footprint and the loop) and ``step(t_s, info)`` (after
+    each step): a live view. ``record_inputs``: keep what the navigator was fed each tick
+    (``NavResult.inputs``), to replay it elsewhere."""
+    start_pose = np.asarray(start_pose, dtype=float)
+    goal_xy = np.asarray(goal_xy, dtype=float)
+    extra = np.zeros((0, 3)) if extra_obstacles is None else np.asarray(extra_obstacles, dtype=float).reshape(-1, 3)
+    sensing = cfg.sensing.enabled
+    physics = cfg.plant.model == "mujoco"
+    t_plan = time.perf_counter()
+    nav = Navigator(robot, cfg, prior=prior if sensing else grid)
+    fp = nav.footprint
+    world = LaserWorld.from_grid(grid, extra)
+    robot_side = SimulatedRobot(nav, world, cfg.sensing.laser if sensing else None, cfg.dt_s, seed, record_inputs)
+    if sensing:
+        robot_side.look(0.0, start_pose, start_pose)        # look before planning
+    plan = nav.set_goal(goal_xy, pose=start_pose)
+    plan_time = time.perf_counter() - t_plan
+
+    def collided(states) -> bool:
+        if physics:      # in physics a collision is a contact of the body with an obstacle
+            return loop.plant.pop_contacts() > 0
+        return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
+
+    fp.clearance(start_pose, grid)     # loads the compiled check now, not in the first tick
+    clock_plan = plan
+    if not cfg.time_limit_s and sensing:
+        # the run's clock is the evaluation's, not the robot's knowledge: size it by the route on
+        # the true map (a straight line through an unknown world would give too little time)
+        try:
+            clock_plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
+        except PlanningError:
+            pass
+    limit = cfg.time_limit_s or (3.0 * clock_plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps)
+                                 + 20.0)
+    loop = ClosedLoop(robot, nav.controller, nav.tracking, start_pose, limit, cfg.plant, collision=collided,
+                      world=world if physics else None, laser_mount_m=cfg.sensing.laser.mount_m, policy=robot_side)
+    robot_side.bind(loop)
+    if observer is not None:
+        observer.start({"plan": plan, "perceiver": nav.perceiver, "extra_obstacles": extra, "footprint": fp,
+                        "loop": loop})
+    run = loop.run(seed=seed, on_step=observer.step if observer is not None else None)
+    metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
+    metrics["plan_time_ms"] = plan_time * 1e3
+    metrics.update(_stack_metrics(nav, cfg, prior is not None))
+    metrics["added_obstacles"] = int(len(extra))
+    metrics["plant"] = cfg.plant.model
+    metrics["simulated_s"] = run.steps * run.dt_s
+    metrics["plant_time_total_s"] = float(np.sum(run.plant_time_s))
+    metrics["scan_time_total_s"] = float(np.sum(nav.perceiver.scan_times_s)) if nav.perceiver is not None else 0.0
+    if physics:
+        first = loop.plant.contacts[0] if loop.plant.contacts else None
+        metrics["contact"] = None if first is None else {"time_s": first.time_s, "x_m": first.x_m, "y_m": first.y_m,
+                                                         "obstacle": first.obstacle}
+    return NavResult(run, plan, metrics, nav.controller, list(nav.plans), nav.perceiver, extra, nav, robot_side.inputs)
+
+
+def _stack_metrics(nav: Navigator, cfg: NavConfig, prior_map: bool) -> dict:
+    """What the stack did: weight changes, and with the laser its scans, re-plans and timings."""
+    m = {"weight_changes": nav.adaptive.changes if nav.adaptive else 0, "sensing": {"mode": cfg.sensing.mode},
+         "replans": 0}
+    pc = nav.perceiver
+    if pc is None or not cfg.sensing.enabled:
+        return m
+    laser = cfg.sensing.laser
+    m["sensing"] = {"mode": cfg.sensing.mode, "laser": laser.name, "beams": laser.beams,
+                    "range_max_m": laser.range_max_m, "rate_hz": laser.rate_hz, "prior_map": prior_map,
+                    "replan": cfg.sensing.replan, "constraints": cfg.sensing.constraints}
+    m["replans"] = pc.replans
+    m["replan_failures"] = pc.replan_failures
+    m["scans"] = len(pc.scan_times_s)
+    m["closest_scan_m"] = pc.closest_m if math.isfinite(pc.closest_m) else None
+    m["scan_time_ms"] = summary_stats_ms(np.array(pc.scan_times_s))
+    m["map_update_time_ms"] = summary_stats_ms(np.array(pc.map_times_s))
+    m["replan_time_ms"] = summary_stats_ms(np.array(pc.replan_times_s or [0.0]))
+    return m
+
+
+def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprint, cfg: NavConfig,
+                optimal_path_m: float | None = None, extra_obstacles=None) -> dict:
+    """The navigation metrics of a run (keys carry units); clearance is to the true world,
+    ``grid`` and the ``extra_obstacles`` circles."""
+    xy = run.states[:, :2]
+    steps = run.steps
+    duration = steps * run.dt_s
+    success = bool(run.finished and not run.collided)
+    timed_out = bool(not run.finished and not run.collided)
+    driven = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+    extra = np.zeros((0, 3)) if extra_obstacles is None else extra_obstacles
+    clear = np.array([min(fp.clearance(s, grid), fp.clearance_to_circles(s, extra)) for s in run.states])
+    twist = wheels_to_twist(run.commands, run.robot.wheel_base_m)
+    cte = cross_track_errors_m(xy[1:], plan.vertices)          # to the planned grid path
+    ref_err = cross_track_errors_m(xy[1:], plan.path.xy_m)     # to the (possibly rounded) reference
+    m = {
+        "success": success, "collided": bool(run.collided), "timed_out": timed_out,
+        "time_to_goal_s": duration if success else None,
+        "path_length_m": driven, "planned_length_m": float(plan.path.length_m),
+        "rms_cross_track_error_m": float(np.sqrt(np.mean(cte ** 2))) if len(cte) else 0.0,
+        "max_cross_track_error_m": float(cte.max()) if len(cte) else 0.0,
+        "rms_reference_error_m": float(np.sqrt(np.mean(ref_err ** 2))) if len(ref_err) else 0.0,
+        "min_clearance_m": float(clear.min()),
+        "rms_linear_jerk": float(np.sqrt(np.mean(jerk(twist[:, 0], run.dt_s) ** 2))) if steps > 2 else 0.0,
+        "rms_angular_jerk": float(np.sqrt(np.mean(jerk(twist[:, 1], run.dt_s) ** 2))) if steps > 2 else 0.0,
+        "mean_speed_mps": driven / duration if duration > 0 else 0.0,
+        "step_time_ms": summary_stats_ms(run.step_time_s),
+        "control_frequency_hz": float(1.0 / np.mean(run.step_time_s)) if steps else 0.0,
+        "solver_failures": int(sum(1 for s in run.status if s >= 2)),
+        "steps": steps, "waypoints": int(len(plan.waypoints)), "rounded_corners": int(np.count_nonzero(plan.corner_radii_m)),
+        "controller": run.controller, "hacks": list(cfg.hacks),
+    }
+    if optimal_path_m is not None:
+        optimal = optimal_path_m / 2.0
+        m["barn_score"] = float(success * optimal / np.clip(duration, 2 * optimal, 8 * optimal))
+    return m

@@ -1,0 +1,142 @@
+"""Task presets, in one place: how a benchmark (BARN, the Sood et al. 2022 grid worlds) or a
+map file sets up the robot and the navigation stack. The ``navigate`` command, the
+benchmarks, the sweeps and the ROS 2 controller node (``task:=barn``) all take them from here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ddmpc.model import RobotParams, preset
+from ddmpc.navigation.config import HACKS, NavConfig, for_physics
+from ddmpc.navigation.footprint import Footprint
+from ddmpc.navigation.sensing import SensingConfig
+from ddmpc.perception import LASER_PRESETS
+from ddmpc.planning import BarnWorld, load_barn, random_grid
+from ddmpc.sim.plant import PlantConfig
+
+__all__ = ["TASKS", "BARN_DT_S", "barn_config", "barn_world_row", "default_barn_file", "flat_metrics",
+           "task_config", "sood_config", "sood_worlds", "SOOD_START", "SOOD_GOAL", "BarnRun", "barn_run"]
+
+TASKS = ("default", "barn", "sood")
+#: BARN's control period (s): the Jackal at 2 m/s moves 10 cm per tick
+BARN_DT_S = 0.05
+#: the Sood setting's start pose and goal (m, rad)
+SOOD_START = (-4.5, -4.5, 0.0)
+SOOD_GOAL = (4.5, 4.5)
+
+
+def barn_config(sensing: str | SensingConfig = "none", plant: str | PlantConfig = "kinematic", controller: str = "nmpc-rti",
+                hacks: tuple[str, ...] = HACKS, dt_s: float = BARN_DT_S, calibrated: bool = True,
+                goal_tolerance_m: float = 1.0, time_limit_s: float = 100.0, **overrides) -> NavConfig:
+    """The BARN set-up for the Jackal: its box footprint, 2 cm margins (the fields' gaps are
+    narrow), arrival within ``goal_tolerance_m`` of the goal (the benchmark's 1 m), the time
+    limit, its laser when ``sensing='lidar'`` (or the :class:`SensingConfig` given); ``overrides``:
+    any other :class:`NavConfig` field (another robot's footprint, say); on the physics plant (``calibrated``) the
+    effective track and the physics margin of :func:`~ddmpc.navigation.for_physics`."""
+    robot = preset("jackal")
+    cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=time_limit_s,
+                    inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
+                    goal_tolerance_m=goal_tolerance_m, arrival_radius_m=goal_tolerance_m,
+                    sensing=sensing if isinstance(sensing, SensingConfig)
+                    else SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=plant if isinstance(plant, PlantConfig) else PlantConfig(model=plant))
+    cfg = dataclasses.replace(cfg, **overrides) if overrides else cfg
+    return for_physics(cfg, robot) if calibrated else cfg
+
+
+def sood_config(controller: str = "nmpc-rti", hacks: tuple[str, ...] = HACKS, dt_s: float = 0.1, **overrides) -> NavConfig:
+    """The Sood et al. 2022 set-up (TIAGo base): 4-connected A*, a 200 s limit."""
+    return NavConfig(**{"controller": controller, "hacks": tuple(hacks), "connectivity": 4, "dt_s": dt_s,
+                        "time_limit_s": 200.0, **overrides})
+
+
+def task_config(task: str, robot: RobotParams, **fields) -> NavConfig:
+    """The navigation config of ``task`` (:data:`TASKS`) for ``robot``, with ``fields`` on top;
+    'default' (a map file) is :class:`NavConfig`'s defaults with the robot's own footprint and
+    a control period of 0.05 s for a robot faster than 1 m/s, else 0.1 s."""
+    if task == "barn":
+        return barn_config(**{"footprint": Footprint.for_robot(robot), **fields})
+    if task == "sood":
+        return sood_config(**fields)
+    if task == "default":
+        dt_s = 0.05 if robot.max_wheel_speed_mps > 1.0 else 0.1
+        return for_physics(NavConfig(**{"footprint": Footprint.for_robot(robot), "dt_s": dt_s, **fields}), robot)
+    raise ValueError(f"task: must be one of {', '.join(TASKS)}, got {task!r}")
+
+
+def sood_worlds(n_worlds: int = 10, seed0: int = 0):
+    """The Sood setting: 10 x 10 cells of 1 m centred on the origin, 25-35 random obstacle
+    cells (seeded), start cell (0, 0) facing +x, goal cell (9, 9), connected 4-way."""
+    worlds = []
+    for seed in range(seed0, seed0 + n_worlds):
+        rng = np.random.default_rng(seed)
+        grid = random_grid(10, int(rng.integers(25, 36)), seed=seed, connectivity=4)
+        grid.origin_m = np.array([-5.0, -5.0])
+        worlds.append((seed, grid))
+    return worlds
+
+
+def default_barn_file() -> Path | None:
+    """``../shared/datasets/barn/barn_0-149.json`` next to the project, if present."""
+    here = Path(__file__).resolve()
+    for root in [Path.cwd(), *here.parents]:
+        candidate = root.parent / "shared" / "datasets" / "barn" / "barn_0-149.json"
+        if candidate.exists():
+            return candidate
+    return None
+
+
+@dataclass(frozen=True)
+class BarnRun:
+    """One BARN world set up to drive: the world, the robot, the config, the optimal path length."""
+
+    world: BarnWorld
+    robot: RobotParams
+    cfg: NavConfig
+    optimal_path_m: float
+
+
+def barn_run(world: BarnWorld, sensing: str = "none", plant: str = "kinematic", **fields) -> BarnRun:
+    """``world`` with the BARN set-up (its goal tolerance and time limit)."""
+    cfg = barn_config(sensing, plant, goal_tolerance_m=world.goal_tolerance_m, time_limit_s=world.time_limit_s,
+                      **fields)
+    optimal = float(np.sum(np.hypot(*np.diff(world.path_xy, axis=0).T)))
+    return BarnRun(world, preset("jackal"), cfg, optimal)
+
+
+def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
+                   hacks: tuple[str, ...] = HACKS, dt_s: float = BARN_DT_S, seed: int = 0, plant: str = "kinematic",
+                   calibrated: bool = True) -> dict:
+    """One BARN world with the Jackal as the benchmark runs it: success within the file's goal
+    tolerance (1 m) of the goal, without a collision, within the time limit; ``sensing``
+    'none' (the known map) or 'lidar' (the Jackal's laser and no map); ``plant``
+    'kinematic' or 'mujoco' (``calibrated``: set up for physics as
+    :func:`~ddmpc.navigation.for_physics` does, else the kinematic plant's settings). A flat
+    row of the navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``);
+    a job of the batch engine (:mod:`ddmpc.evaluation.batch`)."""
+    from ddmpc.navigation.simulate import navigate
+
+    b = load_barn(barn_file, int(world))
+    run = barn_run(b, sensing, plant, controller=controller, hacks=tuple(hacks), dt_s=dt_s, calibrated=calibrated)
+    m = navigate(b.grid, b.start_pose, b.goal_xy, run.robot, run.cfg, optimal_path_m=run.optimal_path_m,
+                 seed=seed).metrics
+    return flat_metrics(m)
+
+
+def flat_metrics(m: dict) -> dict:
+    """A metrics dict with nested statistics flattened (``step_time_ms`` -> ``step_time_ms_median``
+    ...) and lists joined, so that it is one row of a table."""
+    row = {}
+    for key, value in m.items():
+        if isinstance(value, dict):
+            for stat, v in value.items():
+                row[f"{key}_{stat}"] = v
+        elif isinstance(value, (list, tuple)):
+            row[key] = ",".join(map(str, value))
+        else:
+            row[key] = value
+    return row
