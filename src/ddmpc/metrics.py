@@ -28,7 +28,7 @@ def cross_track_errors_m(xy_m: np.ndarray, path_xy_m: np.ndarray) -> np.ndarray:
         # small enough to measure every segment directly (no KD-tree, no scipy.spatial import)
         return _segment_distances(xy[:, None, :], a_all[None], (b_all - a_all)[None]).min(axis=1)
     longest = float(np.max(np.hypot(*(b_all - a_all).T)))
-    from scipy.spatial import cKDTree   # here: scipy.spatial adds 0.1 s to every process start
+    from scipy.spatial import cKDTree  # here: scipy.spatial adds 0.1 s to every process start
 
     tree = cKDTree(path)
     r, _ = tree.query(xy)

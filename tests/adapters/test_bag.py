@@ -56,7 +56,7 @@ def test_run_bag_round_trip(tmp_path):
 def test_a_navigation_bag_draws_the_footprint_and_the_obstacles(tmp_path):
     """``navigate --bag``: the Jackal's five footprint circles frame-locked to base_footprint and
     the BARN cylinders (and an added one) in odom, as cylinder markers Foxglove and RViz draw."""
-    from ddmpc.bench.nav import default_barn_file
+    from ddmpc.navigation.tasks import default_barn_file
 
     barn = default_barn_file()
     if barn is None:

@@ -8,6 +8,7 @@ from ddmpc.control.lmpc import LmpcConfig
 from ddmpc.control.rti import RealTimeNmpc
 from ddmpc.model import preset
 from ddmpc.navigation import Footprint, NavConfig, navigate, parse_hacks
+from ddmpc.navigation.tasks import barn_run
 from ddmpc.planning import from_ascii, load_barn
 from ddmpc.reference import LineReference, PathTracking
 from ddmpc.sim import ClosedLoop
@@ -92,7 +93,7 @@ def test_adaptive_weights_reach_the_nlp_without_rebuild():
 
 def test_adaptive_weights_policy_changes_the_weights():
     from ddmpc.control.weights import MpcWeights
-    from ddmpc.navigation.navigator import AdaptiveWeights
+    from ddmpc.navigation import AdaptiveWeights
 
     policy = AdaptiveWeights(MpcWeights(q=(10, 10, 1), r=(0.1, 0.1), r_delta=(0.05, 0.05)), 20, 8.0, 3.0)
     straight, turn = policy.weights_for(0.0), policy.weights_for(2.0)
@@ -108,7 +109,7 @@ def test_parse_hacks():
     assert parse_hacks("all") == ("resolution", "corrective", "adaptive")
     assert parse_hacks("none") == ()
     assert parse_hacks("corrective,adaptive") == ("corrective", "adaptive")
-    with pytest.raises(ValueError, match="--hacks: unknown hack 'turbo'"):
+    with pytest.raises(ValueError, match="navigation.hacks: unknown hack 'turbo'"):
         parse_hacks("turbo")
 
 
@@ -151,11 +152,8 @@ def test_navigate_cli_bad_input_exits_2(argv, expected, tmp_path, capsys):
 @pytest.mark.parametrize("world", [0, 57, 123])
 def test_barn_worlds_are_crossed_without_collision(world):
     w = load_barn(BARN_FILE, world)
-    optimal = float(np.sum(np.hypot(*np.diff(w.path_xy, axis=0).T)))
-    cfg = NavConfig(dt_s=0.05, footprint=Footprint.for_robot(preset("jackal")), time_limit_s=w.time_limit_s,
-                    inflation_margin_m=0.02, safety_margin_m=0.02)
-    m = navigate(w.grid, w.start_pose, w.goal_xy, preset("jackal"), cfg, optimal_path_m=optimal,
-                 goal_tolerance_m=w.goal_tolerance_m).metrics
+    run = barn_run(w)
+    m = navigate(w.grid, w.start_pose, w.goal_xy, run.robot, run.cfg, optimal_path_m=run.optimal_path_m).metrics
     assert m["success"] and not m["collided"]
     assert m["min_clearance_m"] > 0
     assert 0.25 < m["barn_score"] <= 0.5
@@ -207,7 +205,7 @@ def test_the_mpc_obstacle_constraints_keep_the_margin_and_without_them_it_touche
     does not yet go round: that is the laser-navigation issue's work); without them it drives
     through the post."""
     from ddmpc.control.nmpc import NmpcConfig, NonlinearMpc
-    from ddmpc.navigation.navigator import ObstacleSelector
+    from ddmpc.navigation import ObstacleSelector
 
     robot = preset("burger")
     grid = from_ascii("\n".join(["." * 40] * 20), cell_size_m=0.05)

@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ddmpc.bench.nav import default_barn_file
 from ddmpc.model import preset
-from ddmpc.navigation import Footprint, NavConfig, SensingConfig, navigate
+from ddmpc.navigation import NavConfig, SensingConfig, navigate
+from ddmpc.navigation.tasks import barn_run, default_barn_file
 from ddmpc.perception import LASER_PRESETS
 from ddmpc.planning import from_ascii, load_barn, load_map
 
@@ -74,9 +74,8 @@ def test_a_barn_world_from_the_laser_alone_and_it_needs_both_parts():
     robot = preset("jackal")
 
     def run(**kw):
-        cfg = NavConfig(dt_s=0.05, footprint=Footprint.for_robot(robot), time_limit_s=w.time_limit_s,
-                        inflation_margin_m=0.02, safety_margin_m=0.02, sensing=SensingConfig(mode="lidar", **kw))
-        return navigate(w.grid, w.start_pose, w.goal_xy, robot, cfg, arrival_radius_m=w.goal_tolerance_m).metrics
+        run = barn_run(w, SensingConfig(mode="lidar", **kw))
+        return navigate(w.grid, w.start_pose, w.goal_xy, robot, run.cfg).metrics
 
     m = run()
     assert m["success"] and not m["collided"] and m["replans"] >= 1

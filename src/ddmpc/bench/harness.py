@@ -241,8 +241,8 @@ def bench_physics_laser(scans: int = 200) -> dict:
     import math
     import time
 
-    from ddmpc.navigation.tasks import default_barn_file
     from ddmpc.model import preset
+    from ddmpc.navigation.tasks import default_barn_file
     from ddmpc.perception import LASER_PRESETS, LaserWorld
     from ddmpc.planning import load_barn
     from ddmpc.sim import PlantConfig

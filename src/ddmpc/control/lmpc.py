@@ -130,7 +130,7 @@ def lifted_matrices(a: np.ndarray, b: np.ndarray, control_horizon: int, c: np.nd
         rhs[k * n:(k + 1) * n, n + k * m:n + (k + 1) * m] = b[k]
     if c is not None:
         rhs[:, -1] = c.reshape(-1)
-    from scipy.linalg import solve_triangular   # here: scipy.linalg adds 0.15 s to start-up
+    from scipy.linalg import solve_triangular  # here: scipy.linalg adds 0.15 s to start-up
 
     sol = solve_triangular(lower, rhs, lower=True, unit_diagonal=True, check_finite=False)
     o = sol[:, :n]

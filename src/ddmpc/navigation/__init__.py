@@ -5,8 +5,17 @@ shaping (obstacles and weights for the MPC) -> navigator (all of it, with Nav2's
 simulate (the simulator's driver) and tasks (the BARN and Sood set-ups).
 """
 
-from ddmpc.navigation.config import (HACKS, HORIZON_BOUNDS, NAV_CONTROLLERS, PHYSICS_MARGIN_M, NavConfig,
-                                     controller_spec, for_physics, parse_hacks, sensed_planning)
+from ddmpc.navigation.config import (
+                                     HACKS,
+                                     HORIZON_BOUNDS,
+                                     NAV_CONTROLLERS,
+                                     PHYSICS_MARGIN_M,
+                                     NavConfig,
+                                     controller_spec,
+                                     for_physics,
+                                     parse_hacks,
+                                     sensed_planning,
+)
 from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.navigator import Command, Navigator, NavRecord
 from ddmpc.navigation.route import NavPlan, plan_route

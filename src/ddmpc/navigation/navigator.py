@@ -265,12 +265,15 @@ class Navigator:
         if self.tracking is None:
             return Command.zero(), NavRecord("idle", event=event)
         if self._arrived or self.tracking.finished(stamp_s, pose):
-            self._arrived = True
-            return Command.zero(), NavRecord("arrived", event=event or "goal reached")
+            if self._arrived or not self._docking_due():
+                self._arrived = True
+                return Command.zero(), NavRecord("arrived", event=event or "goal reached")
+            # the route's end is reached and the goal has a heading: dock onto the pose
+            self._follow(self._point_tracking(self.goal), restart=False)
         t0 = time.perf_counter()
         if self.perceiver is not None:
             self._cover(pose[:2])
-            if self.goal is not None:       # a route of ours, not one from outside
+            if self.goal is not None and isinstance(self.tracking, PathTracking):   # our route, not one from outside
                 plan = self.perceiver.step(stamp_s, pose, self.tracking)
                 if plan is not None:
                     self._follow(self._tracking_for(plan), restart=False)
@@ -304,6 +307,12 @@ class Navigator:
         self.pending = False
         self.tracking: TrackingMode | None = None
         self._arrived = False
+
+    def _docking_due(self) -> bool:
+        """A goal with a heading is docked onto at the route's end, unless an arrival radius
+        (a benchmark's rule) says the run is over there."""
+        return (self.goal is not None and len(self.goal) == 3 and isinstance(self.tracking, PathTracking)
+                and self.cfg.arrival_radius_m is None)
 
     def _point_tracking(self, goal) -> PointTracking:
         return PointTracking.for_robot(goal, self.model, position_tolerance_m=self.cfg.goal_tolerance_m,

@@ -37,7 +37,8 @@ class NavResult:
     perceiver: Perceiver | None = None            #: the sensing pipeline (its map, scans, timings)
     extra_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     navigator: Navigator | None = None
-    #: with ``record_inputs``: per tick ``(stamp_s, pose (3,), scan or None)``, what the navigator was fed
+    #: with ``record_inputs``: what the navigator was fed, in order: ``("scan", stamp_s, pose, scan)``
+    #: and ``("tick", stamp_s, pose)`` events (the goal is the run's)
     inputs: list | None = None
 
 
@@ -78,17 +79,18 @@ class SimulatedRobot:
         else:
             scan = cast_scan(self.world, np.asarray(true_pose, dtype=float), self.laser, t_s, self.rng)
         self.navigator.observe_scan(scan, measured_pose, t_s, cast_time_s=time.perf_counter() - t0)
+        if self.inputs is not None:
+            self.inputs.append(("scan", t_s, np.array(measured_pose, dtype=float), scan))
         return scan
 
     def compute_velocity_commands(self, pose, velocity, stamp_s: float):
         k = self._k
         self._k += 1
-        scan = None
         # the scan at t = 0 was taken before planning (see navigate)
         if self.laser is not None and k > 0 and k % self.every == 0:
-            scan = self.look(stamp_s, self.loop.plant.state, pose)
+            self.look(stamp_s, self.loop.plant.state, pose)
         if self.inputs is not None:
-            self.inputs.append((stamp_s, np.array(pose, dtype=float), scan))
+            self.inputs.append(("tick", stamp_s, np.array(pose, dtype=float)))
         return self.navigator.compute_velocity_commands(pose, velocity, stamp_s)
 
 

@@ -2,8 +2,16 @@
 and the map it builds from that (an online occupancy grid). Navigation uses this layer;
 this layer knows nothing of navigation."""
 
-from ddmpc.perception.laser import (LASER_PRESETS, LaserConfig, LaserWorld, Scan, cast_scan, laser_from_options,
-                                    measured_ranges, planar_ranges)
+from ddmpc.perception.laser import (
+                                    LASER_PRESETS,
+                                    LaserConfig,
+                                    LaserWorld,
+                                    Scan,
+                                    cast_scan,
+                                    laser_from_options,
+                                    measured_ranges,
+                                    planar_ranges,
+)
 from ddmpc.perception.occupancy import LogOddsConfig, LogOddsMap
 
 __all__ = ["LASER_PRESETS", "LaserConfig", "LaserWorld", "Scan", "cast_scan", "laser_from_options",

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
 __all__ = ["path_window", "project_forward", "projected_arc_length"]
 

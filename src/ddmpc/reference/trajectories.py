@@ -204,7 +204,7 @@ class _SplineReference(Reference):
     """A reference given by cubic splines x(t), y(t)."""
 
     def __init__(self, t_s: np.ndarray, xy_m: np.ndarray) -> None:
-        from scipy.interpolate import CubicSpline   # here: scipy.interpolate takes 0.4 s to import
+        from scipy.interpolate import CubicSpline  # here: scipy.interpolate takes 0.4 s to import
 
         self._sx = CubicSpline(t_s, xy_m[:, 0], bc_type="natural")
         self._sy = CubicSpline(t_s, xy_m[:, 1], bc_type="natural")
@@ -236,7 +236,7 @@ class WaypointReference(_SplineReference):
             raise ValueError("reference.points: consecutive points must differ")
         self.speed_mps = _positive("speed_mps", speed_mps)
         u = np.concatenate([[0.0], np.cumsum(chord)])
-        from scipy.interpolate import CubicSpline   # here: scipy.interpolate takes 0.4 s to import
+        from scipy.interpolate import CubicSpline  # here: scipy.interpolate takes 0.4 s to import
 
         sx = CubicSpline(u, pts[:, 0], bc_type="natural")
         sy = CubicSpline(u, pts[:, 1], bc_type="natural")

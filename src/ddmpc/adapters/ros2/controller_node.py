@@ -37,6 +37,7 @@ controller as a lifecycle node, for Nav2's lifecycle manager.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -61,17 +62,16 @@ from ddmpc.adapters.ros2.messages import (
 )
 from ddmpc.adapters.ros2.params import declare, declare_robot
 from ddmpc.adapters.ros2.runtime import run_node
-from ddmpc.control.follower import PathFollower
-from ddmpc.control.registry import CONTROLLERS, build_controller
 from ddmpc.control.weights import MpcWeights
 
 __all__ = ["ControllerNode", "LifecycleControllerNode", "main", "main_lifecycle"]
 
-#: the most poses a plan or a FollowPath goal may have
-MAX_PLAN_POSES = 100_000
 POSE_SOURCES = ("odom", "tf")
 
 _WEIGHT_SIZES = {"weights.q": 3, "weights.r": 2, "weights.r_delta": 2}
+#: run-time parameters that apply from the next goal or plan on, and their NavConfig fields
+_FOR_THE_NEXT_GOAL = {"reference_speed_mps": "plan_speed_mps", "goal_position_tolerance_m": "goal_tolerance_m",
+                      "goal_heading_tolerance_rad": "goal_heading_tolerance_rad"}
 
 
 def _weight_problem(name: str, values) -> str:
@@ -93,34 +93,54 @@ class ControllerCore:
     timer = None
 
     def _declare(self) -> None:
+        """Read and check the parameters; the navigation config starts from the ``task``
+        preset (:mod:`ddmpc.navigation.tasks`), so the defaults are the benchmarks'."""
+        from ddmpc.navigation import HACKS, HORIZON_BOUNDS, NAV_CONTROLLERS, SENSING_MODES, parse_hacks
+        from ddmpc.navigation.tasks import TASKS, task_config
+        from ddmpc.perception import LASER_PRESETS
+
         p = lambda *a, **k: declare(self, *a, **k)  # noqa: E731
         self.robot = declare_robot(self)
-        kind = p("controller", "nmpc-rti", f"controller: {', '.join(CONTROLLERS)}", read_only=True)
-        horizon = p("horizon", 20, "prediction horizon N (steps)", lo=1, hi=200, read_only=True)
-        self.dt_s = p("dt_s", 0.1, "control period (s)", lo=0.01, hi=1.0, read_only=True)
-        q = p("weights.q", [10.0, 10.0, 1.0], "state-error weights [x, y, theta] (runtime)")
-        r = p("weights.r", [0.1, 0.1], "weights on u - u_ref, wheel speeds (runtime)")
-        rd = p("weights.r_delta", [0.05, 0.05], "weights on input changes (runtime)")
-        speed = p("reference_speed_mps", 0.15, "path-tracking reference speed (m/s)", lo=0.01, hi=5.0)
-        pos_tol = p("goal_position_tolerance_m", 0.02, "goal reached within this distance (m)", lo=0.001, hi=2.0)
-        yaw_tol = p("goal_heading_tolerance_rad", 0.0524, "goal reached within this heading error (rad)",
-                         lo=0.001, hi=math.pi)
+        task = p("task", "default", f"navigation set-up: {', '.join(TASKS)} (barn: the BARN benchmark's)",
+                 read_only=True)
+        if task not in TASKS:
+            raise ValueError(f"task: must be one of {', '.join(TASKS)}, got {task!r}")
+        base = task_config(task, self.robot)
+        kind = p("controller", base.controller, f"controller: {', '.join(NAV_CONTROLLERS)}", read_only=True)
+        horizon = p("horizon", base.horizon, "prediction horizon N (steps)", lo=HORIZON_BOUNDS[0],
+                    hi=HORIZON_BOUNDS[1], read_only=True)
+        self.dt_s = p("dt_s", base.dt_s, "control period (s)", lo=0.01, hi=1.0, read_only=True)
+        q = p("weights.q", [float(v) for v in base.weights.q], "state-error weights [x, y, theta] (runtime)")
+        r = p("weights.r", [float(v) for v in base.weights.r], "weights on u - u_ref, wheel speeds (runtime)")
+        rd = p("weights.r_delta", [float(v) for v in base.weights.r_delta], "weights on input changes (runtime)")
+        hacks = p("hacks", ",".join(base.hacks) or "none", f"reference hacks: all, none or a list of {', '.join(HACKS)}",
+                  read_only=True)
+        sensing = p("sensing", "lidar", f"{', '.join(SENSING_MODES)}: lidar folds scans into the robot's map, none "
+                    "takes the map as the truth", read_only=True)
+        speed = p("reference_speed_mps", base.plan_speed_mps or 0.0, "speed along a plan from outside (m/s); 0: "
+                  "half the robot's top speed", lo=0.0, hi=5.0)
+        pos_tol = p("goal_position_tolerance_m", base.goal_tolerance_m, "goal reached within this distance (m)",
+                    lo=0.001, hi=2.0)
+        yaw_tol = p("goal_heading_tolerance_rad", base.goal_heading_tolerance_rad,
+                    "goal reached within this heading error (rad)", lo=0.001, hi=math.pi)
+        safety = p("safety_margin_m", base.safety_margin_m, "the MPC keeps the footprint this far from obstacles (m)",
+                   lo=0.0, hi=5.0, read_only=True)
+        inflation = p("inflation_margin_m", base.inflation_margin_m, "the planner's margin beyond the footprint (m)",
+                      lo=0.0, hi=5.0, read_only=True)
         self.odom_timeout_s = p("odom_timeout_s", 0.5, "odometry older than this stops the robot (s)", lo=0.05, hi=10.0)
         self.frame_id = p("frame_id", "odom", "frame of odometry, plans and goals", read_only=True)
         self.stamped = p("cmd_vel_stamped", False, "publish TwistStamped instead of Twist", read_only=True)
         self.map_file = p("map_file", "", "optional ASCII/PNG/.npy map: goals are then planned with A*", read_only=True)
         self.map_cell_m = p("map_cell_size_m", 0.05, "cell size of map_file (m)", lo=0.001, hi=10.0, read_only=True)
-        self.avoid = p("obstacle_avoidance", True, "obstacle constraints in the MPC from the map and the scan",
-                       read_only=True)
+        avoid = p("obstacle_avoidance", base.obstacle_avoidance, "obstacle constraints in the MPC from the map and "
+                  "the scan", read_only=True)
         self.scan_frame = p("scan_frame_id", "base_scan", "frame of the scans (others are ignored)", read_only=True)
-        from ddmpc.perception import LASER_PRESETS
-
         mount = p("scan_mount_m", list(LASER_PRESETS[self.robot.name].mount_m) if self.robot.name in LASER_PRESETS
                   else [0.0, 0.0], "position [x_m, y_m] of the scan frame in the robot's frame", read_only=True)
-        self.replan_interval_s = p("replan_interval_s", 0.5, "shortest time between two re-plans (s)", lo=0.0,
-                                   hi=60.0, read_only=True)
-        self.local_map_m = p("local_map_size_m", 20.0, "side of the map round the first pose when no map is "
-                             "given (m)", lo=1.0, hi=200.0, read_only=True)
+        replan_interval = p("replan_interval_s", base.sensing.replan_interval_s, "shortest time between two re-plans "
+                            "(s)", lo=0.0, hi=60.0, read_only=True)
+        map_margin = p("map_margin_m", base.sensing.map_margin_m, "without a map: the robot's map covers the poses "
+                       "and goals this much wider (m)", lo=0.5, hi=100.0, read_only=True)
         self.map_unknown_occupied = p("map_unknown_occupied", True, "unknown cells of a map are obstacles",
                                       read_only=True)
         if len(mount) != 2 or not all(math.isfinite(v) and abs(v) <= 10.0 for v in mount):
@@ -146,39 +166,40 @@ class ControllerCore:
         for name, frame in (("frame_id", self.frame_id), ("robot_base_frame", self.base_frame)):
             if not frame.strip("/"):
                 raise ValueError(f"{name}: must be a frame name, got {frame!r}")
-        if kind not in CONTROLLERS:
-            raise ValueError(f"controller: unknown {kind!r}, allowed: {', '.join(CONTROLLERS)}")
+        if kind not in NAV_CONTROLLERS:
+            raise ValueError(f"controller: unknown {kind!r}, allowed: {', '.join(NAV_CONTROLLERS)}")
+        if sensing not in SENSING_MODES:
+            raise ValueError(f"sensing: must be one of {', '.join(SENSING_MODES)}, got {sensing!r}")
         for name, values in (("weights.q", q), ("weights.r", r), ("weights.r_delta", rd)):
             problem = _weight_problem(name, values)
             if problem:
                 raise ValueError(problem)
         self.weights = MpcWeights(q=tuple(q), r=tuple(r), r_delta=tuple(rd))
-        self._kind, self._horizon, self._speed, self._tolerances = kind, horizon, speed, (pos_tol, yaw_tol)
+        # the node's parameters over the task's config: one NavConfig, as `ddmpc navigate` builds it
+        self.nav_cfg = dataclasses.replace(
+            base, controller=kind, horizon=horizon, dt_s=self.dt_s, weights=self.weights,
+            hacks=parse_hacks(hacks, "hacks"), plan_speed_mps=speed or None, goal_tolerance_m=pos_tol,
+            goal_heading_tolerance_rad=yaw_tol, safety_margin_m=safety, inflation_margin_m=inflation,
+            obstacle_avoidance=avoid,
+            sensing=dataclasses.replace(base.sensing, mode=sensing, replan_interval_s=replan_interval,
+                                        map_margin_m=map_margin,
+                                        laser=LASER_PRESETS.get(self.robot.name, base.sensing.laser)))
 
     def _build(self) -> None:
         """The controller (its solver built once, here), the map, the bag, and the node's
         publishers, subscriptions, action server and TF listener."""
-        kind, horizon, weights = self._kind, self._horizon, self.weights
-        from ddmpc.navigation import NAV_CONTROLLERS, Footprint, NavConfig, controller_spec
+        from ddmpc.navigation import Navigator
 
-        self.footprint = Footprint.for_robot(self.robot)
-        self.nav_cfg = NavConfig(controller=kind if kind in NAV_CONTROLLERS else "nmpc-rti", horizon=horizon,
-                                 dt_s=self.dt_s, hacks=(), weights=weights, footprint=self.footprint)
-        if self.avoid and kind in NAV_CONTROLLERS:
-            spec = controller_spec(self.nav_cfg, self.footprint)    # navigation's obstacle-aware spec
-        else:
-            spec = {"type": kind, "horizon": horizon,
-                    "weights": {"q": list(weights.q), "r": list(weights.r), "r_delta": list(weights.r_delta)}}
-        self.controller = build_controller(spec, self.robot, self.dt_s)
-        self.follower = PathFollower(self.controller, self._speed, *self._tolerances)
-        self.grid = None
+        grid = None
         if self.map_file:
             from ddmpc.planning import load_map
 
             try:
-                self.grid = load_map(self.map_file, cell_size_m=self.map_cell_m)
+                grid = load_map(self.map_file, cell_size_m=self.map_cell_m)
             except ValueError as exc:     # MapError: name the parameter, not the CLI option
                 raise ValueError(f"map_file: {exc}") from None
+        self.navigator = Navigator(self.robot, self.nav_cfg, prior=grid)
+        self.controller = self.navigator.controller
         self.bag = None
         if self.bag_path:
             from ddmpc.adapters.bag import BagWriter
@@ -205,17 +226,10 @@ class ControllerCore:
         self._nav2_interfaces()
         self.state: np.ndarray | None = None
         self.odom_v_mps = 0.0
-        self.pending_goal: np.ndarray | None = None
         self.last_odom_ns: int | None = None
-        self.goal: np.ndarray | None = None          # the planned goal (for re-planning)
-        self.perceiver = None
-        self.selector = None
-        self._refreshed_xy: np.ndarray | None = None
-        self._pose_lost_since_ns: int | None = None
-        if self.grid is not None:
-            self._start_sensing(self.grid, self.grid)
-        self.get_logger().info(f"ddmpc controller: {self.controller.name} on {self.robot.name}, N={horizon}, "
-                               f"dt={self.dt_s} s, frame '{self.frame_id}', pose from {self.pose_source}")
+        self.get_logger().info(f"ddmpc controller: {self.controller.name} on {self.robot.name}, "
+                               f"N={self.nav_cfg.horizon}, dt={self.dt_s} s, hacks {'+'.join(self.nav_cfg.hacks) or 'none'}, "
+                               f"sensing {self.nav_cfg.sensing.mode}, frame '{self.frame_id}', pose from {self.pose_source}")
 
     def _listen_to_tf(self) -> None:
         """``/tf`` and ``/tf_static`` into a transform graph (needs tf2_msgs)."""
@@ -261,8 +275,8 @@ class ControllerCore:
         if self.timer is not None:
             self.destroy_timer(self.timer)
             self.timer = None
-        if getattr(self, "follower", None) is not None:
-            self.follower.cancel()
+        if getattr(self, "navigator", None) is not None:
+            self.navigator.cancel()
         if getattr(self, "pub_cmd", None) is not None:
             self._send_stop()
 
@@ -280,7 +294,7 @@ class ControllerCore:
         if self.bag is not None:
             self.bag.close()
             self.bag = None
-        self.controller = self.follower = self.perceiver = self.selector = None
+        self.controller = self.navigator = None
 
     # --- inputs ------------------------------------------------------------------------
     def _frame_ok(self, frame: str, what: str) -> bool:
@@ -290,46 +304,6 @@ class ControllerCore:
             return False
         return True
 
-    # --- sensing -------------------------------------------------------------------------
-    def _start_sensing(self, geometry, prior) -> None:
-        """A live map on ``geometry``'s cells seeded with ``prior`` (or empty), the perceiver
-        that keeps it, and the selector that hands its obstacles to the controller."""
-        from ddmpc.navigation import ObstacleSelector, Perceiver, SensingConfig
-        from ddmpc.perception import LogOddsMap
-
-        cfg = self.nav_cfg
-        live = LogOddsMap.like(geometry, prior)
-        reach = self.robot.max_wheel_speed_mps * cfg.horizon * cfg.dt_s + self.footprint.bounding_radius_m + 0.5
-        if self.avoid and hasattr(self.controller, "set_obstacles"):
-            limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
-            self.selector = ObstacleSelector(np.zeros((0, 3)), self.footprint, cfg.safety_margin_m, reach, limit)
-        self.perceiver = Perceiver(SensingConfig(mode="lidar", replan_interval_s=self.replan_interval_s), live,
-                                   self._replan, self.selector, np.zeros((0, 3)),
-                                   inflate_m=self.footprint.inscribed_radius_m + cfg.inflation_margin_m,
-                                   reach_m=reach)
-        self._refreshed_xy = None
-
-    @property
-    def _free_start_m(self) -> float:
-        return self.footprint.bounding_radius_m + self.nav_cfg.inflation_margin_m
-
-    def _planning_grid(self):
-        return self.perceiver.live.planning_grid() if self.perceiver is not None else self.grid
-
-    def _replan(self, pose):
-        """A route from ``pose`` to the goal on the live map, or None (the perceiver counts it)."""
-        from ddmpc.navigation import plan_route
-        from ddmpc.planning import PlanningError
-
-        if self.goal is None or self.grid is None:
-            return None
-        try:
-            return plan_route(self._planning_grid(), pose[:2], self.goal[:2], self.robot, self.nav_cfg,
-                              free_start_m=self._free_start_m)
-        except PlanningError as exc:
-            self.get_logger().warning(f"re-plan failed: {exc}", throttle_duration_sec=2.0)
-            return None
-
     def _on_map(self, msg: OccupancyGridMsg) -> None:
         try:
             grid = grid_from_msg(msg, self.map_unknown_occupied)
@@ -338,8 +312,7 @@ class ControllerCore:
             return
         if not self._frame_ok(msg.header.frame_id, "map"):
             return
-        self.grid = grid
-        self._start_sensing(grid, grid)        # a new map replaces what was seen
+        self.navigator.observe_map(grid)        # a new map replaces what was seen
         self.get_logger().info(f"map: {grid.shape[0]}x{grid.shape[1]} cells of {grid.cell_size_m:g} m")
 
     def _on_scan(self, msg: LaserScan) -> None:
@@ -354,16 +327,7 @@ class ControllerCore:
         except ValueError as exc:
             self.get_logger().warning(f"ignoring {exc}", throttle_duration_sec=2.0)
             return
-        if self.perceiver is None:
-            # no map: a square round the first pose (the robot stays clear of what it sees)
-            from ddmpc.planning import OccupancyGrid
-
-            cell = self.nav_cfg.sensing.map_resolution_m
-            n = int(math.ceil(self.local_map_m / cell))
-            self._start_sensing(OccupancyGrid(np.zeros((n, n), dtype=bool), cell,
-                                              self.state[:2] - 0.5 * n * cell), None)
-        self.perceiver.observe(scan, self.state)
-        self._refreshed_xy = self.state[:2].copy()
+        self.navigator.observe_scan(scan, self.state, self.get_clock().now().nanoseconds * 1e-9)
 
     def _on_odom(self, msg: Odometry) -> None:
         state = pose_from_odometry(msg)
@@ -377,8 +341,6 @@ class ControllerCore:
             return
         self.state = state
         self.last_odom_ns = self.get_clock().now().nanoseconds
-        if self.pending_goal is not None:
-            self._accept_goal(self.pending_goal)
 
     def _pose(self, now_ns: int) -> tuple[np.ndarray | None, str]:
         """The robot's pose now, or ``(None, why not)``: odometry older than ``odom_timeout_s``,
@@ -388,8 +350,6 @@ class ControllerCore:
             if pose is not None:
                 self.state = pose
                 self.last_odom_ns = now_ns
-                if self.pending_goal is not None:
-                    self._accept_goal(self.pending_goal)
             return pose, problem
         if self.last_odom_ns is None or (now_ns - self.last_odom_ns) * 1e-9 > self.odom_timeout_s:
             return None, "odometry is stale"
@@ -398,17 +358,7 @@ class ControllerCore:
     def follow(self, poses: np.ndarray) -> None:
         """Follow ``poses`` ``(n, 3)`` from outside (a ``plan`` message, a FollowPath goal): a
         path, or a single pose as a goal to drive to. Raises ValueError naming what is wrong."""
-        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        if len(poses) > MAX_PLAN_POSES:
-            raise ValueError(f"plan: at most {MAX_PLAN_POSES} poses, got {len(poses)}")
-        if len(poses) == 0 or not np.all(np.isfinite(poses)):
-            raise ValueError("plan: needs at least one pose, all finite")
-        if len(poses) == 1:
-            self.follower.set_goal(poses[0])
-        else:
-            self.follower.set_plan(poses)
-        self.pending_goal = None
-        self.goal = None                     # a plan from outside is not re-planned here
+        self.navigator.set_plan(np.asarray(poses, dtype=float).reshape(-1, 3))    # raises ValueError, named
         self._record_plan()
 
     def zero_command(self) -> None:
@@ -424,6 +374,7 @@ class ControllerCore:
             self.speed_limit_mps = None
         else:
             self.speed_limit_mps = limit / 100.0 * self.robot.max_linear_speed_mps if msg.percentage else limit
+        self.navigator.set_speed_limit(self.speed_limit_mps)
         self.get_logger().info(f"speed limit: {self.speed_limit_mps or 'none'}")
 
     def _on_plan(self, msg: Path) -> None:
@@ -438,7 +389,7 @@ class ControllerCore:
             self.get_logger().warning(f"ignoring {exc}")
             return
         self._end_action_goal("replaced by a plan on the plan topic")
-        self.get_logger().info(f"new plan: {len(msg.poses)} poses, {self.follower.mode.path.length_m:.2f} m")
+        self.get_logger().info(f"new plan: {len(msg.poses)} poses, {self.navigator.tracking.path.length_m:.2f} m")
 
     def _on_goal(self, msg: PoseStamped) -> None:
         if not self._frame_ok(msg.header.frame_id, "goal"):
@@ -448,13 +399,6 @@ class ControllerCore:
         if not np.all(np.isfinite(goal)):
             self.get_logger().warning("ignoring goal with NaN/inf")
             return
-        if self.grid is not None and self.state is None:
-            # The plan starts at the robot: without a pose it cannot be made, and driving
-            # straight at the goal could cross a wall. Keep the goal until odometry arrives.
-            self.pending_goal = goal
-            self.follower.cancel()
-            self.get_logger().warning("goal kept until the first odometry: it is planned from the robot's pose")
-            return
         self._accept_goal(goal)
 
     def _end_action_goal(self, why: str) -> None:
@@ -462,31 +406,26 @@ class ControllerCore:
             self.follow_path.finish("abort", 0, why)
 
     def _accept_goal(self, goal: np.ndarray) -> None:
-        self._end_action_goal("replaced by a goal on the goal_pose topic")
-        self.pending_goal = None
-        self.goal = None
-        if self.grid is not None:
-            from ddmpc.navigation import plan_route
-            from ddmpc.planning import PlanningError
+        """Plan to ``goal`` (before the first pose the navigator keeps it: the plan starts at the
+        robot, and driving straight at the goal could cross a wall)."""
+        from ddmpc.planning import PlanningError
 
-            try:
-                # the robot may stand within the inflation of what it sees (a wall beside it): it may leave
-                plan = plan_route(self._planning_grid(), self.state[:2], goal[:2], self.robot, self.nav_cfg,
-                                  free_start_m=self._free_start_m)
-            except PlanningError as exc:
-                self.get_logger().error(f"goal rejected: {exc}")
-                return
-            self.goal = goal
-            self.follower.set_plan(plan.path, plan.speed_mps)
-            self._record_plan()
-        else:
-            self.follower.set_goal(goal)
+        self._end_action_goal("replaced by a goal on the goal_pose topic")
+        try:
+            self.navigator.set_goal(goal)
+        except (PlanningError, ValueError) as exc:
+            self.get_logger().error(f"goal rejected: {exc}")
+            return
+        if self.navigator.pending:
+            self.get_logger().warning("goal kept until the first odometry: it is planned from the robot's pose")
+        self._record_plan()
         self.get_logger().info(f"new goal: ({goal[0]:.2f}, {goal[1]:.2f}, {goal[2]:.2f})")
 
     def _record_plan(self) -> None:
         """The plan being followed, to the bag's ``/plan``."""
-        if self.bag is not None and self.follower.mode is not None and self.follower.mode.path is not None:
-            path = self.follower.mode.path
+        mode = self.navigator.tracking
+        if self.bag is not None and mode is not None and mode.path is not None:
+            path = mode.path
             self.bag.path(self.get_clock().now().nanoseconds * 1e-9,
                           np.column_stack([path.xy_m, path.theta_rad]), "/plan")
 
@@ -500,17 +439,15 @@ class ControllerCore:
                 if problem:
                     return SetParametersResult(successful=False, reason=problem)
                 new[param.name] = values
-            elif param.name == "reference_speed_mps":
-                self.follower.speed_mps = float(param.value)        # for the next plan
-            elif param.name == "goal_position_tolerance_m":
-                self.follower.position_tolerance_m = float(param.value)
-            elif param.name == "goal_heading_tolerance_rad":
-                self.follower.heading_tolerance_rad = float(param.value)
+            elif param.name in _FOR_THE_NEXT_GOAL:          # for the next goal or plan
+                value = float(param.value)
+                self.navigator.cfg = dataclasses.replace(self.navigator.cfg, **{
+                    _FOR_THE_NEXT_GOAL[param.name]: (value or None) if param.name == "reference_speed_mps" else value})
             elif param.name == "odom_timeout_s":
                 self.odom_timeout_s = float(param.value)
         weights = MpcWeights(q=tuple(new["weights.q"]), r=tuple(new["weights.r"]), r_delta=tuple(new["weights.r_delta"]))
         if weights != self.weights:
-            self.controller.set_weights(weights)     # a runtime parameter: no rebuild
+            self.navigator.set_weights(weights)      # a runtime parameter: no rebuild
             self.weights = weights
             self.get_logger().info(f"weights now q={weights.q} r={weights.r} r_delta={weights.r_delta}")
         return SetParametersResult(successful=True)
@@ -530,70 +467,55 @@ class ControllerCore:
                            "weights.r_delta": sw.r_delta[0].tolist()})
         if hasattr(self.controller, "build_count"):
             values["solver_builds"] = self.controller.build_count
-        if self.perceiver is not None:
-            pc = self.perceiver
+        pc, selector = self.navigator.perceiver, self.navigator.selector
+        if pc is not None:
             values.update(replans=pc.replans, replan_failures=pc.replan_failures, scans=len(pc.scan_times_s),
                           closest_scan_m=f"{pc.closest_m:.3f}" if math.isfinite(pc.closest_m) else "inf",
-                          map_obstacles=len(self.selector.circles) if self.selector is not None else 0)
+                          map_obstacles=len(selector.circles) if selector is not None else 0)
         msg.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         self.pub_status.publish(msg)
 
     def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
-        state, problem = self._pose(now)
+        self.tick_at(self.get_clock().now().nanoseconds)
+
+    def tick_at(self, now_ns: int) -> None:
+        """One control tick at ``now_ns``: the pose, the navigator's command, what it published."""
+        state, problem = self._pose(now_ns)
         if state is None:
             self._publish(0.0, 0.0)
-            if self.follower.mode is not None or self.last_odom_ns is not None:
+            if self.navigator.tracking is not None or self.last_odom_ns is not None:
                 self.get_logger().warning(f"{problem}: stopping", throttle_duration_sec=2.0)
             self._status(DiagnosticStatus.WARN, "stale odometry" if self.pose_source == "odom" else "stale transform",
                          reason=problem)
             if self.follow_path is not None:
                 self.follow_path.tick(None, 0.0, pose_problem=problem)
             return
-        if self.perceiver is not None:
-            self._sense_tick(now * 1e-9, state)
-        was_reached = self.follower.goal_reached
-        v, omega, record, window = self.follower.compute_velocity_commands(state)
-        if self.speed_limit_mps is not None and abs(v) > self.speed_limit_mps:
-            scale = self.speed_limit_mps / abs(v)         # the same curvature, slower
-            v, omega = v * scale, omega * scale
-        self._publish(v, omega)
+        command, nav = self.navigator.compute_velocity_commands(state, (self.odom_v_mps, 0.0), now_ns * 1e-9)
+        if nav.event:
+            log = self.get_logger().error if nav.event.startswith("goal rejected") else self.get_logger().info
+            log(nav.event)
+        if nav.replanned is not None:
+            self._record_plan()
+        self._publish(command.v_mps, command.omega_radps)
+        record = nav.step
         if self.follow_path is not None:
-            self.follow_path.tick(state, v, fallback=record is not None and record.status.is_fallback)
+            self.follow_path.tick(state, command.v_mps, fallback=record is not None and record.status.is_fallback)
         if record is None:
-            if self.follower.goal_reached and not was_reached:
-                self.get_logger().info("goal reached")
-            self._status(DiagnosticStatus.OK, "goal reached" if self.follower.goal_reached else "idle")
+            self._status(DiagnosticStatus.OK, "goal reached" if nav.state == "arrived" else "idle")
             return
         stamp = self.get_clock().now().to_msg()
         if record.predicted is not None:
             self.pub_pred.publish(array_to_path(record.predicted, self.frame_id, stamp))
-        self.pub_ref.publish(array_to_path(window.states, self.frame_id, stamp))
+        self.pub_ref.publish(array_to_path(nav.window.states, self.frame_id, stamp))
         if self.bag is not None:
-            t = now * 1e-9
-            self.bag.odometry(t, state, v, omega)
+            t = now_ns * 1e-9
+            self.bag.odometry(t, state, command.v_mps, command.omega_radps)
             self.bag.tf(t, state)
             if record.predicted is not None:
                 self.bag.path(t, record.predicted, "/ddmpc/predicted_path")
         level = DiagnosticStatus.OK if not record.status.is_fallback else DiagnosticStatus.WARN
         self._status(level, record.status.name, solve_time_ms=f"{record.solve_time_s * 1e3:.3f}",
                      fallback_reason=record.message)
-
-    def _sense_tick(self, t_s: float, state: np.ndarray) -> None:
-        """Before the controller: re-plan a blocked route, and keep the obstacles near the
-        robot (after each scan, or every 0.25 m driven when no scans come: a map alone)."""
-        if self.follower.mode is not None and self.goal is not None and not self.follower.goal_reached:
-            plan = self.perceiver.step(t_s, state, self.follower.mode)
-            if plan is not None:
-                self.follower.set_plan(plan.path, plan.speed_mps, restart=False)
-                self._record_plan()
-                self.get_logger().info(f"re-planned round a newly seen obstacle: {plan.path.length_m:.2f} m")
-        if self.selector is None:
-            return
-        if self._refreshed_xy is None or np.hypot(*(state[:2] - self._refreshed_xy)) > 0.25:
-            self.perceiver.refresh_obstacles(state[:2])
-            self._refreshed_xy = state[:2].copy()
-        self.selector(t_s, state, None, self.controller)
 
     def _send_stop(self) -> None:
         """A zero command, a few times over 0.2 s, so that it reaches subscribers on other

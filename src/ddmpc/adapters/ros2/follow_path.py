@@ -155,7 +155,7 @@ class FollowPathServer:
         if not self.active:
             return
         codes = self.FollowPath.Result
-        goal, follower, t = self.goal, self.node.follower, _now_s()
+        goal, follower, t = self.goal, self.node.navigator, _now_s()
         if goal.handle.is_cancel_requested:
             follower.cancel()
             self.node.zero_command()
@@ -182,7 +182,7 @@ class FollowPathServer:
                         f"{self.progress.time_allowance_s:g} s")
             return
         feedback = self.FollowPath.Feedback()
-        mode = follower.mode
+        mode = follower.tracking
         if mode is not None and getattr(mode, "path", None) is not None:
             remaining = max(0.0, mode.path.length_m - mode.progress_m)
         else:

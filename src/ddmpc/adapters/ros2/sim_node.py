@@ -37,7 +37,7 @@ from sensor_msgs.msg import LaserScan
 from ddmpc.adapters.ros2.messages import odometry_msg, scan_msg
 from ddmpc.adapters.ros2.params import declare, declare_robot
 from ddmpc.adapters.ros2.runtime import run_node
-from ddmpc.adapters.ros2.tf import transforms_msg   # tf2_msgs is imported only when it is called
+from ddmpc.adapters.ros2.tf import transforms_msg  # tf2_msgs is imported only when it is called
 from ddmpc.model import twist_to_wheels, wheels_to_twist
 from ddmpc.perception import LASER_PRESETS, LaserWorld, laser_from_options
 from ddmpc.sim import PLANT_MODELS, PlantConfig, make_plant
