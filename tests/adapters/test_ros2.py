@@ -114,7 +114,7 @@ def test_goal_is_reached_and_the_robot_stops(graph, tmp_path):
     start, probe = graph
     start("ddmpc.adapters.ros2.sim_node")
     bag = tmp_path / "controller.mcap"
-    controller = start("ddmpc.adapters.ros2.controller_node", f"bag_path:={bag}")
+    controller = start("ddmpc.adapters.ros2.controller_node", f"bag_path:={bag}", "goal_position_tolerance_m:=0.02")
     probe.wait_for_graph()
     goal = (0.6, 0.3, 1.0)
     _send_goal(probe, *goal)

@@ -266,8 +266,9 @@ class Navigator:
             return Command.zero(), NavRecord("idle", event=event)
         if self._arrived or self.tracking.finished(stamp_s, pose):
             if self._arrived or not self._docking_due():
+                news = "" if self._arrived else "goal reached"
                 self._arrived = True
-                return Command.zero(), NavRecord("arrived", event=event or "goal reached")
+                return Command.zero(), NavRecord("arrived", event=event or news)
             # the route's end is reached and the goal has a heading: dock onto the pose
             self._follow(self._point_tracking(self.goal), restart=False)
         t0 = time.perf_counter()
