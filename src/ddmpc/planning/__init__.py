@@ -10,10 +10,10 @@ from ddmpc.planning.grid import (
                                  from_ascii,
                                  from_png,
                                  load_barn,
-                                 load_map,
                                  random_grid,
                                  square_distances,
 )
+from ddmpc.planning.mapfile import load_map
 from ddmpc.planning.search import PlanningError, astar, line_of_sight, shortcut
 from ddmpc.planning.waypoints import (
                                  corners,

@@ -358,38 +358,3 @@ def random_grid(n: int, k: int, seed: int, start=(0, 0), goal=None, connectivity
         except PlanningError:
             continue
     raise MapError(f"map: no connected {n}x{n} grid with {k} obstacles found in {max_tries} draws")
-
-
-def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_occupied: bool = True,
-             option: str = "--map"):
-    """Load ``path`` by its extension: ``.txt``/``.map`` ASCII, ``.png`` image, ``.npy`` array,
-    ``.yaml``/``.yml`` ROS map_server map (its own resolution; ``unknown_occupied`` says what
-    its unknown cells are), ``.json`` BARN file (needs ``world``; returns a :class:`BarnWorld`).
-    Errors name ``option`` (the command-line option that gave the file) and the file's fields
-    under its name: ``map.image`` for ``--map``, ``prior-map.image`` for ``--prior-map``."""
-    p = Path(path)
-    if not p.exists():
-        raise MapError(f"{option}: no such file {str(p)!r}")
-    suffix = p.suffix.lower()
-    try:
-        if suffix == ".json":
-            return load_barn(p, 0 if world is None else world)
-        if suffix in (".yaml", ".yml"):
-            from ddmpc.planning.mapfile import load_map_yaml
-
-            return load_map_yaml(p, unknown_occupied)
-        if suffix == ".png":
-            return from_png(p, cell_size_m)
-        if suffix == ".npy":
-            # memory-mapped: a header claiming a huge shape is refused before anything is read
-            return from_array(np.load(p, allow_pickle=False, mmap_mode="r"), cell_size_m)
-        if p.stat().st_size > MAX_MAP_CELLS:
-            raise MapError(f"{option}: {str(p)!r} is larger than an ASCII map of {MAX_MAP_CELLS} cells")
-        return from_ascii(p.read_text(encoding="utf-8"), cell_size_m)
-    except MapError as exc:
-        msg = str(exc)
-        if msg.startswith("map"):      # a field of the file: named under the option's name
-            raise MapError(option.lstrip("-") + msg[len("map"):]) from None
-        raise
-    except (UnicodeDecodeError, ValueError, OSError, EOFError, SyntaxError) as exc:
-        raise MapError(f"{option}: cannot read {str(p)!r} as a {suffix or 'text'} map ({type(exc).__name__})") from None

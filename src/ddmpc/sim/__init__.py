@@ -1,6 +1,7 @@
 """Closed-loop simulation."""
 
 from ddmpc.sim.closed_loop import ClosedLoop, RunResult
-from ddmpc.sim.plant import PLANT_MODELS, KinematicPlant, Plant, PlantConfig, make_plant
+from ddmpc.sim.plant import PLANT_MODELS, KinematicPlant, Plant, PlantConfig
+from ddmpc.sim.plants import make_plant
 
 __all__ = ["ClosedLoop", "RunResult", "PLANT_MODELS", "KinematicPlant", "Plant", "PlantConfig", "make_plant"]

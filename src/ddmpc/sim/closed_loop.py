@@ -22,7 +22,8 @@ import numpy as np
 from ddmpc.control.base import Controller, SolveStatus, StepRecord
 from ddmpc.model import RobotParams, rollout, wheels_to_twist, wrap_angle
 from ddmpc.reference import PathTable, TrackingMode
-from ddmpc.sim.plant import PlantConfig, make_plant
+from ddmpc.sim.plant import PlantConfig
+from ddmpc.sim.plants import make_plant
 
 __all__ = ["ClosedLoop", "RunResult", "MAX_PREDICTED_POSES"]
 

@@ -18,7 +18,7 @@ import numpy as np
 from ddmpc.model import RobotParams, wrap_angle
 from ddmpc.sim.kernels import advance_unicycle
 
-__all__ = ["PlantConfig", "Plant", "KinematicPlant", "make_plant", "PLANT_MODELS"]
+__all__ = ["PlantConfig", "Plant", "KinematicPlant", "PLANT_MODELS"]
 
 PLANT_MODELS = ("kinematic", "mujoco")
 
@@ -212,19 +212,3 @@ class KinematicPlant(Plant):
         self._state = state
         self.substep_states = path
         return wheels
-
-
-def make_plant(robot: RobotParams, config: PlantConfig, dt_s: float, world=None,
-               laser_mount_m=(0.0, 0.0)) -> Plant:
-    """The plant named by ``config.model``. ``world`` (a :class:`~ddmpc.perception.LaserWorld`)
-    becomes solid geometry in the physics plant, with a laser site at ``laser_mount_m``; the
-    kinematic plant passes through obstacles (its collisions are the loop's footprint check)."""
-    if config.model == "mujoco":
-        try:
-            import mujoco  # noqa: F401
-        except ImportError:
-            raise ValueError("plant.model: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')") from None
-        from ddmpc.sim.mujoco_plant import MujocoPlant
-
-        return MujocoPlant(robot, config, dt_s, world=world, laser_mount_m=laser_mount_m)
-    return KinematicPlant(robot, config, dt_s)
