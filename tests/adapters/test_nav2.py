@@ -266,6 +266,9 @@ def test_a_goal_in_map_is_reached_while_map_to_odom_shifts(graph):  # noqa: F811
 
     probe.create_timer(0.1, correction)
     probe.spin_until(lambda: len(probe.odom) > 5, 30, "the sim")
+    # a goal before the controller's first pose through TF is aborted after failure_tolerance_s
+    # (as Nav2's is): wait for it, as a bring-up waits for its transforms
+    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "idle", 30, "the controller's first pose")
     nav2 = Nav2Client(probe)
     nav2.wait_for_server()
     goal = (1.2, 0.4)

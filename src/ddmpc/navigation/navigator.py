@@ -176,6 +176,8 @@ class Navigator:
         if len(pts) == 0 or not np.all(np.isfinite(pts)):
             raise ValueError("plan: needs at least one pose, all finite")
         self._clear_goal()
+        if self.adaptive is not None:
+            self.controller.set_weights(self.cfg.weights)      # the hack's weights are for our routes
         if len(pts) == 1:
             goal = pts[0] if pts.shape[1] >= 3 else np.array([pts[0, 0], pts[0, 1], 0.0])
             self._follow(self._point_tracking(goal[:3]))
@@ -287,7 +289,10 @@ class Navigator:
         t1 = time.perf_counter()
         window = self.tracking.window(stamp_s, pose, self.controller.horizon, self.controller.dt_s)
         t2 = time.perf_counter()
-        if self.adaptive is not None:
+        if self.adaptive is not None and self.goal is not None:
+            # our own route only: its sparse straights are what the heading weight is raised for; on
+            # a plan from outside (dense, Nav2's) it held the robot's course against a 0.3 m
+            # correction of map -> odom until the progress checker aborted the goal
             self.adaptive(stamp_s, pose, window, self.controller)
         if self.selector is not None:
             self.selector(stamp_s, pose, window, self.controller)
