@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -29,6 +28,7 @@ def live_run(barn_file: Path, world: int, timeout_s: float = 60.0) -> dict:
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry
 
+    from ddmpc.adapters.ros2.runtime import end_process
     from ddmpc.planning import load_barn
 
     b = load_barn(barn_file, world)
@@ -84,12 +84,7 @@ def live_run(barn_file: Path, world: int, timeout_s: float = 60.0) -> dict:
         node.destroy_node()
         rclpy.shutdown(context=context)
         for p in procs:
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
+            end_process(p)
     return out
 
 

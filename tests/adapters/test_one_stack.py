@@ -21,9 +21,9 @@ from ddmpc.adapters.ros2.messages import (  # noqa: E402
 )
 from ddmpc.model import preset  # noqa: E402
 from ddmpc.navigation import Navigator, navigate  # noqa: E402
-from ddmpc.navigation.tasks import barn_run, task_config  # noqa: E402
 from ddmpc.navigation.config import parse_hacks  # noqa: E402
 from ddmpc.navigation.sensing import SensingConfig  # noqa: E402
+from ddmpc.navigation.tasks import barn_run, task_config  # noqa: E402
 from ddmpc.perception import LASER_PRESETS  # noqa: E402
 from ddmpc.planning import load_barn, load_map  # noqa: E402
 from tests.conftest import BARN_FILE, EXAMPLES  # noqa: E402

@@ -23,6 +23,7 @@ from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
+from ddmpc.adapters.ros2.runtime import end_process  # noqa: E402
 from ddmpc.metrics import cross_track_errors_m  # noqa: E402
 
 # a hung graph fails in two minutes, not at CI's limit
@@ -60,13 +61,7 @@ def graph(tmp_path, monkeypatch):
         probe.destroy_node()
         rclpy.shutdown(context=context)
         for proc, log in procs:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait(timeout=10)
+            end_process(proc)
             log.close()
 
 

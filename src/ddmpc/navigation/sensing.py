@@ -161,7 +161,8 @@ class Perceiver:
         """Snapshot ``k``: ``(time_s, occupied, known)``, the bool planes of the live map then."""
         t, occ, known, shape = self.map_snapshots[k]     # the map may have grown since
         n = int(np.prod(shape))
-        return t, np.unpackbits(occ, count=n).reshape(shape).astype(bool), np.unpackbits(known, count=n).reshape(shape).astype(bool)
+        unpack = lambda bits: np.unpackbits(bits, count=n).reshape(shape).astype(bool)  # noqa: E731
+        return t, unpack(occ), unpack(known)
 
     def refresh_obstacles(self, xy) -> None:
         """The controller's obstacles: what the map knows within reach. Done after each scan

@@ -43,7 +43,8 @@ def barn_config(sensing: str | SensingConfig = "none", plant: str | PlantConfig 
                     inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
                     goal_tolerance_m=goal_tolerance_m, arrival_radius_m=goal_tolerance_m,
                     sensing=sensing if isinstance(sensing, SensingConfig)
-                    else SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]), plant=plant if isinstance(plant, PlantConfig) else PlantConfig(model=plant))
+                    else SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]),
+                    plant=plant if isinstance(plant, PlantConfig) else PlantConfig(model=plant))
     cfg = dataclasses.replace(cfg, **overrides) if overrides else cfg
     return for_physics(cfg, robot) if calibrated else cfg
 

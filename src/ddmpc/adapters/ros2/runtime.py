@@ -54,3 +54,18 @@ def run_node(factory, program: str, argv=None) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return code
+
+
+def end_process(proc, timeout_s: float = 10.0) -> int:
+    """End a node started as a subprocess by its own handle: SIGINT (the node publishes its
+    zero command and exits 0), then a kill if it has not gone within ``timeout_s``. Returns its
+    exit status."""
+    import subprocess
+
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    return proc.wait(timeout=timeout_s)
