@@ -129,16 +129,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
 
     fp.clearance(start_pose, grid)     # loads the compiled check now, not in the first tick
-    clock_plan = plan
-    if not cfg.time_limit_s and sensing:
-        # the run's clock is the evaluation's, not the robot's knowledge: size it by the route on
-        # the true map (a straight line through an unknown world would give too little time)
-        try:
-            clock_plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
-        except PlanningError:
-            pass
-    limit = cfg.time_limit_s or (3.0 * clock_plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps)
-                                 + 20.0)
+    limit = cfg.time_limit_s or _default_time_limit_s(grid, start_pose, goal_xy, robot, cfg, plan)
     loop = ClosedLoop(robot, nav.controller, nav.tracking, start_pose, limit, cfg.plant, collision=collided,
                       world=world if physics else None, laser_mount_m=cfg.sensing.laser.mount_m, policy=robot_side)
     robot_side.bind(loop)
@@ -147,18 +138,33 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
                         "loop": loop})
     run = loop.run(seed=seed, on_step=observer.step if observer is not None else None)
     metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
-    metrics["plan_time_ms"] = plan_time * 1e3
-    metrics.update(_stack_metrics(nav, cfg, prior is not None))
     metrics["added_obstacles"] = int(len(extra))
-    metrics["plant"] = cfg.plant.model
-    metrics["simulated_s"] = run.steps * run.dt_s
-    metrics["plant_time_total_s"] = float(np.sum(run.plant_time_s))
-    metrics["scan_time_total_s"] = float(np.sum(nav.perceiver.scan_times_s)) if nav.perceiver is not None else 0.0
-    if physics:
-        first = loop.plant.contacts[0] if loop.plant.contacts else None
-        metrics["contact"] = None if first is None else {"time_s": first.time_s, "x_m": first.x_m, "y_m": first.y_m,
-                                                         "obstacle": first.obstacle}
+    metrics.update(_stack_metrics(nav, cfg, prior is not None), plan_time_ms=plan_time * 1e3, **_sim_metrics(run, loop, nav))
     return NavResult(run, plan, metrics, nav.controller, list(nav.plans), nav.perceiver, extra, nav, robot_side.inputs)
+
+
+def _default_time_limit_s(grid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig, plan: NavPlan) -> float:
+    """Three times the route at cruise speed, and 20 s. The run's clock is the evaluation's, not
+    the robot's knowledge: with the laser it is sized by the route on the true map (a straight
+    line through an unknown world would give too little time)."""
+    if cfg.sensing.enabled:
+        try:
+            plan = plan_route(grid, start_pose[:2], goal_xy, robot, cfg)
+        except PlanningError:
+            pass
+    return 3.0 * plan.path.length_m / (cfg.cruise_fraction * robot.max_wheel_speed_mps) + 20.0
+
+
+def _sim_metrics(run: RunResult, loop: ClosedLoop, nav: Navigator) -> dict:
+    """What the simulation itself cost and saw: its plant, its laser, the first physics contact."""
+    m = {"plant": nav.cfg.plant.model, "simulated_s": run.steps * run.dt_s,
+         "plant_time_total_s": float(np.sum(run.plant_time_s)),
+         "scan_time_total_s": float(np.sum(nav.perceiver.scan_times_s)) if nav.perceiver is not None else 0.0}
+    if nav.cfg.plant.model == "mujoco":
+        first = loop.plant.contacts[0] if loop.plant.contacts else None
+        m["contact"] = None if first is None else {"time_s": first.time_s, "x_m": first.x_m, "y_m": first.y_m,
+                                                   "obstacle": first.obstacle}
+    return m
 
 
 def _stack_metrics(nav: Navigator, cfg: NavConfig, prior_map: bool) -> dict:
