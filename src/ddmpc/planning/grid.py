@@ -51,6 +51,7 @@ class OccupancyGrid:
             raise MapError(f"map.cell_size_m: must be > 0, got {self.cell_size_m!r}")
         self.origin_m = np.asarray(self.origin_m, dtype=float)
         self._clearance: np.ndarray | None = None
+        self._squares = None      # (occupied cells, their KD-tree or None): built once, by clearance_at
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -109,10 +110,15 @@ class OccupancyGrid:
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
         x0, x1, y0, y1 = self.extent_m
         best = np.minimum.reduce([xy[:, 0] - x0, x1 - xy[:, 0], xy[:, 1] - y0, y1 - xy[:, 1]])
-        occ = np.argwhere(self.occupied)
+        if self._squares is None:
+            # the occupied cells and their KD-tree, once per grid: a route's corner search asks
+            # about a hundred times, and the tree cost 80 % of a re-plan on a BARN map
+            occ = np.argwhere(self.occupied)
+            self._squares = (occ, _square_tree(occ, self.origin_m, self.cell_size_m) if len(occ) else None)
+        occ, tree = self._squares
         if len(occ):
             # (as before: with occupied cells the border is not counted; see the closing note)
-            best = square_distances(xy, occ, self.origin_m, self.cell_size_m)
+            best = square_distances(xy, occ, self.origin_m, self.cell_size_m, tree=tree)
         if self.circles is not None and len(self.circles):
             c = self.circles
             d = np.hypot(xy[:, None, 0] - c[None, :, 0], xy[:, None, 1] - c[None, :, 1]) - c[None, :, 2]
@@ -134,12 +140,20 @@ class OccupancyGrid:
         return (x0, x0 + self.shape[0] * self.cell_size_m, y0, y0 + self.shape[1] * self.cell_size_m)
 
 
-def square_distances(xy: np.ndarray, cells: np.ndarray, origin_m, cell_size_m: float) -> np.ndarray:
+def _square_tree(cells: np.ndarray, origin_m, cell_size_m: float):
+    """The KD-tree of the squares' centres that :func:`square_distances` searches."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(np.asarray(origin_m) + (cells + 0.5) * cell_size_m)
+
+
+def square_distances(xy: np.ndarray, cells: np.ndarray, origin_m, cell_size_m: float, tree=None) -> np.ndarray:
     """Exact distance (m) from each point ``xy`` ``(n, 2)`` to the nearest of the square
     ``cells`` ``(k, 2)`` (indices of a grid with ``origin_m`` and ``cell_size_m``; 0 inside).
     The nearest square is within (distance to the nearest square's centre) + half a diagonal of
     the point's nearest centre, so only squares whose centres lie within that radius plus
-    another half diagonal are measured (found with a KD-tree); small problems measure all."""
+    another half diagonal are measured (found with a KD-tree, ``tree`` if given: from
+    :func:`_square_tree` of the same cells); small problems measure all."""
     lo_all = np.asarray(origin_m) + cells * cell_size_m
     half_diag = 0.5 * math.sqrt(2.0) * cell_size_m
 
@@ -149,9 +163,8 @@ def square_distances(xy: np.ndarray, cells: np.ndarray, origin_m, cell_size_m: f
 
     if len(xy) * len(cells) <= 250_000:
         return to_squares(xy[:, None, :], lo_all[None]).min(axis=1)
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(lo_all + 0.5 * cell_size_m)
+    if tree is None:
+        tree = _square_tree(cells, origin_m, cell_size_m)
     r, _ = tree.query(xy)
     near = tree.query_ball_point(xy, r + 2.0 * half_diag + 1e-12)
     counts = np.fromiter((len(n) for n in near), dtype=int, count=len(near))
@@ -298,7 +311,7 @@ def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
             span = f"{min(map(int, worlds))}..{max(map(int, worlds))}"
         except ValueError:
             span = ", ".join(sorted(map(str, worlds))[:5])
-        raise MapError(f"--world: must be one of the file's worlds ({span}), got {world}")
+        raise MapError(f"map.world: must be one of the file's worlds ({span}), got {world}")
     w = worlds[str(world)]
     where = f"map.worlds.{world}"
     if not isinstance(w, dict):
