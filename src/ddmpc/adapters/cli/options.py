@@ -1,0 +1,153 @@
+"""The options every subcommand shares: argparse types with bounds, the live view, JSON output,
+and the names of the core's fields as the command line's options."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from ddmpc.config import ConfigError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports errors as one line and exit code 2."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        # an argument may hold a line break; the message stays one line
+        one_line = message.replace("\r", "\\r").replace("\n", "\\n")
+        sys.stderr.write(f"ddmpc: error: {one_line}\n")
+        raise SystemExit(2)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 1 <= value <= 1000:
+        raise argparse.ArgumentTypeError(f"must be in [1, 1000], got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def _float_in(lo: float, hi: float):
+    """A number in ``[lo, hi]``: every size a user can set has a bound."""
+    def parse(text: str) -> float:
+        value = _positive_float(text)
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in [{lo:g}, {hi:g}], got {text!r}")
+        return value
+
+    return parse
+
+
+def _int_in(lo: int, hi: int):
+    """An integer in ``[lo, hi]``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in [{lo}, {hi}], got {value}")
+        return value
+
+    return parse
+
+
+def _floats(count: int):
+    def parse(text: str) -> list[float]:
+        parts = text.split(",")
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {count} comma-separated numbers, got {text!r}") from None
+        if len(values) != count or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"must be {count} comma-separated finite numbers, got {text!r}")
+        return values
+
+    return parse
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _live_options(parser) -> None:
+    parser.add_argument("--foxglove", metavar="[HOST:]PORT", help="stream the run live to Foxglove (a WebSocket "
+                        "server, 127.0.0.1 unless HOST is given; needs the 'live' extra)")
+    parser.add_argument("--realtime", action="store_true", help="pace the run at wall-clock speed (to watch it)")
+
+
+def _live_view(args, dt_s: float, **kwargs):
+    """The live view the options ask for, or None."""
+    if args.realtime and not args.foxglove:
+        raise ConfigError("--realtime: needs --foxglove (there is nothing to watch otherwise)")
+    if not args.foxglove:
+        return None
+    try:
+        from ddmpc.adapters.live import LiveView, parse_address
+    except ImportError:
+        raise ConfigError("--foxglove: needs the 'live' extra (pip install 'ddmpc[live]')") from None
+    try:
+        parse_address(args.foxglove)
+    except ValueError as exc:                 # names the option already
+        raise ConfigError(str(exc)) from None
+    try:
+        return LiveView(args.foxglove, dt_s, realtime=args.realtime, **kwargs)
+    except (RuntimeError, OSError) as exc:    # e.g. the port in use
+        raise ConfigError(f"--foxglove: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+
+
+def _json_ready(obj):
+    """JSON has no NaN or inf: write them as null."""
+    if isinstance(obj, dict):
+        return {k: _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_ready(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _ensure_parent(path: str) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+
+
+def _write(path: str, text: str) -> None:
+    _ensure_parent(path)
+    Path(path).write_text(text + "\n", encoding="utf-8")
+
+
+def _check_scheduler(address: str | None) -> None:
+    if address and not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {address!r}")
+
+
+#: the navigation config's field paths and the options of ``navigate`` that set them
+_NAV_FLAGS = {"navigation.controller": "--controller", "navigation.hacks": "--hacks", "navigation.horizon": "--horizon",
+              "navigation.dt_s": "--dt", "navigation.time_limit_s": "--time-limit", "sensing.mode": "--sensing"}
+
+
+def _flag_error(exc: Exception) -> str:
+    """A core error, its field path (``navigation.horizon: ...``) named as the option that sets it."""
+    text = str(exc)
+    field, sep, rest = text.partition(": ")
+    return f"{_NAV_FLAGS[field]}: {rest}" if sep and field in _NAV_FLAGS else text
