@@ -28,9 +28,9 @@ def test_settings_reach_the_controller_and_are_bounded():
     assert apply_setting(base, "w3", 2.0).controller["weights"]["r_delta"] == [0.2, 0.2]    # 2 x R: sine has none
     assert apply_setting(base, "horizon", 35).controller["horizon"] == 35
     assert apply_setting(base, "dt", 0.05).dt_s == 0.05
-    with pytest.raises(ValueError, match="--values: horizon takes whole numbers"):
+    with pytest.raises(ValueError, match="^study.values: horizon takes whole numbers"):
         apply_setting(base, "horizon", 2.5)
-    with pytest.raises(ValueError, match="--values: w4 takes scale factors"):
+    with pytest.raises(ValueError, match="^study.values: w4 takes scale factors"):
         apply_setting(base, "w4", 1e9)
 
 

@@ -99,9 +99,9 @@ def test_noise_and_dropouts_are_seeded():
     assert 0.01 < np.std(a.ranges_m[ok] - exact.ranges_m[ok]) < 0.04
 
 
-@pytest.mark.parametrize("kwargs, field", [({"beams": 1}, "--lidar-beams"), ({"beams": 10**7}, "--lidar-beams"),
-                                           ({"range_m": 0.05}, "--lidar-range"), ({"fov_deg": 400}, "--lidar-fov"),
-                                           ({"rate_hz": 0.0}, "--lidar-rate"), ({"range_m": float("nan")}, "--lidar-range")])
+@pytest.mark.parametrize("kwargs, field", [({"beams": 1}, "laser.beams"), ({"beams": 10**7}, "laser.beams"),
+                                           ({"range_m": 0.05}, "laser.range_max_m"), ({"fov_deg": 400}, "laser.fov"),
+                                           ({"rate_hz": 0.0}, "laser.rate_hz"), ({"range_m": float("nan")}, "laser.range_max_m")])
 def test_laser_options_are_bounded_and_named(kwargs, field):
     with pytest.raises(ValueError, match=f"^{field}:"):
         laser_from_options("jackal", **kwargs)

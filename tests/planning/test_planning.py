@@ -168,7 +168,7 @@ def test_barn_loader():
     np.testing.assert_allclose(w.start_pose, [-2, 3, 1.57])
     np.testing.assert_allclose(w.goal_xy, [-2, 13])
     assert w.grid.occupied[w.grid.cell_of(w.grid.circles[0, :2])]
-    with pytest.raises(MapError, match="--world"):
+    with pytest.raises(MapError, match="^map.world: "):
         load_barn(BARN_FILE, 999)
 
 

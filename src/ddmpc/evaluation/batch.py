@@ -83,11 +83,11 @@ class BatchConfig:
 
     def __post_init__(self) -> None:
         if not 1 <= self.workers <= 256:
-            raise ValueError(f"--workers: must be in [1, 256], got {self.workers}")
+            raise ValueError(f"batch.workers: must be in [1, 256], got {self.workers}")
         if not 0.1 <= self.time_limit_s <= 86_400:
-            raise ValueError(f"--run-time-limit: must be in [0.1, 86400] s, got {self.time_limit_s:g}")
+            raise ValueError(f"batch.time_limit_s: must be in [0.1, 86400] s, got {self.time_limit_s:g}")
         if not 0 <= self.retries <= 20:
-            raise ValueError(f"--retries: must be in [0, 20], got {self.retries}")
+            raise ValueError(f"batch.retries: must be in [0, 20], got {self.retries}")
 
 
 @dataclass
@@ -122,7 +122,7 @@ class ResultStore:
         self.path = Path(path)
         self.kind = self.path.suffix.lower()
         if self.kind not in self.FORMATS:
-            raise ValueError(f"--out: must end in {', '.join(self.FORMATS)}, got {str(path)!r}")
+            raise ValueError(f"batch.out: must end in {', '.join(self.FORMATS)}, got {str(path)!r}")
         self._header: list[str] | None = None
 
     # --- reading --------------------------------------------------------------------------

@@ -34,7 +34,7 @@ def perturb(scenario: Scenario, set_name: str, seed: int) -> tuple[Scenario, dic
     """``scenario`` with the perturbations of ``set_name`` drawn from ``seed``; returns the new
     scenario and the drawn values (for the results table)."""
     if set_name not in PERTURBATION_SETS:
-        raise ValueError(f"--perturb: must be one of {', '.join(PERTURBATION_SETS)}, got {set_name!r}")
+        raise ValueError(f"perturb.set_name: must be one of {', '.join(PERTURBATION_SETS)}, got {set_name!r}")
     rng = np.random.default_rng(seed)
     kinds = PERTURBATION_SETS[set_name]
     plant = scenario.plant

@@ -46,18 +46,18 @@ CONVERGED_M = 0.02
 def _check_value(param: str, value: float) -> None:
     if param in ("horizon", "control-horizon"):
         if not (float(value).is_integer() and 1 <= value <= 500):
-            raise ConfigError(f"--values: {param} takes whole numbers of steps in [1, 500], got {value:g}")
+            raise ConfigError(f"study.values: {param} takes whole numbers of steps in [1, 500], got {value:g}")
     elif param == "dt":
         if not 0.005 <= value <= 1.0:
-            raise ConfigError(f"--values: dt takes periods in [0.005, 1] s, got {value:g}")
+            raise ConfigError(f"study.values: dt takes periods in [0.005, 1] s, got {value:g}")
     elif not (math.isfinite(value) and 1e-4 <= value <= 1e4):
-        raise ConfigError(f"--values: {param} takes scale factors in [1e-4, 1e4], got {value:g}")
+        raise ConfigError(f"study.values: {param} takes scale factors in [1e-4, 1e4], got {value:g}")
 
 
 def apply_setting(scenario, param: str, value: float):
     """``scenario`` with the setting ``param`` at ``value`` (see the module's description)."""
     if param not in STUDY_PARAMS:
-        raise ConfigError(f"--vary: must be one of {', '.join(STUDY_PARAMS)}, got {param!r}")
+        raise ConfigError(f"study.vary: must be one of {', '.join(STUDY_PARAMS)}, got {param!r}")
     _check_value(param, value)
     ctrl = dict(scenario.controller)
     weights = dict(ctrl.get("weights", {}))
@@ -81,9 +81,9 @@ def apply_setting(scenario, param: str, value: float):
             ctrl["control_horizon"] = int(value)
     elif param == "control-horizon":
         if ctrl.get("type") not in ("lmpc", "lmpc-unconstrained"):
-            raise ConfigError("--vary: control-horizon is the lifted MPC's; use --controller lmpc")
+            raise ConfigError("study.vary: control-horizon is the lifted MPC's; use study.controller lmpc")
         if int(value) > ctrl.get("horizon", 20):
-            raise ConfigError(f"--values: control-horizon {int(value)} is longer than the horizon "
+            raise ConfigError(f"study.values: control-horizon {int(value)} is longer than the horizon "
                               f"{ctrl.get('horizon', 20)}")
         ctrl["control_horizon"] = int(value)
     else:
@@ -130,17 +130,18 @@ def study_row(scenario_name: str, settings: dict, controller: str | None = None,
 
 def check_vary(scenario_name: str, vary: list[tuple[str, list[float]]], controller: str | None = None):
     """Check a study's settings and every value against the scenario (a ConfigError naming
-    the option) before any run starts; returns the scenario with ``controller`` applied."""
+    the field, ``study.vary`` or ``study.values``) before any run starts; returns the scenario
+    with ``controller`` applied."""
     if not 1 <= len(vary) <= 2:
-        raise ConfigError("--vary: one or two settings")
+        raise ConfigError("study.vary: one or two settings")
     if len({p for p, _ in vary}) != len(vary):
-        raise ConfigError("--vary: the two settings must differ")
+        raise ConfigError("study.vary: the two settings must differ")
     base = load_scenario(scenario_name)
     if controller:
         base = dataclasses.replace(base, controller={**base.controller, "type": controller})
     for param, values in vary:
         if not values or len(values) > 50:
-            raise ConfigError(f"--values: 1 to 50 values for {param}, got {len(values)}")
+            raise ConfigError(f"study.values: 1 to 50 values for {param}, got {len(values)}")
         for v in values:
             apply_setting(base, param, v)
     return base

@@ -54,14 +54,14 @@ class LaserConfig:
 
     def __post_init__(self) -> None:
         checks = (
-            ("--lidar-fov", 0.0 < self.fov_rad <= 2.0 * math.pi + 1e-9, "must be in (0, 360] degrees"),
-            ("--lidar-beams", isinstance(self.beams, (int, np.integer)) and 2 <= self.beams <= MAX_BEAMS,
+            ("laser.fov", 0.0 < self.fov_rad <= 2.0 * math.pi + 1e-9, "must be in (0, 360] degrees"),
+            ("laser.beams", isinstance(self.beams, (int, np.integer)) and 2 <= self.beams <= MAX_BEAMS,
              f"must be an integer in [2, {MAX_BEAMS}]"),
-            ("--lidar-range", 0.0 <= self.range_min_m < self.range_max_m <= MAX_RANGE_M,
+            ("laser.range_max_m", 0.0 <= self.range_min_m < self.range_max_m <= MAX_RANGE_M,
              f"must be > the minimum range {self.range_min_m:g} m and <= {MAX_RANGE_M:g} m"),
-            ("--lidar-rate", 0.1 <= self.rate_hz <= 1000.0, "must be in [0.1, 1000] Hz"),
-            ("lidar.noise_std_m", 0.0 <= self.noise_std_m <= 1.0, "must be in [0, 1] m"),
-            ("lidar.dropout", 0.0 <= self.dropout < 1.0, "must be in [0, 1)"),
+            ("laser.rate_hz", 0.1 <= self.rate_hz <= 1000.0, "must be in [0.1, 1000] Hz"),
+            ("laser.noise_std_m", 0.0 <= self.noise_std_m <= 1.0, "must be in [0, 1] m"),
+            ("laser.dropout", 0.0 <= self.dropout < 1.0, "must be in [0, 1)"),
         )
         for name, ok, why in checks:
             if not ok:
@@ -88,9 +88,9 @@ LASER_PRESETS = {
 
 def laser_from_options(preset: str, range_m: float | None = None, beams: int | None = None,
                        fov_deg: float | None = None, rate_hz: float | None = None) -> LaserConfig:
-    """A preset with the CLI's overrides; errors name the option."""
+    """A preset with the given overrides; errors name the field (``laser.beams``, ``laser.preset``)."""
     if preset not in LASER_PRESETS:
-        raise ValueError(f"--lidar: unknown preset {preset!r}; allowed: {', '.join(LASER_PRESETS)}")
+        raise ValueError(f"laser.preset: unknown preset {preset!r}; allowed: {', '.join(LASER_PRESETS)}")
     cfg = LASER_PRESETS[preset]
     changes = {}
     if range_m is not None:

@@ -118,12 +118,13 @@ def save_map_yaml(grid: OccupancyGrid, path, unknown: np.ndarray | None = None) 
 
 
 def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_occupied: bool = True,
-             option: str = "--map"):
+             option: str = "map"):
     """Load ``path`` by its extension: ``.txt``/``.map`` ASCII, ``.png`` image, ``.npy`` array,
     ``.yaml``/``.yml`` ROS map_server map (its own resolution; ``unknown_occupied`` says what
     its unknown cells are), ``.json`` BARN file (needs ``world``; returns a :class:`BarnWorld`).
-    Errors name ``option`` (the command-line option that gave the file) and the file's fields
-    under its name: ``map.image`` for ``--map``, ``prior-map.image`` for ``--prior-map``."""
+    Errors name ``option`` (what gave the file: ``map``, or a front end's own option or
+    parameter) and the file's fields and ``world`` under its name: ``map.image``, ``map.world``
+    for ``map``, ``prior-map.image`` for ``--prior-map``."""
     p = Path(path)
     if not p.exists():
         raise MapError(f"{option}: no such file {str(p)!r}")

@@ -8,7 +8,7 @@ import sys
 
 from ddmpc.adapters.cli import bench, navigate, study, sweep, tune
 from ddmpc.adapters.cli import run as run_cmd
-from ddmpc.adapters.cli.options import _Parser
+from ddmpc.adapters.cli.options import _flag_error, _Parser
 from ddmpc.adapters.cli.study import check_study_options
 from ddmpc.adapters.cli.sweep import check_batch_options
 from ddmpc.config import ConfigError
@@ -34,8 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return _COMMANDS[args.command].run(args)
-    except ConfigError as exc:
-        sys.stderr.write(f"ddmpc: error: {exc}\n")
+    except ConfigError as exc:     # the core's field paths named as the options that set them
+        sys.stderr.write(f"ddmpc: error: {_flag_error(exc)}\n")
         return 2
     except OSError as exc:
         sys.stderr.write(f"ddmpc: error: {getattr(exc, 'filename', '') or ''}: {exc.strerror or exc}\n")

@@ -77,7 +77,7 @@ def run(args) -> int:
     from ddmpc.sim import PlantConfig
 
     try:
-        loaded = load_map(args.map, cell_size_m=args.cell_size, world=args.world)
+        loaded = load_map(args.map, cell_size_m=args.cell_size, world=args.world, option="--map")
         hacks = parse_hacks(args.hacks, "--hacks")
     except (MapError, ValueError) as exc:
         raise ConfigError(str(exc)) from None
@@ -218,7 +218,7 @@ def _sensing_options(args, robot, grid, start, goal):
     from ddmpc.planning import BarnWorld, load_map
 
     try:
-        extra = added_obstacles(args.add_obstacle, grid.extent_m, (("start", start), ("goal", goal)))
+        extra = added_obstacles(args.add_obstacle, grid.extent_m, (("start", start), ("goal", goal)), name="--add-obstacle")
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     lidar_opts = (args.lidar, args.lidar_range, args.lidar_beams, args.lidar_fov, args.lidar_rate, args.prior_map)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -141,13 +142,26 @@ def _check_scheduler(address: str | None) -> None:
         raise ConfigError(f"--scheduler: must be an address like tcp://HOST:PORT, got {address!r}")
 
 
-#: the navigation config's field paths and the options of ``navigate`` that set them
-_NAV_FLAGS = {"navigation.controller": "--controller", "navigation.hacks": "--hacks", "navigation.horizon": "--horizon",
-              "navigation.dt_s": "--dt", "navigation.time_limit_s": "--time-limit", "sensing.mode": "--sensing"}
+#: the core's field paths (config fields, function arguments) and the options that set them:
+#: the core's errors name the field, the command line shows its own option instead
+_FLAGS = {
+    # navigate
+    "navigation.controller": "--controller", "navigation.hacks": "--hacks", "navigation.horizon": "--horizon",
+    "navigation.dt_s": "--dt", "navigation.time_limit_s": "--time-limit", "sensing.mode": "--sensing",
+    "map.world": "--world", "prior-map.world": "--world", "laser.preset": "--lidar",
+    "laser.range_max_m": "--lidar-range", "laser.beams": "--lidar-beams", "laser.fov": "--lidar-fov",
+    "laser.rate_hz": "--lidar-rate",
+    # sweep, tune, study
+    "batch.workers": "--workers", "batch.time_limit_s": "--run-time-limit", "batch.retries": "--retries",
+    "batch.out": "--out", "perturb.set_name": "--perturb", "study.vary": "--vary", "study.values": "--values",
+    "study.controller": "--controller",
+}
+# a field path as a whole word, or a quoted text (a value echoed back), which is left as it is
+_FIELD_RE = re.compile(r"'[^']*'|\"[^\"]*\"|(?<![\w.-])(" + "|".join(map(re.escape, sorted(_FLAGS, key=len, reverse=True)))
+                       + r")(?![\w.-])")
 
 
 def _flag_error(exc: Exception) -> str:
-    """A core error, its field path (``navigation.horizon: ...``) named as the option that sets it."""
-    text = str(exc)
-    field, sep, rest = text.partition(": ")
-    return f"{_NAV_FLAGS[field]}: {rest}" if sep and field in _NAV_FLAGS else text
+    """A core error with the field paths it names (``navigation.horizon: ...``, ``... use
+    study.controller lmpc``) named as the options that set them."""
+    return _FIELD_RE.sub(lambda m: _FLAGS[m.group(1)] if m.group(1) else m.group(0), str(exc))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from ddmpc.adapters.cli.options import _check_scheduler, _ensure_parent, _int_in, _json_ready, _write
+from ddmpc.adapters.cli.options import _check_scheduler, _ensure_parent, _flag_error, _int_in, _json_ready, _write
 from ddmpc.config import ConfigError
 
 
@@ -43,7 +43,10 @@ def check_study_options(args) -> list[tuple[str, list[float]]]:
             vary.append((param, [float(v) for v in text.split(",") if v.strip()]))
         except ValueError:
             raise ConfigError(f"--values: a comma list of numbers, got {text!r}") from None
-    check_vary(args.scenario, vary, args.controller)
+    try:
+        check_vary(args.scenario, vary, args.controller)
+    except ConfigError as exc:      # study.values: ... as --values: ...
+        raise ConfigError(_flag_error(exc)) from None
     if args.perturb not in PERTURBATION_SETS:
         raise ConfigError(f"--perturb: must be one of {', '.join(PERTURBATION_SETS)}, got {args.perturb!r}")
     _check_scheduler(args.scheduler)

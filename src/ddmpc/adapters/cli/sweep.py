@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import sys
 
-from ddmpc.adapters.cli.options import _check_scheduler, _ensure_parent, _float_in, _int_in, _positive_int, _seed
+from ddmpc.adapters.cli.options import (
+    _check_scheduler,
+    _ensure_parent,
+    _flag_error,
+    _float_in,
+    _int_in,
+    _positive_int,
+    _seed,
+)
 from ddmpc.config import ConfigError, load_scenario
 
 
@@ -97,7 +105,7 @@ def _nav_sweep_jobs(args, controllers):
         load_barn(file, indices[0])
         load_barn(file, indices[-1])          # the range's ends exist: a bad range fails before any run
     except ValueError as exc:
-        raise ConfigError(f"--nav: {exc}") from None
+        raise ConfigError(f"--nav: {_flag_error(exc)}") from None
     return nav_jobs(file, indices, controllers, args.sensing, hacks)
 
 
