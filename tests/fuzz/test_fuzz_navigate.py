@@ -117,7 +117,8 @@ def test_npy_maps_of_wrong_dtype_or_shape(tmp_path_factory, shape, dtype, lie):
 
 weird = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12), st.floats(allow_nan=True),
                   st.text(max_size=5), st.lists(st.floats(-1e9, 1e9), max_size=4),
-                  st.lists(st.lists(st.floats(allow_nan=True), max_size=3), max_size=5), st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
+                  st.lists(st.lists(st.floats(allow_nan=True), max_size=3), max_size=5),
+                  st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
 BARN_OK = {"cylinder_radius": 0.075, "start_pose": [0.0, 0.0, 1.57], "goal": [0.0, 3.0], "goal_tolerance": 0.5,
            "time_limit_s": 10.0, "worlds": {"0": {"obstacles": [[0.6, 1.5], [-0.6, 1.5]], "path": [[0.0, 1.5]]}}}
 
