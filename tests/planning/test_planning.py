@@ -247,3 +247,23 @@ def test_a_broken_map_yaml_names_its_field(tmp_path, change, field):
     path.write_text(yaml.safe_dump(doc))
     with pytest.raises(MapError, match=f"^{field}:"):
         load_map(path)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_clears_answers_as_the_exact_clearance_does(seed):
+    """``clears`` settles most points by a lower bound from the distance transform: its answer
+    must be the exact one's for every threshold, with cells, circles and the border."""
+    from ddmpc.planning.grid import OccupancyGrid
+
+    rng = np.random.default_rng(seed)
+    occ = rng.random((40, 30)) < (0.02 if seed % 2 else 0.15)
+    circles = np.column_stack([rng.uniform(0, 2, (5, 2)), np.full(5, 0.075)]) if seed % 3 == 0 else None
+    grid = OccupancyGrid(occ if seed != 5 else np.zeros_like(occ), 0.05, np.array([0.0, 0.0]), circles=circles)
+    settled = 0
+    for _ in range(300):
+        pts = rng.uniform([-0.1, -0.1], [2.1, 1.6], (int(rng.integers(1, 12)), 2))
+        exact = grid.clearance_at(pts)
+        for keep in (0.0, 0.02, 0.1, 0.3):
+            assert grid.clears(pts, keep) == bool(np.min(exact) >= keep)
+            settled += bool(np.min(exact) >= keep)
+    assert settled > 50          # the cases where the bound does the work are among them

@@ -148,7 +148,7 @@ def corner_radii(grid: OccupancyGrid, vertices: np.ndarray, angles: np.ndarray, 
         r = min(max_radius_m, max_depth_m / (1.0 / math.cos(0.5 * angles[i]) - 1.0))
         while r > 0.02:
             arc = rounded_path(vertices[i - 1:i + 2], [0.0, r, 0.0], spacing_m=0.02)
-            if np.min(grid.clearance_at(arc.xy_m)) >= keep_clear_m:
+            if grid.clears(arc.xy_m, keep_clear_m):
                 break
             r *= 0.5
         radii[i] = r if r > 0.02 else 0.0

@@ -125,6 +125,27 @@ class OccupancyGrid:
             best = np.minimum(best, d.min(axis=1))
         return best
 
+    def clears(self, xy, clearance_m: float) -> bool:
+        """Whether every point ``xy`` ``(n, 2)`` is at least ``clearance_m`` from the nearest
+        obstacle as :meth:`clearance_at` measures it: the same answer, but most points are
+        settled by a lower bound read off :meth:`clearance_grid` (the cell's value, less the
+        point's distance from its centre and (sqrt 2 - 1) half cells: a centre-to-centre
+        distance understates the distance to a square's corner by up to that), and only the
+        rest are measured exactly."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        if clearance_m <= 0.0:        # the bound holds only where the cell is clear of obstacles
+            return bool(np.min(self.clearance_at(xy)) >= clearance_m)
+        ij = np.floor((xy - self.origin_m) / self.cell_size_m).astype(int)
+        inside = np.all((ij >= 0) & (ij < np.array(self.shape)), axis=1)
+        lower = np.full(len(xy), -np.inf)
+        if inside.any():
+            cells = ij[inside]
+            offset = np.hypot(*(xy[inside] - self.cell_center(cells.astype(float))).T)
+            lower[inside] = (self.clearance_grid()[cells[:, 0], cells[:, 1]] - offset
+                             - (math.sqrt(2.0) - 1.0) * 0.5 * self.cell_size_m)
+        unsure = lower < clearance_m
+        return bool(not unsure.any() or np.min(self.clearance_at(xy[unsure])) >= clearance_m)
+
     def obstacle_circles(self) -> np.ndarray:
         """Obstacles as circles ``(k, 3)`` for the MPC: the exact ones where given, otherwise four
         circles per occupied cell, one on each quarter, whose union covers the square (one
@@ -161,7 +182,7 @@ def square_distances(xy: np.ndarray, cells: np.ndarray, origin_m, cell_size_m: f
         d = np.maximum(np.maximum(lo - p, p - (lo + cell_size_m)), 0.0)
         return np.hypot(d[..., 0], d[..., 1])
 
-    if len(xy) * len(cells) <= 250_000:
+    if tree is None and len(xy) * len(cells) <= 250_000:     # (with a tree at hand, searching it is cheaper)
         return to_squares(xy[:, None, :], lo_all[None]).min(axis=1)
     if tree is None:
         tree = _square_tree(cells, origin_m, cell_size_m)
