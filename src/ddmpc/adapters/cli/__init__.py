@@ -6,12 +6,14 @@ from __future__ import annotations
 import argparse
 import sys
 
+# first, as cli.py did: the heavy imports (numba) then run at the old stack depth; two levels deeper,
+# Python 3.11 mapped and unmapped a 16 KB frame chunk ~6500 times in them (+0.1 s to start)
+from ddmpc.config import ConfigError  # isort: skip
 from ddmpc.adapters.cli import bench, navigate, study, sweep, tune
 from ddmpc.adapters.cli import run as run_cmd
 from ddmpc.adapters.cli.options import _flag_error, _Parser
 from ddmpc.adapters.cli.study import check_study_options
 from ddmpc.adapters.cli.sweep import check_batch_options
-from ddmpc.config import ConfigError
 
 __all__ = ["main", "check_batch_options", "check_study_options"]
 
