@@ -156,12 +156,13 @@ _FLAGS = {
     "batch.out": "--out", "perturb.set_name": "--perturb", "study.vary": "--vary", "study.values": "--values",
     "study.controller": "--controller",
 }
-# a field path as a whole word, or a quoted text (a value echoed back), which is left as it is
-_FIELD_RE = re.compile(r"'[^']*'|\"[^\"]*\"|(?<![\w.-])(" + "|".join(map(re.escape, sorted(_FLAGS, key=len, reverse=True)))
-                       + r")(?![\w.-])")
+# a field path as a whole word, or a quoted text (a value echoed back), which is left as it is;
+# compiled by re at the first error, not at start-up
+_FIELD_PATTERN = (r"'[^']*'|\"[^\"]*\"|(?<![\w.-])(" + "|".join(map(re.escape, sorted(_FLAGS, key=len, reverse=True)))
+                  + r")(?![\w.-])")
 
 
 def _flag_error(exc: Exception) -> str:
     """A core error with the field paths it names (``navigation.horizon: ...``, ``... use
     study.controller lmpc``) named as the options that set them."""
-    return _FIELD_RE.sub(lambda m: _FLAGS[m.group(1)] if m.group(1) else m.group(0), str(exc))
+    return re.sub(_FIELD_PATTERN, lambda m: _FLAGS[m.group(1)] if m.group(1) else m.group(0), str(exc))
