@@ -25,7 +25,7 @@ SENSING_MODES = ("none", "lidar")
 MAX_ADDED_OBSTACLES = 1000
 
 
-def added_obstacles(values, extent_m, keep_free=(), name: str = "--add-obstacle") -> np.ndarray:
+def added_obstacles(values, extent_m, keep_free=(), name: str = "added_obstacles") -> np.ndarray:
     """Cylinders ``(k, 3)`` ``[x_m, y_m, r_m]`` to add to the true world, from ``values``
     (``k`` triples, or a flat list of ``3 k`` numbers), checked: at most
     ``MAX_ADDED_OBSTACLES``, radius in (0, 100] m, within 100 m of the map's ``extent_m``
