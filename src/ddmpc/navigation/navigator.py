@@ -63,6 +63,8 @@ __all__ = ["Command", "NavRecord", "Navigator", "MAX_PLAN_POINTS"]
 
 #: the most points a plan from outside may have
 MAX_PLAN_POINTS = 100_000
+#: the farthest a goal or a plan's point may be from the frame's origin (m)
+MAX_COORDINATE_M = 1e6
 #: without scans, the MPC's obstacles are refreshed from the map after this much driving (m)
 REFRESH_DISTANCE_M = 0.25
 
@@ -155,6 +157,8 @@ class Navigator:
         goal = np.asarray(goal, dtype=float).reshape(-1)
         if goal.shape not in ((2,), (3,)) or not np.all(np.isfinite(goal)):
             raise ValueError(f"goal: must be 2 or 3 finite numbers [x_m, y_m(, theta_rad)], got {goal.tolist()!r}")
+        if np.max(np.abs(goal[:2])) > MAX_COORDINATE_M:
+            raise ValueError(f"goal: must lie within {MAX_COORDINATE_M:g} m of the origin, got {goal[:2].tolist()!r}")
         self._clear_goal()
         self.goal = goal
         if pose is not None:
@@ -175,20 +179,29 @@ class Navigator:
             raise ValueError(f"plan: at most {MAX_PLAN_POINTS} poses, got {len(pts)}")
         if len(pts) == 0 or not np.all(np.isfinite(pts)):
             raise ValueError("plan: needs at least one pose, all finite")
+        if np.max(np.abs(pts[:, :2])) > MAX_COORDINATE_M:
+            raise ValueError(f"plan: every point must lie within {MAX_COORDINATE_M:g} m of the origin")
+        if len(pts) == 1:
+            if pts.shape[1] >= 3:
+                goal = pts[0, :3]
+            else:            # a point without a heading: arrive as it is approached
+                heading = (math.atan2(pts[0, 1] - self.pose[1], pts[0, 0] - self.pose[0]) if self.pose is not None
+                           else 0.0)
+                goal = np.array([pts[0, 0], pts[0, 1], heading])
+            tracking = self._point_tracking(goal)
+        else:
+            try:
+                path = polyline_path(pts[:, :2])
+            except ValueError:
+                raise ValueError("plan: all points coincide") from None
+            speed = self.cfg.plan_speed_mps or self.cfg.cruise_fraction * self.robot.max_wheel_speed_mps
+            tracking = PathTracking(path, speed, self.model.wheel_base_m, goal_tolerance_m=self.cfg.goal_tolerance_m,
+                                    arrival_radius_m=self.cfg.arrival_radius_m)
+        # only a valid plan replaces what is followed
         self._clear_goal()
         if self.adaptive is not None:
             self.controller.set_weights(self.cfg.weights)      # the hack's weights are for our routes
-        if len(pts) == 1:
-            goal = pts[0] if pts.shape[1] >= 3 else np.array([pts[0, 0], pts[0, 1], 0.0])
-            self._follow(self._point_tracking(goal[:3]))
-            return
-        try:
-            path = polyline_path(pts[:, :2])
-        except ValueError:
-            raise ValueError("plan: all points coincide") from None
-        speed = self.cfg.plan_speed_mps or self.cfg.cruise_fraction * self.robot.max_wheel_speed_mps
-        self._follow(PathTracking(path, speed, self.model.wheel_base_m, goal_tolerance_m=self.cfg.goal_tolerance_m,
-                                  arrival_radius_m=self.cfg.arrival_radius_m))
+        self._follow(tracking)
 
     def cancel(self) -> None:
         """Stop following; the next ticks command zero."""
@@ -200,6 +213,7 @@ class Navigator:
         self.controller.reset()
         self.plans = []
         self.perceiver = None
+        self.pose = None
         if self.prior is not None:
             self.observe_map(self.prior)
 
@@ -223,16 +237,25 @@ class Navigator:
     def goal_reached(self) -> bool:
         return self._arrived
 
+    def finished(self, stamp_s: float, pose) -> bool:
+        """Would the next tick find the goal reached? (A route's end with a heading still to
+        dock onto is not the goal.) For a loop that stops a run there."""
+        if self._arrived:
+            return True
+        if self.tracking is None or not self.tracking.finished(stamp_s, np.asarray(pose, dtype=float)):
+            return False
+        return not self._docking_due()
+
     # --- what the robot knows ------------------------------------------------------------
     def observe_map(self, grid: OccupancyGrid) -> None:
         """A map (a ``map`` message, a map file): it replaces what was seen."""
-        self.prior = grid
         if not self.sensing:
-            self.known = grid
+            self.prior = self.known = grid
             if self.selector is not None:
                 self.selector.circles = np.asarray(grid.obstacle_circles(), dtype=float).reshape(-1, 3)
             return
-        geometry = _map_geometry(grid, min(grid.cell_size_m, self.cfg.sensing.map_resolution_m))
+        geometry = _map_geometry(grid, min(grid.cell_size_m, self.cfg.sensing.map_resolution_m))  # may refuse it
+        self.prior = grid
         self._start_perceiver(LogOddsMap.like(geometry, _regrid(grid, geometry)),
                               grid.circles if grid.circles is not None else np.zeros((0, 3)))
 
@@ -244,7 +267,7 @@ class Navigator:
             return
         pose = np.asarray(pose, dtype=float)
         self.pose = pose.copy()
-        self._cover(pose[:2])
+        self._cover(pose[:2], slack=self.perceiver is not None)
         self.perceiver.observe(scan, pose, cast_time_s)
         self._refreshed_xy = pose[:2].copy()
 
@@ -275,7 +298,7 @@ class Navigator:
             self._follow(self._point_tracking(self.goal), restart=False)
         t0 = time.perf_counter()
         if self.perceiver is not None:
-            self._cover(pose[:2])
+            self._cover(pose[:2], slack=True)
             if self.goal is not None and isinstance(self.tracking, PathTracking):   # our route, not one from outside
                 plan = self.perceiver.step(stamp_s, pose, self.tracking)
                 if plan is not None:
@@ -341,6 +364,11 @@ class Navigator:
 
     def _plan_to_goal(self) -> NavPlan | None:
         goal, pose = self.goal, self.pose
+        if math.hypot(goal[0] - pose[0], goal[1] - pose[1]) < self.cfg.goal_tolerance_m:
+            # already there: turn onto the goal's heading if it has one (no route to drive)
+            heading = goal[2] if len(goal) == 3 else pose[2]
+            self._follow(self._point_tracking(np.array([goal[0], goal[1], heading])))
+            return None
         if self.sensing:
             self._cover(pose[:2], goal[:2])
             # the robot may stand within the inflation of what it sees (a wall beside it): it may leave
@@ -351,6 +379,9 @@ class Navigator:
         else:       # no map, no laser: straight to the goal
             heading = goal[2] if len(goal) == 3 else math.atan2(goal[1] - pose[1], goal[0] - pose[0])
             self._follow(self._point_tracking(np.array([goal[0], goal[1], heading])))
+            return None
+        if not float(np.max(plan.speed_mps)) > 0.0:      # a route of one cell: nothing to track along
+            self._follow(self._point_tracking(np.array([goal[0], goal[1], goal[2] if len(goal) == 3 else pose[2]])))
             return None
         self.plans.append(plan)
         self._follow(self._tracking_for(plan))
@@ -363,6 +394,8 @@ class Navigator:
                               free_start_m=self._free_start_m)
         except PlanningError:
             return None
+        if not float(np.max(plan.speed_mps)) > 0.0:
+            return None
         self.plans.append(plan)
         return plan
 
@@ -372,24 +405,36 @@ class Navigator:
                                    reach_m=self.reach_m)
         self._refreshed_xy = None
 
-    def _cover(self, *points) -> None:
-        """Without a prior map: make (or grow) the robot's map to cover ``points`` with the margin."""
+    def _cover(self, *points, slack: bool = False) -> None:
+        """Without a prior map: make (or grow) the robot's map to cover ``points`` with the margin;
+        ``slack``: when it must grow, grow a margin more (the robot driving out of its map would
+        otherwise copy the whole map for every cell it gains). Raises ValueError past
+        ``MAX_MAP_CELLS``."""
         if self.prior is not None:
             return
         pts = np.array([np.asarray(p, dtype=float)[:2] for p in points])
         margin = self.cfg.sensing.map_margin_m
         c = self.cfg.sensing.map_resolution_m
         lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
-        if self.perceiver is None:
+        live = self.perceiver.live if self.perceiver is not None else None
+        if live is not None:
+            end = live.origin_m + np.array(live.log_odds.shape) * c
+            if np.all(lo >= live.origin_m) and np.all(hi <= end):
+                return
+            lo, hi = np.minimum(lo, live.origin_m), np.maximum(hi, end)
+            if slack:
+                lo, hi = lo - margin, hi + margin
+        cells = (hi - lo) / c + 2.0        # in floats first: a far point must not overflow the cast
+        if not np.all(np.isfinite(cells)) or cells[0] * cells[1] > MAX_MAP_CELLS:
+            raise ValueError(f"map: covering ({lo[0]:g}, {lo[1]:g})-({hi[0]:g}, {hi[1]:g}) m takes more than "
+                             f"{MAX_MAP_CELLS} cells of {c:g} m")
+        if live is None:
             # on the lattice of whole cells from the origin, so that growing keeps every cell
             lo, hi = np.floor(lo / c) * c, np.ceil(hi / c) * c
             shape = np.round((hi - lo) / c).astype(int)
-            if int(shape[0]) * int(shape[1]) > MAX_MAP_CELLS:
-                raise ValueError(f"map: the box round the pose and the goal takes more than {MAX_MAP_CELLS} cells "
-                                 f"of {c:g} m")
             self._start_perceiver(LogOddsMap(tuple(shape), c, lo), np.zeros((0, 3)))
         else:
-            self.perceiver.live.grown(lo, hi, MAX_MAP_CELLS)
+            live.grown(lo, hi, MAX_MAP_CELLS)
 
 
 def _map_geometry(grid: OccupancyGrid, cell_size_m: float) -> OccupancyGrid:

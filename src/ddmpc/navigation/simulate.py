@@ -67,6 +67,9 @@ class SimulatedRobot:
     def tracking(self):
         return self.navigator.tracking
 
+    def finished(self, stamp_s: float, pose) -> bool:
+        return self.navigator.finished(stamp_s, pose)
+
     def bind(self, loop: ClosedLoop) -> None:
         self.loop = loop
 

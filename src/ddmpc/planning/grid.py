@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["OccupancyGrid", "MapError", "load_map", "from_ascii", "from_array", "from_png",
+__all__ = ["OccupancyGrid", "MapError", "from_ascii", "from_array", "from_png",
            "load_barn", "random_grid", "BarnWorld"]
 
 
@@ -51,7 +51,7 @@ class OccupancyGrid:
             raise MapError(f"map.cell_size_m: must be > 0, got {self.cell_size_m!r}")
         self.origin_m = np.asarray(self.origin_m, dtype=float)
         self._clearance: np.ndarray | None = None
-        self._squares = None      # (occupied cells, their KD-tree or None): built once, by clearance_at
+        self._squares = None      # (occupied cells, their KD-tree or None, the origin it was built at): by clearance_at
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -110,12 +110,13 @@ class OccupancyGrid:
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
         x0, x1, y0, y1 = self.extent_m
         best = np.minimum.reduce([xy[:, 0] - x0, x1 - xy[:, 0], xy[:, 1] - y0, y1 - xy[:, 1]])
-        if self._squares is None:
+        if self._squares is None or not np.array_equal(self._squares[2], self.origin_m):
             # the occupied cells and their KD-tree, once per grid: a route's corner search asks
             # about a hundred times, and the tree cost 80 % of a re-plan on a BARN map
             occ = np.argwhere(self.occupied)
-            self._squares = (occ, _square_tree(occ, self.origin_m, self.cell_size_m) if len(occ) else None)
-        occ, tree = self._squares
+            self._squares = (occ, _square_tree(occ, self.origin_m, self.cell_size_m) if len(occ) else None,
+                             self.origin_m.copy())
+        occ, tree, _ = self._squares
         if len(occ):
             # (as before: with occupied cells the border is not counted; see the closing note)
             best = square_distances(xy, occ, self.origin_m, self.cell_size_m, tree=tree)
@@ -141,8 +142,10 @@ class OccupancyGrid:
         if inside.any():
             cells = ij[inside]
             offset = np.hypot(*(xy[inside] - self.cell_center(cells.astype(float))).T)
+            # (and 1e-9 m: the bound is tight at a corner diagonal to a square, where rounding could
+            # put it a hair above the exact value)
             lower[inside] = (self.clearance_grid()[cells[:, 0], cells[:, 1]] - offset
-                             - (math.sqrt(2.0) - 1.0) * 0.5 * self.cell_size_m)
+                             - (math.sqrt(2.0) - 1.0) * 0.5 * self.cell_size_m - 1e-9)
         unsure = lower < clearance_m
         return bool(not unsure.any() or np.min(self.clearance_at(xy[unsure])) >= clearance_m)
 

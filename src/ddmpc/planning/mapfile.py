@@ -21,7 +21,7 @@ import numpy as np
 
 from ddmpc.planning.grid import MAX_MAP_CELLS, MapError, OccupancyGrid, from_array, from_ascii, from_png, load_barn
 
-__all__ = ["load_map_yaml", "save_map_yaml", "MAP_MODES"]
+__all__ = ["load_map", "load_map_yaml", "save_map_yaml", "MAP_MODES"]
 
 MAP_MODES = ("trinary", "scale", "raw")
 #: a map YAML is a few lines; anything larger is not one

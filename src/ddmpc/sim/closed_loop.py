@@ -7,7 +7,8 @@ end and returns a :class:`RunResult` of plain arrays.
 
 What the robot computes each tick is either a controller along a fixed tracking mode (with
 ``supervisors`` before it), or a *policy*: an object with ``controller``, ``tracking`` (what it
-follows now) and ``compute_velocity_commands(pose, velocity, stamp_s) -> (command, record)``,
+follows now, or None), ``finished(stamp_s, pose)`` (its goal reached: the run's end) and
+``compute_velocity_commands(pose, velocity, stamp_s) -> (command, record)``,
 as :class:`~ddmpc.navigation.Navigator` and its simulator driver have. The loop then only
 applies, records and checks: it never re-implements what the policy does.
 """
@@ -129,9 +130,9 @@ class ClosedLoop:
         self._k = -1
 
     @property
-    def tracking(self) -> TrackingMode:
-        """What is followed now (a policy's current route)."""
-        if self.policy is not None and self.policy.tracking is not None:
+    def tracking(self) -> TrackingMode | None:
+        """What is followed now (a policy's current route, None while it is idle)."""
+        if self.policy is not None:
             return self.policy.tracking
         return self._tracking
 
@@ -230,7 +231,9 @@ class ClosedLoop:
         self._velocity = np.array(wheels_to_twist(u, self.robot.wheel_base_m), dtype=float)
         self._k += 1
         t_check = time.perf_counter()
-        if not self._finished and self.tracking.finished(t + self.dt_s, self._obs):
+        done = (self.policy.finished(t + self.dt_s, self._obs) if self.policy is not None
+                else self.tracking.finished(t + self.dt_s, self._obs))
+        if not self._finished and done:
             self._finished, self._finished_step = True, k
         if self.collision is not None and self.collision(self.plant.substep_states):
             self._collided = True
@@ -245,10 +248,11 @@ class ClosedLoop:
         """The run so far as a :class:`RunResult`."""
         n = self._k
         rec = {key: (val[: n + 1] if key == "states" else val[:n]) for key, val in self._rec.items()}
-        ref_time = self.tracking.at_time(rec["t_s"]) if n else None
+        tracking = self.tracking          # a policy's may be None (idle)
+        ref_time = tracking.at_time(rec["t_s"]) if n and tracking is not None else None
         return RunResult(robot=self.robot, dt_s=self.dt_s, controller=self.controller.name,
-                         reference_time=ref_time, path=self.tracking.path,
-                         goal=getattr(self.tracking, "goal", None), finished=self._finished,
+                         reference_time=ref_time, path=tracking.path if tracking is not None else None,
+                         goal=getattr(tracking, "goal", None), finished=self._finished,
                          finished_step=self._finished_step,
                          collided=self._collided,
                          messages=dict(self._messages), **rec)

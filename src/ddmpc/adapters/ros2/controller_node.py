@@ -312,7 +312,11 @@ class ControllerCore:
             return
         if not self._frame_ok(msg.header.frame_id, "map"):
             return
-        self.navigator.observe_map(grid)        # a new map replaces what was seen
+        try:
+            self.navigator.observe_map(grid)        # a new map replaces what was seen
+        except ValueError as exc:
+            self.get_logger().warning(f"ignoring map: {exc}", throttle_duration_sec=2.0)
+            return
         self.get_logger().info(f"map: {grid.shape[0]}x{grid.shape[1]} cells of {grid.cell_size_m:g} m")
 
     def _on_scan(self, msg: LaserScan) -> None:
@@ -327,7 +331,10 @@ class ControllerCore:
         except ValueError as exc:
             self.get_logger().warning(f"ignoring {exc}", throttle_duration_sec=2.0)
             return
-        self.navigator.observe_scan(scan, self.state, self.get_clock().now().nanoseconds * 1e-9)
+        try:
+            self.navigator.observe_scan(scan, self.state, self.get_clock().now().nanoseconds * 1e-9)
+        except ValueError as exc:       # the map cannot grow to where the robot is
+            self.get_logger().warning(f"ignoring scan: {exc}", throttle_duration_sec=2.0)
 
     def _on_odom(self, msg: Odometry) -> None:
         state = pose_from_odometry(msg)
@@ -490,7 +497,15 @@ class ControllerCore:
             if self.follow_path is not None:
                 self.follow_path.tick(None, 0.0, pose_problem=problem)
             return
-        command, nav = self.navigator.compute_velocity_commands(state, (self.odom_v_mps, 0.0), now_ns * 1e-9)
+        try:
+            command, nav = self.navigator.compute_velocity_commands(state, (self.odom_v_mps, 0.0), now_ns * 1e-9)
+        except ValueError as exc:       # a bound of the stack (the map cannot grow that far): stop, say why
+            self.navigator.cancel()
+            self._publish(0.0, 0.0)
+            self._end_action_goal(str(exc))
+            self.get_logger().error(f"goal dropped: {exc}")
+            self._status(DiagnosticStatus.ERROR, "goal dropped", reason=str(exc))
+            return
         if nav.event:
             log = self.get_logger().error if nav.event.startswith("goal rejected") else self.get_logger().info
             log(nav.event)

@@ -1,0 +1,101 @@
+"""The Navigator on its own, as a Nav2 controller is driven: goals, plans, cancel, reset, the
+robot's growing map, the bounds of what it is given."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ddmpc.model import preset
+from ddmpc.navigation import Navigator, SensingConfig
+from ddmpc.navigation.tasks import task_config
+from ddmpc.perception import LASER_PRESETS, LaserWorld, LogOddsMap, cast_scan
+from ddmpc.planning import from_ascii
+
+BURGER = preset("burger")
+WORLD = from_ascii("\n".join(["." * 40] * 8 + ["." * 15 + "#" * 10 + "." * 15] * 4 + ["." * 40] * 8), 0.1)
+
+
+def _drive(nav, pose, steps, dt=0.1):
+    """Unicycle integration of the navigator's commands; returns the last pose and records."""
+    pose = np.array(pose, dtype=float)
+    records = []
+    for k in range(steps):
+        c, rec = nav.compute_velocity_commands(pose, None, k * dt)
+        records.append(rec)
+        pose = pose + dt * np.array([c.v_mps * math.cos(pose[2]), c.v_mps * math.sin(pose[2]), c.omega_radps])
+        if rec.state == "arrived":
+            break
+    return pose, records
+
+
+def test_a_goal_at_the_robot_turns_it_onto_the_goal_heading():
+    """A turn-in-place goal (same x, y) is a docking, not a zero-length route (which was refused)."""
+    nav = Navigator(BURGER, task_config("default", BURGER, goal_tolerance_m=0.02), prior=WORLD)
+    nav.set_goal([1.0, 0.3, 1.2], pose=[1.0, 0.3, 0.0])
+    pose, records = _drive(nav, [1.0, 0.3, 0.0], 300)
+    assert records[-1].state == "arrived"
+    assert abs(math.remainder(pose[2] - 1.2, 2 * math.pi)) < 0.06 and math.hypot(pose[0] - 1.0, pose[1] - 0.3) < 0.03
+
+
+def test_a_goal_with_a_heading_is_docked_onto_at_the_route_s_end():
+    nav = Navigator(BURGER, task_config("default", BURGER, goal_tolerance_m=0.05), prior=WORLD)
+    nav.set_goal([3.5, 1.0, math.pi / 2], pose=[0.5, 0.5, 0.0])
+    assert not nav.finished(0.0, [3.5, 1.0, 0.0])      # there, but not yet turned
+    pose, records = _drive(nav, [0.5, 0.5, 0.0], 900)
+    assert records[-1].state == "arrived" and nav.goal_reached
+    assert abs(math.remainder(pose[2] - math.pi / 2, 2 * math.pi)) < 0.06
+
+
+def test_a_refused_plan_keeps_the_route_being_followed():
+    nav = Navigator(BURGER, task_config("default", BURGER), prior=WORLD)
+    nav.set_goal([3.5, 1.0], pose=[0.5, 0.5, 0.0])
+    route = nav.tracking
+    for bad in ([[1.0, 1.0], [1.0, 1.0]], [[0.0, 0.0], [np.nan, 1.0]], [[1e9, 0.0], [0.0, 0.0]]):
+        with pytest.raises(ValueError, match="^plan: "):
+            nav.set_plan(bad)
+        assert nav.tracking is route and nav.goal is not None
+
+
+def test_cancel_and_reset():
+    nav = Navigator(BURGER, task_config("default", BURGER), prior=WORLD)
+    nav.set_goal([3.5, 1.0], pose=[0.5, 0.5, 0.0])
+    nav.cancel()
+    c, rec = nav.compute_velocity_commands([0.5, 0.5, 0.0], None, 0.0)
+    assert rec.state == "idle" and (c.v_mps, c.omega_radps) == (0.0, 0.0)
+    nav.reset()
+    assert nav.pose is None and nav.set_goal([3.5, 1.0]) is None and nav.pending     # kept for the first pose
+    _, rec = nav.compute_velocity_commands([0.5, 0.5, 0.0], None, 0.0)
+    assert rec.state == "following" and rec.replanned is not None
+
+
+def test_far_goals_and_poses_are_refused_by_name_not_allocated():
+    nav = Navigator(BURGER, task_config("default", BURGER, sensing=SensingConfig(mode="lidar")))
+    with pytest.raises(ValueError, match="^goal: must lie within"):
+        nav.set_goal([1e18, 0.0], pose=[0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="^map: covering"):
+        nav.set_goal([150.0, 0.0], pose=[0.0, 0.0, 0.0])
+        nav.compute_velocity_commands([150.0, 260.0, 0.0], None, 0.1)     # the map would need 5200 x 5400 m
+
+
+def test_the_map_grows_in_whole_cells_and_keeps_what_it_saw():
+    """Without a prior map the robot's map covers pose and goal, a margin wider, and grows when
+    the robot drives out of it; what was seen stays at the same world positions."""
+    cfg = task_config("default", BURGER, sensing=SensingConfig(mode="lidar", laser=LASER_PRESETS["burger"],
+                                                                 map_margin_m=1.0))
+    nav = Navigator(BURGER, cfg)
+    world = LaserWorld.from_grid(WORLD)
+    pose = np.array([0.5, 0.5, 0.0])
+    nav.observe_scan(cast_scan(world, pose, LASER_PRESETS["burger"], 0.0, np.random.default_rng(0)), pose, 0.0)
+    live = nav.perceiver.live
+    before = live.planning_grid()
+    occupied_xy = before.cell_center(np.argwhere(before.occupied).astype(float))
+    assert len(occupied_xy) > 5
+    nav.set_goal([3.5, 1.8])
+    assert live.origin_m[0] <= -0.5 and live.origin_m[0] + live.log_odds.shape[0] * live.cell_size_m >= 4.5
+    after = live.planning_grid()
+    assert np.all(after.occupied[tuple(np.array([after.cell_of(p) for p in occupied_xy]).T)])
+    assert np.count_nonzero(after.occupied) == len(occupied_xy)
+    grown = LogOddsMap((4, 4), 0.1, [0.0, 0.0])
+    assert grown.grown([-0.25, 0.0], [0.4, 0.4], 10**6) and np.allclose(grown.origin_m, [-0.3, 0.0])
+    assert not grown.grown([-0.2, 0.1], [0.3, 0.3], 10**6)
