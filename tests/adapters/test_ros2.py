@@ -93,8 +93,11 @@ class Probe(Node):
         raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
     def wait_for_graph(self):
+        # up: the sim publishing, the controller listening and past its first pose (a goal before
+        # that is aborted after failure_tolerance_s, as Nav2's is: a bring-up waits for it)
         self.spin_until(lambda: len(self.odom) > 5 and self.goal_pub.get_subscription_count() > 0
-                        and len(self.status) > 0, 30, "the sim and the controller to come up")
+                        and len(self.status) > 0 and not self.status[-1]["_"].startswith("stale"), 30,
+                        "the sim and the controller to come up")
 
 
 def _send_goal(probe, x, y, yaw):
@@ -278,7 +281,8 @@ def test_stale_odometry_stops_the_robot(graph):
 def test_weight_parameter_changes_at_run_time_without_rebuild(graph):
     start, probe = graph
     start("ddmpc.adapters.ros2.sim_node")
-    start("ddmpc.adapters.ros2.controller_node", "controller:=nmpc-ms")
+    # without the hacks the weights in use are the parameter's (the 'adaptive' hack blends from them)
+    start("ddmpc.adapters.ros2.controller_node", "controller:=nmpc-ms", "hacks:=none")
     probe.wait_for_graph()
     _send_goal(probe, 1.0, 0.0, 0.0)
     probe.spin_until(lambda: probe.status and probe.status[-1].get("solver_builds") == "1", 20, "a solve")
