@@ -53,7 +53,7 @@ def add_parser(sub) -> None:
     nav.add_argument("--render", metavar="FILE.gif", help="with --plant mujoco: a 3-D rendered GIF of the run "
                      "(robot, laser rays, obstacles, route)")
     nav.add_argument("--dt", type=_positive_float, help="control period (s)")
-    nav.add_argument("--horizon", type=_positive_int, default=20, help="prediction horizon N")
+    nav.add_argument("--horizon", type=_positive_int, help="prediction horizon N (default: the task's, 20)")
     nav.add_argument("--time-limit", type=_positive_float, help="give up after this long (s)")
     nav.add_argument("--seed", type=_seed, default=0)
     nav.add_argument("--plot", metavar="FILE")
@@ -105,10 +105,12 @@ def run(args) -> int:
         raise ConfigError(f"--dt: must be in (0, 1] s for navigation, got {args.dt:g}")
     if args.time_limit is not None and not 0.5 <= args.time_limit <= 1e5:
         raise ConfigError(f"--time-limit: must be in [0.5, 1e5] s, got {args.time_limit:g}")
-    fields = {"controller": args.controller, "hacks": hacks, "horizon": args.horizon, "sensing": sensing,
+    fields = {"controller": args.controller, "hacks": hacks, "sensing": sensing,
               "obstacle_avoidance": not args.no_obstacle_avoidance, "plant": PlantConfig(model=args.plant)}
     if args.dt:
         fields["dt_s"] = args.dt
+    if args.horizon is not None:        # else the task's (NavConfig's) default, not a second copy of it
+        fields["horizon"] = args.horizon
     if barn:
         fields.update(goal_tolerance_m=loaded.goal_tolerance_m, time_limit_s=loaded.time_limit_s)
     if args.time_limit:
