@@ -228,7 +228,8 @@ class ClosedLoop:
         if record.message:
             self._messages[k] = record.message
         self._obs = self.plant.measure()
-        self._velocity = np.array(wheels_to_twist(u, self.robot.wheel_base_m), dtype=float)
+        if self.policy is not None:     # the measured twist a policy is handed (a controller needs none)
+            self._velocity = np.array(wheels_to_twist(u, self.robot.wheel_base_m), dtype=float)
         self._k += 1
         t_check = time.perf_counter()
         done = (self.policy.finished(t + self.dt_s, self._obs) if self.policy is not None
