@@ -134,8 +134,8 @@ class LiveView:
             foxglove.log("/ddmpc/metrics", {"t_s": t_s, "solve_time_ms": record.solve_time_s * 1e3,
                                             "status": record.status.name, "fallback": bool(record.status.is_fallback)},
                          log_time=ns)
-        if self.perceiver is not None and len(self.perceiver.scan_times_s) > self._scans_sent and self.perceiver.scans:
-            self._scans_sent = len(self.perceiver.scan_times_s)
+        if self.perceiver is not None and self.perceiver.scan_count > self._scans_sent and self.perceiver.scans:
+            self._scans_sent = self.perceiver.scan_count
             self._scan(self.perceiver.scans[-1], t_s)
         if t_s - self._last_static >= _STATIC_EVERY_S:
             self._last_static = t_s

@@ -85,15 +85,23 @@ class DaqpSolver(QpSolver):
             self._a_all[m:] = soft_a
             self._lower[n + m:] = soft_lb
         if self._model is None:
-            self._model = self._daqp.Model()
+            model = self._daqp.Model()
             self._sense[:] = 0
             self._sense[n + m:] = 8          # DAQP's soft constraints
-            self._model.setup(h, g, self._a_all, self._upper, self._lower, self._sense)
+            try:
+                flag = model.setup(h, g, self._a_all, self._upper, self._lower, self._sense)
+            except RuntimeError:
+                flag = (-1,)
+            if np.ndim(flag) and flag[0] < 0:     # e.g. a Hessian that is not positive definite
+                return QpResult(np.zeros(n), SolveStatus.FAILED, 0)
+            self._model = model              # only a model that was set up is kept: the next call sets up anew
         elif self.n_soft:
             self._model.update(H=h, f=g, A=self._a_all, bupper=self._upper, blower=self._lower)
         else:
             self._model.update(H=h, f=g, bupper=self._upper, blower=self._lower)
         x, _, exitflag, info = self._model.solve()
+        if exitflag in (1, 2) and not np.all(np.isfinite(x)):
+            exitflag = -100                  # "optimal" in overflowed numbers is no solution
         # exitflag 1 optimal, 2 soft-optimal; -1 infeasible; -4 iteration limit; others are errors
         if exitflag in (1, 2):
             status = SolveStatus.OK

@@ -7,15 +7,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MpcWeights", "StageWeights"]
+__all__ = ["MpcWeights", "StageWeights", "MAX_WEIGHT"]
+
+#: the largest weight: the condensed Hessian grows with q * N^2 dt^2, and at 1e300 it overflows
+#: (DAQP's set-up fails); a million times the input weights is far past any useful tuning
+MAX_WEIGHT = 1e6
 
 
 def _check(name: str, values, size: int) -> tuple[float, ...]:
     arr = np.asarray(values, dtype=float).reshape(-1)
     if arr.shape != (size,):
         raise ValueError(f"controller.weights.{name}: must be {size} numbers, got {list(np.atleast_1d(values))}")
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ValueError(f"controller.weights.{name}: must be finite and >= 0, got {arr.tolist()}")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr > MAX_WEIGHT):
+        raise ValueError(f"controller.weights.{name}: must be in [0, {MAX_WEIGHT:g}], got {arr.tolist()}")
     return tuple(float(v) for v in arr)
 
 

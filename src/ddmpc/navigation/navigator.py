@@ -43,6 +43,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,8 @@ __all__ = ["Command", "NavRecord", "Navigator", "MAX_PLAN_POINTS"]
 MAX_PLAN_POINTS = 100_000
 #: the farthest a goal or a plan's point may be from the frame's origin (m)
 MAX_COORDINATE_M = 1e6
+#: the routes kept in ``plans`` (the latest)
+MAX_KEPT_PLANS = 1000
 #: without scans, the MPC's obstacles are refreshed from the map after this much driving (m)
 REFRESH_DISTANCE_M = 0.25
 
@@ -138,7 +141,7 @@ class Navigator:
         self.known: OccupancyGrid | None = None      # the map taken as the truth (sensing 'none')
         self.prior: OccupancyGrid | None = None
         self.perceiver: Perceiver | None = None
-        self.plans: list[NavPlan] = []
+        self.plans: deque[NavPlan] = deque(maxlen=MAX_KEPT_PLANS)   # a node runs for days
         self.speed_limit_mps: float | None = None
         self._clear_goal()
         self.pose: np.ndarray | None = None
@@ -211,7 +214,7 @@ class Navigator:
         """Forget the goal, what was sensed (back to the prior map) and the controller's warm start."""
         self._clear_goal()
         self.controller.reset()
-        self.plans = []
+        self.plans.clear()
         self.perceiver = None
         self.pose = None
         if self.prior is not None:

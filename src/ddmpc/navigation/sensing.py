@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -108,6 +109,8 @@ class Perceiver:
 
     #: scans kept for the figure: when full, every other one is dropped and the stride doubles
     KEEP_SCANS = 200
+    #: timings kept (the latest): a node that runs for days does not grow with them
+    KEEP_TIMINGS = 100_000
 
     def __init__(self, cfg: SensingConfig, live: LogOddsMap, replan, selector, prior_circles: np.ndarray,
                  inflate_m: float, reach_m: float) -> None:
@@ -120,9 +123,10 @@ class Perceiver:
         self.reach_m = reach_m
         self.scans: list = []        # spread over the run, for the figure
         self.map_snapshots: list = []   # (time_s, packed occupied, packed known), as the scans
-        self.scan_times_s: list[float] = []
-        self.map_times_s: list[float] = []
-        self.replan_times_s: list[float] = []
+        self.scan_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
+        self.map_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
+        self.replan_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
+        self.scan_count = 0
         self.replans = 0
         self.replan_failures = 0
         self.closest_m = math.inf
@@ -141,8 +145,9 @@ class Perceiver:
         flipped = self.live.update(scan)
         self.map_times_s.append(time.perf_counter() - t0)
         self.scan_times_s.append(cast_time_s)
+        self.scan_count += 1
         self.closest_m = min(self.closest_m, scan.closest_m())
-        if (len(self.scan_times_s) - 1) % self._keep_every == 0:
+        if (self.scan_count - 1) % self._keep_every == 0:
             self.scans.append(scan)
             # the map as it stood, for the animation: two packed bit planes (a BARN map is 5 kB)
             self.map_snapshots.append((float(scan.time_s), np.packbits(self.live.occupied), np.packbits(self.live.known),

@@ -183,11 +183,11 @@ def _stack_metrics(nav: Navigator, cfg: NavConfig, prior_map: bool) -> dict:
                     "replan": cfg.sensing.replan, "constraints": cfg.sensing.constraints}
     m["replans"] = pc.replans
     m["replan_failures"] = pc.replan_failures
-    m["scans"] = len(pc.scan_times_s)
+    m["scans"] = pc.scan_count
     m["closest_scan_m"] = pc.closest_m if math.isfinite(pc.closest_m) else None
     m["scan_time_ms"] = summary_stats_ms(np.array(pc.scan_times_s))
     m["map_update_time_ms"] = summary_stats_ms(np.array(pc.map_times_s))
-    m["replan_time_ms"] = summary_stats_ms(np.array(pc.replan_times_s or [0.0]))
+    m["replan_time_ms"] = summary_stats_ms(np.array(list(pc.replan_times_s) or [0.0]))
     return m
 
 

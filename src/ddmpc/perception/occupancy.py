@@ -226,6 +226,9 @@ def _integrate(lo, hit_sum, hit_count, ever, px, py, heading, angles, ranges, fr
                 break
             if 0 <= i < nx and 0 <= j < ny:
                 lo[i, j] = max(l_min, lo[i, j] + l_miss)
+            elif (i < 0 and step_i < 0) or (i >= nx and step_i > 0) or (j < 0 and step_j < 0) or \
+                    (j >= ny and step_j > 0):
+                break          # outside and leaving the grid: a long beam costs what the map holds
             t, i, j, t_max_i, t_max_j = dda_step(i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj)
         if hit and 0 <= end_i < nx and 0 <= end_j < ny:
             was = lo[end_i, end_j]

@@ -21,9 +21,21 @@ keeping the robot clear). ``~/status`` reports ``replans``, ``scans`` and
 Safety: stale odometry -> zero command and a throttled warning; goal reached -> zero
 command; a goal that needs planning (``map_file``) but arrives before the first odometry is
 kept and planned when the pose is known, never driven blind; solver failure -> the
-controller's safe command; NaN or wrong-frame messages are ignored with a warning; shutdown
-(SIGINT, SIGTERM) publishes a zero command, then exits 0. Weight parameters may be changed
-at run time (``ros2 param set``) and take effect at the next tick, without a rebuild.
+controller's safe command; shutdown (SIGINT, SIGTERM) publishes a zero command, then exits 0.
+Weight parameters may be changed at run time (``ros2 param set``) and take effect at the next
+tick, without a rebuild.
+
+Hostile input: every message is checked before it is used (:mod:`ddmpc.adapters.ros2.messages`
+names the field); what cannot be what it says is refused with a throttled warning and counted
+on ``~/status`` (``refused_<topic>``), never turned into a pose, an obstacle or free space.
+Stamps more than ``stamp_tolerance_s`` away from the node's clock are refused (a zero stamp
+is taken as "now": unstamped); odometry must not go back in time or jump farther than the
+robot can drive (a jump that persists for ``odom_timeout_s`` is taken as an odometry reset:
+the goal is dropped). The work a message can cause is bounded, so no topic starves the
+control tick: a scan folds at most ``MAX_FOLDED_BEAMS`` beams, each walked only through the
+map; a plan is read from its serialized bytes (its pose count first, at most
+``MAX_PLAN_POSES``); the scan queue keeps the latest only. An exception in any callback is
+logged, the robot stopped and the goal dropped; it never ends the node.
 
 Nav2 (with the interfaces of ``ddmpc-ros2-interfaces``): the pose may come from TF
 (``pose_source: tf``: ``frame_id`` <- ``robot_base_frame`` through ``/tf`` and ``/tf_static``,
@@ -38,7 +50,10 @@ controller as a lifecycle node, for Nav2's lifecycle manager.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import time
+import traceback
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -48,13 +63,15 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
 from ddmpc.adapters.ros2.messages import (
+    MAX_FOLDED_BEAMS,
     array_to_path,
     grid_from_msg,
     make_twist,
+    path_from_cdr,
     path_to_array,
     pose_from_odometry,
     scan_from_msg,
@@ -62,11 +79,17 @@ from ddmpc.adapters.ros2.messages import (
 )
 from ddmpc.adapters.ros2.params import declare, declare_robot
 from ddmpc.adapters.ros2.runtime import run_node
-from ddmpc.control.weights import MpcWeights
+from ddmpc.control.weights import MAX_WEIGHT, MpcWeights
 
-__all__ = ["ControllerNode", "LifecycleControllerNode", "main", "main_lifecycle"]
+__all__ = ["ControllerNode", "LifecycleControllerNode", "main", "main_lifecycle", "MAX_PLAN_POSES"]
 
 POSE_SOURCES = ("odom", "tf")
+#: the most poses a plan (``plan`` topic or FollowPath goal) may have: 1 km at 5 cm
+MAX_PLAN_POSES = 20_000
+#: the topics whose refused messages ``~/status`` counts
+INPUTS = ("odom", "scan", "map", "plan", "goal_pose", "speed_limit")
+#: the sensors' queue: the latest scan only (an older one would be folded at a pose it was not taken at)
+_LATEST_SCAN = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 _WEIGHT_SIZES = {"weights.q": 3, "weights.r": 2, "weights.r_delta": 2}
 #: run-time parameters that apply from the next goal or plan on, and their NavConfig fields
@@ -78,10 +101,26 @@ def _weight_problem(name: str, values) -> str:
     """Why ``values`` cannot be the weight parameter ``name``, or '' (start-up and run time)."""
     size = _WEIGHT_SIZES[name]
     try:
-        ok = len(values) == size and all(math.isfinite(v) and v >= 0 for v in values)
+        ok = len(values) == size and all(math.isfinite(v) and 0 <= v <= MAX_WEIGHT for v in values)
     except TypeError:
         ok = False
-    return "" if ok else f"{name}: must be {size} finite numbers >= 0, got {values!r}"
+    return "" if ok else f"{name}: must be {size} numbers in [0, {MAX_WEIGHT:g}], got {values!r}"
+
+
+def _guarded(what: str):
+    """A callback that no exception ends: it is logged, the robot stopped, the goal dropped
+    (:meth:`ControllerCore._callback_failed`). rclpy would let it out of ``spin``, ending the
+    node: on a robot, the controller gone after one click in RViz."""
+    def wrap(fn):
+        @functools.wraps(fn)
+        def run(self, *args):
+            try:
+                return fn(self, *args)
+            except Exception as exc:  # noqa: BLE001 - reported and survived, by design
+                self._callback_failed(what, exc)
+                return None
+        return run
+    return wrap
 
 
 class ControllerCore:
@@ -128,6 +167,9 @@ class ControllerCore:
         inflation = p("inflation_margin_m", base.inflation_margin_m, "the planner's margin beyond the footprint (m)",
                       lo=0.0, hi=5.0, read_only=True)
         self.odom_timeout_s = p("odom_timeout_s", 0.5, "odometry older than this stops the robot (s)", lo=0.05, hi=10.0)
+        self.stamp_tolerance_s = p("stamp_tolerance_s", 1.0, "messages stamped farther than this from the node's "
+                                   "clock are refused (s; a zero stamp is taken as now)", lo=0.01, hi=3600.0,
+                                   read_only=True)
         self.frame_id = p("frame_id", "odom", "frame of odometry, plans and goals", read_only=True)
         self.stamped = p("cmd_vel_stamped", False, "publish TwistStamped instead of Twist", read_only=True)
         self.map_file = p("map_file", "", "optional ASCII/PNG/.npy map: goals are then planned with A*", read_only=True)
@@ -212,10 +254,17 @@ class ControllerCore:
         self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", 10)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
+        self.refused = dict.fromkeys(INPUTS, 0)
+        self.callback_errors = 0
+        self.scans_thinned = 0
+        self._warned_s: dict[str, float] = {}
+        self._last_odom_stamp_ns = 0
+        self._jump_since_ns: int | None = None
+        # the plan arrives as bytes: rclpy's own deserialisation costs 50 us a pose in this thread
         self._subs = [self.create_subscription(Odometry, "odom", self._on_odom, 10),
-                      self.create_subscription(Path, "plan", self._on_plan, 10),
+                      self.create_subscription(Path, "plan", self._on_plan_bytes, 10, raw=True),
                       self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10),
-                      self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data),
+                      self.create_subscription(LaserScan, "scan", self._on_scan, _LATEST_SCAN),
                       self.create_subscription(OccupancyGridMsg, "map", self._on_map, latched)]
         self.add_on_set_parameters_callback(self._on_parameters)
         self.tf = None
@@ -297,57 +346,141 @@ class ControllerCore:
         self.controller = self.navigator = None
 
     # --- inputs ------------------------------------------------------------------------
+    def _refuse(self, topic: str, why: str) -> None:
+        """Count a refused message and say why (at most every 2 s per topic)."""
+        self.refused[topic] += 1
+        self._warn_throttled(topic, f"ignoring {topic}: {why}")
+
+    def _warn_throttled(self, key: str, text: str, period_s: float = 2.0) -> None:
+        now = time.monotonic()
+        if now - self._warned_s.get(key, -math.inf) >= period_s:
+            self._warned_s[key] = now
+            self.get_logger().warning(text)
+
+    def _callback_failed(self, what: str, exc: Exception) -> None:
+        """An exception in a callback: report it, stop the robot, drop the goal; the node lives."""
+        self.callback_errors += 1
+        if time.monotonic() - self._warned_s.get("error:" + what, -math.inf) >= 2.0:
+            self._warned_s["error:" + what] = time.monotonic()
+            self.get_logger().error(f"{what}: {type(exc).__name__}: {exc} (robot stopped, goal dropped)\n"
+                                    + "".join(traceback.format_exception(exc)[-3:]))
+        try:
+            if getattr(self, "navigator", None) is not None:
+                self.navigator.cancel()
+            self._end_action_goal(f"{what} failed: {exc}")
+            if getattr(self, "pub_cmd", None) is not None:
+                self._publish(0.0, 0.0)
+                self._status(DiagnosticStatus.ERROR, f"{what} failed", reason=f"{type(exc).__name__}: {exc}")
+        except Exception:  # noqa: BLE001 - the report itself must not end the node
+            pass
+
+    def _stamp_problem(self, stamp, topic: str, old_ok: bool = False) -> str:
+        """Why ``stamp`` is too far from the node's clock, or ''. A zero stamp is unstamped
+        (taken as now); ``old_ok``: only the future counts (a map or a plan does not expire)."""
+        ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        if ns == 0:
+            return ""
+        age_s = (self.get_clock().now().nanoseconds - ns) * 1e-9
+        if age_s < -self.stamp_tolerance_s:
+            return f"{topic}.header.stamp: {-age_s:.3g} s in the future (stamp_tolerance_s {self.stamp_tolerance_s:g})"
+        if age_s > self.stamp_tolerance_s and not old_ok:
+            return f"{topic}.header.stamp: {age_s:.3g} s old (stamp_tolerance_s {self.stamp_tolerance_s:g})"
+        return ""
+
     def _frame_ok(self, frame: str, what: str) -> bool:
-        if frame and frame != self.frame_id:
-            self.get_logger().warning(f"ignoring {what} in frame '{frame}' (expected '{self.frame_id}')",
-                                      throttle_duration_sec=2.0)
+        if frame and frame.lstrip("/") != self.frame_id.lstrip("/"):
+            self._refuse(what, f"frame '{frame}' (expected '{self.frame_id}')")
             return False
         return True
 
+    @_guarded("map")
     def _on_map(self, msg: OccupancyGridMsg) -> None:
+        problem = self._stamp_problem(msg.header.stamp, "map", old_ok=True)
+        if problem:
+            self._refuse("map", problem)
+            return
         try:
             grid = grid_from_msg(msg, self.map_unknown_occupied)
         except ValueError as exc:
-            self.get_logger().warning(f"ignoring {exc}", throttle_duration_sec=2.0)
+            self._refuse("map", str(exc))
             return
         if not self._frame_ok(msg.header.frame_id, "map"):
             return
         try:
             self.navigator.observe_map(grid)        # a new map replaces what was seen
         except ValueError as exc:
-            self.get_logger().warning(f"ignoring map: {exc}", throttle_duration_sec=2.0)
+            self._refuse("map", str(exc))
             return
         self.get_logger().info(f"map: {grid.shape[0]}x{grid.shape[1]} cells of {grid.cell_size_m:g} m")
 
+    @_guarded("scan")
     def _on_scan(self, msg: LaserScan) -> None:
         if self.state is None:
             return                           # a scan is placed at the robot's pose: none yet
         if msg.header.frame_id and msg.header.frame_id != self.scan_frame:
-            self.get_logger().warning(f"ignoring scan in frame '{msg.header.frame_id}' (expected "
-                                      f"'{self.scan_frame}')", throttle_duration_sec=2.0)
+            self._refuse("scan", f"frame '{msg.header.frame_id}' (expected '{self.scan_frame}')")
+            return
+        problem = self._stamp_problem(msg.header.stamp, "scan")
+        if problem:
+            self._refuse("scan", problem)
             return
         try:
-            scan = scan_from_msg(msg, self.scan_mount_m)
+            scan = scan_from_msg(msg, self.scan_mount_m, max_beams=MAX_FOLDED_BEAMS)
         except ValueError as exc:
-            self.get_logger().warning(f"ignoring {exc}", throttle_duration_sec=2.0)
+            self._refuse("scan", str(exc))
             return
+        if len(msg.ranges) > MAX_FOLDED_BEAMS:
+            self.scans_thinned += 1
         try:
             self.navigator.observe_scan(scan, self.state, self.get_clock().now().nanoseconds * 1e-9)
         except ValueError as exc:       # the map cannot grow to where the robot is
-            self.get_logger().warning(f"ignoring scan: {exc}", throttle_duration_sec=2.0)
+            self._refuse("scan", str(exc))
 
+    @_guarded("odom")
     def _on_odom(self, msg: Odometry) -> None:
-        state = pose_from_odometry(msg)
-        if not np.all(np.isfinite(state)):
-            self.get_logger().warning("ignoring odometry with NaN/inf", throttle_duration_sec=2.0)
+        from ddmpc.navigation.navigator import MAX_COORDINATE_M
+
+        problem = self._stamp_problem(msg.header.stamp, "odom")
+        stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        if not problem and stamp_ns and stamp_ns < self._last_odom_stamp_ns:
+            problem = f"odom.header.stamp: goes back {(self._last_odom_stamp_ns - stamp_ns) * 1e-9:.3g} s"
+        if problem:
+            self._refuse("odom", problem)
             return
-        self.odom_v_mps = float(msg.twist.twist.linear.x) if math.isfinite(msg.twist.twist.linear.x) else 0.0
+        try:
+            state = pose_from_odometry(msg)
+        except ValueError as exc:
+            self._refuse("odom", str(exc))
+            return
+        if np.max(np.abs(state[:2])) > MAX_COORDINATE_M:
+            self._refuse("odom", f"odom.pose.pose.position: farther than {MAX_COORDINATE_M:g} m from the origin")
+            return
+        v = float(msg.twist.twist.linear.x)
+        self.odom_v_mps = v if math.isfinite(v) and abs(v) <= 10 * self.robot.max_wheel_speed_mps else 0.0
         if self.pose_source != "odom":
             return                           # the pose comes from TF; odometry gives the speed only
-        if not self._frame_ok(msg.header.frame_id, "odometry"):
+        if not self._frame_ok(msg.header.frame_id, "odom"):
             return
+        now_ns = self.get_clock().now().nanoseconds
+        if self.state is not None and self.last_odom_ns is not None:
+            # farther than the robot can drive since the last pose (a metre of slack for jitter)
+            reach_m = 1.0 + 2.0 * self.robot.max_wheel_speed_mps * max(0.0, (now_ns - self.last_odom_ns) * 1e-9)
+            jump_m = float(np.hypot(*(state[:2] - self.state[:2])))
+            if jump_m > reach_m:
+                if self._jump_since_ns is None:
+                    self._jump_since_ns = now_ns
+                if (now_ns - self._jump_since_ns) * 1e-9 < self.odom_timeout_s:
+                    self._refuse("odom", f"odom.pose.pose.position: jumps {jump_m:.3g} m (the robot can drive "
+                                         f"{reach_m:.3g} m since the last odometry)")
+                    return
+                # every message for odom_timeout_s says the robot is elsewhere: the odometry was reset
+                self.get_logger().warning(f"odometry reset ({jump_m:.3g} m away): goal dropped")
+                self.navigator.cancel()
+                self._end_action_goal("the odometry was reset")
+        self._jump_since_ns = None
+        self._last_odom_stamp_ns = max(self._last_odom_stamp_ns, stamp_ns)
         self.state = state
-        self.last_odom_ns = self.get_clock().now().nanoseconds
+        self.last_odom_ns = now_ns
 
     def _pose(self, now_ns: int) -> tuple[np.ndarray | None, str]:
         """The robot's pose now, or ``(None, why not)``: odometry older than ``odom_timeout_s``,
@@ -371,11 +504,13 @@ class ControllerCore:
     def zero_command(self) -> None:
         self._publish(0.0, 0.0)
 
+    @_guarded("speed_limit")
     def _on_speed_limit(self, msg) -> None:
         """nav2_msgs/SpeedLimit: a percentage of the top speed, or m/s; 0 lifts the limit."""
         limit = float(msg.speed_limit)
         if not math.isfinite(limit) or limit < 0 or (msg.percentage and limit > 100.0):
-            self.get_logger().warning(f"ignoring speed_limit {limit!r}", throttle_duration_sec=2.0)
+            self._refuse("speed_limit", f"speed_limit.speed_limit: must be 0 (none), a percentage in (0, 100] or "
+                                        f"m/s > 0, got {limit!r}")
             return
         if limit == 0.0:
             self.speed_limit_mps = None
@@ -384,27 +519,60 @@ class ControllerCore:
         self.navigator.set_speed_limit(self.speed_limit_mps)
         self.get_logger().info(f"speed limit: {self.speed_limit_mps or 'none'}")
 
-    def _on_plan(self, msg: Path) -> None:
-        if not self._frame_ok(msg.header.frame_id, "plan"):
-            return
-        if len(msg.poses) < 2:
-            self.get_logger().warning("ignoring plan: needs at least two poses")
-            return
+    @_guarded("plan")
+    def _on_plan_bytes(self, raw: bytes) -> None:
+        """A ``plan`` message as its serialized bytes (the subscription is raw)."""
         try:
-            self.follow(path_to_array(msg))
+            frame, stamp, poses = path_from_cdr(raw, MAX_PLAN_POSES)
         except ValueError as exc:
-            self.get_logger().warning(f"ignoring {exc}")
+            self._refuse("plan", str(exc))
+            return
+        self._take_plan(frame, stamp, poses)
+
+    @_guarded("plan")
+    def _on_plan(self, msg: Path) -> None:
+        """A ``plan`` message (for callers in the same process)."""
+        if len(msg.poses) > MAX_PLAN_POSES:
+            self._refuse("plan", f"plan.poses: at most {MAX_PLAN_POSES} poses, got {len(msg.poses)}")
+            return
+        self._take_plan(msg.header.frame_id, msg.header.stamp, path_to_array(msg))
+
+    def _take_plan(self, frame: str, stamp, poses: np.ndarray) -> None:
+        if not self._frame_ok(frame, "plan"):
+            return
+        problem = self._stamp_problem(stamp, "plan", old_ok=True)
+        if problem:
+            self._refuse("plan", problem)
+            return
+        if len(poses) < 2:
+            self._refuse("plan", f"plan.poses: needs at least two poses, got {len(poses)}")
+            return
+        poses = poses.copy()
+        poses[np.isnan(poses[:, 2]), 2] = 0.0      # a zero quaternion: along a path the heading is unused
+        try:
+            self.follow(poses)
+        except ValueError as exc:
+            self._refuse("plan", str(exc))
             return
         self._end_action_goal("replaced by a plan on the plan topic")
-        self.get_logger().info(f"new plan: {len(msg.poses)} poses, {self.navigator.tracking.path.length_m:.2f} m")
+        self.get_logger().info(f"new plan: {len(poses)} poses, {self.navigator.tracking.path.length_m:.2f} m")
 
+    @_guarded("goal_pose")
     def _on_goal(self, msg: PoseStamped) -> None:
-        if not self._frame_ok(msg.header.frame_id, "goal"):
+        if not self._frame_ok(msg.header.frame_id, "goal_pose"):
+            return
+        problem = self._stamp_problem(msg.header.stamp, "goal_pose", old_ok=True)
+        if problem:
+            self._refuse("goal_pose", problem)
             return
         p = msg.pose
-        goal = np.array([p.position.x, p.position.y, yaw_from_quaternion(p.orientation)])
+        try:
+            goal = np.array([p.position.x, p.position.y, yaw_from_quaternion(p.orientation, "goal_pose.pose.orientation")])
+        except ValueError as exc:
+            self._refuse("goal_pose", str(exc))
+            return
         if not np.all(np.isfinite(goal)):
-            self.get_logger().warning("ignoring goal with NaN/inf")
+            self._refuse("goal_pose", f"goal_pose.pose.position: must be finite, got {goal[:2].tolist()!r}")
             return
         self._accept_goal(goal)
 
@@ -421,6 +589,8 @@ class ControllerCore:
         try:
             self.navigator.set_goal(goal)
         except (PlanningError, ValueError) as exc:
+            self.refused["goal_pose"] += 1
+            self.navigator.cancel()              # no route: stand still, not on the old one
             self.get_logger().error(f"goal rejected: {exc}")
             return
         if self.navigator.pending:
@@ -437,6 +607,12 @@ class ControllerCore:
                           np.column_stack([path.xy_m, path.theta_rad]), "/plan")
 
     def _on_parameters(self, params) -> SetParametersResult:
+        try:
+            return self._set_parameters(params)
+        except Exception as exc:  # noqa: BLE001 - a refused change, not a dead node
+            return SetParametersResult(successful=False, reason=f"{type(exc).__name__}: {exc}")
+
+    def _set_parameters(self, params) -> SetParametersResult:
         new = {"weights.q": list(self.weights.q), "weights.r": list(self.weights.r),
                "weights.r_delta": list(self.weights.r_delta)}
         for param in params:
@@ -476,12 +652,15 @@ class ControllerCore:
             values["solver_builds"] = self.controller.build_count
         pc, selector = self.navigator.perceiver, self.navigator.selector
         if pc is not None:
-            values.update(replans=pc.replans, replan_failures=pc.replan_failures, scans=len(pc.scan_times_s),
+            values.update(replans=pc.replans, replan_failures=pc.replan_failures, scans=pc.scan_count,
                           closest_scan_m=f"{pc.closest_m:.3f}" if math.isfinite(pc.closest_m) else "inf",
                           map_obstacles=len(selector.circles) if selector is not None else 0)
+        values.update({f"refused_{topic}": n for topic, n in self.refused.items()}, callback_errors=self.callback_errors,
+                      scans_thinned=self.scans_thinned)
         msg.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         self.pub_status.publish(msg)
 
+    @_guarded("control tick")
     def _tick(self) -> None:
         self.tick_at(self.get_clock().now().nanoseconds)
 

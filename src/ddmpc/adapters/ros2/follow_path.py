@@ -6,7 +6,8 @@ tracked by the node's control tick, which calls :meth:`FollowPathServer.tick` wi
 did. The goal ends, with Nav2's result codes:
 
 * succeeded (``NONE``) when the follower reaches the path's end;
-* aborted with ``INVALID_PATH`` for an empty or non-finite path or one in another frame,
+* aborted with ``INVALID_PATH`` for an empty or non-finite path, one in another frame, one
+  of more than ``MAX_PLAN_POSES`` poses or stamped in the future,
   ``INVALID_CONTROLLER`` for a ``controller_id`` the node does not have,
   ``FAILED_TO_MAKE_PROGRESS`` when the robot has not moved ``required_movement_m`` in
   ``movement_time_allowance_s`` (Nav2's simple progress checker), ``NO_VALID_CONTROL`` when the
@@ -15,6 +16,9 @@ did. The goal ends, with Nav2's result codes:
 * canceled when the client cancels: the robot gets a zero command at once;
 * preempted by a new goal: the running goal is aborted (``NONE``, "preempted"), as Nav2's
   simple action server does, and the new path is followed from where the robot is.
+
+An invalid goal stops the robot (a zero command, nothing followed), whether or not it
+preempted one: the old path is not driven on with no goal active.
 
 The execute callback is a coroutine that waits on a future the tick completes, so one
 single-threaded executor runs the timer and the action together.
@@ -107,9 +111,14 @@ class FollowPathServer:
             handle.abort()
             result.error_msg = "preempted by a new goal"
             return result
-        problem = self._start(handle.request)
+        try:
+            problem = self._start(handle.request)
+        except Exception as exc:  # noqa: BLE001 - an unforeseen goal is refused, the node lives
+            problem = self.FollowPath.Result.UNKNOWN, f"{type(exc).__name__}: {exc}"
         if problem:
             code, message = problem
+            self.node.navigator.cancel()        # nothing is followed with no goal active
+            self.node.zero_command()
             goal.done.set_result(("abort", code, message))
         outcome, code, message = await goal.done
         result.error_code, result.error_msg = int(code), message
@@ -128,14 +137,22 @@ class FollowPathServer:
         if request.controller_id and request.controller_id != self.controller_id:
             return codes.INVALID_CONTROLLER, f"no controller '{request.controller_id}' (this server has " \
                                              f"'{self.controller_id}')"
-        path = request.path
-        frame = path.header.frame_id.lstrip("/")
-        if frame and frame != self.node.frame_id:
-            return codes.INVALID_PATH, f"path in frame '{frame}', expected '{self.node.frame_id}'"
+        from ddmpc.adapters.ros2.controller_node import MAX_PLAN_POSES
         from ddmpc.adapters.ros2.messages import path_to_array
 
+        path = request.path
+        frame = path.header.frame_id.lstrip("/")
+        if frame and frame != self.node.frame_id.lstrip("/"):
+            return codes.INVALID_PATH, f"path in frame '{frame}', expected '{self.node.frame_id}'"
+        if len(path.poses) > MAX_PLAN_POSES:
+            return codes.INVALID_PATH, f"path.poses: at most {MAX_PLAN_POSES} poses, got {len(path.poses)}"
+        problem = self.node._stamp_problem(path.header.stamp, "path", old_ok=True)
+        if problem:
+            return codes.INVALID_PATH, problem
         try:
             pts = path_to_array(path)
+            if len(pts) >= 2:
+                pts[np.isnan(pts[:, 2]), 2] = 0.0     # a zero quaternion: along a path the heading is unused
             self.node.follow(pts)
         except ValueError as exc:
             return codes.INVALID_PATH, str(exc)

@@ -1,8 +1,15 @@
-"""Conversions between ROS 2 messages and ddmpc's numpy arrays."""
+"""Conversions between ROS 2 messages and ddmpc's numpy arrays.
+
+Every reader checks what it is given and raises ValueError naming the field: a message that
+cannot be what it says (a scan whose angles contradict its beam count, a zero quaternion, a
+map cell value outside -1..100) is refused, never turned into a pose, an obstacle or free
+space. A non-unit quaternion is normalised (what it means is clear).
+"""
 
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
@@ -11,17 +18,34 @@ from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import LaserScan
 
 __all__ = ["yaw_from_quaternion", "quaternion_from_yaw", "pose_from_odometry", "path_to_array",
-           "array_to_path", "make_twist", "odometry_msg", "scan_from_msg", "scan_msg", "grid_from_msg",
-           "grid_msg"]
+           "path_from_cdr", "array_to_path", "make_twist", "odometry_msg", "scan_from_msg", "scan_msg",
+           "grid_from_msg", "grid_msg", "MAX_FOLDED_BEAMS"]
 
 #: map_server's trinary thresholds, in percent: above this a cell is occupied, below free_thresh free
 OCCUPIED_PERCENT = 65
 FREE_PERCENT = 19.6
 
 
-def yaw_from_quaternion(q) -> float:
-    """Heading (rad) of a planar orientation quaternion."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+#: a scan with more beams is folded as this many (the nearest return of each group): the cost
+#: of a scan is bounded whatever the driver sends, and 2048 beams resolve 5 cm cells to 16 m
+MAX_FOLDED_BEAMS = 2048
+
+
+def _yaw(x: float, y: float, z: float, w: float) -> float:
+    """Heading (rad) of the quaternion ``(x, y, z, w)`` of any non-zero length (nan for zero)."""
+    n2 = x * x + y * y + z * z + w * w
+    if not (math.isfinite(n2) and n2 > 1e-12):
+        return math.nan
+    return math.atan2(2.0 * (w * z + x * y), n2 - 2.0 * (y * y + z * z))
+
+
+def yaw_from_quaternion(q, name: str = "orientation") -> float:
+    """Heading (rad) of a planar orientation quaternion, normalised first. Raises ValueError
+    naming ``name`` for a zero or non-finite one."""
+    yaw = _yaw(q.x, q.y, q.z, q.w)
+    if math.isnan(yaw):
+        raise ValueError(f"{name}: must be a non-zero, finite quaternion, got ({q.x!r}, {q.y!r}, {q.z!r}, {q.w!r})")
+    return yaw
 
 
 def quaternion_from_yaw(yaw: float) -> Quaternion:
@@ -32,15 +56,85 @@ def quaternion_from_yaw(yaw: float) -> Quaternion:
 
 
 def pose_from_odometry(msg: Odometry) -> np.ndarray:
-    """``[x_m, y_m, theta_rad]`` of an Odometry message."""
+    """``[x_m, y_m, theta_rad]`` of an Odometry message. Raises ValueError naming the field for
+    a non-finite position or a zero quaternion."""
     p = msg.pose.pose
-    return np.array([p.position.x, p.position.y, yaw_from_quaternion(p.orientation)])
+    if not (math.isfinite(p.position.x) and math.isfinite(p.position.y)):
+        raise ValueError(f"odom.pose.pose.position: must be finite, got ({p.position.x!r}, {p.position.y!r})")
+    return np.array([p.position.x, p.position.y, yaw_from_quaternion(p.orientation, "odom.pose.pose.orientation")])
+
+
+def _poses_to_array(xyzw: np.ndarray) -> np.ndarray:
+    """``(n, 3)`` poses of ``(n, 6)`` rows ``x, y, qx, qy, qz, qw`` (nan heading for a zero
+    quaternion)."""
+    x, y, qx, qy, qz, qw = xyzw.T
+    n2 = qx * qx + qy * qy + qz * qz + qw * qw
+    with np.errstate(invalid="ignore"):
+        yaw = np.arctan2(2.0 * (qw * qz + qx * qy), n2 - 2.0 * (qy * qy + qz * qz))
+    yaw[~(np.isfinite(n2) & (n2 > 1e-12))] = np.nan
+    return np.column_stack([x, y, yaw])
 
 
 def path_to_array(msg: Path) -> np.ndarray:
-    """Poses ``(n, 3)`` of a Path message."""
-    return np.array([[ps.pose.position.x, ps.pose.position.y, yaw_from_quaternion(ps.pose.orientation)]
-                     for ps in msg.poses]).reshape(-1, 3)
+    """Poses ``(n, 3)`` of a Path message (a zero quaternion gives a nan heading)."""
+    rows = [(ps.pose.position.x, ps.pose.position.y, ps.pose.orientation.x, ps.pose.orientation.y,
+             ps.pose.orientation.z, ps.pose.orientation.w) for ps in msg.poses]
+    return _poses_to_array(np.array(rows, dtype=float).reshape(-1, 6))
+
+
+def path_from_cdr(raw: bytes, max_poses: int) -> tuple[str, object, np.ndarray]:
+    """``(frame_id, stamp, poses (n, 3))`` of a nav_msgs/Path as its serialized bytes (what a raw
+    subscription receives), read without building a Python message per pose: rclpy takes
+    about 50 us a pose to deserialize one, 1 s for a 20000-pose plan, in the thread that runs
+    the control tick. The pose count is read first, so a plan over ``max_poses`` costs
+    nothing to refuse. Little-endian CDR (what ROS 2's DDS layers write); any other encoding
+    goes through rclpy. Raises ValueError naming the field."""
+    if len(raw) < 4 or raw[0] != 0 or raw[1] not in (0, 1):
+        raise ValueError("plan: not a CDR-encoded message")
+    if raw[1] == 0:                         # big-endian: rare, and rclpy reads it
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(raw, Path)
+        if len(msg.poses) > max_poses:
+            raise ValueError(f"plan.poses: at most {max_poses} poses, got {len(msg.poses)}")
+        return msg.header.frame_id, msg.header.stamp, path_to_array(msg)
+    body, pos = memoryview(raw)[4:], 0      # CDR aligns relative to the body
+
+    def take(fmt: str, align: int):
+        nonlocal pos
+        pos += -pos % align
+        size = struct.calcsize(fmt)
+        if pos + size > len(body):
+            raise ValueError("plan: the message ends early (malformed)")
+        value = struct.unpack_from(fmt, body, pos)
+        pos += size
+        return value
+
+    def string() -> str:
+        nonlocal pos
+        (n,) = take("<I", 4)
+        if n == 0 or pos + n > len(body):
+            raise ValueError("plan: a string runs past the message's end (malformed)")
+        text = bytes(body[pos:pos + n - 1]).decode("utf-8", "replace")
+        pos += n
+        return text
+
+    from builtin_interfaces.msg import Time
+
+    sec, nanosec = take("<iI", 4)
+    frame_id = string()
+    (count,) = take("<I", 4)
+    if count > max_poses:
+        raise ValueError(f"plan.poses: at most {max_poses} poses, got {count}")
+    if count * 72 > len(body):              # each pose takes at least 72 bytes
+        raise ValueError(f"plan.poses: the message is too short for {count} poses (malformed)")
+    rows = np.empty((count, 6))
+    for k in range(count):
+        take("<iI", 4)
+        string()                            # each pose's own frame: the path's frame is what counts
+        x, y, _z, qx, qy, qz, qw = take("<7d", 8)
+        rows[k] = (x, y, qx, qy, qz, qw)
+    return frame_id, Time(sec=sec, nanosec=nanosec), _poses_to_array(rows)
 
 
 def array_to_path(states: np.ndarray, frame_id: str, stamp) -> Path:
@@ -81,13 +175,17 @@ def odometry_msg(state, v_mps: float, omega_radps: float, frame_id: str, child_f
     return msg
 
 
-def scan_from_msg(msg: LaserScan, mount_m=(0.0, 0.0), name: str = "scan"):
+def scan_from_msg(msg: LaserScan, mount_m=(0.0, 0.0), name: str = "scan", max_beams: int | None = None):
     """A :class:`~ddmpc.perception.Scan` (no pose yet: the caller places it) of a LaserScan,
     whose frame sits ``mount_m`` ``(x, y)`` in the robot's frame. Ranges follow REP 117:
     ``+inf`` or beyond ``range_max`` is no return (free to ``range_max``); ``nan``, ``-inf``
-    and anything below ``range_min`` are not measurements (dropped). Raises ValueError naming
+    and anything below ``range_min`` are not measurements (dropped). Beam ``k`` is at
+    ``angle_min + k * angle_increment`` (a negative increment is a scan taken clockwise,
+    read in its order). With ``max_beams``, a longer scan keeps the nearest return of each
+    group of consecutive beams (an obstacle is never thinned away). Raises ValueError naming
     the field for a scan that cannot be one (no beams, more than ``MAX_BEAMS``, a zero or
-    non-finite angle step, bad ranges limits)."""
+    non-finite angle step, an ``angle_max`` that contradicts the beam count, bad range
+    limits)."""
     from ddmpc.perception import LaserConfig, Scan
     from ddmpc.perception.laser import MAX_BEAMS, MAX_RANGE_M
 
@@ -97,6 +195,11 @@ def scan_from_msg(msg: LaserScan, mount_m=(0.0, 0.0), name: str = "scan"):
     inc, a0 = float(msg.angle_increment), float(msg.angle_min)
     if not (math.isfinite(inc) and math.isfinite(a0) and inc != 0.0 and abs(inc) * (n - 1) <= 2 * math.pi + 1e-6):
         raise ValueError(f"scan.angle_increment: must be finite, non-zero and span at most a turn, got {inc!r}")
+    # drivers differ on whether angle_max is the last beam or the end of the last one
+    a_max, last = float(msg.angle_max), a0 + inc * (n - 1)
+    if not (math.isfinite(a_max) and abs(a_max - last) <= abs(inc) * 1.01 + 1e-4):
+        raise ValueError(f"scan.angle_max: {a_max!r} contradicts {n} beams from angle_min {a0!r} in steps of "
+                         f"{inc!r} (the last is at {last:.6g})")
     lo, hi = float(msg.range_min), float(msg.range_max)
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi <= MAX_RANGE_M):
         raise ValueError(f"scan.range_max: must satisfy 0 <= range_min < range_max <= {MAX_RANGE_M:g}, "
@@ -107,9 +210,25 @@ def scan_from_msg(msg: LaserScan, mount_m=(0.0, 0.0), name: str = "scan"):
     ranges[no_return] = np.inf
     ranges[invalid] = np.nan
     angles = a0 + inc * np.arange(n)
-    laser = LaserConfig(name, min(2 * math.pi, abs(inc) * n), n, lo, hi, 1000.0,
-                        mount_m=(float(mount_m[0]), float(mount_m[1])))
+    fov = min(2 * math.pi, abs(inc) * n)
+    if max_beams is not None and n > max_beams:
+        ranges, angles = _nearest_of_groups(ranges, angles, -(-n // max_beams))
+    laser = LaserConfig(name, fov, len(ranges), lo, hi, 1000.0, mount_m=(float(mount_m[0]), float(mount_m[1])))
     return Scan(ranges, angles, np.zeros(3), 0.0, laser)
+
+
+def _nearest_of_groups(ranges: np.ndarray, angles: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """One beam of each ``k`` consecutive ones: the nearest return (else a no-return, else a
+    dropped beam), at its own angle."""
+    n = len(ranges)
+    pad = -n % k
+    r = np.concatenate([ranges, np.full(pad, np.nan)]).reshape(-1, k)
+    a = np.concatenate([angles, np.full(pad, np.nan)]).reshape(-1, k)
+    key = np.where(np.isnan(r), np.inf, r)
+    key = np.where(np.isinf(r) & ~np.isnan(r), 1e300, key)      # a no-return before a dropped beam
+    pick = np.argmin(key, axis=1)
+    rows = np.arange(len(r))
+    return r[rows, pick], a[rows, pick]
 
 
 def scan_msg(scan, frame_id: str, stamp) -> LaserScan:
@@ -144,12 +263,16 @@ def grid_from_msg(msg: OccupancyGridMsg, unknown_occupied: bool = True):
     if not (math.isfinite(res) and 1e-3 <= res <= 100.0):
         raise ValueError(f"map.info.resolution: must be in [0.001, 100] m, got {res!r}")
     o = info.origin
-    if abs(yaw_from_quaternion(o.orientation)) > 1e-6:
-        raise ValueError("map.info.origin: a rotated map is not supported (ddmpc's grids are axis-aligned)")
     origin = np.array([o.position.x, o.position.y], dtype=float)
     if not np.all(np.isfinite(origin)):
-        raise ValueError("map.info.origin: must be finite")
+        raise ValueError(f"map.info.origin.position: must be finite, got {origin.tolist()!r}")
+    if not abs(yaw_from_quaternion(o.orientation, "map.info.origin.orientation")) <= 1e-6:
+        raise ValueError("map.info.origin.orientation: a rotated map is not supported (ddmpc's grids are "
+                         "axis-aligned)")
     data = np.asarray(msg.data, dtype=np.int16).reshape(h, w).T        # (x, y), as ddmpc's grids
+    if data.min() < -1 or data.max() > 100:
+        bad = int(data.min()) if data.min() < -1 else int(data.max())
+        raise ValueError(f"map.data: cell values must be -1 (unknown) or 0-100 (percent occupied), got {bad}")
     occupied = (data >= OCCUPIED_PERCENT) | ((data < 0) & unknown_occupied)
     return OccupancyGrid(occupied, res, origin)
 

@@ -26,7 +26,9 @@ _SPIN_PERIOD_S = 0.05
 def run_node(factory, program: str, argv=None) -> int:
     """Build the node with ``factory()``, spin it until SIGINT/SIGTERM or shutdown, then call
     its ``stop()`` (if any) before destroying it. A ``ValueError`` while building (a bad
-    parameter) is one line on stderr and exit code 2."""
+    parameter) is one line on stderr and exit code 2; once it runs, an exception out of a
+    callback goes to the node's ``_callback_failed`` (reported, the robot stopped) and the
+    node goes on."""
     rclpy.init(args=argv if argv is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop_requested = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop_requested.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -37,7 +39,15 @@ def run_node(factory, program: str, argv=None) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop_requested.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=_SPIN_PERIOD_S)
+            try:
+                executor.spin_once(timeout_sec=_SPIN_PERIOD_S)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as exc:  # noqa: BLE001 - a running node is not ended by one bad callback
+                report = getattr(node, "_callback_failed", None)
+                if report is None:
+                    raise
+                report("executor", exc)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError) as exc:      # a bad parameter, an unreadable map or bag path
