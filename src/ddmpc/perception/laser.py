@@ -4,7 +4,8 @@ The world is what the simulator knows and the robot does not: exact circles (BAR
 and added obstacles), the occupied cells of a grid map (when it has no exact circles), and
 the map's border. A beam returns the distance to the first surface it meets, or ``inf``
 when nothing lies within ``range_max_m`` (the ROS ``sensor_msgs/LaserScan`` convention for
-"no return"); a dropped beam is ``nan``.
+"no return"); a dropped beam, and one whose surface is nearer than ``range_min_m`` (the
+laser's blind zone: REP 117's invalid measurement), is ``nan``.
 
 The cast is one compiled pass: each circle within range is projected to the beams its
 angular interval covers (so a cylinder costs a few exact intersections, not one per beam),
@@ -36,7 +37,8 @@ class LaserConfig:
 
     fov_rad : field of view, centred on the laser's heading; ``2 pi`` for a full turn.
     beams : number of beams, evenly spread (a full turn does not repeat its first beam).
-    range_min_m, range_max_m : returns nearer or farther are reported as ``inf``.
+    range_min_m, range_max_m : a return nearer than ``range_min_m`` is invalid (``nan``: it
+        says nothing, as a real driver's); none within ``range_max_m`` is ``inf`` (no return).
     rate_hz : scans per second.
     noise_std_m : Gaussian range noise (seeded by the caller's generator).
     dropout : probability that a beam returns nothing (``nan``).
@@ -128,7 +130,7 @@ class LaserWorld:
 
 @dataclass
 class Scan:
-    """One scan: ``ranges_m`` ``(n,)`` (``inf`` no return, ``nan`` dropped) at ``angles_rad``
+    """One scan: ``ranges_m`` ``(n,)`` (``inf`` no return, ``nan`` dropped or blind) at ``angles_rad``
     in the laser frame, taken from robot pose ``pose`` ``(3,)`` at ``time_s``, and the laser
     that took it."""
 
@@ -184,12 +186,17 @@ def planar_ranges(world: LaserWorld, origin_xy, heading_rad: float, laser: Laser
 
 
 def measured_ranges(ranges: np.ndarray, laser: LaserConfig, rng: np.random.Generator | None = None) -> np.ndarray:
-    """What the laser reports for exact ``ranges``: Gaussian noise, ``inf`` outside its
-    range, ``nan`` for dropped beams (noise and dropouts from ``rng``; none without one)."""
+    """What the laser reports for exact ``ranges`` (m): Gaussian noise, ``inf`` beyond
+    ``range_max_m`` (no return), ``nan`` nearer than ``range_min_m`` (an invalid beam: it says
+    nothing) and for dropped beams (noise and dropouts from ``rng``; none without one)."""
     ranges = np.array(ranges, dtype=float)
     if rng is not None and laser.noise_std_m > 0:
         ranges += rng.normal(0.0, laser.noise_std_m, laser.beams)
-    ranges[(ranges < laser.range_min_m) | (ranges > laser.range_max_m)] = np.inf
+    # nearer than range_min a real driver reports an invalid beam (REP 117; Nav2's costmap
+    # ignores it), not "nothing there": read as a no-return it would be traced as free space
+    # through the obstacle the robot has come close to, erasing it from the map
+    ranges[ranges < laser.range_min_m] = np.nan
+    ranges[ranges > laser.range_max_m] = np.inf
     if rng is not None and laser.dropout > 0:
         ranges[rng.random(laser.beams) < laser.dropout] = np.nan
     return ranges

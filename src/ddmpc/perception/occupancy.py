@@ -2,7 +2,8 @@
 
 Each beam lowers the log-odds of the cells it crosses (free space) and raises that of the
 cell it ends in (a hit); a beam with no return clears up to ``free_range_m``; a dropped
-beam changes nothing. Log-odds are clamped so that a cell can change its mind after a few
+beam, and one whose surface lies inside the laser's minimum range (``nan`` both), changes
+nothing. Log-odds are clamped so that a cell can change its mind after a few
 scans. For planning the map is an :class:`~ddmpc.planning.OccupancyGrid` (occupied where
 the probability exceeds ``occupied_probability``; unknown cells are free, the optimistic
 assumption that lets a robot plan through what it has not seen), inflated with scipy's
@@ -105,11 +106,12 @@ class LogOddsMap:
         at an obstacle's edge, hit by one beam and crossed by the next, may flip back and forth:
         that is not news)."""
         o = scan.origin()
-        flipped = _integrate(self.log_odds, self.hit_sum, self.hit_count, self.ever_occupied, (o[0] - self.origin_m[0]) / self.cell_size_m,
-                   (o[1] - self.origin_m[1]) / self.cell_size_m, scan.pose[2], scan.angles_rad, scan.ranges_m,
-                   min(self.free_range_m, scan.laser.range_max_m) / self.cell_size_m, self.origin_m[0],
-                   self.origin_m[1], self.cell_size_m, self.cfg.hit, self.cfg.miss, self.cfg.min_log_odds,
-                   self.cfg.max_log_odds, self._threshold)
+        flipped = _integrate(self.log_odds, self.hit_sum, self.hit_count, self.ever_occupied,
+                             (o[0] - self.origin_m[0]) / self.cell_size_m, (o[1] - self.origin_m[1]) / self.cell_size_m,
+                             scan.pose[2], scan.angles_rad, scan.ranges_m,
+                             min(self.free_range_m, scan.laser.range_max_m) / self.cell_size_m, self.origin_m[0],
+                             self.origin_m[1], self.cell_size_m, self.cfg.hit, self.cfg.miss, self.cfg.min_log_odds,
+                             self.cfg.max_log_odds, self._threshold)
         self.scans += 1
         return int(flipped)
 
