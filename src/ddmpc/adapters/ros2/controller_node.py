@@ -351,20 +351,25 @@ class ControllerCore:
         self.refused[topic] += 1
         self._warn_throttled(topic, f"ignoring {topic}: {why}")
 
-    def _warn_throttled(self, key: str, text: str, period_s: float = 2.0) -> None:
+    def _warn_throttled(self, key: str, text: str, period_s: float = 2.0, level: str = "warning") -> None:
+        """Log ``text`` unless ``key`` was logged in the last ``period_s``. (rclpy's own
+        ``throttle_duration_sec`` inspects the caller's frame on every call, about 4 ms: at a
+        flood's rate that alone would starve the tick.)"""
         now = time.monotonic()
         if now - self._warned_s.get(key, -math.inf) >= period_s:
             self._warned_s[key] = now
-            self.get_logger().warning(text)
+            # one call site per severity: rclpy refuses a call site whose severity changes
+            if level == "error":
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
 
     def _callback_failed(self, what: str, exc: Exception) -> None:
         """An exception in a callback: report it, stop the robot, drop the goal; the node lives."""
         self.callback_errors += 1
-        if time.monotonic() - self._warned_s.get("error:" + what, -math.inf) >= 2.0:
-            self._warned_s["error:" + what] = time.monotonic()
-            self.get_logger().error(f"{what}: {type(exc).__name__}: {exc} (robot stopped, goal dropped)\n"
-                                    + "".join(traceback.format_exception(exc)[-3:]))
         try:
+            self._warn_throttled("error:" + what, f"{what}: {type(exc).__name__}: {exc} (robot stopped, goal "
+                                 "dropped)\n" + "".join(traceback.format_exception(exc)[-3:]), level="error")
             if getattr(self, "navigator", None) is not None:
                 self.navigator.cancel()
             self._end_action_goal(f"{what} failed: {exc}")
@@ -591,7 +596,7 @@ class ControllerCore:
         except (PlanningError, ValueError) as exc:
             self.refused["goal_pose"] += 1
             self.navigator.cancel()              # no route: stand still, not on the old one
-            self.get_logger().error(f"goal rejected: {exc}")
+            self._warn_throttled("goal rejected", f"goal rejected: {exc}", level="error")
             return
         if self.navigator.pending:
             self.get_logger().warning("goal kept until the first odometry: it is planned from the robot's pose")
@@ -670,7 +675,7 @@ class ControllerCore:
         if state is None:
             self._publish(0.0, 0.0)
             if self.navigator.tracking is not None or self.last_odom_ns is not None:
-                self.get_logger().warning(f"{problem}: stopping", throttle_duration_sec=2.0)
+                self._warn_throttled("stale", f"{problem}: stopping")
             self._status(DiagnosticStatus.WARN, "stale odometry" if self.pose_source == "odom" else "stale transform",
                          reason=problem)
             if self.follow_path is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import struct
 
+import numba as nb
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
@@ -82,6 +83,31 @@ def path_to_array(msg: Path) -> np.ndarray:
     return _poses_to_array(np.array(rows, dtype=float).reshape(-1, 6))
 
 
+@nb.njit(cache=True)
+def _pose_offsets(body: np.ndarray, pos: int, count: int) -> np.ndarray:
+    """Where each PoseStamped's ``geometry_msgs/Pose`` (7 doubles) starts in ``body``, from
+    ``pos``: a header (stamp, frame_id of any length) then the pose, 8-aligned. Fewer than
+    ``count`` offsets: the message ended early."""
+    out = np.empty(count, np.int64)
+    n = body.shape[0]
+    for k in range(count):
+        pos += (4 - pos % 4) % 4
+        pos += 8                                        # the pose's stamp
+        if pos + 4 > n:
+            return out[:k]
+        length = np.int64(body[pos]) | np.int64(body[pos + 1]) << 8 | np.int64(body[pos + 2]) << 16 | \
+            np.int64(body[pos + 3]) << 24
+        if length == 0:
+            return out[:k]                              # a CDR string holds at least its NUL
+        pos += 4 + length
+        pos += (8 - pos % 8) % 8
+        if pos + 56 > n:
+            return out[:k]
+        out[k] = pos
+        pos += 56
+    return out
+
+
 def path_from_cdr(raw: bytes, max_poses: int) -> tuple[str, object, np.ndarray]:
     """``(frame_id, stamp, poses (n, 3))`` of a nav_msgs/Path as its serialized bytes (what a raw
     subscription receives), read without building a Python message per pose: rclpy takes
@@ -98,42 +124,28 @@ def path_from_cdr(raw: bytes, max_poses: int) -> tuple[str, object, np.ndarray]:
         if len(msg.poses) > max_poses:
             raise ValueError(f"plan.poses: at most {max_poses} poses, got {len(msg.poses)}")
         return msg.header.frame_id, msg.header.stamp, path_to_array(msg)
-    body, pos = memoryview(raw)[4:], 0      # CDR aligns relative to the body
-
-    def take(fmt: str, align: int):
-        nonlocal pos
-        pos += -pos % align
-        size = struct.calcsize(fmt)
-        if pos + size > len(body):
-            raise ValueError("plan: the message ends early (malformed)")
-        value = struct.unpack_from(fmt, body, pos)
-        pos += size
-        return value
-
-    def string() -> str:
-        nonlocal pos
-        (n,) = take("<I", 4)
-        if n == 0 or pos + n > len(body):
-            raise ValueError("plan: a string runs past the message's end (malformed)")
-        text = bytes(body[pos:pos + n - 1]).decode("utf-8", "replace")
-        pos += n
-        return text
-
     from builtin_interfaces.msg import Time
 
-    sec, nanosec = take("<iI", 4)
-    frame_id = string()
-    (count,) = take("<I", 4)
+    body = np.frombuffer(raw, dtype=np.uint8, offset=4)    # CDR aligns relative to the body
+    if len(body) < 16:
+        raise ValueError("plan: the message ends early (malformed)")
+    sec, nanosec, n_frame = struct.unpack_from("<iII", body, 0)
+    pos = 12 + n_frame
+    if n_frame == 0 or pos + 4 > len(body):
+        raise ValueError("plan.header.frame_id: runs past the message's end (malformed)")
+    frame_id = bytes(body[12:pos - 1]).decode("utf-8", "replace")
+    pos += -pos % 4
+    (count,) = struct.unpack_from("<I", body, pos)
     if count > max_poses:
         raise ValueError(f"plan.poses: at most {max_poses} poses, got {count}")
     if count * 72 > len(body):              # each pose takes at least 72 bytes
         raise ValueError(f"plan.poses: the message is too short for {count} poses (malformed)")
-    rows = np.empty((count, 6))
-    for k in range(count):
-        take("<iI", 4)
-        string()                            # each pose's own frame: the path's frame is what counts
-        x, y, _z, qx, qy, qz, qw = take("<7d", 8)
-        rows[k] = (x, y, qx, qy, qz, qw)
+    offsets = _pose_offsets(body, pos + 4, count)
+    if len(offsets) < count:
+        raise ValueError("plan: the message ends early (malformed)")
+    doubles = np.frombuffer(raw, dtype="<f8", count=(len(raw) - 4) // 8, offset=4)
+    block = doubles[offsets[:, None] // 8 + np.arange(7)]     # x y z qx qy qz qw of each pose
+    rows = block[:, [0, 1, 3, 4, 5, 6]]
     return frame_id, Time(sec=sec, nanosec=nanosec), _poses_to_array(rows)
 
 

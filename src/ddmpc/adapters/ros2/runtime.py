@@ -47,7 +47,10 @@ def run_node(factory, program: str, argv=None) -> int:
                 report = getattr(node, "_callback_failed", None)
                 if report is None:
                     raise
-                report("executor", exc)
+                try:
+                    report("executor", exc)
+                except Exception:  # noqa: BLE001 - the report must not be what ends the node
+                    sys.stderr.write(f"{program}: {type(exc).__name__}: {exc}\n")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError) as exc:      # a bad parameter, an unreadable map or bag path

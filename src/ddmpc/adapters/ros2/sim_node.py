@@ -25,6 +25,7 @@ and its URDF do.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -166,7 +167,11 @@ class SimNode(Node):
         twist = msg.twist if isinstance(msg, TwistStamped) else msg
         v, w = twist.linear.x, twist.angular.z
         if not (np.isfinite(v) and np.isfinite(w)):
-            self.get_logger().warning("ignoring cmd_vel with NaN/inf", throttle_duration_sec=2.0)
+            # throttled here: rclpy's throttle_duration_sec costs a frame inspection per call
+            now = time.monotonic()
+            if now - getattr(self, "_warned_s", -math.inf) >= 2.0:
+                self._warned_s = now
+                self.get_logger().warning("ignoring cmd_vel with NaN/inf")
             return
         self.command = twist_to_wheels([v, w], self.robot.wheel_base_m)
         self.last_cmd_ns = self.get_clock().now().nanoseconds
