@@ -99,6 +99,8 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["navigate", "--map", "examples/maps/rooms.txt", "--lidar", "jackal"], "--sensing: the --lidar* options"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--sensing", "lidar", "--prior-map", "no.yaml"],
      "--prior-map: no such file"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--robot", "tiago", "--sensing", "lidar"],
+     "--lidar: the tiago has no laser of its own"),
 ])
 def test_bad_options_exit_2(argv, expected, capsys):
     with pytest.raises(SystemExit) as exc:

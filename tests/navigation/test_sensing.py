@@ -49,19 +49,46 @@ def rooms():
     return load_map("examples/maps/rooms.txt")
 
 
+def _path_distances_m(xy, path_xy):
+    """For each point of ``xy`` ``(n, 2)``, its distance (m) to the nearest point of ``path_xy``."""
+    return np.min(np.hypot(xy[:, None, 0] - path_xy[None, :, 0], xy[:, None, 1] - path_xy[None, :, 1]), axis=1)
+
+
+#: a post on the diagonal the clear run drives through the middle room (the run with the
+#: laser re-plans and without it follows the first plan; both drive here)
+ROOMS_POST = np.array([7.1, 7.8, 0.2])
+
+
 def test_an_added_obstacle_on_the_route_is_driven_round_in_reasonable_time(rooms):
-    """``examples/maps/rooms.txt`` with a post on the route that the known map lacks: reached
-    without contact, in at most 1.5 x the clear route's time, never stalled."""
-    post = [[9.35, 5.0, 0.2]]     # on the route the 5 cm map plans (it hugs the inner wall)
-    clear = _run(rooms, None, SensingConfig(mode="lidar"))
-    m = _run(rooms, post, SensingConfig(mode="lidar"))
-    assert clear["success"] and m["success"] and not m["collided"], m
-    assert m["time_to_goal_s"] <= 1.5 * clear["time_to_goal_s"]
-    assert m["min_clearance_m"] > 0.0 and m["replans"] >= 1
-    # the re-planning is what goes round it: without it the robot drives into the post (the
-    # MPC's constraints hold one obstacle per stage and circle, the nearest, and here that is
-    # the wall beside the post; see the README)
-    assert _run(rooms, post, SensingConfig(mode="lidar", replan=False))["collided"]
+    """``examples/maps/rooms.txt`` with a post on the route the clear run drives, that the
+    known map lacks: the robot sees it and goes round it, so its run differs from the clear
+    one (by more than 0.3 m), passes the post within 0.5 m of its surface without contact, and
+    arrives in at most 1.5 x the clear run's time; without re-planning it stops in front of
+    the post, without contact, and does not arrive."""
+    post = ROOMS_POST
+    start = np.array([*rooms.cell_center(rooms.start_cell), 0.0])
+    goal = rooms.cell_center(rooms.goal_cell)
+
+    def drive(extra, **sensing):
+        return navigate(rooms, start, goal, BURGER, NavConfig(sensing=SensingConfig(mode="lidar", **sensing)),
+                        prior=rooms, extra_obstacles=extra)
+
+    clear = drive(None)
+    assert clear.metrics["success"]
+    clear_xy = clear.run.states[:, :2]
+    assert np.min(np.hypot(*(clear_xy - post[:2]).T)) < post[2]          # the clear run drives through it
+    m = drive([post])
+    xy = m.run.states[:, :2]
+    assert m.metrics["success"] and not m.metrics["collided"], m.metrics
+    assert m.metrics["min_clearance_m"] > 0.0 and m.metrics["replans"] >= 1
+    assert m.metrics["time_to_goal_s"] <= 1.5 * clear.metrics["time_to_goal_s"]
+    assert np.max(_path_distances_m(xy, clear_xy)) > 0.3                 # it went another way ...
+    assert np.min(np.hypot(*(xy - post[:2]).T)) - post[2] < 0.5            # ... round the post
+    # the re-planning is what goes round it: without it the MPC's constraints hold the robot
+    # short of the post (before the blind zone was fixed it drove into it)
+    off = _run(rooms, [post], SensingConfig(mode="lidar", replan=False),
+               time_limit_s=1.5 * clear.metrics["time_to_goal_s"])
+    assert not off["success"] and not off["collided"] and off["replans"] == 0, off
 
 
 @pytest.mark.skipif(BARN_FILE is None, reason="../shared/datasets/barn not present")
@@ -105,3 +132,31 @@ def test_the_animation_shows_the_map_as_it_grew(tmp_path):
         return float(np.mean(np.abs(px - 0.8 * 255 * 0.85 - 255 * 0.15) < 6))    # the unknown grey over white
 
     assert grey_fraction(0) > grey_fraction(im.n_frames - 1) + 0.02
+
+
+def test_each_robot_senses_with_its_own_laser_and_another_is_an_explicit_choice():
+    """The robot presets carry their lasers; with no laser given sensing uses the robot's own,
+    another robot's laser is refused unless asked for, and a robot without one must be given
+    one."""
+    from ddmpc.model import PRESETS
+
+    for name, robot in PRESETS.items():
+        assert robot.laser is None or robot.laser in LASER_PRESETS, name
+    lidar = SensingConfig(mode="lidar")
+    assert lidar.laser_for(BURGER) == LASER_PRESETS["burger"]
+    assert lidar.laser_for(preset("jackal")) == LASER_PRESETS["jackal"]
+    assert lidar.laser_for(preset("waffle")).mount_m == (-0.064, 0.0)
+    with pytest.raises(ValueError, match="^sensing.laser: the tiago has no laser of its own"):
+        lidar.laser_for(preset("tiago"))
+    jackal_on_burger = SensingConfig(mode="lidar", laser=LASER_PRESETS["jackal"])
+    with pytest.raises(ValueError, match="^sensing.laser: 'jackal' is not the burger's own laser"):
+        jackal_on_burger.laser_for(BURGER)
+    chosen = dataclasses.replace(jackal_on_burger, other_laser=True)
+    assert chosen.laser_for(BURGER) == LASER_PRESETS["jackal"]
+    shorter = dataclasses.replace(LASER_PRESETS["burger"], range_max_m=2.0)     # its own, changed
+    assert SensingConfig(mode="lidar", laser=shorter).laser_for(BURGER) is shorter
+    # the simulator's run senses with it (and refuses the mismatch by name)
+    grid = from_ascii(TWO_ROUTES, 1.0)
+    assert _run(grid, None, lidar, time_limit_s=0.5)["sensing"]["laser"] == "burger"
+    with pytest.raises(ValueError, match="^sensing.laser:"):
+        _run(grid, None, jackal_on_burger, time_limit_s=0.5)

@@ -248,7 +248,8 @@ def bench_physics_laser(scans: int = 200) -> dict:
     from ddmpc.sim import PlantConfig
     from ddmpc.sim.mujoco_plant import MujocoPlant
 
-    laser, robot = LASER_PRESETS["jackal"], preset("jackal")
+    robot = preset("jackal")
+    laser = LASER_PRESETS[robot.laser]          # its own
     barn = default_barn_file()
     if barn is not None:
         b = load_barn(barn, 0)

@@ -51,6 +51,8 @@ class RobotParams:
     max_linear_speed_mps : optional bound on |v| (m/s); ``inf`` means only the wheel bound.
     max_angular_speed_radps : optional bound on |omega| (rad/s); ``inf`` means none.
     footprint_radius_m : radius of a circle covering the robot (m), used for collision checks.
+    laser : the name of its own laser's preset (``ddmpc.perception.LASER_PRESETS``: its range,
+        beams and mounting); None when it has none. Sensing uses it unless told otherwise.
     """
 
     name: str
@@ -61,6 +63,7 @@ class RobotParams:
     max_linear_speed_mps: float = math.inf
     max_angular_speed_radps: float = math.inf
     footprint_radius_m: float = 0.1
+    laser: str | None = None
 
     def __post_init__(self) -> None:
         for field in ("wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps",
@@ -93,20 +96,21 @@ class RobotParams:
 
 
 # TurtleBot3 figures are ROBOTIS' e-manual specifications; the Jackal's are Clearpath's;
-# the TIAGo base follows Sood et al. 2022's benchmark specification.
+# the TIAGo base follows Sood et al. 2022's benchmark specification. Each names its laser's
+# preset; ddmpc has none for the TIAGo's, so a TIAGo that senses must be given a laser.
 PRESETS: dict[str, RobotParams] = {
     "burger": RobotParams("burger", wheel_base_m=0.160, wheel_radius_m=0.033,
                           max_wheel_speed_mps=0.22, max_wheel_accel_mps2=2.0,
                           max_linear_speed_mps=0.22, max_angular_speed_radps=2.84,
-                          footprint_radius_m=0.105),
+                          footprint_radius_m=0.105, laser="burger"),
     "waffle": RobotParams("waffle", wheel_base_m=0.287, wheel_radius_m=0.033,
                           max_wheel_speed_mps=0.26, max_wheel_accel_mps2=2.0,
                           max_linear_speed_mps=0.26, max_angular_speed_radps=1.82,
-                          footprint_radius_m=0.22),
+                          footprint_radius_m=0.22, laser="waffle"),
     "jackal": RobotParams("jackal", wheel_base_m=0.376, wheel_radius_m=0.098,
                           max_wheel_speed_mps=2.0, max_wheel_accel_mps2=4.0,
                           max_linear_speed_mps=2.0, max_angular_speed_radps=4.0,
-                          footprint_radius_m=0.335),
+                          footprint_radius_m=0.335, laser="jackal"),
     "tiago": RobotParams("tiago", wheel_base_m=0.4044, wheel_radius_m=0.0985,
                          max_wheel_speed_mps=1.0, max_wheel_accel_mps2=2.0,
                          max_linear_speed_mps=1.0, max_angular_speed_radps=2.0,

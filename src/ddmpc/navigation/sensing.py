@@ -10,13 +10,15 @@ a part of the :class:`~ddmpc.navigation.Navigator`; the true world is never show
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from ddmpc.model import RobotParams
 from ddmpc.perception import LASER_PRESETS, LaserConfig, LogOddsMap
 
 __all__ = ["SENSING_MODES", "MAX_ADDED_OBSTACLES", "SensingConfig", "Perceiver", "added_obstacles"]
@@ -55,6 +57,11 @@ class SensingConfig:
     """How the robot senses. ``mode`` ``'none'``: the known map is the truth (today's
     behaviour); ``'lidar'``: the laser and an online map.
 
+    laser : the laser; None (the default): the robot's own (its preset's ``laser``), see
+        :meth:`laser_for`.
+    other_laser : allow ``laser`` to be another robot's preset (the Jackal's on the burger):
+        a mismatch is a choice to be made explicitly, never a default.
+
     replan : re-plan on the live map when the route is found blocked (ablation switch).
     constraints : give the MPC the obstacles the map knows near the horizon (ablation switch;
         off, the MPC sees only the prior map's obstacles).
@@ -72,7 +79,8 @@ class SensingConfig:
     """
 
     mode: str = "none"
-    laser: LaserConfig = field(default_factory=lambda: LASER_PRESETS["jackal"])
+    laser: LaserConfig | None = None
+    other_laser: bool = False
     replan: bool = True
     constraints: bool = True
     replan_interval_s: float = 0.5
@@ -96,6 +104,28 @@ class SensingConfig:
     @property
     def enabled(self) -> bool:
         return self.mode != "none"
+
+    def laser_for(self, robot: RobotParams) -> LaserConfig:
+        """The laser ``robot`` senses with: ``laser`` when given, else the robot's own. Raises
+        ValueError (naming ``sensing.laser``) when the robot has no laser of its own and none
+        is given, or when ``laser`` is another robot's preset and ``other_laser`` is not set
+        (a laser mounted 12 cm ahead of a 10.5 cm robot sees what its own never would)."""
+        own = robot.laser
+        if self.laser is None:
+            if own is None:
+                raise ValueError(f"sensing.laser: the {robot.name} has no laser of its own; give it one "
+                                 f"({', '.join(LASER_PRESETS)})")
+            return LASER_PRESETS[own]
+        name = self.laser.name
+        if name in LASER_PRESETS and name != own and not self.other_laser:
+            raise ValueError(f"sensing.laser: {name!r} is not the {robot.name}'s own laser "
+                             f"({own or 'it has none'}); set sensing.other_laser to mean it")
+        return self.laser
+
+    def for_robot(self, robot: RobotParams) -> SensingConfig:
+        """This config with the laser ``robot`` senses with made explicit (:meth:`laser_for`);
+        unchanged when sensing is off."""
+        return dataclasses.replace(self, laser=self.laser_for(robot)) if self.enabled else self
 
 
 class Perceiver:

@@ -5,6 +5,7 @@ navigator does, exactly as it does under the ROS 2 nodes.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -18,7 +19,7 @@ from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.navigator import Navigator
 from ddmpc.navigation.route import NavPlan, plan_route
 from ddmpc.navigation.sensing import Perceiver
-from ddmpc.perception import LaserConfig, LaserWorld, cast_scan
+from ddmpc.perception import LASER_PRESETS, LaserConfig, LaserWorld, cast_scan
 from ddmpc.planning import OccupancyGrid, PlanningError
 from ddmpc.sim import ClosedLoop, RunResult
 
@@ -106,7 +107,8 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
 
     ``grid`` is the true world, and ``extra_obstacles`` ``(k, 3)`` circles in it that no map
     shows. With ``cfg.sensing`` off the navigator knows ``grid`` (not the extras); with the
-    laser it knows only ``prior`` (default: nothing) and what the laser shows.
+    laser it knows only ``prior`` (default: nothing) and what the laser shows; the laser is
+    the robot's own unless ``cfg.sensing`` names another (:meth:`SensingConfig.laser_for`).
     ``observer``: an object with ``start(context)`` (called before the run with the plan, the
     perceiver, the added obstacles, the footprint and the loop) and ``step(t_s, info)`` (after
     each step): a live view. ``record_inputs``: keep what the navigator was fed each tick
@@ -116,6 +118,8 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     extra = np.zeros((0, 3)) if extra_obstacles is None else np.asarray(extra_obstacles, dtype=float).reshape(-1, 3)
     sensing = cfg.sensing.enabled
     physics = cfg.plant.model == "mujoco"
+    # the laser it senses with: its own unless another was chosen (raises on a mismatch not chosen)
+    cfg = dataclasses.replace(cfg, sensing=cfg.sensing.for_robot(robot))
     t_plan = time.perf_counter()
     nav = Navigator(robot, cfg, prior=prior if sensing else grid)
     fp = nav.footprint
@@ -134,7 +138,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     fp.clearance(start_pose, grid)     # loads the compiled check now, not in the first tick
     limit = cfg.time_limit_s or _default_time_limit_s(grid, start_pose, goal_xy, robot, cfg, plan)
     loop = ClosedLoop(robot, nav.controller, nav.tracking, start_pose, limit, cfg.plant, collision=collided,
-                      world=world if physics else None, laser_mount_m=cfg.sensing.laser.mount_m, policy=robot_side)
+                      world=world if physics else None, laser_mount_m=_laser_mount_m(robot, cfg), policy=robot_side)
     robot_side.bind(loop)
     if observer is not None:
         observer.start({"plan": plan, "perceiver": nav.perceiver, "extra_obstacles": extra, "footprint": fp,
@@ -144,6 +148,13 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     metrics["added_obstacles"] = int(len(extra))
     metrics.update(_stack_metrics(nav, cfg, prior is not None), plan_time_ms=plan_time * 1e3, **_sim_metrics(run, loop, nav))
     return NavResult(run, plan, metrics, nav.controller, list(nav.plans), nav.perceiver, extra, nav, robot_side.inputs)
+
+
+def _laser_mount_m(robot: RobotParams, cfg: NavConfig) -> tuple[float, float]:
+    """Where the physics plant's laser site sits ``(x, y)`` (m): the sensing laser's mount, else
+    the robot's own laser's, else the centre."""
+    laser = cfg.sensing.laser or (LASER_PRESETS[robot.laser] if robot.laser in LASER_PRESETS else None)
+    return laser.mount_m if laser is not None else (0.0, 0.0)
 
 
 def _default_time_limit_s(grid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig, plan: NavPlan) -> float:

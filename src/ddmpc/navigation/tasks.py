@@ -15,7 +15,6 @@ from ddmpc.model import RobotParams, preset
 from ddmpc.navigation.config import HACKS, NavConfig, for_physics
 from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.sensing import SensingConfig
-from ddmpc.perception import LASER_PRESETS
 from ddmpc.planning import BarnWorld, load_barn, random_grid
 from ddmpc.sim.plant import PlantConfig
 
@@ -35,15 +34,14 @@ def barn_config(sensing: str | SensingConfig = "none", plant: str | PlantConfig 
                 goal_tolerance_m: float = 1.0, time_limit_s: float = 100.0, **overrides) -> NavConfig:
     """The BARN set-up for the Jackal: its box footprint, 2 cm margins (the fields' gaps are
     narrow), arrival within ``goal_tolerance_m`` of the goal (the benchmark's 1 m), the time
-    limit, its laser when ``sensing='lidar'`` (or the :class:`SensingConfig` given); ``overrides``:
+    limit, the robot's own laser when ``sensing='lidar'`` (or the :class:`SensingConfig` given); ``overrides``:
     any other :class:`NavConfig` field (another robot's footprint, say); on the physics plant (``calibrated``) the
     effective track and the physics margin of :func:`~ddmpc.navigation.for_physics`."""
     robot = preset("jackal")
     cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=time_limit_s,
                     inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
                     goal_tolerance_m=goal_tolerance_m, arrival_radius_m=goal_tolerance_m,
-                    sensing=sensing if isinstance(sensing, SensingConfig)
-                    else SensingConfig(mode=sensing, laser=LASER_PRESETS["jackal"]),
+                    sensing=sensing if isinstance(sensing, SensingConfig) else SensingConfig(mode=sensing),
                     plant=plant if isinstance(plant, PlantConfig) else PlantConfig(model=plant))
     cfg = dataclasses.replace(cfg, **overrides) if overrides else cfg
     return for_physics(cfg, robot) if calibrated else cfg
@@ -101,12 +99,14 @@ class BarnRun:
     optimal_path_m: float
 
 
-def barn_run(world: BarnWorld, sensing: str = "none", plant: str = "kinematic", **fields) -> BarnRun:
-    """``world`` with the BARN set-up (its goal tolerance and time limit)."""
+def barn_run(world: BarnWorld, sensing: str | SensingConfig = "none", plant: str = "kinematic", **fields) -> BarnRun:
+    """``world`` with the BARN set-up (its goal tolerance and time limit) for the Jackal, with
+    its laser when sensing."""
     cfg = barn_config(sensing, plant, goal_tolerance_m=world.goal_tolerance_m, time_limit_s=world.time_limit_s,
                       **fields)
     optimal = float(np.sum(np.hypot(*np.diff(world.path_xy, axis=0).T)))
-    return BarnRun(world, preset("jackal"), cfg, optimal)
+    robot = preset("jackal")
+    return BarnRun(world, robot, dataclasses.replace(cfg, sensing=cfg.sensing.for_robot(robot)), optimal)
 
 
 def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",

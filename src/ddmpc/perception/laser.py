@@ -80,11 +80,15 @@ class LaserConfig:
         return np.linspace(-0.5 * self.fov_rad, 0.5 * self.fov_rad, self.beams)
 
 
-#: Jackal (as in the BARN Challenge: a 270 degree, 720 beam laser to 10 m at 20 Hz) and
-#: TurtleBot3 burger (LDS-01: 360 degrees, 1 degree, 0.12-3.5 m, 5 Hz, about 1 cm noise).
+#: Each robot's own laser, by the robot preset's name (``RobotParams.laser``): the Jackal's (as
+#: in the BARN Challenge: a 270 degree, 720 beam laser to 10 m at 20 Hz, 12 cm ahead of the
+#: centre) and the TurtleBot3s' LDS-01 (360 degrees, 1 degree, 0.12-3.5 m, 5 Hz, about 1 cm
+#: noise), mounted where ROBOTIS' descriptions put it: 3.2 cm behind the burger's centre,
+#: 6.4 cm behind the waffle's.
 LASER_PRESETS = {
     "jackal": LaserConfig("jackal", math.radians(270.0), 720, 0.1, 10.0, 20.0, 0.01, 0.0, (0.12, 0.0)),
     "burger": LaserConfig("burger", 2.0 * math.pi, 360, 0.12, 3.5, 5.0, 0.01, 0.005, (-0.032, 0.0)),
+    "waffle": LaserConfig("waffle", 2.0 * math.pi, 360, 0.12, 3.5, 5.0, 0.01, 0.005, (-0.064, 0.0)),
 }
 
 

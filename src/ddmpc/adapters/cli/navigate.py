@@ -37,8 +37,8 @@ def add_parser(sub) -> None:
     nav.add_argument("--no-obstacle-avoidance", action="store_true", help="drop the MPC's obstacle constraints")
     nav.add_argument("--sensing", default="none", choices=["none", "lidar"],
                      help="none: the map is known (default); lidar: the robot sees with a laser and maps online")
-    nav.add_argument("--lidar", default=None, choices=["jackal", "burger"],
-                     help="laser preset (default: the robot's, jackal for the Jackal, burger otherwise)")
+    nav.add_argument("--lidar", default=None, choices=["jackal", "burger", "waffle"],
+                     help="laser preset (default: the robot's own; naming another robot's is a deliberate mismatch)")
     nav.add_argument("--lidar-range", type=_float_in(0.2, 1000.0), metavar="M", help="laser maximum range (m)")
     nav.add_argument("--lidar-beams", type=_int_in(2, 20_000), metavar="N", help="laser beams")
     nav.add_argument("--lidar-fov", type=_float_in(1.0, 360.0), metavar="DEG", help="laser field of view (degrees)")
@@ -228,9 +228,12 @@ def _sensing_options(args, robot, grid, start, goal):
         if any(o is not None for o in lidar_opts) or args.no_replan:
             raise ConfigError("--sensing: the --lidar* options, --prior-map and --no-replan need --sensing lidar")
         return SensingConfig(), None, extra
+    if args.lidar is None and robot.laser is None:
+        raise ConfigError(f"--lidar: the {robot.name} has no laser of its own; name one")
     try:
-        laser = laser_from_options(args.lidar or ("jackal" if robot.name == "jackal" else "burger"), args.lidar_range,
-                                   args.lidar_beams, args.lidar_fov, args.lidar_rate)
+        # the robot's own laser; --lidar naming another robot's is the explicit choice of a mismatch
+        laser = laser_from_options(args.lidar or robot.laser, args.lidar_range, args.lidar_beams, args.lidar_fov,
+                                   args.lidar_rate)
         prior = None
         if args.prior_map is not None:
             loaded = load_map(args.prior_map, cell_size_m=args.cell_size, world=args.world, unknown_occupied=False,
@@ -238,4 +241,5 @@ def _sensing_options(args, robot, grid, start, goal):
             prior = loaded.grid if isinstance(loaded, BarnWorld) else loaded
     except ValueError as exc:     # MapError included
         raise ConfigError(str(exc)) from None
-    return SensingConfig(mode="lidar", laser=laser, replan=not args.no_replan), prior, extra
+    return (SensingConfig(mode="lidar", laser=laser, other_laser=args.lidar is not None, replan=not args.no_replan),
+            prior, extra)
