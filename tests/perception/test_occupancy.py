@@ -87,3 +87,67 @@ def test_blocks_agrees_with_the_exact_distance_to_the_occupied_squares(seed):
         assert m.blocks(pts, clearance) == expected
         outcomes.add(expected)
     assert outcomes == {True, False}
+
+
+# One beam along a corridor of cells, from the middle of cell 1: a post in cell 15 (it returns
+# from it) or no post (the beam returns from a wall in cell 25, crossing cell 15).
+BEAM_CELL_M = 0.1
+POST_CELL = (15, 1)
+BEAM = LaserConfig("beam", 2 * math.pi, 4, 0.05, 5.0, 10.0)
+
+
+def _beam_scan(post: bool):
+    from ddmpc.perception import Scan
+
+    end_m = (POST_CELL[0] if post else 25) * BEAM_CELL_M + 0.05
+    return Scan(np.array([end_m - 0.15]), np.array([0.0]), np.array([0.15, 0.15, 0.0]), 0.0, BEAM)
+
+
+def _scans_to_change(m: LogOddsMap, post: bool, most: int = 1000) -> int:
+    """Scans (with or without the post) until the post's cell becomes (or stops being) occupied."""
+    for k in range(1, most + 1):
+        m.update(_beam_scan(post))
+        if m.occupied[POST_CELL] == post:
+            return k
+    return most + 1
+
+
+def _beam_map(prior=None) -> LogOddsMap:
+    return LogOddsMap((30, 3), BEAM_CELL_M, (0.0, 0.0), prior)
+
+
+def test_a_cell_changes_its_mind_in_a_few_scans_however_long_it_was_sure():
+    """The clamp: a post seen for 200 scans that is gone is cleared in as few scans as one
+    seen for 5 (8 misses at most: from the 3.5 ceiling down past the threshold at 0.4 a miss),
+    and a post that appears where 200 scans saw free space is mapped in as few as where 5 did
+    (4 hits: from the -2 floor up at 0.85 a hit)."""
+    cleared = []
+    for seen in (5, 200):
+        m = _beam_map()
+        for _ in range(seen):
+            m.update(_beam_scan(post=True))
+        assert m.occupied[POST_CELL]
+        cleared.append(_scans_to_change(m, post=False))
+    assert cleared[0] == cleared[1] <= 8, cleared
+    mapped = []
+    for seen in (5, 200):
+        m = _beam_map()
+        for _ in range(seen):
+            m.update(_beam_scan(post=False))
+        mapped.append(_scans_to_change(m, post=True))
+    assert mapped[0] == mapped[1] <= 4, mapped
+
+
+def test_a_prior_obstacle_that_is_gone_is_cleared_after_a_few_scans():
+    """A prior map's obstacle is as sure as a cell gets, no surer: gone from the world, it is
+    cleared by as few misses as an obstacle the laser saw for 200 scans (8 at most), one beam
+    crossing it per scan."""
+    prior = from_ascii("\n".join(["." * 30] * 3), BEAM_CELL_M)
+    prior.occupied[POST_CELL] = True
+    m = _beam_map(prior)
+    assert m.occupied[POST_CELL]
+    from_prior = _scans_to_change(m, post=False)
+    seen = _beam_map()
+    for _ in range(200):
+        seen.update(_beam_scan(post=True))
+    assert from_prior <= _scans_to_change(seen, post=False) <= 8, from_prior
