@@ -136,6 +136,8 @@ def test_floods_of_bad_input_move_nothing_starve_no_tick_and_a_goal_is_reached_a
     rss_end = _rss_mb(controller.pid)
     assert controller.poll() is None, "the controller died under the flood"
     flood_hz, gap_s = _rate_hz([c[0] for c in probe.cmds], t_flood, t_end)
+    print(f"idle {base_hz:.2f} Hz; flood {flood_hz:.2f} Hz, longest gap {gap_s:.3f} s, "
+          f"memory {rss_start:.1f} -> {rss_end:.1f} MB")
     assert flood_hz >= 0.8 * base_hz, f"the tick fell from {base_hz:.1f} Hz to {flood_hz:.1f} Hz"
     assert gap_s < 0.35, f"a {gap_s:.2f} s gap between commands"
     assert not [c for c in probe.cmds if c[0] > t0 and (c[1] != 0.0 or c[2] != 0.0)], "bad input moved the robot"
