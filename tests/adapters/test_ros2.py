@@ -307,6 +307,8 @@ def test_weight_parameter_changes_at_run_time_without_rebuild(graph):
                         ("goal_position_tolerance_m", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                                                      double_value=float("nan"))),
                         ("weights.r", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="fast")),
+                        ("weights.q", ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,   # past what DAQP handles
+                                                     double_array_value=[1e300, 1e300, 1e300])),
                         ("horizon", ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=50))):
         future = client.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
         probe.spin_until(future.done, 10, "the parameter service")
