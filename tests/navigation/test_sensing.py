@@ -1,6 +1,7 @@
 """Navigation from the laser: re-planning, going round obstacles no map shows, ablations."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -160,3 +161,48 @@ def test_each_robot_senses_with_its_own_laser_and_another_is_an_explicit_choice(
     assert _run(grid, None, lidar, time_limit_s=0.5)["sensing"]["laser"] == "burger"
     with pytest.raises(ValueError, match="^sensing.laser:"):
         _run(grid, None, jackal_on_burger, time_limit_s=0.5)
+
+
+def _held_off_clearance_m(points, centre_xy, radius_m: float, body_m: float, bearings_rad) -> float:
+    """The least clearance (m) to a circle ``centre_xy``, ``radius_m`` of a robot circle of
+    ``body_m`` coming in along each of ``bearings_rad`` (from the circle's centre) until the
+    MPC's constraints stop it: its centre kept ``disc + body_m`` from each of ``points``
+    ``(k, 3)`` ``[x, y, disc]``."""
+    worst = math.inf
+    for phi in bearings_rad:
+        u = np.array([math.cos(phi), math.sin(phi)])
+        lo, hi = 0.0, 1.0               # bisect the distance from the centre where it is stopped
+        for _ in range(40):
+            t = 0.5 * (lo + hi)
+            c = np.asarray(centre_xy) + t * u
+            if np.all(np.hypot(*(points[:, :2] - c).T) >= points[:, 2] + body_m):
+                hi = t
+            else:
+                lo = t
+        worst = min(worst, hi - radius_m - body_m)
+    return worst
+
+
+@pytest.mark.parametrize("centre", [(2.0, 0.0), (2.013, 0.021), (2.031, 0.037), (2.04, 0.01)])
+def test_the_return_discs_cover_the_surface_between_returns(centre):
+    """A BARN cylinder (7.5 cm) seen by the Jackal's laser from 1 m: the MPC avoids one point
+    per map cell (the mean of its returns, 5 cm apart). A footprint circle of the Jackal held
+    off those points by its radius alone would reach 5-10 mm into the cylinder between them;
+    held off the default return discs it keeps clear of the whole lit surface (the bearings
+    between the outermost returns). Fails with ``return_radius_m`` 0."""
+    from ddmpc.navigation import Navigator
+    from ddmpc.navigation.tasks import task_config
+    from ddmpc.perception import LaserWorld, cast_scan
+
+    jackal, r = preset("jackal"), 0.075
+    nav = Navigator(jackal, task_config("default", jackal, sensing=SensingConfig(mode="lidar")))
+    laser = LASER_PRESETS["jackal"]
+    world = LaserWorld(np.array([[*centre, r]]))
+    pose = np.array([centre[0] - 1.0 - laser.mount_m[0], centre[1] + 0.1, 0.0])
+    for k in range(5):
+        nav.observe_scan(cast_scan(world, pose, laser, 0.05 * k), pose, 0.05 * k)
+    points = nav.selector.circles            # the MPC's obstacles, before the footprint's growth
+    bearings = np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0]) % (2 * math.pi)
+    assert len(points) >= 3 and np.all(np.abs(bearings - math.pi) < math.pi / 2)    # the lit side
+    body = nav.footprint.radius_m
+    assert _held_off_clearance_m(points, centre, r, body, np.linspace(bearings.min(), bearings.max(), 200)) > 0.0
