@@ -12,7 +12,7 @@ $(PY):
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test,cvxpy,bags,ros2,mujoco,sweep,live]"
-	$(VENV)/bin/ddmpc-ros2-interfaces      # tf2_msgs and nav2_msgs, which PyPI lacks (about 30 s)
+	$(VENV)/bin/ddmpc-ros2-interfaces      # tf2_msgs, nav2_msgs and bond, which PyPI lacks (about a minute)
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -87,7 +87,7 @@ def test_the_interfaces_are_installed_and_match_ros2_kilted():
 
     out = subprocess.run([sys.executable, "-m", "ddmpc.adapters.ros2.interfaces"], capture_output=True, text=True,
                          timeout=120)
-    assert out.returncode == 0 and "already importable: tf2_msgs, nav2_msgs" in out.stdout, out.stdout + out.stderr
+    assert out.returncode == 0 and "already importable: tf2_msgs, nav2_msgs, bond" in out.stdout, out.stdout + out.stderr
     store = get_typestore(Stores.ROS2_KILTED)
     for name in ("TFMessage", "TF2Error"):
         described = json.loads((Path(sys.prefix) / "share" / "tf2_msgs" / "msg" / f"{name}.json").read_text())
@@ -96,6 +96,14 @@ def test_the_interfaces_are_installed_and_match_ros2_kilted():
     assert FollowPath.Result.FAILED_TO_MAKE_PROGRESS == 105 and FollowPath.Result.NO_VALID_CONTROL == 106
     assert [f for f in FollowPath.Goal.get_fields_and_field_types()] == ["path", "controller_id", "goal_checker_id",
                                                                          "progress_checker_id"]
+    from bond.msg import Status
+    from nav2_msgs.msg import Costmap, CostmapMetaData
+
+    assert list(Status.get_fields_and_field_types()) == ["header", "id", "instance_id", "active", "heartbeat_timeout",
+                                                         "heartbeat_period"]
+    assert list(Costmap.get_fields_and_field_types()) == ["header", "metadata", "data"]
+    assert list(CostmapMetaData.get_fields_and_field_types()) == ["map_load_time", "update_time", "layer",
+                                                                  "resolution", "size_x", "size_y", "origin"]
 
 
 @pytest.mark.parametrize("args, code, says", [

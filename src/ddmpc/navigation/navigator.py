@@ -237,6 +237,14 @@ class Navigator:
         self.controller.set_weights(weights)
 
     @property
+    def occupancy(self) -> OccupancyGrid | None:
+        """The obstacles the stack believes in now: the live map's (with sensing), else the
+        map taken as the truth; None without either."""
+        if self.perceiver is not None:
+            return self.perceiver.live.planning_grid()
+        return self.known
+
+    @property
     def goal_reached(self) -> bool:
         return self._arrived
 

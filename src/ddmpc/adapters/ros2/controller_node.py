@@ -88,6 +88,13 @@ POSE_SOURCES = ("odom", "tf")
 MAX_PLAN_POSES = 20_000
 #: the topics whose refused messages ``~/status`` counts
 INPUTS = ("odom", "scan", "map", "plan", "goal_pose", "speed_limit")
+#: the local costmap published for Nav2's behaviour server: a window this wide, this often
+COSTMAP_SIZE_M = 6.0
+COSTMAP_RATE_HZ = 2.0
+#: the bond with Nav2's lifecycle manager: a heartbeat this often (Nav2's nodes: 0.1 s), and the
+#: timeout it announces (Nav2's default bond_timeout)
+BOND_PERIOD_S = 0.1
+BOND_TIMEOUT_S = 4.0
 #: the sensors' queue: the latest scan only (an older one would be folded at a pose it was not taken at)
 _LATEST_SCAN = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 
@@ -130,15 +137,26 @@ class ControllerCore:
     the control timer, :meth:`_release` frees what :meth:`_build` made."""
 
     timer = None
+    #: goals also come on the ``plan`` and ``goal_pose`` topics (the plain node); Nav2's
+    #: controller server takes them only through ``follow_path``
+    TOPIC_GOALS = True
+    #: command only while something is followed, one zero when it ends, then nothing (Nav2's
+    #: controller server): the behaviour server drives the same cmd_vel for Spin and BackUp
+    SILENT_WHEN_IDLE = False
 
     def _declare(self) -> None:
         """Read and check the parameters; the navigation config starts from the ``task``
-        preset (:mod:`ddmpc.navigation.tasks`), so the defaults are the benchmarks'."""
+        preset (:mod:`ddmpc.navigation.tasks`), so the defaults are the benchmarks'. Nav2's
+        names for the same things (:mod:`~ddmpc.adapters.ros2.nav2_params`) give the defaults
+        where ddmpc's own name is not set."""
+        from ddmpc.adapters.ros2.nav2_params import from_nav2
         from ddmpc.navigation import HACKS, HORIZON_BOUNDS, NAV_CONTROLLERS, SENSING_MODES, parse_hacks
         from ddmpc.navigation.tasks import TASKS, task_config
         from ddmpc.perception import LASER_PRESETS
 
-        p = lambda *a, **k: declare(self, *a, **k)  # noqa: E731
+        self.nav2 = from_nav2({k: v.value for k, v in getattr(self, "_parameter_overrides", {}).items()})
+        nav2 = self.nav2.params
+        p = lambda name, default, *a, **k: declare(self, name, nav2.get(name, default), *a, **k)  # noqa: E731
         self.robot = declare_robot(self)
         task = p("task", "default", f"navigation set-up: {', '.join(TASKS)} (barn: the BARN benchmark's)",
                  read_only=True)
@@ -203,6 +221,20 @@ class ControllerCore:
                                  "(s)", lo=0.1, hi=3600.0, read_only=True)
         self.failure_tolerance_s = p("failure_tolerance_s", 0.5, "FollowPath: a stale pose or a failing solver "
                                      "for this long aborts the goal (s)", lo=0.0, hi=60.0, read_only=True)
+        self.odom_topic = p("odom_topic", "odom", "the odometry topic (Nav2's name)", read_only=True)
+        self.speed_limit_topic = p("speed_limit_topic", "speed_limit", "the speed limit topic (Nav2's name)",
+                                   read_only=True)
+        self.publish_zero_velocity = p("publish_zero_velocity", True, "a zero command when a goal ends (Nav2's "
+                                       "name)", read_only=True)
+        for name, topic in (("odom_topic", self.odom_topic), ("speed_limit_topic", self.speed_limit_topic)):
+            if not topic.strip("/") or " " in topic:
+                raise ValueError(f"{name}: must be a topic name, got {topic!r}")
+        declared = set(self._parameters)
+        for key in self.nav2.unknown:
+            if key not in declared:
+                self.nav2.notes.append(f"{key}: not a parameter ddmpc (or Nav2's controller server) has (ignored)")
+        for note in self.nav2.notes:
+            self.get_logger().warning(f"parameter {note}")
         if self.pose_source not in POSE_SOURCES:
             raise ValueError(f"pose_source: must be one of {', '.join(POSE_SOURCES)}, got {self.pose_source!r}")
         for name, frame in (("frame_id", self.frame_id), ("robot_base_frame", self.base_frame)):
@@ -261,11 +293,16 @@ class ControllerCore:
         self._last_odom_stamp_ns = 0
         self._jump_since_ns: int | None = None
         # the plan arrives as bytes: rclpy's own deserialisation costs 50 us a pose in this thread
-        self._subs = [self.create_subscription(Odometry, "odom", self._on_odom, 10),
-                      self.create_subscription(Path, "plan", self._on_plan_bytes, 10, raw=True),
-                      self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10),
+        self._subs = [self.create_subscription(Odometry, self.odom_topic, self._on_odom, 10),
                       self.create_subscription(LaserScan, "scan", self._on_scan, _LATEST_SCAN),
                       self.create_subscription(OccupancyGridMsg, "map", self._on_map, latched)]
+        if self.TOPIC_GOALS:
+            self._subs += [self.create_subscription(Path, "plan", self._on_plan_bytes, 10, raw=True),
+                           self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)]
+        self._zero_sent = True          # idle from the start: nothing to stop yet
+        self.pub_local_plan = self.create_publisher(Path, "local_plan", 10)
+        self._costmap_pubs = None
+        self._costmap_due_ns = 0
         self.add_on_set_parameters_callback(self._on_parameters)
         self.tf = None
         if self.pose_source == "tf":
@@ -297,18 +334,23 @@ class ControllerCore:
                                                 static)]
 
     def _nav2_interfaces(self) -> None:
-        """``follow_path`` and ``speed_limit``, where nav2_msgs is importable."""
+        """``follow_path``, ``speed_limit`` and the local costmap, where nav2_msgs is importable."""
         try:
-            from nav2_msgs.msg import SpeedLimit
+            from nav2_msgs.msg import Costmap, SpeedLimit
         except ImportError:
             self.get_logger().info("nav2_msgs not found: no follow_path action (run ddmpc-ros2-interfaces)")
             return
+        from geometry_msgs.msg import PolygonStamped
+
+        self._costmap_pubs = (self.create_publisher(Costmap, "local_costmap/costmap_raw", 1),
+                              self.create_publisher(PolygonStamped, "local_costmap/published_footprint", 1))
         from ddmpc.adapters.ros2.follow_path import FollowPathServer, ProgressChecker
 
         self.follow_path = FollowPathServer(self, self.controller_id,
                                             ProgressChecker(self.progress_radius_m, self.progress_time_s),
-                                            self.failure_tolerance_s)
-        self._subs.append(self.create_subscription(SpeedLimit, "speed_limit", self._on_speed_limit, 10))
+                                            self.failure_tolerance_s, goal_checkers=self.nav2.goal_checker_ids,
+                                            progress_checkers=self.nav2.progress_checker_ids)
+        self._subs.append(self.create_subscription(SpeedLimit, self.speed_limit_topic, self._on_speed_limit, 10))
 
     def _start_loop(self) -> None:
         if self.timer is None:
@@ -336,8 +378,10 @@ class ControllerCore:
             self.follow_path = None
         for sub in self._subs:
             self.destroy_subscription(sub)
-        for pub in (self.pub_cmd, self.pub_pred, self.pub_ref, self.pub_status):
+        for pub in (self.pub_cmd, self.pub_pred, self.pub_ref, self.pub_status, self.pub_local_plan,
+                    *(self._costmap_pubs or ())):
             self.destroy_publisher(pub)
+        self._costmap_pubs = None
         self.remove_on_set_parameters_callback(self._on_parameters)
         self._subs, self.pub_cmd = [], None
         if self.bag is not None:
@@ -643,9 +687,34 @@ class ControllerCore:
     # --- control loop ------------------------------------------------------------------
     def _publish(self, v: float, omega: float) -> None:
         stamp = self.get_clock().now().to_msg()
-        self.pub_cmd.publish(make_twist(v, omega, self.stamped, "base_footprint", stamp))
+        self.pub_cmd.publish(make_twist(v, omega, self.stamped, self.base_frame.lstrip("/"), stamp))
         if self.bag is not None:
             self.bag.twist(self.get_clock().now().nanoseconds * 1e-9, v, omega)
+
+    def _publish_costmap(self, pose, now_ns: int) -> None:
+        """The local costmap and footprint, at ``COSTMAP_RATE_HZ`` (Nav2's local costmap publishes at 2 Hz)."""
+        if self._costmap_pubs is None or now_ns < self._costmap_due_ns:
+            return
+        from ddmpc.adapters.ros2.costmap import costmap_msg, costmap_window, footprint_polygon
+
+        self._costmap_due_ns = now_ns + int(1e9 / COSTMAP_RATE_HZ)
+        stamp = self.get_clock().now().to_msg()
+        footprint = self.navigator.footprint
+        grid = self.navigator.occupancy
+        if grid is not None:
+            costs, origin = costmap_window(grid.occupied, grid.origin_m, grid.cell_size_m, pose[:2], COSTMAP_SIZE_M,
+                                           footprint.inscribed_radius_m)
+            self._costmap_pubs[0].publish(costmap_msg(costs, origin, grid.cell_size_m, self.frame_id, stamp))
+        self._costmap_pubs[1].publish(footprint_polygon(footprint, pose, self.frame_id, stamp))
+
+    def _command(self, v: float, omega: float, following: bool) -> None:
+        """The tick's command. With ``SILENT_WHEN_IDLE``, nothing while nothing is followed
+        but one zero when following ends (none with ``publish_zero_velocity: false``)."""
+        if following or not self.SILENT_WHEN_IDLE:
+            self._publish(v, omega)
+        elif not self._zero_sent and self.publish_zero_velocity:
+            self._publish(0.0, 0.0)
+        self._zero_sent = not following
 
     def _status(self, level: bytes, message: str, **values) -> None:
         msg = DiagnosticStatus(level=level, name="ddmpc_controller", message=message)
@@ -673,7 +742,7 @@ class ControllerCore:
         """One control tick at ``now_ns``: the pose, the navigator's command, what it published."""
         state, problem = self._pose(now_ns)
         if state is None:
-            self._publish(0.0, 0.0)
+            self._command(0.0, 0.0, self.navigator.tracking is not None)
             if self.navigator.tracking is not None or self.last_odom_ns is not None:
                 self._warn_throttled("stale", f"{problem}: stopping")
             self._status(DiagnosticStatus.WARN, "stale odometry" if self.pose_source == "odom" else "stale transform",
@@ -681,11 +750,12 @@ class ControllerCore:
             if self.follow_path is not None:
                 self.follow_path.tick(None, 0.0, pose_problem=problem)
             return
+        self._publish_costmap(state, now_ns)
         try:
             command, nav = self.navigator.compute_velocity_commands(state, (self.odom_v_mps, 0.0), now_ns * 1e-9)
         except ValueError as exc:       # a bound of the stack (the map cannot grow that far): stop, say why
             self.navigator.cancel()
-            self._publish(0.0, 0.0)
+            self._command(0.0, 0.0, False)
             self._end_action_goal(str(exc))
             self.get_logger().error(f"goal dropped: {exc}")
             self._status(DiagnosticStatus.ERROR, "goal dropped", reason=str(exc))
@@ -695,8 +765,8 @@ class ControllerCore:
             log(nav.event)
         if nav.replanned is not None:
             self._record_plan()
-        self._publish(command.v_mps, command.omega_radps)
         record = nav.step
+        self._command(command.v_mps, command.omega_radps, record is not None)
         if self.follow_path is not None:
             self.follow_path.tick(state, command.v_mps, fallback=record is not None and record.status.is_fallback)
         if record is None:
@@ -705,7 +775,9 @@ class ControllerCore:
         stamp = self.get_clock().now().to_msg()
         if record.predicted is not None:
             self.pub_pred.publish(array_to_path(record.predicted, self.frame_id, stamp))
-        self.pub_ref.publish(array_to_path(nav.window.states, self.frame_id, stamp))
+        reference = array_to_path(nav.window.states, self.frame_id, stamp)
+        self.pub_ref.publish(reference)
+        self.pub_local_plan.publish(reference)       # Nav2's name for what the controller tracks
         if self.bag is not None:
             t = now_ns * 1e-9
             self.bag.odometry(t, state, command.v_mps, command.omega_radps)
@@ -729,6 +801,13 @@ class ControllerCore:
         """Publish a zero command and close the bag (called on shutdown, SIGINT and SIGTERM
         included; a lifecycle node that was never configured has nothing to stop)."""
         try:
+            if self.timer is not None:          # no tick after this one's zero
+                self.destroy_timer(self.timer)
+                self.timer = None
+            if getattr(self, "navigator", None) is not None:
+                self.navigator.cancel()
+            if getattr(self, "follow_path", None) is not None:      # Nav2 aborts running goals
+                self.follow_path.finish("abort", 0, "the controller is shutting down")
             if getattr(self, "pub_cmd", None) is not None:
                 self._send_stop()
         finally:
@@ -754,10 +833,48 @@ class LifecycleControllerNode(ControllerCore, LifecycleNode):
     goal, publishes a zero command and stops the timer; ``cleanup`` releases what configure
     made. Inactive, it publishes no command."""
 
+    TOPIC_GOALS = False
+    SILENT_WHEN_IDLE = True
+
     def __init__(self, **kwargs) -> None:
         LifecycleNode.__init__(self, "controller_server", **kwargs)
         self._declare()
         self._configured = False
+        self._bond = None
+
+    def _start_bond(self) -> None:
+        """Heartbeats on ``bond`` (bond/msg/Status, id: the node's name), as each Nav2 server
+        sends from activation on: the lifecycle manager waits for them, then watches them."""
+        try:
+            from bond.msg import Status
+        except ImportError:
+            self.get_logger().info("bond not found: no heartbeat for Nav2's lifecycle manager (run "
+                                   "ddmpc-ros2-interfaces)")
+            return
+        import uuid
+
+        pub = self.create_publisher(Status, "bond", 10)
+        instance = str(uuid.uuid4())
+
+        def beat(active: bool = True) -> None:
+            msg = Status(id=self.get_name(), instance_id=instance, active=active,
+                         heartbeat_timeout=BOND_TIMEOUT_S, heartbeat_period=BOND_PERIOD_S)
+            msg.header.stamp = self.get_clock().now().to_msg()
+            pub.publish(msg)
+
+        self._bond = (pub, self.create_timer(BOND_PERIOD_S, beat), beat)
+        beat()
+
+    def _end_bond(self) -> None:
+        """Break the bond (``active: false``), as a Nav2 server does when it deactivates."""
+        if self._bond is None:
+            return
+        pub, timer, beat = self._bond
+        self.destroy_timer(timer)
+        for _ in range(3):
+            beat(False)
+        self.destroy_publisher(pub)
+        self._bond = None
 
     def on_configure(self, state) -> TransitionCallbackReturn:
         try:
@@ -772,10 +889,12 @@ class LifecycleControllerNode(ControllerCore, LifecycleNode):
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         self._start_loop()
+        self._start_bond()
         return super().on_activate(state)
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
         self._halt_loop()
+        self._end_bond()
         return super().on_deactivate(state)
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
@@ -784,6 +903,7 @@ class LifecycleControllerNode(ControllerCore, LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self._end_bond()
         if self._configured:
             self._halt_loop()
             self._release()

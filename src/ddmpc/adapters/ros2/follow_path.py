@@ -15,7 +15,13 @@ did. The goal ends, with Nav2's result codes:
   when the robot's pose (TF or odometry) is stale that long;
 * canceled when the client cancels: the robot gets a zero command at once;
 * preempted by a new goal: the running goal is aborted (``NONE``, "preempted"), as Nav2's
-  simple action server does, and the new path is followed from where the robot is.
+  simple action server does, and the new path is followed from where the robot is. The
+  progress checker runs on across preemption (Nav2's does): a behaviour tree that re-sends
+  its path every second to a robot stuck against a wall gets ``FAILED_TO_MAKE_PROGRESS``.
+
+A goal naming a ``goal_checker_id`` or ``progress_checker_id`` the server does not have is
+aborted with ``INVALID_CONTROLLER`` (the nearest of Nav2's codes); an empty one means the first.
+Times are the node's clock (``use_sim_time``).
 
 An invalid goal stops the robot (a zero command, nothing followed), whether or not it
 preempted one: the old path is not driven on with no goal active.
@@ -27,7 +33,6 @@ single-threaded executor runs the timer and the action together.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,10 +60,11 @@ class ProgressChecker:
 
 
 class _Goal:
-    def __init__(self, handle) -> None:
+    def __init__(self, handle, continues: bool = False) -> None:
         from rclpy.task import Future
 
         self.handle = handle
+        self.continues = continues          # it preempted a running goal: progress is checked on
         self.done = Future()
         self.started = False
         self.failing_since_s: float | None = None
@@ -70,13 +76,15 @@ class FollowPathServer:
     this server answers to (an empty request means it)."""
 
     def __init__(self, node, controller_id: str, progress: ProgressChecker, failure_tolerance_s: float,
-                 name: str = "follow_path") -> None:
+                 name: str = "follow_path", goal_checkers=("goal_checker",),
+                 progress_checkers=("progress_checker",)) -> None:
         from nav2_msgs.action import FollowPath
         from rclpy.action import ActionServer, CancelResponse, GoalResponse
 
         self.node = node
         self.FollowPath = FollowPath
         self.controller_id = controller_id
+        self.goal_checkers, self.progress_checkers = tuple(goal_checkers), tuple(progress_checkers)
         self.progress = progress
         self.failure_tolerance_s = failure_tolerance_s
         self.enabled = True
@@ -99,9 +107,10 @@ class FollowPathServer:
         return self._GoalResponse.ACCEPT if self.enabled else self._GoalResponse.REJECT
 
     def _on_accepted(self, handle) -> None:
+        running = self.goal is not None and not self.goal.done.done() and self.goal.started
         if self.goal is not None and not self.goal.done.done():
             self.finish("abort", self.FollowPath.Result.NONE, "preempted by a new goal")
-        self.goal = _Goal(handle)
+        self.goal = _Goal(handle, continues=running)
         handle.execute()
 
     async def _execute(self, handle):
@@ -137,6 +146,10 @@ class FollowPathServer:
         if request.controller_id and request.controller_id != self.controller_id:
             return codes.INVALID_CONTROLLER, f"no controller '{request.controller_id}' (this server has " \
                                              f"'{self.controller_id}')"
+        for kind, asked, have in (("goal checker", request.goal_checker_id, self.goal_checkers),
+                                  ("progress checker", request.progress_checker_id, self.progress_checkers)):
+            if asked and asked not in have:
+                return codes.INVALID_CONTROLLER, f"no {kind} '{asked}' (this server has {', '.join(have)})"
         from ddmpc.adapters.ros2.controller_node import MAX_PLAN_POSES
         from ddmpc.adapters.ros2.messages import path_to_array
 
@@ -157,8 +170,12 @@ class FollowPathServer:
         except ValueError as exc:
             return codes.INVALID_PATH, str(exc)
         self.goal.started = True
-        self.progress.reset(self.node.state[:2] if self.node.state is not None else pts[0, :2], _now_s())
+        if not self.goal.continues:
+            self.progress.reset(self.node.state[:2] if self.node.state is not None else pts[0, :2], self._now_s())
         return None
+
+    def _now_s(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
 
     # --- from the control tick ------------------------------------------------------------
     def finish(self, outcome: str, code: int, message: str = "") -> None:
@@ -172,7 +189,7 @@ class FollowPathServer:
         if not self.active:
             return
         codes = self.FollowPath.Result
-        goal, follower, t = self.goal, self.node.navigator, _now_s()
+        goal, follower, t = self.goal, self.node.navigator, self._now_s()
         if goal.handle.is_cancel_requested:
             follower.cancel()
             self.node.zero_command()
@@ -207,7 +224,3 @@ class FollowPathServer:
         feedback.distance_to_goal = float(remaining)
         feedback.speed = float(v_mps) if math.isfinite(v_mps) else 0.0
         goal.handle.publish_feedback(feedback)
-
-
-def _now_s() -> float:
-    return time.monotonic()

@@ -105,13 +105,59 @@ bool percentage
 float64 speed_limit
 """
 
+# nav2_msgs: the costmap a controller server publishes (costmap_raw), read by Nav2's behaviour
+# server and collision monitor.
+_COSTMAP = """\
+# A 2-D grid of costs (0 free to 254 lethal, 255 unknown), row-major from cell (0, 0).
+std_msgs/Header header
+CostmapMetaData metadata
+uint8[] data
+"""
+
+_COSTMAP_META = """\
+# The costmap's geometry and times.
+builtin_interfaces/Time map_load_time
+builtin_interfaces/Time update_time
+string layer
+float32 resolution
+uint32 size_x
+uint32 size_y
+geometry_msgs/Pose origin
+"""
+
+# bond (bond_core, Kilted): the heartbeat Nav2's lifecycle manager exchanges with each node.
+_BOND_STATUS = """\
+# One side's heartbeat: the bond's id (the node's name), this side's instance, and whether
+# it holds the bond.
+std_msgs/Header header
+string id
+string instance_id
+bool active
+float32 heartbeat_timeout
+float32 heartbeat_period
+"""
+
+_BOND_CONSTANTS = """\
+float32 DEAD_PUBLISH_PERIOD=0.05
+float32 DEFAULT_CONNECT_TIMEOUT=10.0
+float32 DEFAULT_HEARTBEAT_TIMEOUT=4.0
+float32 DEFAULT_DISCONNECT_TIMEOUT=2.0
+float32 DEFAULT_HEARTBEAT_PERIOD=1.0
+string DISABLE_HEARTBEAT_TIMEOUT_PARAM=/bond_disable_heartbeat_timeout
+"""
+
 PACKAGES = (
     InterfacePackage("tf2_msgs", "0.42.0", "tf2 transform messages (TFMessage, TF2Error), as in ROS 2 Kilted",
                      {"msg/TFMessage.msg": _TF_MESSAGE, "msg/TF2Error.msg": _TF2_ERROR},
                      ("geometry_msgs",), ("tf2_msgs.msg", "TFMessage")),
-    InterfacePackage("nav2_msgs", "1.4.0", "Nav2's FollowPath action and SpeedLimit message, as in Kilted",
-                     {"action/FollowPath.action": _FOLLOW_PATH, "msg/SpeedLimit.msg": _SPEED_LIMIT},
-                     ("nav_msgs", "std_msgs", "builtin_interfaces", "action_msgs"), ("nav2_msgs.action", "FollowPath")),
+    InterfacePackage("nav2_msgs", "1.4.0", "Nav2's FollowPath action, SpeedLimit and Costmap messages, as in Kilted",
+                     {"action/FollowPath.action": _FOLLOW_PATH, "msg/SpeedLimit.msg": _SPEED_LIMIT,
+                      "msg/Costmap.msg": _COSTMAP, "msg/CostmapMetaData.msg": _COSTMAP_META},
+                     ("nav_msgs", "std_msgs", "builtin_interfaces", "action_msgs", "geometry_msgs"),
+                     ("nav2_msgs.msg", "Costmap")),
+    InterfacePackage("bond", "4.1.2", "the bond heartbeat (Status, Constants) of bond_core, as in Kilted",
+                     {"msg/Status.msg": _BOND_STATUS, "msg/Constants.msg": _BOND_CONSTANTS},
+                     ("std_msgs",), ("bond.msg", "Status")),
 )
 
 # the generators the wheels need but do not all declare as dependencies

@@ -21,6 +21,8 @@ __all__ = ["run_node"]
 
 #: how often the spin loop looks at the stop flag (s): the longest a signal waits
 _SPIN_PERIOD_S = 0.05
+#: after stop(): how long the executor runs on to send what stop() ended (an action's result)
+_FLUSH_S = 0.3
 
 
 def run_node(factory, program: str, argv=None) -> int:
@@ -32,7 +34,7 @@ def run_node(factory, program: str, argv=None) -> int:
     rclpy.init(args=argv if argv is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop_requested = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop_requested.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    node = executor = None
     code = 0
     try:
         node = factory()
@@ -61,6 +63,11 @@ def run_node(factory, program: str, argv=None) -> int:
             stop = getattr(node, "stop", None)
             if stop is not None and rclpy.ok():
                 stop()
+                # a goal that stop() ended still owes its client a result: let it go out
+                for _ in range(int(_FLUSH_S / _SPIN_PERIOD_S)):
+                    if executor is None:
+                        break
+                    executor.spin_once(timeout_sec=_SPIN_PERIOD_S)
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
