@@ -15,6 +15,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/ddmpc_ros"]),
         ("share/ddmpc_ros", ["package.xml"]),
         ("share/ddmpc_ros/params", glob("../../src/ddmpc/adapters/ros2/params/*.yaml")),
+        ("share/ddmpc_ros/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

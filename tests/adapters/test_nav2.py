@@ -321,9 +321,10 @@ def test_a_speed_limit_caps_the_commands(graph):  # noqa: F811
     probe.spin_until(lambda: any(v > 0.15 for t, v, _ in probe.cmds if t > t_free), 10, "the limit lifted")
 
 
-def test_the_nav2_parameter_file_configures_the_server():
-    """``params/nav2_burger.yaml`` names only parameters the server declares, with valid values:
-    the lifecycle node takes it and configures."""
+@pytest.mark.parametrize("robot", ["burger", "jackal"])
+def test_the_nav2_parameter_file_configures_the_server(robot):
+    """``params/nav2_<robot>.yaml`` names only parameters the server declares or reads under
+    Nav2's name (none ignored), with valid values: the lifecycle node takes it and configures."""
     from pathlib import Path
 
     import yaml
@@ -331,19 +332,58 @@ def test_the_nav2_parameter_file_configures_the_server():
 
     from ddmpc.adapters.ros2.controller_node import LifecycleControllerNode
 
-    path = Path(__file__).parents[2] / "src/ddmpc/adapters/ros2/params/nav2_burger.yaml"
-    params = yaml.safe_load(path.read_text())["controller_server"]["ros__parameters"]
+    path = Path(__file__).parents[2] / f"src/ddmpc/adapters/ros2/params/nav2_{robot}.yaml"
+    params = _flat(yaml.safe_load(path.read_text())["controller_server"]["ros__parameters"])
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=99)
     try:
         node = LifecycleControllerNode(context=context, parameter_overrides=[Parameter(k, value=v)
                                                                              for k, v in params.items()])
         try:
-            declared = {name for name in node._parameters}
-            assert set(params) <= declared, set(params) - declared
+            assert node.nav2.notes == []
+            assert node.dt_s == pytest.approx(0.05) and node.stamped and node.robot.name == robot
             assert node.trigger_configure().name == "SUCCESS"
             assert node.pose_source == "tf" and node.frame_id == "map" and node.follow_path is not None
         finally:
             node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def _flat(params: dict, prefix: str = "") -> dict:
+    """A params file's nested keys as ROS names (``progress_checker.plugin``)."""
+    out = {}
+    for k, v in params.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def test_the_colcon_wrapper_installs_what_ros2_run_and_the_launch_file_need():
+    """The wrapper's files, as colcon reads them: executables where ``ros2 run`` looks, the launch
+    file and the params it names installed, the interface packages declared. (No ``ros2
+    launch`` here: the launch file is compiled and its Nav2 node list checked, not launched.)"""
+    import ast
+    import configparser
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).parents[2]
+    wrapper = root / "ros2" / "ddmpc_ros"
+    cfg = configparser.ConfigParser()
+    cfg.read(wrapper / "setup.cfg")
+    assert cfg["install"]["install_scripts"] == "$base/lib/ddmpc_ros"
+    assert cfg["develop"]["script_dir"] == "$base/lib/ddmpc_ros"
+    deps = set(re.findall(r"<exec_depend>(\w+)</exec_depend>", (wrapper / "package.xml").read_text()))
+    assert {"tf2_msgs", "nav2_msgs", "bond", "launch_ros", "nav2_bringup"} <= deps
+    launch = wrapper / "launch" / "nav2_ddmpc.launch.py"
+    tree = ast.parse(launch.read_text())
+    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+    text = launch.read_text()
+    assert 'executable="controller_server"' in text and '("cmd_vel", "cmd_vel_nav")' in text
+    for robot in ("burger", "jackal"):
+        assert (root / "src/ddmpc/adapters/ros2/params" / f"nav2_{robot}.yaml").is_file()
+    setup = (wrapper / "setup.py").read_text()
+    assert 'glob("launch/*.launch.py")' in setup and "controller_server = ddmpc_ros.controller_server:main" in setup

@@ -221,3 +221,20 @@ def test_a_goal_naming_a_checker_the_server_lacks_is_refused(graph):  # noqa: F8
     future = nav2.client.send_goal_async(ok)
     probe.spin_until(future.done, 10, "the answer")
     assert nav2.result(future.result(), 60)[0] == STATUS_OK
+
+
+def test_a_goal_sent_before_the_first_pose_waits_for_it(graph):  # noqa: F811
+    """Activated before odometry arrives (a bring-up where the driver starts late): a goal
+    waits for the first pose instead of failing after failure_tolerance_s, then is followed."""
+    start, probe = graph
+    start(SERVER, "goal_position_tolerance_m:=0.05")
+    for t in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+        assert _transition(probe, "controller_server", t)
+    nav2 = Nav2Client(probe)
+    nav2.wait_for_server()
+    done = nav2.send(straight(0.0, 0.4)).get_result_async()
+    _wait(probe, 2.0)                                            # four times failure_tolerance_s
+    assert not done.done(), done.result().result.error_msg if done.done() else ""
+    start(SIM)
+    probe.spin_until(done.done, 60, "the goal's result")
+    assert done.result().status == STATUS_OK, done.result().result.error_msg

@@ -95,6 +95,8 @@ COSTMAP_RATE_HZ = 2.0
 #: timeout it announces (Nav2's default bond_timeout)
 BOND_PERIOD_S = 0.1
 BOND_TIMEOUT_S = 4.0
+#: after activation, how long a goal waits for the first pose (odometry or transform)
+POSE_WAIT_S = 10.0
 #: the sensors' queue: the latest scan only (an older one would be folded at a pose it was not taken at)
 _LATEST_SCAN = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 
@@ -355,6 +357,9 @@ class ControllerCore:
     def _start_loop(self) -> None:
         if self.timer is None:
             self.timer = self.create_timer(self.dt_s, self._tick)
+        # until the first pose after activation, a goal waits for it (Nav2 waits for the
+        # transform on activation) rather than failing after failure_tolerance_s
+        self._waiting_until_ns = self.get_clock().now().nanoseconds + int(POSE_WAIT_S * 1e9)
         if self.follow_path is not None:
             self.follow_path.enabled = True
 
@@ -531,9 +536,17 @@ class ControllerCore:
         self.state = state
         self.last_odom_ns = now_ns
 
+    _waiting_until_ns: int | None = None
+
     def _pose(self, now_ns: int) -> tuple[np.ndarray | None, str]:
         """The robot's pose now, or ``(None, why not)``: odometry older than ``odom_timeout_s``,
         or no fresh transform from ``robot_base_frame`` to ``frame_id``."""
+        pose, problem = self._fresh_pose(now_ns)
+        if pose is not None:
+            self._waiting_until_ns = None           # seen once: from now on a stale pose counts
+        return pose, problem
+
+    def _fresh_pose(self, now_ns: int) -> tuple[np.ndarray | None, str]:
         if self.pose_source == "tf":
             pose, problem = self.tf.lookup(self.frame_id.lstrip("/"), self.base_frame.lstrip("/"), now_ns)
             if pose is not None:
@@ -748,7 +761,11 @@ class ControllerCore:
             self._status(DiagnosticStatus.WARN, "stale odometry" if self.pose_source == "odom" else "stale transform",
                          reason=problem)
             if self.follow_path is not None:
-                self.follow_path.tick(None, 0.0, pose_problem=problem)
+                waiting = self._waiting_until_ns is not None and now_ns < self._waiting_until_ns
+                if waiting:
+                    self._warn_throttled("pose wait", f"{problem}: waiting for the robot's pose (up to "
+                                                      f"{POSE_WAIT_S:g} s after activation)")
+                self.follow_path.tick(None, 0.0, pose_problem=problem, waiting=waiting)
             return
         self._publish_costmap(state, now_ns)
         try:

@@ -183,9 +183,10 @@ class FollowPathServer:
         if self.goal is not None and not self.goal.done.done():
             self.goal.done.set_result((outcome, code, message))
 
-    def tick(self, pose, v_mps: float, pose_problem: str = "", fallback: bool = False) -> None:
+    def tick(self, pose, v_mps: float, pose_problem: str = "", fallback: bool = False, waiting: bool = False) -> None:
         """After the node's control step: feedback, and the goal's end when it has one.
-        ``pose``: the pose the step used (None when stale: ``pose_problem`` says why)."""
+        ``pose``: the pose the step used (None when stale: ``pose_problem`` says why);
+        ``waiting``: no pose has come since activation yet (the goal waits, without failing)."""
         if not self.active:
             return
         codes = self.FollowPath.Result
@@ -196,6 +197,8 @@ class FollowPathServer:
             self.finish("cancel", codes.NONE, "canceled")
             return
         trouble = pose_problem or ("the controller has only its safe fallback" if fallback else "")
+        if waiting:
+            return
         if trouble:
             if goal.failing_since_s is None:
                 goal.failing_since_s = t
