@@ -202,15 +202,16 @@ def test_render_of_a_navigation_needs_the_physics_plant(tmp_path):
 
 @pytest.mark.parametrize("prior", [True, False], ids=["prior map", "no map"])
 def test_the_burger_in_physics_drives_round_a_post_its_map_lacks(tmp_path, prior):
-    """TurtleBot3 with its LDS-01 in physics: ``rooms.txt`` with a post on the route that no map
-    shows, with the rooms as the prior map or with nothing known; the laser sees the post (and
+    """TurtleBot3 with its LDS-01 in physics: ``rooms.txt`` with a post that no map shows on the
+    route the clear run drives (the kinematic test checks that it does), with the rooms as the
+    prior map or with nothing known (a laser blind to the post drives into it); the laser sees the post (and
     the rooms), the route is re-planned, the goal is reached and the body never touches
     anything. Without a map the re-planned routes start beside walls: they once ran along a wall
     within the MPC's margin, and the robot stalled at a corner until the time ran out."""
     out = tmp_path / "m.json"
     maps = ["--prior-map", "examples/maps/rooms.txt"] if prior else []
     proc = subprocess.run([sys.executable, "-m", "ddmpc", "navigate", "--map", "examples/maps/rooms.txt",
-                           "--sensing", "lidar", *maps, "--add-obstacle", "9.35,5.0,0.2", "--plant", "mujoco",
+                           "--sensing", "lidar", *maps, "--add-obstacle", "7.1,7.8,0.2", "--plant", "mujoco",
                            "--json", str(out), "--quiet"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     m = json.loads(out.read_text())
