@@ -11,6 +11,13 @@ follows now, or None), ``finished(stamp_s, pose)`` (its goal reached: the run's 
 ``compute_velocity_commands(pose, velocity, stamp_s) -> (command, record)``,
 as :class:`~ddmpc.navigation.Navigator` and its simulator driver have. The loop then only
 applies, records and checks: it never re-implements what the policy does.
+
+Computation costs time where ``latency`` says so (:class:`~ddmpc.sim.latency.LatencyConfig`):
+the command a tick computes takes effect that long after the tick's start, the wheels keeping
+the previous command meanwhile (integrated within the tick's substeps); a latency longer than
+a tick delays the command by whole ticks. A policy may say what part of its computation was
+the simulator's own (a simulated laser's cast) as ``simulation_time_s``: it is not the robot's
+computation and is left out of a measured latency.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import numpy as np
 from ddmpc.control.base import Controller, SolveStatus, StepRecord
 from ddmpc.model import RobotParams, rollout, wheels_to_twist, wrap_angle
 from ddmpc.reference import PathTable, TrackingMode
+from ddmpc.sim.latency import CommandSchedule, LatencyConfig
 from ddmpc.sim.plant import PlantConfig
 from ddmpc.sim.plants import make_plant
 
@@ -40,6 +48,9 @@ class RunResult:
     reference ``(n, 3)`` first row of each reference window; reference_time ``(n, 3)``
     time-indexed reference or None; commands ``(n, 2)`` controller wheel speeds (m/s);
     wheels ``(n, 2)`` achieved wheel speeds; predicted ``(n, N+1, 3)`` (NaN where none);
+    applied ``(n, 2)`` the command on the wheels at each step's end (the computed one, later
+    where computing it costs time); latency_s ``(n,)`` how long after its tick's start each
+    computed command took effect (s; 0 with no latency);
     status ``(n,)`` :class:`SolveStatus` codes; solve_time_s ``(n,)`` the controller's step,
     step_time_s ``(n,)`` what a robot computes each tick (reference window, supervisors and the
     controller), and its parts window_time_s and supervise_time_s; plant_time_s and
@@ -73,6 +84,8 @@ class RunResult:
     tick_time_s: np.ndarray
     path: PathTable | None
     plant_fault: np.ndarray | None = None
+    applied: np.ndarray | None = None
+    latency_s: np.ndarray | None = None
     goal: np.ndarray | None = None
     finished: bool = False
     finished_step: int | None = None
@@ -91,7 +104,7 @@ class ClosedLoop:
                  initial_state, duration_s: float, plant: PlantConfig | None = None,
                  stop_when_finished: bool = True, supervisors=(), collision=None,
                  delay_compensation_steps: int = 0, hold_at_goal: bool = True, world=None,
-                 laser_mount_m=(0.0, 0.0), policy=None) -> None:
+                 laser_mount_m=(0.0, 0.0), policy=None, latency: LatencyConfig | None = None) -> None:
         """``supervisors``: callables ``(t_s, observation, window, controller)`` run before each
         controller step (adaptive weights, obstacle selection: they may call the controller's
         ``set_weights`` / ``set_obstacles``). ``collision``: a callable ``(state) -> bool`` on the
@@ -102,7 +115,8 @@ class ClosedLoop:
         and ``laser_mount_m``: the obstacles a physics plant makes solid, and its laser's mount
         (see :func:`~ddmpc.sim.make_plant`). ``policy``: computes each tick's command in place of
         ``controller`` x ``tracking`` x ``supervisors`` (see the module's doc); ``controller``
-        must then be the policy's."""
+        must then be the policy's. ``latency``: how long each tick's computation delays its
+        command (default: none, the command acts at once)."""
         self.robot = robot
         self.controller = controller
         self.policy = policy
@@ -127,6 +141,8 @@ class ClosedLoop:
         self.delay_compensation_steps = delay_compensation_steps
         self.collision = collision
         self.hold_at_goal = hold_at_goal
+        self.latency = latency or LatencyConfig()
+        self._schedule = CommandSchedule(self.dt_s)
         self._k = -1
 
     @property
@@ -151,7 +167,7 @@ class ClosedLoop:
             "solve_time_s": np.zeros(n), "step_time_s": np.zeros(n), "iterations": np.zeros(n, dtype=int),
             "window_time_s": np.zeros(n), "supervise_time_s": np.zeros(n), "plant_time_s": np.zeros(n),
             "check_time_s": np.zeros(n), "tick_time_s": np.zeros(n),
-            "plant_fault": np.zeros(n, dtype=bool),
+            "plant_fault": np.zeros(n, dtype=bool), "applied": np.zeros((n, 2)), "latency_s": np.zeros(n),
         }
         self._rec["states"][0] = self.plant.state
         self._messages: dict[int, str] = {}
@@ -161,6 +177,7 @@ class ClosedLoop:
         self._collided = False
         self._in_flight = np.zeros((self.delay_compensation_steps, 2))
         self._velocity = np.zeros(2)
+        self._schedule.reset()
         return self._obs.copy(), {"state": self.plant.state.copy()}
 
     def replace_tracking(self, tracking: TrackingMode) -> None:
@@ -203,7 +220,9 @@ class ClosedLoop:
             u = np.zeros(2)  # goal reached: hold still (Nav2's goal checker does the same)
         t_step = time.perf_counter()
         step_time = t_step - t0
-        wheels = self.plant.apply(u)
+        simulation_s = float(getattr(self.policy, "simulation_time_s", 0.0)) if self.policy is not None else 0.0
+        latency_s = self._schedule.push(t, u, self.latency.latency_s(step_time - simulation_s))
+        wheels = self.plant.apply_segments(self._schedule.segments(t))
         t_plant = time.perf_counter()
         if self.delay_compensation_steps:
             self._in_flight = np.vstack([self._in_flight[1:], u])
@@ -211,6 +230,8 @@ class ClosedLoop:
         rec["measured"][k] = self._obs
         rec["reference"][k] = reference
         rec["commands"][k] = u
+        rec["applied"][k] = self._schedule.current
+        rec["latency_s"][k] = latency_s
         rec["planned"][k] = record.planned if record.planned is not None else u
         rec["clipped"][k] = record.clipped
         rec["wheels"][k] = wheels
@@ -229,7 +250,7 @@ class ClosedLoop:
             self._messages[k] = record.message
         self._obs = self.plant.measure()
         if self.policy is not None:     # the measured twist a policy is handed (a controller needs none)
-            self._velocity = np.array(wheels_to_twist(u, self.robot.wheel_base_m), dtype=float)
+            self._velocity = np.array(wheels_to_twist(self._schedule.current, self.robot.wheel_base_m), dtype=float)
         self._k += 1
         t_check = time.perf_counter()
         done = (self.policy.finished(t + self.dt_s, self._obs) if self.policy is not None

@@ -147,22 +147,28 @@ class MujocoPlant(Plant):
         n, self._new_contacts = self._new_contacts, 0
         return n
 
-    def _advance(self, target):
-        # The command is a rim speed for the nominal radius: the motor turns at target / r_nominal
-        # (the radius scale was applied by the base class to the rim speed, so undo it here).
-        rate = np.asarray(target) / self.config.wheel_radius_scale / self._r_nominal
-        self.data.ctrl[:] = rate[self._side]
+    def _advance(self, targets):
         # poses every few physics steps (about 10 ms apart) for the kinematic collision check
         every = max(1, self._steps // 10)
         path = []
         m, d, step, chassis = self.model, self.data, self._mj.mj_step, self._chassis
-        for i in range(self._steps):
-            step(m, d)
-            n = d.ncon      # every physics step: a brush shorter than a control period still counts
-            if n and (d.contact.geom[:n] == chassis).any():
-                self._record_contact(self._t_s + (i + 1) * self.timestep_s)
-            if (i + 1) % every == 0 or i == self._steps - 1:
-                path.append(self.state)
+        i, start_s = 0, 0.0
+        for duration_s, target in targets:
+            # The command is a rim speed for the nominal radius: the motor turns at target / r_nominal
+            # (the radius scale was applied by the base class to the rim speed, so undo it here).
+            rate = np.asarray(target) / self.config.wheel_radius_scale / self._r_nominal
+            self.data.ctrl[:] = rate[self._side]
+            start_s += duration_s
+            # the physics steps up to this part's end (rounded: a part shorter than half a step has none)
+            end = self._steps if start_s >= self.dt_s - 1e-9 else min(self._steps, int(round(start_s / self.timestep_s)))
+            while i < end:
+                step(m, d)
+                n = d.ncon      # every physics step: a brush shorter than a control period still counts
+                if n and (d.contact.geom[:n] == chassis).any():
+                    self._record_contact(self._t_s + (i + 1) * self.timestep_s)
+                if (i + 1) % every == 0 or i == self._steps - 1:
+                    path.append(self.state)
+                i += 1
         self._t_s += self._steps * self.timestep_s
         self.substep_states = np.array(path)
         qv = d.qvel

@@ -97,7 +97,7 @@ class Plant(ABC):
         self.wheel_base_m = robot.wheel_base_m * config.wheel_base_scale
         self._rng = np.random.default_rng(0)
         self.wheels = np.zeros(2)
-        self._queue: deque[np.ndarray] = deque()
+        self._queue: deque[list] = deque()   # each step's schedule, delayed by whole steps
         self._step = 0
         #: True while an injected plant fault (a stuck wheel) acts in the last step
         self.fault_active = False
@@ -115,9 +115,10 @@ class Plant(ABC):
         """Put the robot at ``state``, at rest."""
 
     @abstractmethod
-    def _advance(self, target: np.ndarray) -> np.ndarray:
-        """Drive the wheels towards ``target`` rim speeds (m/s) for one control period; return
-        the rim speeds achieved."""
+    def _advance(self, targets: list[tuple[float, np.ndarray]]) -> np.ndarray:
+        """Drive the wheels for one control period towards rim speeds (m/s) that change within
+        it: ``targets`` ``[(duration_s, target (2,)), ...]``, durations summing to the period;
+        return the rim speeds achieved at its end."""
 
     @abstractmethod
     def _perturb(self, delta: np.ndarray) -> None:
@@ -135,7 +136,7 @@ class Plant(ABC):
         """Place the robot at ``state`` ``(3,)`` at rest; returns the first measurement."""
         self._rng = np.random.default_rng(seed)
         self.wheels = np.zeros(2)
-        self._queue = deque(np.zeros(2) for _ in range(self.config.delay_steps))
+        self._queue = deque([(0.0, np.zeros(2))] for _ in range(self.config.delay_steps))
         self._step = 0
         self._place(np.array(state, dtype=float))
         self.substep_states = self.state.reshape(1, 3).copy()
@@ -152,29 +153,52 @@ class Plant(ABC):
     def apply(self, command) -> np.ndarray:
         """Advance one control step with wheel-speed ``command`` ``(2,)`` (m/s); returns the
         wheel speeds actually achieved at the end of the step."""
-        cmd = np.asarray(command, dtype=float)
-        if not np.all(np.isfinite(cmd)):
-            cmd = np.zeros(2)  # a broken command stops the wheels rather than poisoning the state
-        self._queue.append(cmd)
-        target = self._queue.popleft() * self.config.wheel_radius_scale
-        limit = self.robot.max_wheel_speed_mps * self.config.wheel_radius_scale
-        target = np.clip(target, -limit, limit)
+        return self.apply_segments([(0.0, command)])
+
+    def apply_segments(self, segments) -> np.ndarray:
+        """Advance one control step whose command changes within it: ``segments``
+        ``[(offset_s, command (2,)), ...]``, offsets from 0 increasing and below the period, each
+        wheel-speed command (m/s) in effect until the next offset (a command that took time to
+        compute; see :class:`~ddmpc.sim.latency.CommandSchedule`). Returns the wheel speeds
+        achieved at the end of the step."""
+        offsets = [float(o) for o, _ in segments]
+        if not segments or offsets[0] != 0.0 or any(b <= a for a, b in zip(offsets, offsets[1:])) \
+                or offsets[-1] >= self.dt_s:
+            raise ValueError(f"segments: offsets must start at 0, increase and stay below {self.dt_s} s, got {offsets}")
+        # the plant's own delay (whole steps) delays the step's schedule as a whole
+        self._queue.append([(o, self._finite(c)) for o, c in segments])
+        schedule = self._queue.popleft()
         cfg = self.config
-        if cfg.wheel_slip_std:
-            target = target * (1.0 - np.minimum(np.abs(self._rng.normal(0.0, cfg.wheel_slip_std, 2)), 1.0))
+        limit = self.robot.max_wheel_speed_mps * cfg.wheel_radius_scale
+        # one slip draw per step whatever the segments (the random stream stays that of one command)
+        slip = (1.0 - np.minimum(np.abs(self._rng.normal(0.0, cfg.wheel_slip_std, 2)), 1.0)) if cfg.wheel_slip_std else None
         t_s = self._step * self.dt_s + 1e-9        # counted, so 80 x 0.1 s is 8 s, not 7.99999
         self.fault_active = cfg.stuck_wheel != "none" and cfg.stuck_from_s <= t_s < cfg.stuck_until_s
+        stuck = 0 if cfg.stuck_wheel == "left" else 1
+        ends = [o for o, _ in schedule[1:]] + [self.dt_s]
+        targets = []
+        for (offset, cmd), end in zip(schedule, ends):
+            target = np.clip(cmd * cfg.wheel_radius_scale, -limit, limit)
+            if slip is not None:
+                target = target * slip
+            if self.fault_active:
+                target[stuck] = 0.0
+            targets.append((end - offset, target))
         if self.fault_active:
-            target = target.copy()
-            target[0 if cfg.stuck_wheel == "left" else 1] = 0.0
-            self.wheels[0 if cfg.stuck_wheel == "left" else 1] = 0.0
-        self.wheels = self._advance(target)
+            self.wheels[stuck] = 0.0
+        self.wheels = self._advance(targets)
         self._step += 1
         std = self.config.process_noise_std
         if any(std):
             self._perturb(self._rng.normal(0.0, std))
             self.substep_states[-1] = self.state
         return self.wheels.copy()
+
+    @staticmethod
+    def _finite(command) -> np.ndarray:
+        cmd = np.asarray(command, dtype=float)
+        # a broken command stops the wheels rather than poisoning the state
+        return cmd if np.all(np.isfinite(cmd)) else np.zeros(2)
 
 
 class KinematicPlant(Plant):
@@ -197,16 +221,24 @@ class KinematicPlant(Plant):
         self._state = self._state + delta
         self._state[2] = wrap_angle(self._state[2])
 
-    def _advance(self, target):
+    def _advance(self, targets):
         n = self.config.substeps
         h = self.dt_s / n
-        max_change = self.robot.max_wheel_accel_mps2 * h * self.config.wheel_radius_scale
         wheels = np.array(self.wheels, dtype=float)
         state = np.array(self._state, dtype=float)
-        path = np.empty((n, 3))
-        # compiled: the same RK4 substeps as rk4_step, at a hundredth of numpy's per-call cost
-        advance_unicycle(state, wheels, np.asarray(target, dtype=float), n, h, max_change,
-                         self.config.accel_limit, self.wheel_base_m, path)
+        paths = []
+        for duration_s, target in targets:
+            # a part of the period gets its share of the substeps, at least one, each no longer than
+            # the period's own (one part: the period's substeps exactly)
+            m = max(1, math.ceil(duration_s / h - 1e-9))
+            hm = duration_s / m
+            max_change = self.robot.max_wheel_accel_mps2 * hm * self.config.wheel_radius_scale
+            path = np.empty((m, 3))
+            # compiled: the same RK4 substeps as rk4_step, at a hundredth of numpy's per-call cost
+            advance_unicycle(state, wheels, np.asarray(target, dtype=float), m, hm, max_change,
+                             self.config.accel_limit, self.wheel_base_m, path)
+            paths.append(path)
+        path = paths[0] if len(paths) == 1 else np.vstack(paths)
         state[2] = wrap_angle(state[2])
         path[-1, 2] = state[2]
         self._state = state
