@@ -154,7 +154,7 @@ class ControllerCore:
         from ddmpc.adapters.ros2.nav2_params import from_nav2
         from ddmpc.navigation import HACKS, HORIZON_BOUNDS, NAV_CONTROLLERS, SENSING_MODES, parse_hacks
         from ddmpc.navigation.tasks import TASKS, task_config
-        from ddmpc.perception import LASER_PRESETS
+        from ddmpc.perception import LASER_PRESETS, LaserConfig
 
         self.nav2 = from_nav2({k: v.value for k, v in getattr(self, "_parameter_overrides", {}).items()})
         nav2 = self.nav2.params
@@ -197,8 +197,9 @@ class ControllerCore:
         avoid = p("obstacle_avoidance", base.obstacle_avoidance, "obstacle constraints in the MPC from the map and "
                   "the scan", read_only=True)
         self.scan_frame = p("scan_frame_id", "base_scan", "frame of the scans (others are ignored)", read_only=True)
-        mount = p("scan_mount_m", list(LASER_PRESETS[self.robot.name].mount_m) if self.robot.name in LASER_PRESETS
-                  else [0.0, 0.0], "position [x_m, y_m] of the scan frame in the robot's frame", read_only=True)
+        own_laser = LASER_PRESETS.get(self.robot.laser) if self.robot.laser else None     # the robot's own
+        mount = p("scan_mount_m", list(own_laser.mount_m) if own_laser is not None else [0.0, 0.0],
+                  "position [x_m, y_m] of the scan frame in the robot's frame", read_only=True)
         replan_interval = p("replan_interval_s", base.sensing.replan_interval_s, "shortest time between two re-plans "
                             "(s)", lo=0.0, hi=60.0, read_only=True)
         map_margin = p("map_margin_m", base.sensing.map_margin_m, "without a map: the robot's map covers the poses "
@@ -259,7 +260,7 @@ class ControllerCore:
             obstacle_avoidance=avoid,
             sensing=dataclasses.replace(base.sensing, mode=sensing, replan_interval_s=replan_interval,
                                         map_margin_m=map_margin,
-                                        laser=LASER_PRESETS.get(self.robot.name, base.sensing.laser)))
+                                        laser=own_laser or base.sensing.laser or LaserConfig()))
 
     def _build(self) -> None:
         """The controller (its solver built once, here), the map, the bag, and the node's

@@ -68,7 +68,7 @@ class SimNode(Node):
                        read_only=True)
         world_index = p("world_index", 0, "the world of a BARN world_file", lo=0, hi=100_000, read_only=True)
         plant_model = p("plant", "kinematic", f"the simulated robot: {', '.join(PLANT_MODELS)}", read_only=True)
-        laser_name = p("laser", self.robot.name if self.robot.name in LASER_PRESETS else "none",
+        laser_name = p("laser", self.robot.laser or "none",          # the robot's own laser by default
                        f"laser preset ({', '.join(LASER_PRESETS)}) or none", read_only=True)
         laser_range = p("laser_range_m", 0.0, "the laser's maximum range (m); 0: the preset's", lo=0.0, hi=1000.0,
                         read_only=True)
