@@ -11,7 +11,7 @@ $(PY):
 	$(PY) -m pip install --quiet --upgrade pip
 
 $(STAMP): $(PY) pyproject.toml
-	$(PY) -m pip install --quiet -e ".[test,cvxpy,bags,ros2,mujoco,sweep,live]"
+	$(PY) -m pip install --quiet -e ".[test,cvxpy,bags,ros2,mujoco,sweep,live,gym]"
 	$(VENV)/bin/ddmpc-ros2-interfaces      # tf2_msgs, nav2_msgs and bond, which PyPI lacks (about a minute)
 	touch $(STAMP)
 
