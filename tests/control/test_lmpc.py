@@ -242,7 +242,7 @@ def test_auto_solver_picks_by_horizon_and_riccati_runs_closed_loop():
 
 
 def test_obstacle_rows_are_the_linearised_distance_of_every_footprint_circle():
-    """Row ``i c + m`` of the compiled obstacle rows, at any ``z``, is the first-order distance
+    """Row ``(i c + m) k`` of the compiled obstacle rows, at any ``z``, is the first-order distance
     of footprint circle ``m`` at stage ``i + 1`` (predicted by ``predict``) to its nearest
     obstacle, minus that obstacle's radius; rows beyond the reach are inactive."""
     from ddmpc.control.condensing import predict
@@ -276,10 +276,53 @@ def test_obstacle_rows_are_the_linearised_distance_of_every_footprint_circle():
             n = (centre - obstacles[k, :2]) / np.hypot(*(centre - obstacles[k, :2]))
             jac = np.array([-math.sin(th) * o[0] - math.cos(th) * o[1], math.cos(th) * o[0] - math.sin(th) * o[1]])
             moved = pred[i + 1, :2] + rot @ o + jac * (pred[i + 1, 2] - th)   # first order in theta
-            row = i * len(offsets) + m
+            row = (i * len(offsets) + m) * mpc.config.obstacles_per_circle      # its first row: the nearest
             if dist[k] < OBSTACLE_REACH_M:
                 active += 1
                 assert rows[row] @ z - lb[row] == pytest.approx(n @ (moved - obstacles[k, :2]) - obstacles[k, 2], abs=1e-10)
             else:
                 assert lb[row] == -1e20
     assert 0 < active < f * len(offsets)
+
+
+@pytest.mark.parametrize("per_circle, expected_lb", [(1, [0.1 - 0.5]), (2, [0.1 - 0.5, 0.1 - 0.7])])
+def test_obstacle_rows_take_the_nearest_obstacle_in_each_direction(per_circle, expected_lb):
+    """Beside a wall (two pieces to the left) with a post ahead: one row per footprint circle
+    faces the nearest wall piece; a second faces the post, not the wall's next piece (22 degrees
+    from the first: the same direction)."""
+    from ddmpc.control.condensing import Workspace, obstacle_rows
+
+    ws = Workspace(1)
+    xl = np.zeros((2, 3))                                         # the circle at the origin, heading +x
+    obstacles = np.array([[0.0, 0.5, 0.1], [0.2, 0.5, 0.1], [0.7, 0.0, 0.1]])
+    rows, lb = np.zeros((per_circle, 2)), np.zeros(per_circle)
+    obstacle_rows(xl, np.zeros((1, 2)), obstacles, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec, 1.5, rows, lb,
+                  per_circle, 0.5)
+    np.testing.assert_allclose(lb, expected_lb)                   # lb = r - d of the obstacle taken
+
+
+def test_a_post_ahead_beside_a_wall_is_kept_clear_with_two_rows_per_circle():
+    """The real-time NMPC between a wall and a post just ahead, the reference between them:
+    with two rows per footprint circle the predicted path keeps clear of the post; with one
+    (the wall nearer at the linearisation point) it cuts into the post."""
+    from ddmpc.control.registry import build_controller
+    from ddmpc.reference import RefWindow
+
+    robot = preset("burger")
+    wall = np.column_stack([np.arange(-0.5, 2.0, 0.05), np.full(50, 0.2), np.full(50, 0.03)])
+    post = np.array([0.35, -0.15, 0.05])
+    grow = robot.footprint_radius_m + 0.02
+    obstacles = np.vstack([wall, post])
+    obstacles[:, 2] += grow
+    window = RefWindow(np.column_stack([np.linspace(0, 0.8, 21), np.full(21, -0.05), np.zeros(21)]),
+                       np.full((20, 2), 0.2))
+    gaps = {}
+    for k in (1, 2):
+        mpc = build_controller({"name": "nmpc-rti", "horizon": 20, "obstacle_rows": True, "qp_solver": "daqp",
+                                "obstacles_per_circle": k}, robot, 0.1)
+        mpc.set_obstacles(obstacles)
+        for _ in range(10):                                      # let the real-time iteration settle
+            _, rec = mpc.step(np.zeros(3), window)
+        pred = rec.predicted[:, :2]
+        gaps[k] = float(np.min(np.hypot(pred[:, 0] - post[0], pred[:, 1] - post[1]) - post[2] - grow))
+    assert gaps[2] > 0.005 and gaps[1] < 0.0, gaps

@@ -294,22 +294,29 @@ def max_abs_difference(a, b):
 
 
 @nb.njit(cache=True)
-def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows, lb):
+def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows, lb, per_circle=1,
+                  separation_cos=0.5):
     """Soft obstacle rows ``rows @ z >= lb`` of the condensed QP, linearised at ``xl``
-    ``(f+1, 3)``: for each stage ``i`` and footprint circle ``m`` (row ``i c + m``) the
-    distance from the circle's centre to the obstacle circle nearest to it, to first order in
-    ``z``, must be at least that obstacle's radius (``obstacles (k, 3)``, radii already grown
-    by the footprint circle and the margin). Rows whose obstacle is ``reach_m`` or more away
-    get ``lb = -1e20`` (inactive). Uses the workspace of :func:`condense`."""
+    ``(f+1, 3)``: for each stage ``i`` and footprint circle ``m``, up to ``per_circle`` rows
+    (row ``(i c + m) per_circle + j``), each against one obstacle circle: the nearest, then the
+    nearest whose direction from the footprint circle is more than ``acos(separation_cos)``
+    from every one already taken (beside a wall, a post just ahead is constrained too, not a
+    second piece of the wall). Each row keeps the distance from the circle's centre to its
+    obstacle, to first order in ``z``, at least that obstacle's radius (``obstacles (k, 3)``,
+    radii already grown by the footprint circle and the margin). Rows whose obstacle is
+    ``reach_m`` or more away, or that found none, get ``lb = -1e20`` (inactive). Uses the
+    workspace of :func:`condense`."""
     f = p_mat.shape[0]
     c = offsets.shape[0]
-    for row in range(f * c):
+    for row in range(f * c * per_circle):
         lb[row] = -1e20
         for col in range(2 * f):
             rows[row, col] = 0.0
     n_obs = obstacles.shape[0]
     if n_obs == 0:
         return
+    taken_x = np.empty(per_circle)
+    taken_y = np.empty(per_circle)
     for i in range(f):
         cs = math.cos(xl[i + 1, 2])
         sn = math.sin(xl[i + 1, 2])
@@ -317,22 +324,37 @@ def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows
             ox, oy = offsets[m, 0], offsets[m, 1]
             px = xl[i + 1, 0] + cs * ox - sn * oy
             py = xl[i + 1, 1] + sn * ox + cs * oy
-            best, bx, by, bd, br = math.inf, 0.0, 0.0, 0.0, 0.0
-            for k in range(n_obs):
-                dx = px - obstacles[k, 0]
-                dy = py - obstacles[k, 1]
-                dist = math.sqrt(dx * dx + dy * dy)
-                if dist - obstacles[k, 2] < best:
-                    best, bx, by, bd, br = dist - obstacles[k, 2], dx, dy, dist, obstacles[k, 2]
-            d = max(bd, 1e-6)
-            nx, ny = bx / d, by / d
             jx = -sn * ox - cs * oy          # d p / d theta of the offset circle
             jy = cs * ox - sn * oy
-            head = nx * (d_vec[i, 0] + jx) + ny * (d_vec[i, 1] + jy)
-            row = i * c + m
-            for j in range(i + 1):
-                for b in range(2):
-                    rows[row, 2 * j + b] = nx * p_mat[j, 0, b] + ny * p_mat[j, 1, b] + head * b2[j, b]
-            free = nx * f_vec[i, 0] + ny * f_vec[i, 1] + (nx * jx + ny * jy) * f_vec[i, 2]
-            if d - br < reach_m:
-                lb[row] = br - d - free
+            n_taken = 0
+            for j in range(per_circle):
+                best, bx, by, bd, br = math.inf, 0.0, 0.0, 0.0, 0.0
+                for k in range(n_obs):
+                    dx = px - obstacles[k, 0]
+                    dy = py - obstacles[k, 1]
+                    dist = math.sqrt(dx * dx + dy * dy)
+                    if dist - obstacles[k, 2] >= best:
+                        continue
+                    inv = 1.0 / max(dist, 1e-6)
+                    distinct = True
+                    for t in range(n_taken):     # another direction than those taken
+                        if dx * inv * taken_x[t] + dy * inv * taken_y[t] >= separation_cos:
+                            distinct = False
+                            break
+                    if distinct:
+                        best, bx, by, bd, br = dist - obstacles[k, 2], dx, dy, dist, obstacles[k, 2]
+                if best == math.inf:
+                    break
+                d = max(bd, 1e-6)
+                nx, ny = bx / d, by / d
+                taken_x[n_taken] = nx
+                taken_y[n_taken] = ny
+                n_taken += 1
+                head = nx * (d_vec[i, 0] + jx) + ny * (d_vec[i, 1] + jy)
+                row = (i * c + m) * per_circle + j
+                for jj in range(i + 1):
+                    for b in range(2):
+                        rows[row, 2 * jj + b] = nx * p_mat[jj, 0, b] + ny * p_mat[jj, 1, b] + head * b2[jj, b]
+                free = nx * f_vec[i, 0] + ny * f_vec[i, 1] + (nx * jx + ny * jy) * f_vec[i, 2]
+                if d - br < reach_m:
+                    lb[row] = br - d - free

@@ -42,6 +42,8 @@ RICCATI_FROM_HORIZON = 31
 #: obstacle rows are active only for obstacles nearer than this to a predicted circle (m): a
 #: farther one cannot be reached within the horizon, and an inactive row costs the QP nothing
 OBSTACLE_REACH_M = 1.5
+#: two rows of one footprint circle must face obstacles more than 60 degrees apart
+OBSTACLE_SEPARATION_COS = 0.5
 
 
 @dataclass(frozen=True)
@@ -59,9 +61,11 @@ class LmpcConfig:
         solver beyond, where it measured faster (``ddmpc bench lmpc``).
     integrator : 'rk4' or 'euler', the discretisation that is linearised.
     time_budget_s : a step slower than this falls back to the previous plan.
-    obstacle_rows : add soft, linearised obstacle-distance rows to the dense QP (one per stage
-        and footprint circle, against the obstacle circle nearest to the linearisation point);
+    obstacle_rows : add soft, linearised obstacle-distance rows to the dense QP (per stage and
+        footprint circle, against the obstacle circles nearest to the linearisation point);
         obstacles are given with ``set_obstacles``. Needs the dense solver (DAQP).
+    obstacles_per_circle : how many rows per stage and footprint circle: the nearest obstacle,
+        then the nearest in each other direction (more than 60 degrees apart), 1 to 4.
     footprint_offsets_m : body-frame centres of the circles covering the robot.
     """
 
@@ -74,9 +78,13 @@ class LmpcConfig:
     integrator: str = "rk4"
     time_budget_s: float = math.inf
     obstacle_rows: bool = False
+    obstacles_per_circle: int = 2
     footprint_offsets_m: tuple = ((0.0, 0.0),)
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.obstacles_per_circle, int) and 1 <= self.obstacles_per_circle <= 4):
+            raise ValueError(f"controller.obstacles_per_circle: must be an integer in [1, 4], got "
+                             f"{self.obstacles_per_circle!r}")
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= 1000):
             raise ValueError(f"controller.horizon: must be an integer in [1, 1000], got {self.horizon!r}")
         v = self.control_horizon
@@ -179,7 +187,7 @@ class LinearMpc(Controller):
             raise ValueError("controller.qp_solver: obstacle rows need the constrained DAQP solver over "
                              "the full horizon")
         self._offsets = np.asarray(config.footprint_offsets_m, dtype=float).reshape(-1, 2)
-        n_soft = f * len(self._offsets) if config.obstacle_rows else 0
+        n_soft = f * len(self._offsets) * config.obstacles_per_circle if config.obstacle_rows else 0
         self.qp = (make_qp_solver(solver, 2 * v, rows, n_soft)
                    if config.constrained and solver != "riccati" else None)
         self._obstacles = np.zeros((0, 3))
@@ -225,11 +233,13 @@ class LinearMpc(Controller):
 
     def _obstacle_rows(self, xl: np.ndarray):
         """Soft rows ``n' dp_{i+1} >= r - d`` linearised at the linearisation trajectory:
-        returns ``(a (f*c, 2f), lb (f*c,))``; rows with no obstacle within reach of the
-        horizon are left inactive (compiled: :func:`~ddmpc.control.condensing.obstacle_rows`)."""
+        returns ``(a (f*c*k, 2f), lb (f*c*k,))``, ``k`` rows per stage and footprint circle;
+        rows with no obstacle within reach of the horizon are left inactive (compiled:
+        :func:`~ddmpc.control.condensing.obstacle_rows`)."""
         ws = self.ws
         obstacle_rows(xl, self._offsets, self._obstacles, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec,
-                      OBSTACLE_REACH_M, self._soft_rows, self._soft_lb)
+                      OBSTACLE_REACH_M, self._soft_rows, self._soft_lb, self.config.obstacles_per_circle,
+                      OBSTACLE_SEPARATION_COS)
         return self._soft_rows, self._soft_lb
 
     def _reset(self):

@@ -3,7 +3,7 @@
 A spec is a mapping: ``type``, ``horizon``, ``control_horizon``, ``weights`` (``q``, ``r``,
 ``r_delta``, ``q_e``), ``qp_solver``, ``integrator``, ``time_budget_s``, ``max_iter``,
 ``warm_start``, ``lookahead_m``; and, composed by navigation rather than written in scenario
-files, ``obstacle_rows`` (LMPC / RTI), ``n_obstacles`` (NMPC) and ``footprint_offsets_m``."""
+files, ``obstacle_rows`` and ``obstacles_per_circle`` (LMPC / RTI), ``n_obstacles`` (NMPC) and ``footprint_offsets_m``."""
 
 from __future__ import annotations
 
@@ -31,6 +31,7 @@ def _lmpc_config(spec: dict, dt_s: float, constrained: bool = True) -> LmpcConfi
                       integrator=spec.get("integrator", "rk4"),
                       time_budget_s=spec.get("time_budget_s", float("inf")),
                       obstacle_rows=spec.get("obstacle_rows", False),
+                      obstacles_per_circle=spec.get("obstacles_per_circle", 2),
                       footprint_offsets_m=tuple(map(tuple, spec.get("footprint_offsets_m", ((0.0, 0.0),)))))
 
 
