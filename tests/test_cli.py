@@ -15,6 +15,7 @@ REQUIRED_KEYS = {"rms_cross_track_error_m", "max_cross_track_error_m", "rms_trac
                  "time_to_goal_s"}
 
 
+@pytest.mark.slow
 def test_run_writes_metrics_plot_and_animation(tmp_path, capsys):
     out = tmp_path / "m.json"
     rc = main(["run", "sine", "--duration", "3", "--json", str(out), "--plot", str(tmp_path / "p.png"),
@@ -101,6 +102,12 @@ def test_binary_junk_exits_2(tmp_path, capsys):
      "--prior-map: no such file"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--robot", "tiago", "--sensing", "lidar"],
      "--lidar: the tiago has no laser of its own"),
+    (["navigate", "--map", "examples/maps/corner.txt", "--latency", "fixed"], "--latency-s: needed with --latency fixed"),
+    (["navigate", "--map", "examples/maps/corner.txt", "--latency-s", "0.1"], "--latency-s: needs --latency fixed"),
+    (["navigate", "--map", "examples/maps/corner.txt", "--latency", "fixed", "--latency-s", "11"],
+     "--latency-s: must be in [0, 10]"),
+    (["bench", "loop", "--latency", "none"], "--worlds, --latency: only the nav suite has them"),
+    (["bench", "nav", "--worlds", "5-2"], "--worlds: a range must run upwards"),
 ])
 def test_bad_options_exit_2(argv, expected, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -110,6 +117,21 @@ def test_bad_options_exit_2(argv, expected, capsys):
     assert expected in capsys.readouterr().err
 
 
+def test_navigate_reports_the_latency_it_applied(tmp_path):
+    """``--latency fixed``: every command takes effect 80 ms after its tick, and the metrics say so;
+    the default is the measured computation time."""
+    out = tmp_path / "m.json"
+    base = ["navigate", "--map", "examples/maps/corner.txt", "--time-limit", "2", "--quiet", "--json", str(out)]
+    assert main([*base, "--latency", "fixed", "--latency-s", "0.08"]) == 0
+    m = json.loads(out.read_text())
+    assert m["latency"] == "fixed 0.08 s"
+    assert m["latency_ms"] == pytest.approx({"median": 80.0, "p95": 80.0, "max": 80.0})
+    assert main(base) == 0
+    m = json.loads(out.read_text())
+    assert m["latency"] == "measured" and 0.0 < m["latency_ms"]["median"] <= m["latency_ms"]["max"]
+
+
+@pytest.mark.slow
 def test_console_entry_point_runs_as_a_module():
     proc = subprocess.run([sys.executable, "-m", "ddmpc", "run", "sine", "--duration", "1", "--quiet",
                            "--json", "-"], capture_output=True, text=True, timeout=120)

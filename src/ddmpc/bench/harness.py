@@ -421,9 +421,11 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
     return {"machine": machine_info(), "ipopt": rows}
 
 
-def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic") -> dict:
+def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic", latency=None,
+              worlds=None) -> dict:
     """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, nav or batch), print its
-    tables, return the results."""
+    tables, return the results. ``latency`` (a :class:`~ddmpc.sim.LatencyConfig`) and
+    ``worlds`` (BARN world indices, default all): the nav suite's."""
     start = time.perf_counter()
     info = machine_info()
     print(f"machine: {info['cpu']}, Python {info['python']}, numpy {info['numpy']}, CasADi {info['casadi']}")
@@ -444,7 +446,7 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = 
     elif suite == "nav":
         from ddmpc.bench.nav import run_nav_bench
 
-        results = run_nav_bench(sensing=sensing, workers=workers, plant=plant)
+        results = run_nav_bench(sensing=sensing, workers=workers, plant=plant, latency=latency, worlds=worlds)
     elif suite == "batch":
         from ddmpc.bench.nav import bench_batch
 

@@ -16,6 +16,7 @@ import numpy as np
 from ddmpc.model import preset
 from ddmpc.navigation import HACKS, navigate
 from ddmpc.navigation.tasks import SOOD_GOAL, SOOD_START, barn_world_row, default_barn_file, sood_config, sood_worlds
+from ddmpc.sim import LatencyConfig
 
 __all__ = ["bench_sood", "bench_barn", "run_nav_bench", "bench_batch"]
 
@@ -39,14 +40,16 @@ def _row(label, results):
     return row
 
 
-def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0.1) -> dict:
-    """Ablation over every combination of the three hacks on the Sood worlds (TIAGo base)."""
+def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0.1,
+               latency: LatencyConfig | None = None) -> dict:
+    """Ablation over every combination of the three hacks on the Sood worlds (TIAGo base);
+    ``latency``: the simulator's (default: navigation's, the measured computation time)."""
     robot = preset("tiago")
     worlds = sood_worlds(n_worlds)
     rows = []
     for n in range(len(HACKS) + 1):
         for combo in itertools.combinations(HACKS, n):
-            cfg = sood_config(controller, combo, dt_s)
+            cfg = sood_config(controller, combo, dt_s, **({"latency": latency} if latency is not None else {}))
             results = [navigate(grid, SOOD_START, SOOD_GOAL, robot, cfg, seed=seed).metrics
                        for seed, grid in worlds]
             label = "+".join(SHORT[h] for h in combo) or "none"
@@ -65,11 +68,16 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
 
 
 def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05,
-               sensing: str = "none", workers: int = 1, plant: str = "kinematic") -> dict:
+               sensing: str = "none", workers: int = 1, plant: str = "kinematic",
+               latency: LatencyConfig | None = None) -> dict:
     """Every BARN world with the Jackal: the known map (``sensing='none'``), or the Jackal's
     laser and no map (``'lidar'``). Success is the benchmark's rule: within the file's goal
     tolerance (1 m) of the goal, without a collision, within the time limit. ``workers`` > 1:
-    the worlds run on the batch engine (a Dask LocalCluster of that many processes)."""
+    the worlds run on the batch engine (a Dask LocalCluster of that many processes). ``latency``:
+    the simulator's (default: navigation's, the measured computation time); the table shows
+    the latency the commands were applied with."""
+    latency = latency or LatencyConfig("measured")
+    lat = {"latency": latency.mode, "latency_s": latency.fixed_s}
     path = barn_file or default_barn_file()
     if path is None:
         print("\n(BARN skipped: ../shared/datasets/barn/barn_0-149.json not found)")
@@ -81,14 +89,14 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
 
         jobs = [Job({"world": w}, BARN_JOB,
                     {"barn_file": str(path), "world": w, "controller": controller, "sensing": sensing, "dt_s": dt_s,
-                     "plant": plant})
+                     "plant": plant, **lat})
                 for w in indices]
         results, batch = run_batch(jobs, None, BatchConfig(workers=workers, progress=False))
         if batch.failed or batch.interrupted:
             bad = [r for r in results if r["status"] != "ok"]
             raise RuntimeError(f"BARN: {batch.failed} runs failed: {bad[:1]}")
     else:
-        results = [{"world": w, **barn_world_row(str(path), w, controller, sensing, dt_s=dt_s, plant=plant)}
+        results = [{"world": w, **barn_world_row(str(path), w, controller, sensing, dt_s=dt_s, plant=plant, **lat)}
                    for w in indices]
     wall = time.perf_counter() - start
     n = len(results)
@@ -100,7 +108,11 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
         "min_clearance_m": float(np.min([m["min_clearance_m"] for m in results])),
         "step_time_ms_median": float(np.median([m["step_time_ms_median"] for m in results])),
         "replans_mean": float(np.mean([m["replans"] for m in results])),
-        "wall_time_s": wall, "plant": plant,
+        "wall_time_s": wall, "plant": plant, "latency": results[0]["latency"] if results else latency.mode,
+        # the latency the commands were applied with, over every tick of every run (ms)
+        "latency_ms_median": float(np.median([m["latency_ms_median"] for m in results])),
+        "latency_ms_p95": float(np.median([m["latency_ms_p95"] for m in results])),
+        "latency_ms_max": float(np.max([m["latency_ms_max"] for m in results])),
         # the simulator's own cost (the plant's physics and the laser's casts) per simulated second
         "simulation_per_simulated_s": float(sum(m["plant_time_total_s"] + m["scan_time_total_s"] for m in results)
                                             / sum(m["simulated_s"] for m in results)),
@@ -120,6 +132,8 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
     failed = [m["world"] for m in results if not m["success"]]
     if failed:
         print(f"\nfailed worlds: {failed}")
+    print(f"\nlatency ({summary['latency']}): median {summary['latency_ms_median']:.1f} ms, p95 "
+          f"{summary['latency_ms_p95']:.1f} ms (medians over the runs), max {summary['latency_ms_max']:.1f} ms")
     print(f"\nsimulation (plant + laser) per simulated second: {summary['simulation_per_simulated_s'] * 1e3:.1f} ms "
           f"({1.0 / summary['simulation_per_simulated_s']:.0f}x real time)")
     return {"barn": summary, "barn_runs": results}
@@ -151,24 +165,27 @@ def compare_plants(kinematic: list[dict], physics: list[dict], top: int = 10) ->
 
 
 def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: int = 1,
-                  plant: str = "kinematic") -> dict:
+                  plant: str = "kinematic", latency: LatencyConfig | None = None, worlds=None) -> dict:
     """The Sood ablation and BARN with the known map; with ``sensing='lidar'`` BARN with the
     laser and no map too, in the same run, and the ratio of their mean scores. ``workers`` > 1:
     the BARN worlds on the batch engine. ``plant='mujoco'``: BARN (with ``sensing``) on the
-    kinematic plant and on the MuJoCo Jackal in the same run, compared world by world."""
+    kinematic plant and on the MuJoCo Jackal in the same run, compared world by world.
+    ``latency``: the simulator's (default: the measured computation time); ``worlds``: only
+    these BARN worlds (default all), and then no Sood ablation (a subset is a BARN question)."""
     start = time.perf_counter()
+    kw = {"workers": workers, "latency": latency, "worlds": worlds}
     if plant == "mujoco":
-        out = bench_barn(controller, sensing=sensing, workers=workers)
+        out = bench_barn(controller, sensing=sensing, **kw)
         if out.get("barn"):
-            phys = bench_barn(controller, sensing=sensing, workers=workers, plant="mujoco")
+            phys = bench_barn(controller, sensing=sensing, plant="mujoco", **kw)
             out["barn_physics"], out["barn_physics_runs"] = phys["barn"], phys["barn_runs"]
             out["physics_drops"] = compare_plants(out["barn_runs"], phys["barn_runs"])
         print(f"\n({time.perf_counter() - start:.0f} s)")
         return out
-    out = bench_sood(controller) if sensing == "none" else {}
-    out.update(bench_barn(controller, workers=workers))
+    out = bench_sood(controller, latency=latency) if sensing == "none" and worlds is None else {}
+    out.update(bench_barn(controller, **kw))
     if sensing != "none" and out.get("barn"):
-        lidar = bench_barn(controller, sensing=sensing, workers=workers)
+        lidar = bench_barn(controller, sensing=sensing, **kw)
         out["barn_lidar"], out["barn_lidar_runs"] = lidar["barn"], lidar["barn_runs"]
         ratio = out["barn_lidar"]["mean_barn_score"] / out["barn"]["mean_barn_score"]
         out["lidar_to_known_score_ratio"] = ratio

@@ -16,6 +16,7 @@ from ddmpc.control.weights import MpcWeights
 from ddmpc.model import RobotParams
 from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.sensing import SensingConfig
+from ddmpc.sim.latency import LatencyConfig
 from ddmpc.sim.plant import PlantConfig
 
 __all__ = ["HACKS", "NAV_CONTROLLERS", "HORIZON_BOUNDS", "NavConfig", "parse_hacks", "controller_spec", "for_physics",
@@ -80,6 +81,10 @@ class NavConfig:
     footprint: Footprint | None = None    #: default: a circle of the robot's footprint radius
     plant: PlantConfig = field(default_factory=PlantConfig)
     sensing: SensingConfig = field(default_factory=SensingConfig)
+    #: the simulator's: how long a tick's computation delays its command. Navigation pays the
+    #: wall time it took (a re-plan inside a tick holds the previous command meanwhile); 'fixed'
+    #: for reproducible runs, 'none' for the old, free computation (see :mod:`ddmpc.sim.latency`)
+    latency: LatencyConfig = field(default_factory=lambda: LatencyConfig(mode="measured"))
     #: arrival within this distance of the goal ends a route whatever the progress along it (a
     #: benchmark's rule, BARN's 1 m); None: the end of the route within ``goal_tolerance_m``
     arrival_radius_m: float | None = None

@@ -39,7 +39,8 @@ class NavResult:
     extra_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     navigator: Navigator | None = None
     #: with ``record_inputs``: what the navigator was fed, in order: ``("scan", stamp_s, pose, scan)``
-    #: and ``("tick", stamp_s, pose)`` events (the goal is the run's)
+    #: and ``("tick", stamp_s, pose)`` events (the goal is the run's); the ticks' commands are
+    #: ``run.commands``, what the navigator computed, whenever its latency let them act (``run.applied``)
     inputs: list | None = None
 
 
@@ -59,6 +60,9 @@ class SimulatedRobot:
         self.inputs: list | None = [] if record_inputs else None
         self.loop = None
         self._k = 0
+        #: the part of the last tick's computation that was the simulator's (the laser's cast, s):
+        #: not the robot's, so not part of a measured latency
+        self.simulation_time_s = 0.0
 
     @property
     def controller(self):
@@ -82,7 +86,9 @@ class SimulatedRobot:
             scan = self.loop.plant.scan(self.world, self.laser, t_s, self.rng)
         else:
             scan = cast_scan(self.world, np.asarray(true_pose, dtype=float), self.laser, t_s, self.rng)
-        self.navigator.observe_scan(scan, measured_pose, t_s, cast_time_s=time.perf_counter() - t0)
+        cast_s = time.perf_counter() - t0
+        self.simulation_time_s += cast_s
+        self.navigator.observe_scan(scan, measured_pose, t_s, cast_time_s=cast_s)
         if self.inputs is not None:
             self.inputs.append(("scan", t_s, np.array(measured_pose, dtype=float), scan))
         return scan
@@ -90,6 +96,7 @@ class SimulatedRobot:
     def compute_velocity_commands(self, pose, velocity, stamp_s: float):
         k = self._k
         self._k += 1
+        self.simulation_time_s = 0.0
         # the scan at t = 0 was taken before planning (see navigate)
         if self.laser is not None and k > 0 and k % self.every == 0:
             self.look(stamp_s, self.loop.plant.state, pose)
@@ -138,7 +145,8 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     fp.clearance(start_pose, grid)     # loads the compiled check now, not in the first tick
     limit = cfg.time_limit_s or _default_time_limit_s(grid, start_pose, goal_xy, robot, cfg, plan)
     loop = ClosedLoop(robot, nav.controller, nav.tracking, start_pose, limit, cfg.plant, collision=collided,
-                      world=world if physics else None, laser_mount_m=_laser_mount_m(robot, cfg), policy=robot_side)
+                      world=world if physics else None, laser_mount_m=_laser_mount_m(robot, cfg), policy=robot_side,
+                      latency=cfg.latency)
     robot_side.bind(loop)
     if observer is not None:
         observer.start({"plan": plan, "perceiver": nav.perceiver, "extra_obstacles": extra, "footprint": fp,
@@ -229,6 +237,9 @@ def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprin
         "rms_angular_jerk": float(np.sqrt(np.mean(jerk(twist[:, 1], run.dt_s) ** 2))) if steps > 2 else 0.0,
         "mean_speed_mps": driven / duration if duration > 0 else 0.0,
         "step_time_ms": summary_stats_ms(run.step_time_s),
+        # how long after its tick each command took effect (the cost of computing it, where it costs)
+        "latency": cfg.latency.mode if cfg.latency.mode != "fixed" else f"fixed {cfg.latency.fixed_s:g} s",
+        "latency_ms": summary_stats_ms(run.latency_s if run.latency_s is not None else np.zeros(0)),
         "control_frequency_hz": float(1.0 / np.mean(run.step_time_s)) if steps else 0.0,
         "solver_failures": int(sum(1 for s in run.status if s >= 2)),
         "steps": steps, "waypoints": int(len(plan.waypoints)), "rounded_corners": int(np.count_nonzero(plan.corner_radii_m)),

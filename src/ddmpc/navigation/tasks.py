@@ -16,6 +16,7 @@ from ddmpc.navigation.config import HACKS, NavConfig, for_physics
 from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.sensing import SensingConfig
 from ddmpc.planning import BarnWorld, load_barn, random_grid
+from ddmpc.sim.latency import LatencyConfig
 from ddmpc.sim.plant import PlantConfig
 
 __all__ = ["TASKS", "BARN_DT_S", "barn_config", "barn_world_row", "default_barn_file", "flat_metrics",
@@ -111,18 +112,20 @@ def barn_run(world: BarnWorld, sensing: str | SensingConfig = "none", plant: str
 
 def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
                    hacks: tuple[str, ...] = HACKS, dt_s: float = BARN_DT_S, seed: int = 0, plant: str = "kinematic",
-                   calibrated: bool = True) -> dict:
+                   calibrated: bool = True, latency: str = "measured", latency_s: float = 0.0) -> dict:
     """One BARN world with the Jackal as the benchmark runs it: success within the file's goal
     tolerance (1 m) of the goal, without a collision, within the time limit; ``sensing``
     'none' (the known map) or 'lidar' (the Jackal's laser and no map); ``plant``
     'kinematic' or 'mujoco' (``calibrated``: set up for physics as
-    :func:`~ddmpc.navigation.for_physics` does, else the kinematic plant's settings). A flat
+    :func:`~ddmpc.navigation.for_physics` does, else the kinematic plant's settings); ``latency``
+    and ``latency_s``: a :class:`~ddmpc.sim.LatencyConfig`'s mode and fixed latency (s). A flat
     row of the navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``);
     a job of the batch engine (:mod:`ddmpc.evaluation.batch`)."""
     from ddmpc.navigation.simulate import navigate
 
     b = load_barn(barn_file, int(world))
-    run = barn_run(b, sensing, plant, controller=controller, hacks=tuple(hacks), dt_s=dt_s, calibrated=calibrated)
+    run = barn_run(b, sensing, plant, controller=controller, hacks=tuple(hacks), dt_s=dt_s, calibrated=calibrated,
+                   latency=LatencyConfig(latency, latency_s))
     m = navigate(b.grid, b.start_pose, b.goal_xy, run.robot, run.cfg, optimal_path_m=run.optimal_path_m,
                  seed=seed).metrics
     return flat_metrics(m)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from ddmpc.adapters.cli.options import _int_in, _json_ready, _write
+from ddmpc.adapters.cli.options import _int_in, _json_ready, _latency_config, _latency_options, _write
 from ddmpc.config import ConfigError
 
 
@@ -21,6 +21,26 @@ def add_parser(sub) -> None:
     bench.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"],
                        help="nav: also run BARN on the MuJoCo Jackal (skid-steer, solid cylinders), beside the "
                             "kinematic plant, and compare them world by world")
+    bench.add_argument("--worlds", type=_worlds, metavar="LIST", help="nav: only these BARN worlds, a comma list of "
+                       "indices and ranges (0-29,40); default all 150")
+    _latency_options(bench, "measured")
+
+
+def _worlds(text: str) -> list[int]:
+    """``0-29,40``: world indices, each range inclusive."""
+    import argparse
+
+    out = []
+    for part in text.split(","):
+        lo, _, hi = part.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi or lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be indices and ranges like 0-29,40, got {text!r}") from None
+        if not 0 <= a <= b <= 9999:
+            raise argparse.ArgumentTypeError(f"a range must run upwards within [0, 9999], got {part!r}")
+        out.extend(range(a, b + 1))
+    return sorted(set(out))
 
 
 def run(args) -> int:
@@ -32,12 +52,16 @@ def run(args) -> int:
         raise ConfigError("--workers: only the nav suite runs on the batch engine")
     if args.plant != "kinematic" and args.suite != "nav":
         raise ConfigError("--plant: only the nav suite has a physics variant")
+    if args.suite != "nav" and (args.worlds is not None or args.latency != "measured" or args.latency_s is not None):
+        raise ConfigError("--worlds, --latency: only the nav suite has them")
+    latency = _latency_config(args)
     if args.plant == "mujoco":
         import importlib.util
 
         if importlib.util.find_spec("mujoco") is None:
             raise ConfigError("--plant: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
-    results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant)
+    results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant,
+                        latency=latency, worlds=args.worlds)
     if args.json:
         _write(args.json, json.dumps(_json_ready(results), indent=2))
     return 0

@@ -11,6 +11,8 @@ from ddmpc.adapters.cli.options import (
     _floats,
     _int_in,
     _json_ready,
+    _latency_config,
+    _latency_options,
     _live_options,
     _live_view,
     _positive_float,
@@ -56,6 +58,7 @@ def add_parser(sub) -> None:
     nav.add_argument("--horizon", type=_positive_int, help="prediction horizon N (default: the task's, 20)")
     nav.add_argument("--time-limit", type=_positive_float, help="give up after this long (s)")
     nav.add_argument("--seed", type=_seed, default=0)
+    _latency_options(nav, "measured")
     nav.add_argument("--plot", metavar="FILE")
     nav.add_argument("--animate", metavar="FILE")
     nav.add_argument("--bag", metavar="FILE.mcap", help="write the run as a ROS 2 bag with /tf, the footprint and "
@@ -106,7 +109,8 @@ def run(args) -> int:
     if args.time_limit is not None and not 0.5 <= args.time_limit <= 1e5:
         raise ConfigError(f"--time-limit: must be in [0.5, 1e5] s, got {args.time_limit:g}")
     fields = {"controller": args.controller, "hacks": hacks, "sensing": sensing,
-              "obstacle_avoidance": not args.no_obstacle_avoidance, "plant": PlantConfig(model=args.plant)}
+              "obstacle_avoidance": not args.no_obstacle_avoidance, "plant": PlantConfig(model=args.plant),
+              "latency": _latency_config(args)}
     if args.dt:
         fields["dt_s"] = args.dt
     if args.horizon is not None:        # else the task's (NavConfig's) default, not a second copy of it
@@ -146,7 +150,9 @@ def run(args) -> int:
                 ("RMS cross-track (to plan)", f"{metrics['rms_cross_track_error_m'] * 100:.2f} cm"),
                 ("min clearance", f"{metrics['min_clearance_m'] * 100:.1f} cm"),
                 ("RMS angular jerk", f"{metrics['rms_angular_jerk']:.2f} rad/s^3"),
-                ("step time median", f"{metrics['step_time_ms']['median']:.3f} ms")]
+                ("step time median", f"{metrics['step_time_ms']['median']:.3f} ms"),
+                ("latency median/p95/max", "{median:.1f} / {p95:.1f} / {max:.1f} ms ({0})".format(
+                    metrics["latency"], **metrics["latency_ms"]))]
         if metrics.get("contact"):
             c = metrics["contact"]
             rows.append(("contact", f"{c['obstacle']} at ({c['x_m']:.2f}, {c['y_m']:.2f}) m, t = {c['time_s']:.2f} s"))

@@ -117,6 +117,44 @@ def _live_view(args, dt_s: float, **kwargs):
         raise ConfigError(f"--foxglove: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
 
 
+def _seconds_in(lo: float, hi: float):
+    """A number of seconds in ``[lo, hi]``, zero allowed where ``lo`` is."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise argparse.ArgumentTypeError(f"must be in [{lo:g}, {hi:g}], got {text!r}")
+        return value
+
+    return parse
+
+
+def _latency_options(parser, default: str) -> None:
+    """``--latency`` and ``--latency-s``: how long computing a command delays it in the simulator."""
+    parser.add_argument("--latency", default=default, choices=["measured", "fixed", "none"],
+                        help="when a computed command takes effect in the simulator: measured (after the wall time "
+                             "its computation took), fixed (after --latency-s), none (at once, as if computing "
+                             f"took no time); default {default}")
+    parser.add_argument("--latency-s", type=_seconds_in(0.0, 10.0), metavar="S",
+                        help="with --latency fixed: the latency (s)")
+
+
+def _latency_config(args):
+    """The :class:`~ddmpc.sim.LatencyConfig` of ``--latency`` / ``--latency-s``."""
+    from ddmpc.sim import LatencyConfig
+
+    if args.latency == "fixed" and args.latency_s is None:
+        raise ConfigError("--latency-s: needed with --latency fixed (the latency, s)")
+    if args.latency != "fixed" and args.latency_s is not None:
+        raise ConfigError("--latency-s: needs --latency fixed")
+    try:
+        return LatencyConfig(mode=args.latency, fixed_s=args.latency_s or 0.0)
+    except ValueError as exc:
+        raise ConfigError(_flag_error(exc)) from None
+
+
 def _json_ready(obj):
     """JSON has no NaN or inf: write them as null."""
     if isinstance(obj, dict):
@@ -150,7 +188,7 @@ _FLAGS = {
     "navigation.dt_s": "--dt", "navigation.time_limit_s": "--time-limit", "sensing.mode": "--sensing",
     "map.world": "--world", "prior-map.world": "--world", "laser.preset": "--lidar",
     "laser.range_max_m": "--lidar-range", "laser.beams": "--lidar-beams", "laser.fov": "--lidar-fov",
-    "laser.rate_hz": "--lidar-rate",
+    "laser.rate_hz": "--lidar-rate", "latency.mode": "--latency", "latency.fixed_s": "--latency-s",
     # sweep, tune, study
     "batch.workers": "--workers", "batch.time_limit_s": "--run-time-limit", "batch.retries": "--retries",
     "batch.out": "--out", "perturb.set_name": "--perturb", "study.vary": "--vary", "study.values": "--values",
