@@ -10,12 +10,12 @@ import pytest
 gymnasium = pytest.importorskip("gymnasium")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
-from tests.conftest import BARN_FILE  # noqa: E402
 
 import ddmpc.envs  # noqa: E402, F401  (registers the environments)
 from ddmpc.envs import DEFAULT_PARAMS, BarnEnv, TrackEnv  # noqa: E402
 from ddmpc.envs import worlds as env_worlds  # noqa: E402
 from ddmpc.envs.barn import PARAMS_HIGH, PARAMS_LOW  # noqa: E402
+from tests.conftest import BARN_FILE  # noqa: E402
 
 
 def _episode(env, action, seed=0, max_steps=10_000):
@@ -169,8 +169,10 @@ def test_each_reward_term_is_in_the_info_and_they_sum_to_the_reward():
 
 
 @pytest.mark.slow
-def test_params_mode_with_the_default_parameters_reaches_the_goal_round_the_block():
-    env = gymnasium.make("ddmpc/BARN-v0", world="small", action_mode="params")
+@pytest.mark.parametrize("sensing", ["none", "lidar"])
+def test_params_mode_with_the_default_parameters_reaches_the_goal_round_the_block(sensing):
+    # 'none': the Navigator knows the map; 'lidar': it sees the block with the laser (the module:id form of make)
+    env = gymnasium.make("ddmpc.envs:ddmpc/BARN-v0", world="small", action_mode="params", sensing=sensing)
     total, info, steps, terminated = _episode(env, DEFAULT_PARAMS)
     assert terminated and info["success"] and not info["collision"]
     assert total > 15.0
@@ -186,6 +188,16 @@ def test_track_rewards_minus_the_error_and_the_effort():
     total_still, info, steps_still, terminated = _episode(still, np.zeros(2, np.float32))
     assert terminated and info["diverged"] and info["reward_terms"]["effort"] == 0.0
     assert total_still / steps_still < total_mpc / steps
+
+
+@pytest.mark.parametrize("kwargs, field", [({"action_mode": "drive"}, "action_mode"), ({"plant": "gazebo"}, "plant"),
+                                           ({"sensing": "sonar"}, "sensing"), ({"hold_ticks": 0}, "hold_ticks"),
+                                           ({"world": "large"}, "world")])
+def test_a_bad_setting_is_refused_naming_it(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        BarnEnv(**kwargs)
+    with pytest.raises(ValueError, match="action_mode"):
+        TrackEnv(action_mode="cmd")
 
 
 # --- worlds ---------------------------------------------------------------------------------------
