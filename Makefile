@@ -1,10 +1,11 @@
 # Two commands on a fresh machine: `make demo` and `make test`. Both set everything up.
+# `make test-fast`: the tests not marked slow or ros2 (a few minutes); `make docs`: the docs site into site/.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-fast docs bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +25,16 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow and not ros2"
+
+$(VENV)/.docs-installed: $(STAMP) pyproject.toml
+	$(PY) -m pip install --quiet -e ".[docs]"
+	touch $(VENV)/.docs-installed
+
+docs: $(VENV)/.docs-installed
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
+
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
 	$(VENV)/bin/ddmpc bench tracking --json out/bench-tracking.json
@@ -32,4 +43,4 @@ bench: $(STAMP)
 	$(VENV)/bin/ddmpc bench nav --json out/bench-nav.json
 
 clean:
-	rm -rf $(VENV) out .pytest_cache
+	rm -rf $(VENV) out .pytest_cache site

@@ -18,6 +18,7 @@ from ddmpc.config import load_scenario  # noqa: E402
 from ddmpc.runner import run_scenario  # noqa: E402
 
 
+@pytest.mark.slow
 def test_run_bag_round_trip(tmp_path):
     bag = tmp_path / "sine.mcap"
     assert main(["run", "sine", "--duration", "4", "--bag", str(bag), "--quiet"]) == 0
@@ -53,6 +54,7 @@ def test_run_bag_round_trip(tmp_path):
     np.testing.assert_allclose(np.array(cmds), wheels_to_twist(run.commands, run.robot.wheel_base_m), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_a_navigation_bag_draws_the_footprint_and_the_obstacles(tmp_path):
     """``navigate --bag``: the Jackal's five footprint circles frame-locked to base_footprint and
     the BARN cylinders (and an added one) in odom, as cylinder markers Foxglove and RViz draw."""

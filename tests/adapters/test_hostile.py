@@ -302,6 +302,7 @@ def test_bad_plans_are_refused_and_never_driven(harness, case):
     _drives_a_valid_goal_afterwards(h)
 
 
+@pytest.mark.slow
 def test_a_plan_from_its_bytes_is_followed(harness):
     h = harness
     n = MAX_PLAN_POSES

@@ -28,7 +28,7 @@ from ddmpc.perception import LASER_PRESETS  # noqa: E402
 from ddmpc.planning import load_barn, load_map  # noqa: E402
 from tests.conftest import BARN_FILE, EXAMPLES  # noqa: E402
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
 
 class ReplayClock:

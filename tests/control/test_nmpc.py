@@ -34,6 +34,7 @@ def test_single_and_multiple_shooting_agree():
     np.testing.assert_allclose(rec_ms.predicted, rec_ss.predicted, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_bounds_are_respected_on_the_fast_sine():
     """On the solver's own plan (``run.planned``), before the controller's safety clip."""
     c = nmpc()
@@ -46,6 +47,7 @@ def test_bounds_are_respected_on_the_fast_sine():
     assert compute_metrics(run)["safety_clips"] == 0
 
 
+@pytest.mark.slow
 def test_multiple_shooting_warm_start_survives_heading_wraps():
     """Two laps of a tight circle: the heading crosses +-pi once a lap. A warm start left a full
     turn off at each wrap took IPOPT 56-100 iterations there (and MAX_ITER)."""
@@ -72,6 +74,7 @@ def test_control_horizon_holds_the_input(shooting):
         nmpc(shooting, control_horizon=21)
 
 
+@pytest.mark.slow
 def test_warm_start_lowers_iterations():
     iters = {}
     for warm in (True, False):
@@ -100,6 +103,7 @@ def test_weights_change_at_run_time_without_rebuild():
         c.set_weights(StageWeights(np.ones((5, 3)), np.ones((20, 2)), np.ones((20, 2))))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["nmpc-ms", "nmpc-rti"])
 @pytest.mark.parametrize("goal", [[1.0, 0.5, 1.57], [0.5, -0.5, 3.0], [-0.5, 0.3, 0.0], [0.0, 0.6, 0.0]])
 def test_point_goal_approach_is_smooth_and_does_not_overshoot(name, goal):

@@ -14,7 +14,7 @@ pytest.importorskip("distributed")
 
 from ddmpc.evaluation.batch import BatchConfig, Job, ResultStore, run_batch  # noqa: E402
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
 FAST = BatchConfig(workers=2, progress=False)
 

@@ -8,7 +8,7 @@ from ddmpc.adapters.cli import main  # noqa: E402
 from ddmpc.config import load_scenario  # noqa: E402
 from ddmpc.evaluation.study import apply_setting, study, summarise_study  # noqa: E402
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
 
 def test_a_higher_tracking_weight_tracks_closer_at_more_effort():

@@ -23,6 +23,7 @@ def test_perturbations_are_seeded_and_bounded():
     assert perturb(base, "none", 1)[0].plant == base.plant
 
 
+@pytest.mark.slow
 def test_delay_compensation_rescues_a_two_step_delay():
     # seed 0 of 'delay' draws 2 steps
     assert perturb(load_scenario("circle"), "delay", 0)[1]["delay_steps"] == 2
@@ -32,6 +33,7 @@ def test_delay_compensation_rescues_a_two_step_delay():
     assert good["late_max_cross_track_error_m"] < 0.2 * bad["late_max_cross_track_error_m"]
 
 
+@pytest.mark.slow
 def test_small_sweep_on_a_local_cluster(tmp_path):
     rows = sweep(["sine"], ["lmpc", "nmpc-rti"], "default", runs=3, workers=2, progress=False)
     assert len(rows) == 6
@@ -44,6 +46,7 @@ def test_small_sweep_on_a_local_cluster(tmp_path):
     assert again["rms_cross_track_error_m"] == pytest.approx(first["rms_cross_track_error_m"], abs=1e-12)
 
 
+@pytest.mark.slow
 def test_sweep_cli_with_an_existing_scheduler(tmp_path, capsys):
     from dask.distributed import LocalCluster
 
@@ -96,6 +99,7 @@ def test_sweep_cli_bad_input(argv, expected, capsys, tmp_path):
     assert len(err) == 1 and expected in err[0], err
 
 
+@pytest.mark.slow
 def test_weight_tuning_in_parallel_improves_the_cost_and_reports_held_out_scenarios():
     """Two generations of differential evolution on a 2-worker LocalCluster find weights better
     than the defaults on the tuning scenario, and report both on a scenario not tuned on."""

@@ -8,6 +8,7 @@ import math
 import string
 
 import numpy as np
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -54,6 +55,7 @@ def scenario_like():
                                                "seed": weird, "unknown_key": weird})
 
 
+@pytest.mark.slow
 @settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenario_like())
 def test_scenario_loader_never_crashes(data):
@@ -69,6 +71,7 @@ def test_scenario_loader_never_crashes(data):
         raise
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(st.one_of(st.binary(max_size=400), st.text(max_size=300),
                  scenario_like().map(lambda d: yaml.safe_dump(d, allow_unicode=True).encode())))
@@ -100,6 +103,7 @@ ARGS = ["run", "sine", "--horizon", "--dt", "--duration", "--seed", "--controlle
         "abc", "1,2", "1,2,3", "lmpc", "burger", "all", "--json", "-"]
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(st.lists(st.one_of(st.sampled_from(ARGS), st.text(string.printable, max_size=6)), max_size=6))
 def test_command_line_exits_2_or_runs(argv):

@@ -11,10 +11,14 @@ import struct
 import zlib
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tests.fuzz.cli import run_main
+
+#: every case runs ddmpc navigate or a batch command: minutes in all; `make test-fast` leaves them out
+pytestmark = pytest.mark.slow
 
 COUNTS = {"ascii": 0, "binary": 0, "png": 0, "npy": 0, "barn": 0, "yaml": 0, "options": 0, "drove": 0, "tracebacks": 0}
 

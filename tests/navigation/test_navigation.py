@@ -14,6 +14,9 @@ from ddmpc.reference import LineReference, PathTracking
 from ddmpc.sim import ClosedLoop
 from tests.conftest import BARN_FILE
 
+#: navigation, MuJoCo, Dask, subprocesses: seconds to minutes each; `make test-fast` leaves them out
+pytestmark = pytest.mark.slow
+
 L_CORRIDOR = """
 ##########
 #S.......#

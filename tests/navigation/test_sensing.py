@@ -12,6 +12,9 @@ from ddmpc.navigation.tasks import barn_run, default_barn_file
 from ddmpc.perception import LASER_PRESETS
 from ddmpc.planning import from_ascii, load_barn, load_map
 
+#: navigation, MuJoCo, Dask, subprocesses: seconds to minutes each; `make test-fast` leaves them out
+pytestmark = pytest.mark.slow
+
 BARN_FILE = default_barn_file()
 BURGER = preset("burger")
 TWO_ROUTES = "\n".join([

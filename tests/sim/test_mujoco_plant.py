@@ -14,6 +14,9 @@ from ddmpc.runner import run_scenario  # noqa: E402
 from ddmpc.sim import PlantConfig  # noqa: E402
 from ddmpc.sim.mujoco_plant import MujocoPlant  # noqa: E402
 
+#: navigation, MuJoCo, Dask, subprocesses: seconds to minutes each; `make test-fast` leaves them out
+pytestmark = pytest.mark.slow
+
 BURGER = preset("burger")
 
 

@@ -18,6 +18,9 @@ from ddmpc.sim import PlantConfig  # noqa: E402
 from ddmpc.sim.mujoco_plant import MujocoPlant, effective_track_m, steady_state  # noqa: E402
 from ddmpc.sim.mujoco_scene import body_spec, merge_cells  # noqa: E402
 
+#: navigation, MuJoCo, Dask, subprocesses: seconds to minutes each; `make test-fast` leaves them out
+pytestmark = pytest.mark.slow
+
 JACKAL = preset("jackal")
 PHYSICS = PlantConfig(model="mujoco")
 

@@ -64,6 +64,7 @@ def test_the_step_record_carries_each_part_of_the_tick():
     assert np.all(run.step_time_s + run.plant_time_s + run.check_time_s <= run.tick_time_s + 1e-9)
 
 
+@pytest.mark.slow
 def test_compiled_kernels_are_cached_on_disk_for_the_next_process(tmp_path):
     """By its effect: the first process compiles (cache misses), the second loads (hits, no misses)."""
     import json
