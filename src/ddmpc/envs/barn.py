@@ -37,7 +37,6 @@ noise) from the environment's generator; computation latency is off (``latency='
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -55,7 +54,7 @@ from ddmpc.navigation.config import footprint_of
 from ddmpc.navigation.tasks import BarnRun, barn_run
 from ddmpc.perception import LASER_PRESETS, LaserWorld
 from ddmpc.planning import BarnWorld
-from ddmpc.sim import ClosedLoop
+from ddmpc.sim import ClosedLoop, LatencyConfig
 
 __all__ = ["BarnEnv", "BarnEnvConfig", "BarnRewards", "ACTION_MODES", "DEFAULT_PARAMS", "PARAMS_LOW", "PARAMS_HIGH"]
 
@@ -126,6 +125,8 @@ class BarnEnvConfig:
             raise ValueError(f"hold_ticks: must be a whole number in [1, 10000], got {self.hold_ticks!r}")
         if self.time_limit_s is not None and not (math.isfinite(self.time_limit_s) and self.time_limit_s > 0):
             raise ValueError(f"time_limit_s: must be > 0 s, got {self.time_limit_s!r}")
+        if self.latency not in ("none", "measured"):
+            raise ValueError(f"latency: must be 'none' or 'measured', got {self.latency!r}")
 
     @property
     def ticks_per_step(self) -> int:
@@ -260,10 +261,9 @@ class BarnEnv(gym.Env):
             controller = nav.controller
         fp.clearance(start, grid)         # the compiled check loads now, not in the first step
         limit = self.config.time_limit_s or cfg.time_limit_s
-        extra = {"latency": cfg.latency} if hasattr(cfg, "latency") else {}
         self.loop = ClosedLoop(run.robot, controller, None, start, limit, cfg.plant, collision=collided,
                                world=self._laser_world if physics else None, laser_mount_m=self.laser.mount_m,
-                               policy=policy, **extra)
+                               policy=policy, latency=cfg.latency)
         if isinstance(policy, SimulatedRobot):
             policy.bind(self.loop)
         pose, _ = self.loop.reset(seed=sim_seed)
@@ -316,12 +316,8 @@ class BarnEnv(gym.Env):
         return barn_world(self._barn_file, source)
 
     def _barn_run(self, world: BarnWorld) -> BarnRun:
-        fields = {"controller": self.config.controller}
-        if "latency" in {f.name for f in dataclasses.fields(NavConfig)}:
-            from ddmpc.sim import LatencyConfig
-
-            fields["latency"] = LatencyConfig(mode=self.config.latency)
-        return barn_run(world, self.config.sensing, self.config.plant, **fields)
+        return barn_run(world, self.config.sensing, self.config.plant, controller=self.config.controller,
+                        latency=LatencyConfig(mode=self.config.latency))
 
     def _navigator(self, run: BarnRun) -> Navigator:
         """The stack, built once (its controller and solver) and reset per episode; built anew
