@@ -1,5 +1,5 @@
 # Two commands on a fresh machine: `make demo` and `make test`. Both set everything up.
-# `make test-fast`: the tests not marked slow or ros2 (a few minutes); `make docs`: the docs site into site/.
+# `make test-fast`: the tests not marked slow or ros2 (a few minutes); `make docs`: the docs site into out/site/.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -33,7 +33,7 @@ $(VENV)/.docs-installed: $(STAMP) pyproject.toml
 	touch $(VENV)/.docs-installed
 
 docs: $(VENV)/.docs-installed
-	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir out/site
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
@@ -43,4 +43,4 @@ bench: $(STAMP)
 	$(VENV)/bin/ddmpc bench nav --json out/bench-nav.json
 
 clean:
-	rm -rf $(VENV) out .pytest_cache site
+	rm -rf $(VENV) out .pytest_cache

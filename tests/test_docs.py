@@ -1,0 +1,57 @@
+"""The docs site builds in strict mode (a broken link, a page missing from the nav or a bad API
+reference fails it), and the Python examples of the README and the first tutorial run."""
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+def _mkdocs(config: Path, site: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file", str(config),
+                           "--site-dir", str(site)], cwd=config.parent, capture_output=True, text=True,
+                          timeout=240, env={**__import__("os").environ, "NO_MKDOCS_2_WARNING": "1"})
+
+
+def test_the_site_builds_in_strict_mode(tmp_path):
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings")
+    result = _mkdocs(ROOT / "mkdocs.yml", tmp_path / "site")
+    assert result.returncode == 0, result.stderr[-4000:]
+    for page in ("reference/cli/index.html", "reference/ros-parameters/index.html", "reference/api/control/index.html"):
+        assert (tmp_path / "site" / page).exists(), page
+    cli = (tmp_path / "site" / "reference/cli/index.html").read_text()
+    assert cli.count("usage: ddmpc") >= 7          # ddmpc and every subcommand, from the parser
+
+
+def test_a_broken_link_or_a_page_missing_from_the_nav_fails_the_build(tmp_path):
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings")
+    copy = tmp_path / "repo"
+    shutil.copytree(ROOT / "docs", copy / "docs")
+    shutil.copy(ROOT / "mkdocs.yml", copy / "mkdocs.yml")
+    (copy / "src").symlink_to(ROOT / "src")
+    index = copy / "docs" / "index.md"
+    index.write_text(index.read_text() + "\n[gone](how-to/no-such-page.md)\n")
+    (copy / "docs" / "orphan.md").write_text("# In no nav\n")
+    result = _mkdocs(copy / "mkdocs.yml", tmp_path / "site")
+    assert result.returncode != 0
+    assert "no-such-page.md" in result.stderr and "orphan.md" in result.stderr
+
+
+def _python_blocks(path: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/tutorials/first-tracking-loop.md"])
+def test_the_python_example_runs(doc, capsys):
+    block = _python_blocks(ROOT / doc)[0]
+    exec(compile(block, doc, "exec"), {"__name__": "__doc_example__"})
+    value = float(capsys.readouterr().out.strip().splitlines()[-1])
+    assert 0.0 < value < 0.1          # an RMS cross-track error in metres
