@@ -84,6 +84,7 @@ nav:
           - ddmpc.navigation: reference/api/navigation.md
           - ddmpc.evaluation: reference/api/evaluation.md
           - ddmpc.bench: reference/api/bench.md
+          - ddmpc.envs: reference/api/envs.md
           - ddmpc.adapters: reference/api/adapters.md
   - Explanation:
       - The controller contract: explanation/controller-contract.md
