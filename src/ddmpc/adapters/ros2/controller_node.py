@@ -68,6 +68,7 @@ from sensor_msgs.msg import LaserScan
 
 from ddmpc.adapters.ros2.messages import (
     MAX_FOLDED_BEAMS,
+    MAX_PLAN_POSES,
     array_to_path,
     grid_from_msg,
     make_twist,
@@ -84,8 +85,6 @@ from ddmpc.control.weights import MAX_WEIGHT, MpcWeights
 __all__ = ["ControllerNode", "LifecycleControllerNode", "main", "main_lifecycle", "MAX_PLAN_POSES"]
 
 POSE_SOURCES = ("odom", "tf")
-#: the most poses a plan (``plan`` topic or FollowPath goal) may have: 1 km at 5 cm
-MAX_PLAN_POSES = 20_000
 #: the topics whose refused messages ``~/status`` counts
 INPUTS = ("odom", "scan", "map", "plan", "goal_pose", "speed_limit")
 #: the local costmap published for Nav2's behaviour server: a window this wide, this often

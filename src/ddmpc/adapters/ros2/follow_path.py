@@ -150,8 +150,7 @@ class FollowPathServer:
                                   ("progress checker", request.progress_checker_id, self.progress_checkers)):
             if asked and asked not in have:
                 return codes.INVALID_CONTROLLER, f"no {kind} '{asked}' (this server has {', '.join(have)})"
-        from ddmpc.adapters.ros2.controller_node import MAX_PLAN_POSES
-        from ddmpc.adapters.ros2.messages import path_to_array
+        from ddmpc.adapters.ros2.messages import MAX_PLAN_POSES, path_to_array
 
         path = request.path
         frame = path.header.frame_id.lstrip("/")

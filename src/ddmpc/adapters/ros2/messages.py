@@ -20,12 +20,15 @@ from sensor_msgs.msg import LaserScan
 
 __all__ = ["yaw_from_quaternion", "quaternion_from_yaw", "pose_from_odometry", "path_to_array",
            "path_from_cdr", "array_to_path", "make_twist", "odometry_msg", "scan_from_msg", "scan_msg",
-           "grid_from_msg", "grid_msg", "MAX_FOLDED_BEAMS"]
+           "grid_from_msg", "grid_msg", "MAX_FOLDED_BEAMS", "MAX_PLAN_POSES"]
 
 #: map_server's trinary thresholds, in percent: above this a cell is occupied, below free_thresh free
 OCCUPIED_PERCENT = 65
 FREE_PERCENT = 19.6
 
+
+#: the most poses a plan (``plan`` topic or FollowPath goal) may have: 1 km at 5 cm
+MAX_PLAN_POSES = 20_000
 
 #: a scan with more beams is folded as this many (the nearest return of each group): the cost
 #: of a scan is bounded whatever the driver sends, and 2048 beams resolve 5 cm cells to 16 m
