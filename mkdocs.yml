@@ -96,5 +96,6 @@ nav:
   - Results:
       - Tracking benchmarks: results/tracking.md
       - Navigation benchmarks: results/navigation.md
+      - BARN with the laser: results/navigation-laser.md
       - BARN in physics: results/barn-physics.md
       - Soak: results/soak.md
