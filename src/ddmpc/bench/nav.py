@@ -205,8 +205,10 @@ def bench_batch(controller: str = "nmpc-rti", worlds=None, barn_file: Path | Non
         print("\n(batch bench skipped: ../shared/datasets/barn/barn_0-149.json not found)")
         return {"batch": None}
     indices = list(range(150)) if worlds is None else list(worlds)
-    jobs = [Job({"world": w}, BARN_JOB, {"barn_file": str(path), "world": w,
-                                                                  "controller": controller}) for w in indices]
+    # the rows of 1 and 2 workers must agree: the computation's wall time (which differs with the
+    # load) must not enter them, so no latency here
+    jobs = [Job({"world": w}, BARN_JOB, {"barn_file": str(path), "world": w, "controller": controller,
+                                         "latency": "none"}) for w in indices]
     out = {}
     scores = {}
     for workers in (1, 2):
