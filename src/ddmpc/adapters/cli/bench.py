@@ -21,8 +21,9 @@ def add_parser(sub) -> None:
     bench.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"],
                        help="nav: also run BARN on the MuJoCo Jackal (skid-steer, solid cylinders), beside the "
                             "kinematic plant, and compare them world by world")
-    bench.add_argument("--worlds", type=_worlds, metavar="LIST", help="nav: only these BARN worlds, a comma list of "
-                       "indices and ranges (0-29,40); default all 150")
+    bench.add_argument("--worlds", type=_worlds, metavar="LIST",
+                       help="nav: only these BARN worlds (and no Sood ablation), a comma list of indices and ranges "
+                            "(0-29,40); default all 150")
     _latency_options(bench, "measured")
 
 
