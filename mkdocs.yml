@@ -24,6 +24,7 @@ markdown_extensions:
 hooks:
   - docs/hooks/gen_ros_params.py
   - docs/hooks/gen_cli.py
+  - docs/hooks/sphinx_roles.py
 
 plugins:
   - search
