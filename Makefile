@@ -12,7 +12,7 @@ $(PY):
 	$(PY) -m pip install --quiet --upgrade pip
 
 $(STAMP): $(PY) pyproject.toml
-	$(PY) -m pip install --quiet -e ".[test,cvxpy,bags,ros2,mujoco,sweep,live,gym]"
+	$(PY) -m pip install --quiet -e ".[test,cvxpy,bags,ros2,mujoco,sweep,live,gym,docs]"
 	$(VENV)/bin/ddmpc-ros2-interfaces      # tf2_msgs, nav2_msgs and bond, which PyPI lacks (about a minute)
 	touch $(STAMP)
 

@@ -25,7 +25,7 @@ def add_parser(sub) -> None:
     sw.add_argument("--hacks", default="all", help="with --nav: all, none or a comma list")
     sw.add_argument("--controllers", default="nmpc-rti", metavar="LIST", help="comma list of controller names")
     sw.add_argument("--perturb", default="default", metavar="SET",
-                    help="default, noise, slip, mismatch, delay, offset or none (see README)")
+                    help="default, noise, slip, mismatch, delay, offset or none (see the docs: how-to, sweeps)")
     sw.add_argument("--runs", type=_positive_int, default=20, help="seeded runs per scenario and controller")
     sw.add_argument("--seed", type=_seed, default=0, help="first perturbation seed")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler, e.g. tcp://127.0.0.1:8786 "

@@ -109,7 +109,7 @@ def from_nav2(overrides: dict) -> Nav2Setup:
             setup.notes.append(f"{key}: ignored ({NAV2_IGNORED[key]})")
         elif plugin in setup.controller_ids and leaf:
             setup.notes.append(f"{key}: a parameter of Nav2's controller plugin, not ddmpc's (ignored; ddmpc's "
-                               "own names are in the README)")
+                               "own names are in the docs: reference, ROS 2 parameters)")
         else:
             setup.unknown.append(key)
         del given[key]
