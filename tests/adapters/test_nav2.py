@@ -54,10 +54,10 @@ class Nav2Client:
     def wait_for_server(self, timeout_s=30):
         self.probe.spin_until(self.client.server_is_ready, timeout_s, "the follow_path server")
 
-    def send(self, path, controller_id=""):
+    def send(self, path, controller_id="", timeout_s=10):
         goal = FollowPath.Goal(path=path, controller_id=controller_id)
         future = self.client.send_goal_async(goal, feedback_callback=lambda fb: self.feedback.append(fb.feedback))
-        self.probe.spin_until(future.done, 10, "the goal's answer")
+        self.probe.spin_until(future.done, timeout_s, "the goal's answer")
         return future.result()
 
     def result(self, handle, timeout_s=90):

@@ -188,7 +188,8 @@ def test_follow_path_goals_that_cannot_be_followed_abort_and_stop_the_robot(grap
     for name, path in (("empty", Path(header=straight(0.0, 1.0).header)), ("100000 poses", huge),
                        ("a NaN pose", nan_path), ("another frame", straight(0.0, 1.0, frame="map")),
                        ("an hour ahead", future)):
-        status, result = nav2.result(nav2.send(path), 30)
+        # rclpy deserialises a 100000-pose goal at ~50 us a pose before the server sees it
+        status, result = nav2.result(nav2.send(path, timeout_s=60), 30)
         assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.INVALID_PATH, name
     assert server.poll() is None and not moved_since(t_start)
 

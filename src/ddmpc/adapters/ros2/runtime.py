@@ -21,8 +21,10 @@ __all__ = ["run_node"]
 
 #: how often the spin loop looks at the stop flag (s): the longest a signal waits
 _SPIN_PERIOD_S = 0.05
-#: after stop(): how long the executor runs on to send what stop() ended (an action's result)
-_FLUSH_S = 0.3
+#: after stop(): how long the executor runs on to send what stop() ended (an action's result),
+#: in spins of _FLUSH_SPIN_S (a spin with nothing to do waits that long)
+_FLUSH_S = 1.0
+_FLUSH_SPIN_S = 0.02
 
 
 def run_node(factory, program: str, argv=None) -> int:
@@ -64,10 +66,10 @@ def run_node(factory, program: str, argv=None) -> int:
             if stop is not None and rclpy.ok():
                 stop()
                 # a goal that stop() ended still owes its client a result: let it go out
-                for _ in range(int(_FLUSH_S / _SPIN_PERIOD_S)):
+                for _ in range(int(_FLUSH_S / _FLUSH_SPIN_S)):
                     if executor is None:
                         break
-                    executor.spin_once(timeout_sec=_SPIN_PERIOD_S)
+                    executor.spin_once(timeout_sec=_FLUSH_SPIN_S)
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
