@@ -2,6 +2,7 @@
 controller node's core, gives the same commands. Fails if either front end changes the stack
 (a margin, a hack, the sensed-map planning, the order of the calls)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -26,6 +27,7 @@ from ddmpc.navigation.sensing import SensingConfig  # noqa: E402
 from ddmpc.navigation.tasks import barn_run, task_config  # noqa: E402
 from ddmpc.perception import LASER_PRESETS  # noqa: E402
 from ddmpc.planning import load_barn, load_map  # noqa: E402
+from ddmpc.sim.latency import LatencyConfig  # noqa: E402
 from tests.conftest import BARN_FILE, EXAMPLES  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
@@ -41,15 +43,21 @@ class ReplayClock:
         return Time(nanoseconds=self.ns)
 
 
+#: a stated latency, so that the run (and when its re-planned routes are taken: at the next tick)
+#: does not depend on this machine's load; the replays then take them at the same ticks
+LATENCY = LatencyConfig("fixed", 0.01)
+
+
 def _world(name):
     if name == "rooms":
         grid = load_map(EXAMPLES / "maps" / "rooms.txt")
         robot = preset("burger")
-        cfg = task_config("default", robot, sensing=SensingConfig(mode="lidar", laser=LASER_PRESETS["burger"]))
+        cfg = task_config("default", robot, sensing=SensingConfig(mode="lidar", laser=LASER_PRESETS["burger"]),
+                          latency=LATENCY)
         start = np.array([*grid.cell_center(grid.start_cell), 0.0])
         return grid, start, grid.cell_center(grid.goal_cell), robot, cfg, [("robot", "burger")]
     w = load_barn(BARN_FILE, 0)
-    run = barn_run(w, "lidar")
+    run = barn_run(w, "lidar", latency=LATENCY)
     return w.grid, w.start_pose, w.goal_xy, run.robot, run.cfg, [("robot", "jackal"), ("task", "barn")]
 
 
@@ -111,7 +119,11 @@ def test_the_ros_node_and_the_simulator_drive_the_same_stack(world):
         Parameter("dt_s", value=float(cfg.dt_s))]
     node = ControllerNode(context=context, parameter_overrides=overrides)
     try:
-        assert node.nav_cfg == cfg, "the node's parameters do not give the simulator's NavConfig"
+        # the node's parameters give the simulator's NavConfig; the latency is the simulator's
+        # (the node's own is measured: a re-planned route is taken when it is ready)
+        assert node.nav_cfg == dataclasses.replace(cfg, latency=node.nav_cfg.latency), \
+            "the node's parameters do not give the simulator's NavConfig"
+        node.navigator.cfg = dataclasses.replace(node.navigator.cfg, latency=cfg.latency)
         clock = ReplayClock()
         node.get_clock = lambda: clock
         published = []

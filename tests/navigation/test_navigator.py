@@ -99,3 +99,36 @@ def test_the_map_grows_in_whole_cells_and_keeps_what_it_saw():
     grown = LogOddsMap((4, 4), 0.1, [0.0, 0.0])
     assert grown.grown([-0.25, 0.0], [0.4, 0.4], 10**6) and np.allclose(grown.origin_m, [-0.3, 0.0])
     assert not grown.grown([-0.2, 0.1], [0.3, 0.3], 10**6)
+
+
+@pytest.mark.parametrize("mode, taken_at", [("measured", 3), ("fixed", 1), ("none", 0)])
+def test_a_replan_runs_beside_the_loop_and_its_route_is_taken_when_ready(mode, taken_at):
+    """A re-plan that took 0.25 s: beside the control loop (Nav2's planner server), its time is
+    not the tick's (``beside_time_s``, left out of the latency) and its route is taken at the
+    first tick 0.25 s on (measured) or at the next tick (a stated latency); with free
+    computation (latency none) at once, as before."""
+    from ddmpc.sim.latency import LatencyConfig
+
+    latency = LatencyConfig(mode, 0.01) if mode == "fixed" else LatencyConfig(mode)
+    cfg = task_config("default", BURGER, sensing=SensingConfig(mode="lidar"), latency=latency)
+    nav = Navigator(BURGER, cfg, prior=WORLD)
+    nav.set_goal([3.5, 0.3, 0.0], pose=[0.3, 0.3, 0.0])
+    new = nav.plans[-1]
+    calls = []
+
+    def replan(t_s, pose, tracking):
+        calls.append(t_s)
+        if len(calls) > 1:
+            return None
+        nav.perceiver.replan_times_s.append(0.25)
+        return new
+
+    nav.perceiver.step = replan
+    taken, beside = [], []
+    for k in range(5):
+        taken.append(nav.compute_velocity_commands(np.array([0.3, 0.3, 0.0]), None, 0.1 * k)[1].replanned is not None)
+        beside.append(nav.beside_time_s)
+    assert taken.index(True) == taken_at and sum(taken) == 1
+    assert beside == ([0.0] * 5 if mode == "none" else [0.25, 0.0, 0.0, 0.0, 0.0])
+    if mode != "none":
+        assert len(calls) == 1 + (5 - 1 - taken_at)      # no second re-plan while one is under way

@@ -308,14 +308,30 @@ class Navigator:
             # the route's end is reached and the goal has a heading: dock onto the pose
             self._follow(self._point_tracking(self.goal), restart=False)
         t0 = time.perf_counter()
+        self.beside_time_s = 0.0
         if self.perceiver is not None:
             self._cover(pose[:2], slack=True)
-            if self.goal is not None and isinstance(self.tracking, PathTracking):   # our route, not one from outside
+            if self._next_route is not None and stamp_s >= self._next_route[0]:
+                plan = self._next_route[1]           # the planner beside the loop is done: take its route
+                self._next_route = None
+                self._follow(self._tracking_for(plan), restart=False)
+                replanned = plan
+                event = f"re-planned round a newly seen obstacle: {plan.path.length_m:.2f} m"
+            elif (self._next_route is None and self.goal is not None
+                  and isinstance(self.tracking, PathTracking)):   # our route, not one from outside
                 plan = self.perceiver.step(stamp_s, pose, self.tracking)
-                if plan is not None:
-                    self._follow(self._tracking_for(plan), restart=False)
+                if plan is not None and self.cfg.latency.mode == "none":
+                    self._follow(self._tracking_for(plan), restart=False)      # free computation: at once
                     replanned = plan
                     event = f"re-planned round a newly seen obstacle: {plan.path.length_m:.2f} m"
+                elif plan is not None:
+                    # the re-plan runs beside the control loop (as Nav2's planner server beside its
+                    # controller server): its time is not the tick's, and its route is taken once
+                    # ready: after the time it took (measured), or at the next tick (fixed)
+                    took_s = self.perceiver.replan_times_s[-1]
+                    self.beside_time_s = took_s
+                    ready_s = stamp_s + (took_s if self.cfg.latency.mode == "measured" else 0.0)
+                    self._next_route = (max(ready_s, stamp_s + 1e-9), plan)
             if self.selector is not None and (self._refreshed_xy is None or
                                               math.hypot(*(pose[:2] - self._refreshed_xy)) > REFRESH_DISTANCE_M):
                 self.perceiver.refresh_obstacles(pose[:2])     # a map alone, no scans: keep up with the drive
@@ -343,6 +359,9 @@ class Navigator:
 
     # --- inside --------------------------------------------------------------------------
     def _clear_goal(self) -> None:
+        #: a re-planned route being computed beside the loop: (the stamp it is ready at, the route)
+        self._next_route: tuple[float, NavPlan] | None = None
+        self.beside_time_s = 0.0          # this tick's work done beside the control loop (a re-plan)
         self.goal: np.ndarray | None = None
         self.pending = False
         self.tracking: TrackingMode | None = None

@@ -60,8 +60,9 @@ class SimulatedRobot:
         self.inputs: list | None = [] if record_inputs else None
         self.loop = None
         self._k = 0
-        #: the part of the last tick's computation that was the simulator's (the laser's cast, s):
-        #: not the robot's, so not part of a measured latency
+        #: the part of the last tick's computation that is not on the robot's control path (s): the
+        #: simulator's (the laser's cast) and what runs beside the loop (a re-plan), so not part of
+        #: a measured latency
         self.simulation_time_s = 0.0
 
     @property
@@ -102,7 +103,10 @@ class SimulatedRobot:
             self.look(stamp_s, self.loop.plant.state, pose)
         if self.inputs is not None:
             self.inputs.append(("tick", stamp_s, np.array(pose, dtype=float)))
-        return self.navigator.compute_velocity_commands(pose, velocity, stamp_s)
+        out = self.navigator.compute_velocity_commands(pose, velocity, stamp_s)
+        # a re-plan runs beside the control loop: its time is not the command's latency
+        self.simulation_time_s += self.navigator.beside_time_s
+        return out
 
 
 def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig, seed: int = 0,
