@@ -98,9 +98,11 @@ def test_an_added_obstacle_on_the_route_is_driven_round_in_reasonable_time(rooms
 @pytest.mark.skipif(BARN_FILE is None, reason="../shared/datasets/barn not present")
 def test_a_barn_world_from_the_laser_alone_and_it_needs_both_parts():
     """BARN world 37 with no map, as the challenge runs it: crossed without contact; with the
-    obstacle constraints or the re-planning switched off the Jackal hits a cylinder (on all
-    150 worlds: 98 % success with both, 66 % without re-planning, 35 % without the
-    constraints; README)."""
+    obstacle constraints switched off the Jackal hits a cylinder, and with the re-planning
+    switched off it does not get across (the constraints hold it short of the cylinders on
+    the stale route until the time runs out; before the laser's blind zone was fixed it drove
+    into one). On all 150 worlds: 98 % success with both, 66 % without re-planning, 35 %
+    without the constraints (measured before the blind-zone fix; docs)."""
     w = load_barn(BARN_FILE, 37)
     robot = preset("jackal")
 
@@ -112,7 +114,8 @@ def test_a_barn_world_from_the_laser_alone_and_it_needs_both_parts():
     assert m["success"] and not m["collided"] and m["replans"] >= 1
     assert m["scans"] > 100 and m["closest_scan_m"] < 1.0
     assert run(constraints=False)["collided"]
-    assert run(replan=False)["collided"]
+    off = run(replan=False)
+    assert not off["success"] and off["replans"] == 0
 
 
 def test_the_animation_shows_the_map_as_it_grew(tmp_path):
