@@ -214,6 +214,11 @@ def test_a_signal_stops_the_robot_with_a_zero_command_and_exit_0(graph, sig):
     ("required_movement_radius_m:=1e9", "required_movement_radius_m"), ("failure_tolerance_s:=1e9",
                                                                         "failure_tolerance_s"),
     ("controller_id:=[1]", "controller_id"),
+    # the parameters of the hostile-input and Nav2 work, Nav2's names included
+    ("stamp_tolerance_s:=0.0", "stamp_tolerance_s"), ("odom_topic:='a b'", "odom_topic"),
+    ("speed_limit_topic:=/", "speed_limit_topic"), ("publish_zero_velocity:=7", "publish_zero_velocity"),
+    ("controller_frequency:=0.0", "controller_frequency"), ("failure_tolerance:=-5.0", "failure_tolerance"),
+    ("transform_tolerance:=1e9", "transform_tolerance"), ("goal_checker_plugins:=['']", "goal_checker_plugins"),
 ])
 def test_bad_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
     _assert_refused("controller", param, field)
