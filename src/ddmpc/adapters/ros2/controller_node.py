@@ -73,7 +73,6 @@ from ddmpc.adapters.ros2.messages import (
     grid_from_msg,
     make_twist,
     path_from_cdr,
-    path_to_array,
     pose_from_odometry,
     scan_from_msg,
     yaw_from_quaternion,
@@ -590,14 +589,6 @@ class ControllerCore:
             self._refuse("plan", str(exc))
             return
         self._take_plan(frame, stamp, poses)
-
-    @_guarded("plan")
-    def _on_plan(self, msg: Path) -> None:
-        """A ``plan`` message (for callers in the same process)."""
-        if len(msg.poses) > MAX_PLAN_POSES:
-            self._refuse("plan", f"plan.poses: at most {MAX_PLAN_POSES} poses, got {len(msg.poses)}")
-            return
-        self._take_plan(msg.header.frame_id, msg.header.stamp, path_to_array(msg))
 
     def _take_plan(self, frame: str, stamp, poses: np.ndarray) -> None:
         if not self._frame_ok(frame, "plan"):
