@@ -66,6 +66,7 @@ nav:
       - Navigation with the laser: how-to/navigation-laser.md
       - Physics (MuJoCo): how-to/physics.md
       - Monte Carlo sweeps on Dask: how-to/sweeps.md
+      - Adding a controller: how-to/adding-a-controller.md
       - Weight tuning: how-to/tuning.md
       - Running the benchmarks: how-to/benchmarks.md
       - Running the tests: how-to/tests.md

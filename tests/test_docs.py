@@ -1,5 +1,6 @@
 """The docs site builds in strict mode (a broken link, a page missing from the nav or a bad API
-reference fails it), and the Python examples of the README and the first tutorial run."""
+reference fails it), and the Python examples of the README, the first tutorial and the how-to on
+adding a controller run."""
 
 import re
 import shutil
@@ -49,9 +50,33 @@ def _python_blocks(path: Path) -> list[str]:
     return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/tutorials/first-tracking-loop.md"])
+@pytest.mark.parametrize("doc", ["README.md", "docs/tutorials/first-tracking-loop.md",
+                                 "docs/how-to/adding-a-controller.md"])
 def test_the_python_example_runs(doc, capsys):
+    from ddmpc.control.registry import CONTROLLERS
+
     block = _python_blocks(ROOT / doc)[0]
-    exec(compile(block, doc, "exec"), {"__name__": "__doc_example__"})
+    registered = dict(CONTROLLERS)
+    try:
+        exec(compile(block, doc, "exec"), {"__name__": "__doc_example__"})
+    finally:                          # an example's registration must not leak into later tests
+        CONTROLLERS.clear()
+        CONTROLLERS.update(registered)
     value = float(capsys.readouterr().out.strip().splitlines()[-1])
     assert 0.0 < value < 0.1          # an RMS cross-track error in metres
+
+
+def test_the_added_controller_is_the_one_that_ran(capsys):
+    """The how-to's example drives the sine with its own controller, not the scenario's MPC,
+    and its registration is gone afterwards."""
+    from ddmpc.control.registry import CONTROLLERS
+
+    doc = "docs/how-to/adding-a-controller.md"
+    registered, scope = dict(CONTROLLERS), {"__name__": "__doc_example__"}
+    try:
+        exec(compile(_python_blocks(ROOT / doc)[0], doc, "exec"), scope)
+    finally:
+        CONTROLLERS.clear()
+        CONTROLLERS.update(registered)
+    assert scope["run"].controller == "heading-p" and "heading-p" not in CONTROLLERS
+    assert 0.0 < float(capsys.readouterr().out.strip().splitlines()[-1]) < 0.1
