@@ -4,7 +4,9 @@ bring-up, each played by the test: the planner publishing ``/plan`` at 1 Hz and 
 the same ``cmd_vel`` (the server is silent when idle), the behaviour tree re-sending one path
 every second to a robot against a wall (FAILED_TO_MAKE_PROGRESS still arrives), SIGTERM during
 a goal (the client gets its result), the lifecycle manager's bond, and the local costmap the
-behaviour server reads. Nav2's parameter names: in-process."""
+behaviour server reads; a controller failing past its tolerance (PATIENCE_EXCEEDED, or
+NO_VALID_CONTROL with none) and a map with no scans (CONTROLLER_TIMED_OUT). Nav2's parameter
+names: in-process."""
 
 import math
 import signal
@@ -172,6 +174,7 @@ def test_nav2_parameter_names_configure_the_server():
 
     params = {"controller_frequency": 10.0, "failure_tolerance": -1.0, "enable_stamped_cmd_vel": True,
               "transform_tolerance": 0.3, "odom_topic": "odom_fused", "use_sim_time": False,
+              "costmap_update_timeout": 0.4,
               "controller_plugins": ["FollowPath"], "FollowPath.plugin": "nav2_mppi_controller::MPPIController",
               "FollowPath.batch_size": 2000, "progress_checker_plugins": ["progress_checker"],
               "progress_checker.plugin": "nav2_controller::SimpleProgressChecker",
@@ -187,6 +190,7 @@ def test_nav2_parameter_names_configure_the_server():
         try:
             assert node.dt_s == pytest.approx(0.1) and node.failure_tolerance_s == 60.0
             assert node.stamped and node.tf_timeout_s == pytest.approx(0.3) and node.odom_topic == "odom_fused"
+            assert node.map_timeout_s == pytest.approx(0.4)
             assert node.progress_radius_m == pytest.approx(0.3) and node.progress_time_s == pytest.approx(7.0)
             assert node.nav_cfg.goal_tolerance_m == pytest.approx(0.2)
             assert node.nav_cfg.goal_heading_tolerance_rad == pytest.approx(0.4)
@@ -195,11 +199,16 @@ def test_nav2_parameter_names_configure_the_server():
             notes = " | ".join(node.nav2.notes)
             for named in ("FollowPath.batch_size", "min_x_velocity_threshold", "a_typo"):
                 assert named in notes
-            for read in ("controller_frequency", "progress_checker.required_movement_radius", "FollowPath.plugin"):
+            for read in ("controller_frequency", "progress_checker.required_movement_radius", "FollowPath.plugin",
+                         "costmap_update_timeout"):
                 assert read not in notes
             assert node.trigger_configure().name == "SUCCESS"
         finally:
             node.destroy_node()
+        from ddmpc.adapters.ros2.nav2_params import from_nav2
+
+        # Nav2 tolerates failures only for -1 or a positive failure_tolerance: -0.5 is none
+        assert from_nav2({"failure_tolerance": -0.5}).params["failure_tolerance_s"] == 0.0
         with pytest.raises(ValueError, match="^controller_frequency:"):
             LifecycleControllerNode(context=context, parameter_overrides=[Parameter("controller_frequency", value=0.0)])
     finally:
@@ -238,3 +247,56 @@ def test_a_goal_sent_before_the_first_pose_waits_for_it(graph):  # noqa: F811
     start(SIM)
     probe.spin_until(done.done, 60, "the goal's result")
     assert done.result().status == STATUS_OK, done.result().result.error_msg
+
+
+def test_a_controller_failing_past_failure_tolerance_exceeds_its_patience(graph):  # noqa: F811
+    """Nav2's rule: with ``failure_tolerance`` > 0 a controller that has produced no valid command
+    for that long ends the goal PATIENCE_EXCEEDED; with 0 its first failure ends it
+    NO_VALID_CONTROL. The server runs in this process, on the probe's executor, so that its real
+    controller can be given a time budget no step meets (every step then falls back)."""
+    from rclpy.parameter import Parameter
+
+    from ddmpc.adapters.ros2.controller_node import LifecycleControllerNode
+
+    start, probe = graph
+    start(SIM)
+    probe.spin_until(lambda: len(probe.odom) > 5, 30, "the sim")
+    for tolerance, code in ((0.6, FollowPath.Result.PATIENCE_EXCEEDED), (0.0, FollowPath.Result.NO_VALID_CONTROL)):
+        node = LifecycleControllerNode(context=probe.context,
+                                       parameter_overrides=[Parameter("failure_tolerance", value=tolerance)])
+        probe.executor_.add_node(node)
+        try:
+            assert node.trigger_configure().name == "SUCCESS" and node.trigger_activate().name == "SUCCESS"
+            node.controller.time_budget_s = 1e-9
+            nav2 = Nav2Client(probe)
+            nav2.wait_for_server()
+            probe.spin_until(lambda: node.last_odom_ns is not None, 20, "the server's first odometry")
+            t0 = time.monotonic()
+            status, result = nav2.result(nav2.send(straight(0.0, 2.0)), 20)
+            took = time.monotonic() - t0
+            assert status == STATUS_ABORTED and result.error_code == code, (result.error_code, result.error_msg)
+            assert tolerance <= took < tolerance + 2.0, took          # the tolerance, then at once
+        finally:
+            probe.executor_.remove_node(node)
+            node.destroy_node()
+
+
+def test_a_map_with_no_scans_times_the_controller_out(graph):  # noqa: F811
+    """Nav2's rule: a local costmap not current (an observation source silent for longer than
+    its ``expected_update_rate``) for ``costmap_update_timeout`` ends the goal
+    CONTROLLER_TIMED_OUT. Here the sim has no laser, so the server's map never gets a scan."""
+    start, probe = graph
+    _, _, nav2 = _bring_up_server(start, probe, "scan_expected_period_s:=0.2", "costmap_update_timeout:=0.3",
+                                  sim_params=("laser:=none",))
+    status, result = nav2.result(nav2.send(straight(0.0, 2.0)), 20)
+    assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.CONTROLLER_TIMED_OUT, \
+        (result.error_code, result.error_msg)
+    assert "no scan" in result.error_msg
+    assert abs(probe.odom[-1][1]) < 0.3                           # stopped at once, not driven the 2 m
+
+
+def test_a_map_whose_scans_come_at_their_rate_does_not_time_out(graph):  # noqa: F811
+    start, probe = graph
+    _, _, nav2 = _bring_up_server(start, probe, "scan_expected_period_s:=0.5", "goal_position_tolerance_m:=0.05")
+    status, result = nav2.result(nav2.send(straight(0.0, 0.5)), 60)
+    assert status == STATUS_OK, (result.error_code, result.error_msg)

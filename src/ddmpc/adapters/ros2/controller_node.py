@@ -222,6 +222,11 @@ class ControllerCore:
                                  "(s)", lo=0.1, hi=3600.0, read_only=True)
         self.failure_tolerance_s = p("failure_tolerance_s", 0.5, "FollowPath: a stale pose or a failing solver "
                                      "for this long aborts the goal (s)", lo=0.0, hi=60.0, read_only=True)
+        self.scan_period_s = p("scan_expected_period_s", 0.0, "FollowPath: scans expected this often, or the map is "
+                               "not current (s; Nav2's expected_update_rate; 0: never)", lo=0.0, hi=60.0,
+                               read_only=True)
+        self.map_timeout_s = p("costmap_update_timeout_s", 0.3, "FollowPath: a map not current for this long "
+                               "aborts the goal, CONTROLLER_TIMED_OUT (s)", lo=0.0, hi=60.0, read_only=True)
         self.odom_topic = p("odom_topic", "odom", "the odometry topic (Nav2's name)", read_only=True)
         self.speed_limit_topic = p("speed_limit_topic", "speed_limit", "the speed limit topic (Nav2's name)",
                                    read_only=True)
@@ -350,7 +355,8 @@ class ControllerCore:
         self.follow_path = FollowPathServer(self, self.controller_id,
                                             ProgressChecker(self.progress_radius_m, self.progress_time_s),
                                             self.failure_tolerance_s, goal_checkers=self.nav2.goal_checker_ids,
-                                            progress_checkers=self.nav2.progress_checker_ids)
+                                            progress_checkers=self.nav2.progress_checker_ids,
+                                            scan_period_s=self.scan_period_s, map_timeout_s=self.map_timeout_s)
         self._subs.append(self.create_subscription(SpeedLimit, self.speed_limit_topic, self._on_speed_limit, 10))
 
     def _start_loop(self) -> None:

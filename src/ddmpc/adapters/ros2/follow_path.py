@@ -10,9 +10,14 @@ did. The goal ends, with Nav2's result codes:
   of more than ``MAX_PLAN_POSES`` poses or stamped in the future,
   ``INVALID_CONTROLLER`` for a ``controller_id`` the node does not have,
   ``FAILED_TO_MAKE_PROGRESS`` when the robot has not moved ``required_movement_m`` in
-  ``movement_time_allowance_s`` (Nav2's simple progress checker), ``NO_VALID_CONTROL`` when the
-  controller has only its safe fallback for longer than ``failure_tolerance_s``, ``TF_ERROR``
-  when the robot's pose (TF or odometry) is stale that long;
+  ``movement_time_allowance_s`` (Nav2's simple progress checker), ``PATIENCE_EXCEEDED`` when the
+  controller has had only its safe fallback for longer than ``failure_tolerance_s`` (Nav2's
+  ``failure_tolerance``), ``NO_VALID_CONTROL`` at its first fallback where that tolerance is 0
+  (Nav2 then aborts at once), ``TF_ERROR`` when the robot's pose (TF or odometry) is stale for
+  longer than ``failure_tolerance_s``, ``CONTROLLER_TIMED_OUT`` when the robot's map has had no
+  scan for ``scan_expected_period_s`` plus ``costmap_update_timeout_s`` (Nav2's local costmap
+  is not current, with an observation source's ``expected_update_rate``, and stays so for
+  ``costmap_update_timeout``; a period of 0, Nav2's default, never times out);
 * canceled when the client cancels: the robot gets a zero command at once;
 * preempted by a new goal: the running goal is aborted (``NONE``, "preempted"), as Nav2's
   simple action server does, and the new path is followed from where the robot is. The
@@ -77,7 +82,8 @@ class FollowPathServer:
 
     def __init__(self, node, controller_id: str, progress: ProgressChecker, failure_tolerance_s: float,
                  name: str = "follow_path", goal_checkers=("goal_checker",),
-                 progress_checkers=("progress_checker",)) -> None:
+                 progress_checkers=("progress_checker",), scan_period_s: float = 0.0,
+                 map_timeout_s: float = 0.3) -> None:
         from nav2_msgs.action import FollowPath
         from rclpy.action import ActionServer, CancelResponse, GoalResponse
 
@@ -87,6 +93,8 @@ class FollowPathServer:
         self.goal_checkers, self.progress_checkers = tuple(goal_checkers), tuple(progress_checkers)
         self.progress = progress
         self.failure_tolerance_s = failure_tolerance_s
+        self.scan_period_s, self.map_timeout_s = scan_period_s, map_timeout_s
+        self._scans: tuple[int, float] | None = None     # (the map's scan count, when it last grew)
         self.enabled = True
         self.goal: _Goal | None = None
         self._GoalResponse = GoalResponse
@@ -177,6 +185,23 @@ class FollowPathServer:
         return self.node.get_clock().now().nanoseconds * 1e-9
 
     # --- from the control tick ------------------------------------------------------------
+    def _abort(self, code: int, message: str) -> None:
+        self.node.navigator.cancel()
+        self.node.zero_command()
+        self.finish("abort", code, message)
+
+    def _map_age_s(self, t_s: float) -> float:
+        """How long the robot's map has had no scan folded in (0 without scans to expect: the
+        map is then the truth, as a costmap with no observation sources is always current)."""
+        navigator = self.node.navigator
+        if not getattr(navigator, "sensing", False):
+            return 0.0
+        perceiver = navigator.perceiver          # made at the first scan (or map): none yet is no scan
+        count = perceiver.scan_count if perceiver is not None else 0
+        if self._scans is None or count != self._scans[0]:
+            self._scans = (count, t_s)
+        return t_s - self._scans[1]
+
     def finish(self, outcome: str, code: int, message: str = "") -> None:
         """End the running goal: ``outcome`` 'succeed', 'abort' or 'cancel'."""
         if self.goal is not None and not self.goal.done.done():
@@ -186,25 +211,38 @@ class FollowPathServer:
         """After the node's control step: feedback, and the goal's end when it has one.
         ``pose``: the pose the step used (None when stale: ``pose_problem`` says why);
         ``waiting``: no pose has come since activation yet (the goal waits, without failing)."""
+        t = self._now_s()
+        map_age_s = self._map_age_s(t)          # tracked between goals too: a map stale before one is stale
         if not self.active:
             return
         codes = self.FollowPath.Result
-        goal, follower, t = self.goal, self.node.navigator, self._now_s()
+        goal, follower = self.goal, self.node.navigator
         if goal.handle.is_cancel_requested:
             follower.cancel()
             self.node.zero_command()
             self.finish("cancel", codes.NONE, "canceled")
             return
-        trouble = pose_problem or ("the controller has only its safe fallback" if fallback else "")
         if waiting:
             return
+        # Nav2 waits for a current costmap before it computes a command, so this comes first
+        if self.scan_period_s > 0 and map_age_s > self.scan_period_s + self.map_timeout_s:
+            self._abort(codes.CONTROLLER_TIMED_OUT, f"the map has had no scan for {map_age_s:.2f} s (expected "
+                                                    f"every {self.scan_period_s:g} s, then waited "
+                                                    f"{self.map_timeout_s:g} s)")
+            return
+        if fallback and not pose_problem and self.failure_tolerance_s <= 0:
+            # Nav2 with no failure tolerance aborts at the plugin's first failure
+            self._abort(codes.NO_VALID_CONTROL, "the controller has only its safe fallback")
+            return
+        trouble = pose_problem or ("the controller has only its safe fallback" if fallback else "")
         if trouble:
             if goal.failing_since_s is None:
                 goal.failing_since_s = t
             if t - goal.failing_since_s > self.failure_tolerance_s:
-                follower.cancel()
-                self.node.zero_command()
-                self.finish("abort", codes.TF_ERROR if pose_problem else codes.NO_VALID_CONTROL, trouble)
+                # Nav2: a failing controller within its tolerance is patience, a lost pose is TF
+                self._abort(codes.TF_ERROR if pose_problem else codes.PATIENCE_EXCEEDED,
+                            trouble if pose_problem else
+                            f"{trouble} for longer than {self.failure_tolerance_s:g} s (patience exceeded)")
             return
         goal.failing_since_s = None
         if follower.goal_reached:

@@ -21,7 +21,6 @@ NAV2_IGNORED = {
     "min_y_velocity_threshold": "a differential drive has no lateral speed",
     "min_theta_velocity_threshold": "ddmpc uses the odometry's speed as it is",
     "use_realtime_priority": "not implemented (the node runs at normal priority)",
-    "costmap_update_timeout": "ddmpc's map is updated in the control loop's own thread",
     "odom_duration": "ddmpc uses the latest odometry",
     "search_window": "ddmpc's follower finds the robot on the whole path",
 }
@@ -71,7 +70,11 @@ def from_nav2(overrides: dict) -> Nav2Setup:
         p["dt_s"] = 1.0 / _number("controller_frequency", given.pop("controller_frequency"), 1.0, 100.0)
     if "failure_tolerance" in given:           # -1: never abort for it (ddmpc: the longest tolerance)
         v = _number("failure_tolerance", given.pop("failure_tolerance"), -1.0, 60.0)
-        p["failure_tolerance_s"] = 60.0 if v < 0 else v
+        # Nav2 tolerates failures only for -1 or a positive value: any other aborts at once
+        p["failure_tolerance_s"] = 60.0 if v == -1.0 else max(v, 0.0)
+    if "costmap_update_timeout" in given:      # how long a goal waits for a current map (CONTROLLER_TIMED_OUT)
+        p["costmap_update_timeout_s"] = _number("costmap_update_timeout", given.pop("costmap_update_timeout"),
+                                                0.0, 60.0)
     if "enable_stamped_cmd_vel" in given:
         p["cmd_vel_stamped"] = bool(given.pop("enable_stamped_cmd_vel"))
     if "transform_tolerance" in given:
