@@ -38,10 +38,23 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Job", "BatchConfig", "BatchSummary", "ResultStore", "run_batch", "open_client", "job_id"]
+__all__ = ["Job", "BatchConfig", "BatchSummary", "ResultStore", "SchedulerError", "run_batch", "open_client",
+           "job_id"]
 
 #: how often the client looks for runs past their time limit (s)
 _WATCH_PERIOD_S = 0.5
+#: how long the client tries to reach an existing scheduler before giving up (s): Dask retries a
+#: refused connection until then (a scheduler may still be starting), so this bounds the wait
+_CONNECT_TIMEOUT_S = 20.0
+
+
+class SchedulerError(ValueError):
+    """``BatchConfig.scheduler`` is not an address, or no scheduler answers there in time;
+    ``detail`` says which, without the field's name (a front end adds its own)."""
+
+    def __init__(self, detail: str) -> None:
+        super().__init__(f"batch.scheduler: {detail}")
+        self.detail = detail
 
 
 @dataclass(frozen=True)
@@ -296,7 +309,7 @@ def open_client(cfg: BatchConfig):
     with dask.config.set({"distributed.scheduler.allowed-failures": cfg.retries,
                           "distributed.scheduler.worker-saturation": 1.0}):
         if cfg.scheduler:
-            return Client(cfg.scheduler, timeout="20s"), None
+            return _connect(Client, cfg.scheduler), None
         # the workers' own logs stay quiet: a failure reaches the caller as a row, and a worker's
         # heartbeat racing the cluster's close would print a traceback that means nothing
         cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -304,11 +317,70 @@ def open_client(cfg: BatchConfig):
         return Client(cluster), cluster
 
 
-def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bool = False) -> tuple[list[dict], BatchSummary]:
+def _connect(client_cls, address: str):
+    """A client of the scheduler at ``address``, or a :class:`SchedulerError` within about
+    ``_CONNECT_TIMEOUT_S``. Dask's own errors for a malformed address (a ValueError from deep in
+    its address parsing, e.g. 'not enough values to unpack') do not say which setting was wrong,
+    and a port that accepts connections but never answers (not a Dask scheduler) makes
+    ``Client(address, timeout=...)`` wait for ever: hence the probe first, under a deadline of
+    its own."""
+    _probe_scheduler(address, _CONNECT_TIMEOUT_S)
+    try:
+        return client_cls(address, timeout=f"{_CONNECT_TIMEOUT_S:g}s")
+    except (OSError, TimeoutError) as exc:      # it went away between the probe and now
+        raise SchedulerError(f"cannot reach {address!r} ({type(exc).__name__}: {exc})") from None
+
+
+def _probe_scheduler(address: str, timeout_s: float) -> None:
+    """Ask the scheduler at ``address`` who it is, giving up after ``timeout_s``; a
+    :class:`SchedulerError` saying why when it does not answer as a Dask scheduler. Runs its
+    own event loop in a daemon thread, so that it works whether or not the caller already runs
+    one, and so that nothing it leaves can hold up the interpreter's exit."""
+    import asyncio
+    import threading
+
+    from distributed.core import rpc
+
+    async def ask() -> dict:
+        # its connect gives up a little before the overall deadline, so that a refused port says so
+        async with rpc(address, timeout=max(timeout_s - 1.0, 0.5)) as scheduler:
+            return await scheduler.identity()
+
+    outcome: dict = {}
+
+    def run() -> None:
+        try:
+            outcome["identity"] = asyncio.run(asyncio.wait_for(ask(), timeout_s))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread below
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run, name="ddmpc-scheduler-probe", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 5.0)       # past the wait_for above: a thread still alive here is stuck
+    exc = outcome.get("error")
+    if isinstance(exc, (ValueError, TypeError)):        # e.g. no port, a port that is not a number
+        raise SchedulerError(f"{address!r} is not a scheduler address like tcp://HOST:PORT ({exc})")
+    if thread.is_alive() or isinstance(exc, (OSError, TimeoutError)):
+        why = f"{type(exc).__name__}: {exc}" if exc is not None and str(exc) else "no answer"
+        raise SchedulerError(f"cannot reach {address!r} within {timeout_s:g} s ({why})")
+    if exc is not None:
+        raise SchedulerError(f"cannot reach {address!r} ({type(exc).__name__}: {exc})")
+    if outcome.get("identity", {}).get("type") != "Scheduler":
+        raise SchedulerError(f"{address!r} answers, but is not a Dask scheduler "
+                             f"(it says it is a {outcome.get('identity', {}).get('type')!r})")
+
+
+def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bool = False,
+              stop=None) -> tuple[list[dict], BatchSummary]:
     """Run ``jobs`` on Dask, streaming each row to ``out`` as it finishes (``out=None``: keep
     the rows in memory only); returns every row of the batch (those already in the output
     included, with ``resume``), in the order of ``jobs``, and the summary. A KeyboardInterrupt
-    stops it cleanly: the rows written so far stay, and the summary says ``interrupted``."""
+    stops it cleanly: the rows written so far stay, and the summary says ``interrupted``.
+
+    ``stop``: a :class:`threading.Event` (or anything with ``is_set()``); once it is set, the
+    batch stops as a KeyboardInterrupt would, within ``_WATCH_PERIOD_S``. Unlike an exception
+    raised by a signal handler it cannot land in the middle of writing a row or of closing the
+    cluster, which is why a front end's SIGTERM handler sets this instead of raising."""
     from dask.distributed import wait
     from distributed.scheduler import KilledWorker
     from tqdm import tqdm
@@ -319,11 +391,9 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
     store = ResultStore(out) if out is not None else None
     summary = BatchSummary(jobs=len(jobs))
     rows: dict[str, dict] = {}
-    if store is not None:
-        if resume:
-            wanted = set(ids)
-            rows = {r["_id"]: r for r in store.rows() if r.get("_id") in wanted}
-        store.open(resume)
+    if store is not None and resume:
+        wanted = set(ids)
+        rows = {r["_id"]: r for r in store.rows() if r.get("_id") in wanted}
     summary.skipped = len(rows)
     pending = [j for j in jobs if j.id not in rows]
     t_start = time.perf_counter()
@@ -334,15 +404,20 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
         if store is not None:
             store.append(row)
 
-    client, cluster = open_client(cfg)
-    bar = tqdm(total=len(jobs), initial=summary.skipped, desc="batch", unit="run", disable=not cfg.progress)
+    client = cluster = bar = None
     try:
+        # the scheduler first, then the output: a scheduler that cannot be reached leaves an
+        # existing output as it was (a fresh start would have emptied it)
+        client, cluster = open_client(cfg)
+        if store is not None:
+            store.open(resume)
+        bar = tqdm(total=len(jobs), initial=summary.skipped, desc="batch", unit="run", disable=not cfg.progress)
         live = {}                            # task key -> (future, job), until its row is recorded
         for i, j in enumerate(pending):
             fut = client.submit(execute, j, key=f"ddmpc-run-{i}-{abs(hash(j.id)) % 10**12}", pure=False)
             live[fut.key] = (fut, j)
         last_watch = 0.0
-        while live:
+        while live and not (stop is not None and stop.is_set()):
             try:
                 done, _ = wait([f for f, _ in live.values()], timeout=_WATCH_PERIOD_S, return_when="FIRST_COMPLETED")
             except TimeoutError:             # nothing finished within the period: look for runs past their limit
@@ -370,12 +445,16 @@ def run_batch(jobs: list[Job], out, cfg: BatchConfig = BatchConfig(), resume: bo
                         record(_failure_row(job, "timeout", f"ran past its time limit of {cfg.time_limit_s:g} s",
                                             seconds))
                         bar.update()
-    except KeyboardInterrupt:
-        summary.interrupted = True
+        if live:                         # left by ``stop``: the runs still out are dropped, to be resumed
+            summary.interrupted = True
+    except KeyboardInterrupt:          # Ctrl-C, even while the cluster starts: the rows so far stay,
+        summary.interrupted = True     # and the workers are shut down below
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         summary.wall_s = time.perf_counter() - t_start
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
     return [rows[i] for i in ids if i in rows], summary

@@ -84,10 +84,14 @@ def nav_jobs(barn_file: str, worlds, controllers, sensing: str = "none", hacks=N
     from ddmpc.navigation import HACKS
 
     hacks = tuple(HACKS if hacks is None else hacks)
+    # the key keeps the path as given (what --resume matches); the workers get it absolute, as a
+    # relative path would be read from each worker's own working folder (a `dask worker` started
+    # elsewhere, on this machine or another, then fails every run with a missing file)
+    where = str(Path(barn_file).resolve())
     return [Job({"task": "navigate", "map": str(barn_file), "world": int(w), "controller": c, "sensing": sensing,
                  "hacks": ",".join(hacks) or "none", "seed": 0},
                 "ddmpc.navigation.tasks:barn_world_row",
-                {"barn_file": str(barn_file), "world": int(w), "controller": c, "sensing": sensing, "hacks": hacks})
+                {"barn_file": where, "world": int(w), "controller": c, "sensing": sensing, "hacks": hacks})
             for w in worlds for c in controllers]
 
 

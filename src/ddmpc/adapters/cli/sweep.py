@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
 
 from ddmpc.adapters.cli.options import (
     _check_scheduler,
@@ -109,10 +112,31 @@ def _nav_sweep_jobs(args, controllers):
     return nav_jobs(file, indices, controllers, args.sensing, hacks)
 
 
+@contextlib.contextmanager
+def _sigterm_stops_like_ctrl_c():
+    """While the batch runs, SIGTERM (what ``timeout``, ``kill`` and batch schedulers such as
+    SLURM send first) stops it as Ctrl-C does: the rows so far kept, the workers shut down, the
+    same exit status. The handler only sets the event the engine watches (``run_batch(stop=)``):
+    raising from it could cut a row's write or the cluster's close short. The previous handler is
+    back afterwards. Here in the front end, not in the engine: a library must not take over a
+    process's signals. Python lets only the main thread set handlers: elsewhere (``main`` called
+    from a thread) SIGTERM keeps its handler, and the event is never set."""
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+    try:
+        yield stop
+    finally:
+        # None: a handler set outside Python, which cannot be put back; the default is the closest
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
+
 def run(args) -> int:
     controllers = check_batch_options(args)
     try:
-        from ddmpc.evaluation.batch import BatchConfig, run_batch
+        from ddmpc.evaluation.batch import BatchConfig, SchedulerError, run_batch
         from ddmpc.evaluation.sweep import summarise, sweep_jobs
     except ImportError:
         raise ConfigError("sweep: needs the 'sweep' extra (pip install 'ddmpc[sweep]')") from None
@@ -127,9 +151,10 @@ def run(args) -> int:
     try:
         cfg = BatchConfig(workers=args.workers, scheduler=args.scheduler, time_limit_s=args.run_time_limit,
                           retries=args.retries, progress=not args.quiet)
-        rows, batch = run_batch(jobs, args.out, cfg, resume=args.resume)
-    except OSError as exc:
-        raise ConfigError(f"--scheduler: cannot reach {args.scheduler!r} ({exc})") from None
+        with _sigterm_stops_like_ctrl_c() as stop:
+            rows, batch = run_batch(jobs, args.out, cfg, resume=args.resume, stop=stop)
+    except SchedulerError as exc:       # malformed, refused, no such host, no answer in time
+        raise ConfigError(f"--scheduler: {exc.detail}") from None
     except ValueError as exc:           # --out with an unknown extension
         raise ConfigError(str(exc)) from None
     if not args.quiet:
