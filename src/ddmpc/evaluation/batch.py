@@ -48,9 +48,10 @@ _WATCH_PERIOD_S = 0.5
 _CONNECT_TIMEOUT_S = 20.0
 
 
-class SchedulerError(ValueError):
+class SchedulerError(ConnectionError):
     """``BatchConfig.scheduler`` is not an address, or no scheduler answers there in time;
-    ``detail`` says which, without the field's name (a front end adds its own)."""
+    ``detail`` says which, without the field's name (a front end adds its own). An OSError, as
+    Dask's own failure to connect is: callers that catch that (``ddmpc tune``) still catch it."""
 
     def __init__(self, detail: str) -> None:
         super().__init__(f"batch.scheduler: {detail}")
