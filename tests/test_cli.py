@@ -106,7 +106,15 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["navigate", "--map", "examples/maps/corner.txt", "--latency-s", "0.1"], "--latency-s: needs --latency fixed"),
     (["navigate", "--map", "examples/maps/corner.txt", "--latency", "fixed", "--latency-s", "11"],
      "--latency-s: must be in [0, 10]"),
-    (["bench", "loop", "--latency", "none"], "--worlds, --latency: only the nav suite has them"),
+    (["bench", "loop", "--latency", "none"], "--worlds, --latency, --suite: only the nav suite has them"),
+    (["bench", "loop", "--suite", "dynabarn"], "--worlds, --latency, --suite: only the nav suite has them"),
+    (["bench", "nav", "--suite", "dynabarn", "--plant", "mujoco"], "--suite: dynabarn always runs the laser"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--add-mover", "1,2,3,4"], "--add-mover"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--add-mover", "1,2,0,0,-1"], "--add-mover: position within"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--add-mover", "1,2,30,0,0.3"], "--add-mover: position within"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--tracking"], "--tracking: needs the laser"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--add-mover", "1,2,0,0,0.3", "--plant", "mujoco"],
+     "--plant: the mujoco plant does not simulate moving obstacles"),
     (["bench", "nav", "--worlds", "5-2"], "--worlds: a range must run upwards"),
 ])
 def test_bad_options_exit_2(argv, expected, capsys):

@@ -302,9 +302,11 @@ def test_obstacle_rows_take_the_nearest_obstacle_in_each_direction(per_circle, e
 
 
 def test_a_post_ahead_beside_a_wall_is_kept_clear_with_two_rows_per_circle():
-    """The real-time NMPC between a wall and a post just ahead, the reference between them:
-    with two rows per footprint circle the predicted path keeps clear of the post; with one
-    (the wall nearer at the linearisation point) it cuts into the post."""
+    """The LMPC between a wall and a post just ahead, the reference between them: with two rows
+    per footprint circle the predicted path keeps clear of the post; with one (the wall nearer
+    at the linearisation point) it cuts into the post. (This test built the LMPC while it said
+    the real-time NMPC, its spec's key misspelt; the RTI, linearised about its own settled plan,
+    keeps clear of the post with either here.)"""
     from ddmpc.control.registry import build_controller
     from ddmpc.reference import RefWindow
 
@@ -318,7 +320,7 @@ def test_a_post_ahead_beside_a_wall_is_kept_clear_with_two_rows_per_circle():
                        np.full((20, 2), 0.2))
     gaps = {}
     for k in (1, 2):
-        mpc = build_controller({"name": "nmpc-rti", "horizon": 20, "obstacle_rows": True, "qp_solver": "daqp",
+        mpc = build_controller({"type": "lmpc", "horizon": 20, "obstacle_rows": True, "qp_solver": "daqp",
                                 "obstacles_per_circle": k}, robot, 0.1)
         mpc.set_obstacles(obstacles)
         for _ in range(10):                                      # let the real-time iteration settle
@@ -326,3 +328,33 @@ def test_a_post_ahead_beside_a_wall_is_kept_clear_with_two_rows_per_circle():
         pred = rec.predicted[:, :2]
         gaps[k] = float(np.min(np.hypot(pred[:, 0] - post[0], pred[:, 1] - post[1]) - post[2] - grow))
     assert gaps[2] > 0.005 and gaps[1] < 0.0, gaps
+
+
+@pytest.mark.parametrize("name", ["nmpc-rti", "lmpc", "nmpc-ms"])
+def test_a_crossing_obstacle_is_kept_clear_of_where_it_will_be(name):
+    """A cylinder crossing the reference ahead (from the right, at 0.9 m/s, in the way when the
+    reference gets there): given its velocity, every stage of the predicted path keeps clear of
+    where the cylinder is at that stage's time (the robot waits or passes behind); given it as
+    standing where it is now, the predicted path runs through where it will be."""
+    from ddmpc.control.registry import build_controller
+    from ddmpc.reference import RefWindow
+
+    robot = preset("jackal")
+    f, dt = 30, 0.05
+    grow = robot.footprint_radius_m + 0.02
+    mover = np.array([0.9, -0.9, 0.2 + grow, 0.0, 0.9, 0.0])
+    t = dt * np.arange(1, f + 1)
+    window = RefWindow(np.column_stack([np.linspace(0, 1.5, f + 1), np.zeros(f + 1), np.zeros(f + 1)]),
+                       np.full((f, 2), 1.0))
+    spec = {"type": name, "horizon": f}
+    spec.update({"n_obstacles": 1} if name == "nmpc-ms" else {"obstacle_rows": True, "qp_solver": "daqp"})
+    gaps = {}
+    for moving in (True, False):
+        mpc = build_controller(spec, robot, dt)
+        mpc.set_obstacles(mover[None, :] if moving else mover[None, :3])
+        for _ in range(10):                                      # let a real-time iteration settle
+            _, rec = mpc.step(np.zeros(3), window)
+        pred = rec.predicted[1:, :2]
+        where = mover[:2] + np.outer(t, mover[3:5])              # the cylinder at each stage's time
+        gaps[moving] = float(np.min(np.hypot(*(pred - where).T) - mover[2]))
+    assert gaps[True] > -0.02 and gaps[False] < -0.1, gaps

@@ -422,10 +422,11 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
 
 
 def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic", latency=None,
-              worlds=None) -> dict:
+              worlds=None, nav_suite: str = "barn") -> dict:
     """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, nav or batch), print its
     tables, return the results. ``latency`` (a :class:`~ddmpc.sim.LatencyConfig`) and
-    ``worlds`` (BARN world indices, default all): the nav suite's."""
+    ``worlds`` (BARN world indices, default all) and ``nav_suite`` ('barn' or 'dynabarn'): the
+    nav suite's."""
     start = time.perf_counter()
     info = machine_info()
     print(f"machine: {info['cpu']}, Python {info['python']}, numpy {info['numpy']}, CasADi {info['casadi']}")
@@ -443,6 +444,10 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = 
         from ddmpc.bench.loop import bench_loop
 
         results = bench_loop()
+    elif suite == "nav" and nav_suite == "dynabarn":
+        from ddmpc.bench.nav import bench_dynabarn
+
+        results = bench_dynabarn(worlds=worlds, workers=workers, latency=latency)
     elif suite == "nav":
         from ddmpc.bench.nav import run_nav_bench
 

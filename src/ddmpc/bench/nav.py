@@ -18,7 +18,7 @@ from ddmpc.navigation import HACKS, navigate
 from ddmpc.navigation.tasks import SOOD_GOAL, SOOD_START, barn_world_row, default_barn_file, sood_config, sood_worlds
 from ddmpc.sim import LatencyConfig
 
-__all__ = ["bench_sood", "bench_barn", "run_nav_bench", "bench_batch"]
+__all__ = ["bench_sood", "bench_barn", "bench_dynabarn", "run_nav_bench", "bench_batch"]
 
 #: the batch engine's job: one BARN world (the task preset's, not a copy)
 BARN_JOB = "ddmpc.navigation.tasks:barn_world_row"
@@ -191,6 +191,93 @@ def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: 
         out["lidar_to_known_score_ratio"] = ratio
         print(f"\nlaser / known map, mean BARN score: {ratio:.3f}")
     print(f"\n({time.perf_counter() - start:.0f} s)")
+    return out
+
+
+#: the batch engine's job: one DynaBARN world
+DYNABARN_JOB = "ddmpc.navigation.tasks:dynabarn_world_row"
+
+
+def bench_dynabarn(controller: str = "nmpc-rti", worlds=None, dynabarn_file: Path | None = None, workers: int = 1,
+                   latency: LatencyConfig | None = None) -> dict:
+    """The DynaBARN worlds (moving cylinders; the challenge's rules), the Jackal with its laser,
+    twice in one run: with the movers tracked and predicted in the MPC, and the ablation with
+    tracking off (every return static, as in a static world). Per difficulty level: success,
+    collisions, timeouts, mean score; the tracker's errors against the true movers; the
+    sensing tick (map update, with the tracker in it) of both."""
+    from ddmpc.navigation.tasks import default_dynabarn_file, dynabarn_world_row
+
+    latency = latency or LatencyConfig("measured")
+    path = dynabarn_file or default_dynabarn_file()
+    if path is None:
+        print("\n(DynaBARN skipped: ../shared/datasets/dynabarn/dynabarn_dev.json not found)")
+        return {"dynabarn": None}
+    if worlds is None:
+        import json
+
+        worlds = [w["index"] for w in json.loads(Path(path).read_text(encoding="utf-8"))["worlds"]]
+    indices = list(worlds)
+    out: dict = {}
+    for tracking in (True, False):
+        kw = {"controller": controller, "tracking": tracking, "latency": latency.mode, "latency_s": latency.fixed_s}
+        start = time.perf_counter()
+        if workers > 1:
+            from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
+
+            jobs = [Job({"world": w}, DYNABARN_JOB, {"dynabarn_file": str(path), "world": w, **kw}) for w in indices]
+            rows, batch = run_batch(jobs, None, BatchConfig(workers=workers, progress=False))
+            if batch.failed or batch.interrupted:
+                raise RuntimeError(f"DynaBARN: {batch.failed} runs failed: {[r for r in rows if r['status'] != 'ok'][:1]}")
+        else:
+            rows = [{"world": w, **dynabarn_world_row(str(path), w, **kw)} for w in indices]
+        key = "tracked" if tracking else "static"
+        out[key] = {"runs": rows, "levels": _dynabarn_levels(rows), "wall_time_s": time.perf_counter() - start}
+    print(f"\n### DynaBARN: {len(indices)} worlds, Jackal with its laser, no map, {controller}, dt 0.05 s, "
+          f"latency {latency.mode}\n")
+    print("| movers | level | worlds | success | collisions | timeouts | mean score (max 0.5) | mean time (s) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for key, label in (("tracked", "tracked, predicted"), ("static", "static returns (ablation)")):
+        for level, r in out[key]["levels"].items():
+            print(f"| {label} | {level} | {r['worlds']} | {r['success_rate']:.0%} | {r['collisions']} | {r['timeouts']} | "
+                  f"{r['mean_score']:.3f} | {r['mean_time_s']:.1f} |")
+    t = out["tracked"]["runs"]
+    pos = [r["movers_position_error_m_median"] for r in t if r.get("movers_position_error_m_median") is not None]
+    pos95 = [r["movers_position_error_m_p95"] for r in t if r.get("movers_position_error_m_p95") is not None]
+    vel = [r["movers_velocity_error_mps_median"] for r in t if r.get("movers_velocity_error_mps_median") is not None]
+    vel95 = [r["movers_velocity_error_mps_p95"] for r in t if r.get("movers_velocity_error_mps_p95") is not None]
+    tick_t = float(np.median([r["map_update_time_ms_median"] for r in t]))
+    tick_s = float(np.median([r["map_update_time_ms_median"] for r in out["static"]["runs"]]))
+    summary = {"position_error_m_median": float(np.median(pos)) if pos else None,
+               "position_error_m_p95": float(np.median(pos95)) if pos95 else None,
+               "velocity_error_mps_median": float(np.median(vel)) if vel else None,
+               "velocity_error_mps_p95": float(np.median(vel95)) if vel95 else None,
+               "map_update_ms_tracked": tick_t, "map_update_ms_static": tick_s,
+               "sensing_tick_ratio": tick_t / tick_s if tick_s > 0 else None}
+    out["tracker"] = summary
+    if pos:
+        print(f"\ntracker against the true movers (medians over the worlds): position error median "
+              f"{summary['position_error_m_median']:.3f} m, p95 {summary['position_error_m_p95']:.3f} m; velocity error "
+              f"median {summary['velocity_error_mps_median']:.3f} m/s, p95 {summary['velocity_error_mps_p95']:.3f} m/s")
+    print(f"\nsensing tick (map update, median of the runs' medians): tracked {tick_t:.2f} ms, static {tick_s:.2f} ms "
+          f"({summary['sensing_tick_ratio']:.2f}x)")
+    failed = [r["world"] for r in t if not r["success"]]
+    if failed:
+        print(f"\nfailed worlds (tracked): {failed}")
+    return {"dynabarn": out}
+
+
+def _dynabarn_levels(rows: list[dict]) -> dict:
+    """Success, collisions, timeouts and the mean score of ``rows`` per level, and over all."""
+    out = {}
+    for level in ("easy", "medium", "hard", "all"):
+        sel = [r for r in rows if level == "all" or r["level"] == level]
+        if not sel:
+            continue
+        ok = [r for r in sel if r["success"]]
+        out[level] = {"worlds": len(sel), "success_rate": len(ok) / len(sel),
+                      "collisions": sum(bool(r["collided"]) for r in sel), "timeouts": sum(bool(r["timed_out"]) for r in sel),
+                      "mean_score": float(np.mean([r["barn_score"] for r in sel])),
+                      "mean_time_s": float(np.mean([r["time_to_goal_s"] for r in ok])) if ok else float("nan")}
     return out
 
 

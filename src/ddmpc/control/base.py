@@ -22,12 +22,26 @@ import numpy as np
 from ddmpc.model import RobotParams, clip_wheels
 from ddmpc.reference import RefWindow
 
-__all__ = ["SolveStatus", "StepRecord", "Solution", "Controller"]
+__all__ = ["SolveStatus", "StepRecord", "Solution", "Controller", "as_moving_circles"]
 
 log = logging.getLogger(__name__)
 
 #: the safety clip counts as having acted when it moves a wheel speed by more than this (m/s)
 CLIP_TOLERANCE_MPS = 1e-6
+
+
+def as_moving_circles(circles) -> np.ndarray:
+    """Obstacle circles as the controllers take them, ``(k, 6)``
+    ``[x_m, y_m, radius_m, vx_mps, vy_mps, growth_mps]``, from ``(k, 3)`` static circles (at
+    rest, no growth) or ``(k, 6)`` moving ones. Raises ValueError naming ``obstacles``."""
+    arr = np.asarray(circles, dtype=float)
+    if arr.size == 0:
+        return np.zeros((0, 6))
+    if arr.ndim != 2 or arr.shape[1] not in (3, 6):
+        raise ValueError(f"obstacles: must be circles (k, 3) [x, y, r] or moving circles (k, 6), got shape {arr.shape}")
+    if arr.shape[1] == 3:
+        arr = np.hstack([arr, np.zeros((len(arr), 3))])
+    return np.ascontiguousarray(arr)
 
 
 class SolveStatus(enum.IntEnum):

@@ -295,15 +295,17 @@ def max_abs_difference(a, b):
 
 @nb.njit(cache=True)
 def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows, lb, per_circle=1,
-                  separation_cos=0.5):
+                  separation_cos=0.5, dt=0.0):
     """Soft obstacle rows ``rows @ z >= lb`` of the condensed QP, linearised at ``xl``
     ``(f+1, 3)``: for each stage ``i`` and footprint circle ``m``, up to ``per_circle`` rows
     (row ``(i c + m) per_circle + j``), each against one obstacle circle: the nearest, then the
     nearest whose direction from the footprint circle is more than ``acos(separation_cos)``
     from every one already taken (beside a wall, a post just ahead is constrained too, not a
     second piece of the wall). Each row keeps the distance from the circle's centre to its
-    obstacle, to first order in ``z``, at least that obstacle's radius (``obstacles (k, 3)``,
-    radii already grown by the footprint circle and the margin). Rows whose obstacle is
+    obstacle, to first order in ``z``, at least that obstacle's radius (``obstacles (k, 6)``
+    ``[x, y, r, vx, vy, growth]``, radii already grown by the footprint circle and the margin):
+    at stage ``i`` an obstacle stands where its velocity takes it by ``t = (i + 1) dt`` and its
+    radius has grown by ``growth t`` (a static one has zeros there). Rows whose obstacle is
     ``reach_m`` or more away, or that found none, get ``lb = -1e20`` (inactive). Uses the
     workspace of :func:`condense`."""
     f = p_mat.shape[0]
@@ -320,6 +322,7 @@ def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows
     for i in range(f):
         cs = math.cos(xl[i + 1, 2])
         sn = math.sin(xl[i + 1, 2])
+        t_ahead = (i + 1) * dt
         for m in range(c):
             ox, oy = offsets[m, 0], offsets[m, 1]
             px = xl[i + 1, 0] + cs * ox - sn * oy
@@ -330,10 +333,11 @@ def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows
             for j in range(per_circle):
                 best, bx, by, bd, br = math.inf, 0.0, 0.0, 0.0, 0.0
                 for k in range(n_obs):
-                    dx = px - obstacles[k, 0]
-                    dy = py - obstacles[k, 1]
+                    dx = px - (obstacles[k, 0] + obstacles[k, 3] * t_ahead)
+                    dy = py - (obstacles[k, 1] + obstacles[k, 4] * t_ahead)
+                    radius = obstacles[k, 2] + obstacles[k, 5] * t_ahead
                     dist = math.sqrt(dx * dx + dy * dy)
-                    if dist - obstacles[k, 2] >= best:
+                    if dist - radius >= best:
                         continue
                     inv = 1.0 / max(dist, 1e-6)
                     distinct = True
@@ -342,7 +346,7 @@ def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows
                             distinct = False
                             break
                     if distinct:
-                        best, bx, by, bd, br = dist - obstacles[k, 2], dx, dy, dist, obstacles[k, 2]
+                        best, bx, by, bd, br = dist - radius, dx, dy, dist, radius
                 if best == math.inf:
                     break
                 d = max(bd, 1e-6)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ddmpc.control.base import Controller, Solution, SolveStatus
+from ddmpc.control.base import Controller, Solution, SolveStatus, as_moving_circles
 from ddmpc.control.condensing import Workspace, condense, obstacle_rows, predict
 from ddmpc.control.qp import make_qp_solver
 from ddmpc.control.riccati import solve_tracking_qp
@@ -190,7 +190,7 @@ class LinearMpc(Controller):
         n_soft = f * len(self._offsets) * config.obstacles_per_circle if config.obstacle_rows else 0
         self.qp = (make_qp_solver(solver, 2 * v, rows, n_soft)
                    if config.constrained and solver != "riccati" else None)
-        self._obstacles = np.zeros((0, 3))
+        self._obstacles = np.zeros((0, 6))
         self._soft_rows = np.zeros((n_soft, 2 * f))
         self._soft_lb = np.zeros(n_soft)
         self._z = np.zeros((f, 2))
@@ -226,10 +226,12 @@ class LinearMpc(Controller):
 
     def set_obstacles(self, circles: np.ndarray) -> None:
         """Obstacle circles ``(k, 3)`` ``[x_m, y_m, radius_m]``, radii already grown by the
-        footprint circles' radius and the margin (needs ``obstacle_rows``)."""
+        footprint circles' radius and the margin, or moving ones ``(k, 6)`` with
+        ``[vx_mps, vy_mps, growth_mps]`` after them: stage ``i`` is kept from where each will be
+        at ``(i + 1) dt`` (needs ``obstacle_rows``)."""
         if not self.config.obstacle_rows:
             raise ValueError("controller.obstacle_rows: this controller was built without obstacle rows")
-        self._obstacles = np.asarray(circles, dtype=float).reshape(-1, 3)
+        self._obstacles = as_moving_circles(circles)
 
     def _obstacle_rows(self, xl: np.ndarray):
         """Soft rows ``n' dp_{i+1} >= r - d`` linearised at the linearisation trajectory:
@@ -239,7 +241,7 @@ class LinearMpc(Controller):
         ws = self.ws
         obstacle_rows(xl, self._offsets, self._obstacles, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec,
                       OBSTACLE_REACH_M, self._soft_rows, self._soft_lb, self.config.obstacles_per_circle,
-                      OBSTACLE_SEPARATION_COS)
+                      OBSTACLE_SEPARATION_COS, self.config.dt_s)
         return self._soft_rows, self._soft_lb
 
     def _reset(self):

@@ -25,10 +25,13 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ddmpc.control.base import Controller, Solution, SolveStatus
+from ddmpc.control.base import Controller, Solution, SolveStatus, as_moving_circles
 from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.model import RobotParams
 from ddmpc.reference import RefWindow
+
+#: an unused obstacle slot: far away, at rest
+PARKED_OBSTACLE = (1e6, 1e6, 0.0, 0.0, 0.0, 0.0)
 
 __all__ = ["NmpcConfig", "NonlinearMpc", "casadi_step"]
 
@@ -115,7 +118,7 @@ class NonlinearMpc(Controller):
         self.name = "nmpc-ms" if config.shooting == "multiple" else "nmpc-ss"
         self.build_count = 0
         self._stage_weights = StageWeights.from_weights(config.weights, config.horizon)
-        self._obstacles = np.tile([1e6, 1e6, 0.0], (config.n_obstacles, 1))
+        self._obstacles = np.tile(PARKED_OBSTACLE, (config.n_obstacles, 1))
         self._build()
         self._warm: dict | None = None
 
@@ -131,7 +134,7 @@ class NonlinearMpc(Controller):
         q = ca.SX.sym("q", 3, n)
         r = ca.SX.sym("r", 2, n)
         rd = ca.SX.sym("rd", 2, n)
-        obs = ca.SX.sym("obs", 3, n_obs)
+        obs = ca.SX.sym("obs", 6, n_obs)     # [x, y, r, vx, vy, growth] each
         # parameter layout: the order of _pack()
         p = ca.vertcat(x0, ca.vec(xref), ca.vec(uref), u_prev, ca.vec(q.T), ca.vec(r.T), ca.vec(rd.T), ca.vec(obs))
 
@@ -178,12 +181,16 @@ class NonlinearMpc(Controller):
                 lbg += [-robot.max_linear_speed_mps, -robot.max_angular_speed_radps]
                 ubg += [robot.max_linear_speed_mps, robot.max_angular_speed_radps]
             xk = states[k + 1]
+            t_ahead = (k + 1) * cfg.dt_s
             for j in range(n_obs):
+                # a moving obstacle stands where its velocity takes it by then, its margin grown
+                centre = obs[:2, j] + obs[3:5, j] * t_ahead
+                radius = obs[2, j] + obs[5, j] * t_ahead
                 for ox, oy in cfg.footprint_offsets_m:
                     pos = ca.vertcat(xk[0] + ca.cos(xk[2]) * ox - ca.sin(xk[2]) * oy,
                                      xk[1] + ca.sin(xk[2]) * ox + ca.cos(xk[2]) * oy)
-                    d2 = ca.sumsqr(pos - obs[:2, j])
-                    g.append(d2 - obs[2, j] ** 2 + slack[j, k])
+                    d2 = ca.sumsqr(pos - centre)
+                    g.append(d2 - radius ** 2 + slack[j, k])
                     lbg.append(0.0)
                     ubg.append(ca.inf)
                 cost += cfg.obstacle_penalty * slack[j, k]
@@ -233,11 +240,13 @@ class NonlinearMpc(Controller):
 
     def set_obstacles(self, circles: np.ndarray) -> None:
         """Obstacle circles ``(k, 3)`` of ``[x_m, y_m, radius_m]``, the radius already grown by the
-        footprint circles' radius and the safety margin; at most ``n_obstacles`` are used (pass
-        the nearest first), the rest are parked far away. Takes effect at the next step."""
-        circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+        footprint circles' radius and the safety margin, or moving ones ``(k, 6)`` with
+        ``[vx_mps, vy_mps, growth_mps]`` (stage ``k`` is kept from where each will be then); at
+        most ``n_obstacles`` are used (pass the nearest first), the rest are parked far away.
+        Takes effect at the next step."""
+        circles = as_moving_circles(circles)
         n = self.config.n_obstacles
-        self._obstacles = np.tile([1e6, 1e6, 0.0], (n, 1))
+        self._obstacles = np.tile(PARKED_OBSTACLE, (n, 1))
         self._obstacles[: min(n, len(circles))] = circles[:n]
 
     def _pack(self, state: np.ndarray, ref: RefWindow) -> np.ndarray:

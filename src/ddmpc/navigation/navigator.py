@@ -137,7 +137,8 @@ class Navigator:
         self.selector = None
         if cfg.obstacle_avoidance and hasattr(self.controller, "set_obstacles"):
             limit = cfg.n_obstacles if cfg.controller == "nmpc-ms" else None
-            self.selector = ObstacleSelector(np.zeros((0, 3)), self.footprint, cfg.safety_margin_m, self.reach_m, limit)
+            self.selector = ObstacleSelector(np.zeros((0, 3)), self.footprint, cfg.safety_margin_m, self.reach_m, limit,
+                                            horizon_s=cfg.horizon * cfg.dt_s)
         self.known: OccupancyGrid | None = None      # the map taken as the truth (sensing 'none')
         self.prior: OccupancyGrid | None = None
         self.perceiver: Perceiver | None = None

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ddmpc.model import RobotParams
-from ddmpc.perception import LASER_PRESETS, LaserConfig, LogOddsMap
+from ddmpc.perception import LASER_PRESETS, LaserConfig, LogOddsMap, MoverTracker, TrackerConfig
 
 __all__ = ["SENSING_MODES", "MAX_ADDED_OBSTACLES", "SensingConfig", "Perceiver", "added_obstacles"]
 
@@ -76,6 +76,10 @@ class SensingConfig:
     map_margin_m : without a prior map the robot's map is the box round the poses and goals it
         has been given, this much wider on every side (it grows as they do); with a prior map,
         the prior's extent.
+    tracking : track what moves from the scans (:class:`~ddmpc.perception.MoverTracker`): movers
+        stay out of the static map and go to the MPC as predicted circles. Off, every return is
+        static (the ablation; today's behaviour in a static world).
+    tracker : the tracker's settings.
     """
 
     mode: str = "none"
@@ -88,6 +92,8 @@ class SensingConfig:
     map_resolution_m: float = 0.05
     return_radius_m: float = 0.01
     map_margin_m: float = 4.0
+    tracking: bool = False
+    tracker: TrackerConfig = dataclasses.field(default_factory=TrackerConfig)
 
     def __post_init__(self) -> None:
         if self.mode not in SENSING_MODES:
@@ -164,6 +170,8 @@ class Perceiver:
         self._keep_every = 1
         self._last_replan_t = -math.inf
         self._blocked_pending = False
+        #: what moves, tracked from the scans (None without ``cfg.tracking``)
+        self.tracker = MoverTracker(cfg.tracker) if cfg.tracking else None
 
     def observe(self, scan, measured_pose, cast_time_s: float = 0.0) -> int:
         """Fold ``scan`` in, placed at ``measured_pose`` (where the robot thinks it is);
@@ -172,7 +180,9 @@ class Perceiver:
         scan.pose = np.asarray(measured_pose, dtype=float).copy()
         self.last_scan = scan
         t0 = time.perf_counter()
-        flipped = self.live.update(scan)
+        # the movers' returns stay out of the static map (their free space still counts)
+        keep_out = self.tracker.update(scan, self.live) if self.tracker is not None else None
+        flipped = self.live.update(scan, keep_out)
         self.map_times_s.append(time.perf_counter() - t0)
         self.scan_times_s.append(cast_time_s)
         self.scan_count += 1
@@ -209,6 +219,8 @@ class Perceiver:
         sensed = self.live.obstacle_points(xy, self.reach_m, prior_cells=not len(self.prior_circles),
                                            point_radius_m=self.cfg.return_radius_m)
         self.selector.circles = np.vstack([self.prior_circles, sensed]) if len(self.prior_circles) else sensed
+        if self.tracker is not None:
+            self.selector.set_movers(self.tracker.obstacles(), self.tracker.time_s)
 
     def route_blocked(self, tracking, xy) -> bool:
         """Does the rest of ``tracking``'s route (up to ``check_ahead_m``) come within the

@@ -42,24 +42,45 @@ class AdaptiveWeights:
 
 
 class ObstacleSelector:
-    """Pass the obstacle circles within reach of the horizon to the controller, nearest first."""
+    """Pass the obstacle circles within reach of the horizon to the controller, nearest first:
+    the static ``circles`` ``(k, 3)`` and the tracked movers (:meth:`set_movers`), predicted to
+    the tick's time; the controller gets rows ``[x, y, r, vx, vy, growth]`` (``(k, 6)``; static
+    ones at rest), radii grown by the footprint and the margin."""
 
-    def __init__(self, circles: np.ndarray, fp: Footprint, margin_m: float, reach_m: float, limit: int | None):
+    def __init__(self, circles: np.ndarray, fp: Footprint, margin_m: float, reach_m: float, limit: int | None,
+                 horizon_s: float = 0.0):
         self.circles = np.asarray(circles, dtype=float).reshape(-1, 3)
         self.grow = fp.radius_m + margin_m
         self.reach = reach_m
         self.limit = limit
+        self.horizon_s = horizon_s
+        self.movers = np.zeros((0, 6))
+        self.movers_time_s = 0.0
+
+    def set_movers(self, rows: np.ndarray, time_s: float) -> None:
+        """Moving circles ``(k, 6)`` ``[x, y, r, vx, vy, growth_mps]`` as estimated at ``time_s``."""
+        self.movers = np.asarray(rows, dtype=float).reshape(-1, 6)
+        self.movers_time_s = float(time_s)
 
     def __call__(self, t_s, obs, window, controller) -> None:
-        if not len(self.circles):
+        if not len(self.circles) and not len(self.movers):
+            controller.set_obstacles(np.zeros((0, 6)))
             return
-        d = np.hypot(self.circles[:, 0] - obs[0], self.circles[:, 1] - obs[1]) - self.circles[:, 2]
-        near = np.flatnonzero(d < self.reach)          # sort only what is within reach
-        order = near[np.argsort(d[near], kind="stable")]
+        rows = np.zeros((len(self.circles) + len(self.movers), 6))
+        rows[: len(self.circles), :3] = self.circles
+        if len(self.movers):
+            m = self.movers.copy()
+            ahead = max(0.0, t_s - self.movers_time_s)     # from the scan's time to the tick's
+            m[:, :2] += m[:, 3:5] * ahead
+            m[:, 2] += m[:, 5] * ahead
+            rows[len(self.circles):] = m
+        d = np.hypot(rows[:, 0] - obs[0], rows[:, 1] - obs[1]) - rows[:, 2]
+        # a mover within reach at some time of the horizon counts now
+        d_soon = d - np.hypot(rows[:, 3], rows[:, 4]) * self.horizon_s
+        near = np.flatnonzero(d_soon < self.reach)     # sort only what is within reach
+        order = near[np.argsort(d_soon[near], kind="stable")]
         if self.limit is not None:
             order = order[: self.limit]
-        chosen = self.circles[order].copy()
+        chosen = rows[order]
         chosen[:, 2] += self.grow
         controller.set_obstacles(chosen)
-
-

@@ -42,6 +42,7 @@ class NavResult:
     #: and ``("tick", stamp_s, pose)`` events (the goal is the run's); the ticks' commands are
     #: ``run.commands``, what the navigator computed, whenever its latency let them act (``run.applied``)
     inputs: list | None = None
+    movers: object = None                         #: what moved in the true world (a Movers), if anything
 
 
 class SimulatedRobot:
@@ -58,6 +59,9 @@ class SimulatedRobot:
         self.every = max(1, int(round(1.0 / (laser.rate_hz * dt_s)))) if laser is not None else 0
         self.rng = np.random.default_rng(seed)
         self.inputs: list | None = [] if record_inputs else None
+        #: the tracker's errors against the true movers, per confirmed mover track and scan:
+        #: ``(position_m, velocity_mps)`` (the simulator knows the truth; the robot never sees it)
+        self.track_errors: list[tuple[float, float]] = []
         self.loop = None
         self._k = 0
         #: the part of the last tick's computation that is not on the robot's control path (s): the
@@ -90,9 +94,23 @@ class SimulatedRobot:
         cast_s = time.perf_counter() - t0
         self.simulation_time_s += cast_s
         self.navigator.observe_scan(scan, measured_pose, t_s, cast_time_s=cast_s)
+        if self.world.moving and self.navigator.perceiver is not None and self.navigator.perceiver.tracker is not None:
+            self._score_tracks(t_s)
         if self.inputs is not None:
             self.inputs.append(("scan", t_s, np.array(measured_pose, dtype=float), scan))
         return scan
+
+    def _score_tracks(self, t_s: float) -> None:
+        """Each confirmed mover track against the nearest true mover (within 1.5 m: else it is a
+        false track, counted apart)."""
+        truth = self.world.movers.state_at(t_s)
+        for tr in self.navigator.perceiver.tracker.movers():
+            d = np.hypot(truth[:, 0] - tr.x[0], truth[:, 1] - tr.x[1])
+            j = int(np.argmin(d))
+            if d[j] < 1.5:
+                self.track_errors.append((float(d[j]), float(np.hypot(*(truth[j, 3:5] - tr.x[2:])))))
+            else:
+                self.track_errors.append((math.nan, math.nan))
 
     def compute_velocity_commands(self, pose, velocity, stamp_s: float):
         k = self._k
@@ -111,7 +129,7 @@ class SimulatedRobot:
 
 def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: NavConfig, seed: int = 0,
              optimal_path_m: float | None = None, prior: OccupancyGrid | None = None, extra_obstacles=None,
-             observer=None, record_inputs: bool = False) -> NavResult:
+             observer=None, record_inputs: bool = False, movers=None) -> NavResult:
     """Plan and drive from ``start_pose`` ``(3,)`` to ``goal_xy`` ``(2,)`` on the plant of
     ``cfg.plant``; returns the run, the plan and the navigation metrics (``barn_score`` when
     ``optimal_path_m`` is given).
@@ -120,6 +138,9 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     shows. With ``cfg.sensing`` off the navigator knows ``grid`` (not the extras); with the
     laser it knows only ``prior`` (default: nothing) and what the laser shows; the laser is
     the robot's own unless ``cfg.sensing`` names another (:meth:`SensingConfig.laser_for`).
+    ``movers`` (a :class:`~ddmpc.planning.Movers`): what moves in the true world; the laser
+    sees them where they are at each scan, and a collision is checked at every substep
+    against where they are then (the kinematic plant only).
     ``observer``: an object with ``start(context)`` (called before the run with the plan, the
     perceiver, the added obstacles, the footprint and the loop) and ``step(t_s, info)`` (after
     each step): a live view. ``record_inputs``: keep what the navigator was fed each tick
@@ -129,12 +150,15 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     extra = np.zeros((0, 3)) if extra_obstacles is None else np.asarray(extra_obstacles, dtype=float).reshape(-1, 3)
     sensing = cfg.sensing.enabled
     physics = cfg.plant.model == "mujoco"
+    moving = movers is not None and len(movers) > 0
+    if moving and physics:
+        raise ValueError("movers: the mujoco plant does not simulate moving obstacles yet; use the kinematic plant")
     # the laser it senses with: its own unless another was chosen (raises on a mismatch not chosen)
     cfg = dataclasses.replace(cfg, sensing=cfg.sensing.for_robot(robot))
     t_plan = time.perf_counter()
     nav = Navigator(robot, cfg, prior=prior if sensing else grid)
     fp = nav.footprint
-    world = LaserWorld.from_grid(grid, extra)
+    world = LaserWorld.from_grid(grid, extra, movers if moving else None)
     robot_side = SimulatedRobot(nav, world, cfg.sensing.laser if sensing else None, cfg.dt_s, seed, record_inputs)
     if sensing:
         robot_side.look(0.0, start_pose, start_pose)        # look before planning
@@ -144,6 +168,11 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     def collided(states) -> bool:
         if physics:      # in physics a collision is a contact of the body with an obstacle
             return loop.plant.pop_contacts() > 0
+        if moving:       # each substep against where the movers are then (the step's substeps span one period)
+            t_end, n = loop.steps_done * cfg.dt_s, len(states)
+            if any(fp.clearance_to_circles(s, movers.circles_at(t_end - cfg.dt_s * (n - 1 - i) / n)) < 0.0
+                   for i, s in enumerate(states)):
+                return True
         return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
 
     fp.clearance(start_pose, grid)     # loads the compiled check now, not in the first tick
@@ -156,10 +185,31 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
         observer.start({"plan": plan, "perceiver": nav.perceiver, "extra_obstacles": extra, "footprint": fp,
                         "loop": loop})
     run = loop.run(seed=seed, on_step=observer.step if observer is not None else None)
-    metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra)
+    metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra, movers if moving else None)
     metrics["added_obstacles"] = int(len(extra))
+    if moving:
+        metrics["movers"] = _mover_metrics(nav, robot_side, movers)
     metrics.update(_stack_metrics(nav, cfg, prior is not None), plan_time_ms=plan_time * 1e3, **_sim_metrics(run, loop, nav))
-    return NavResult(run, plan, metrics, nav.controller, list(nav.plans), nav.perceiver, extra, nav, robot_side.inputs)
+    return NavResult(run, plan, metrics, nav.controller, list(nav.plans), nav.perceiver, extra, nav, robot_side.inputs,
+                     movers if moving else None)
+
+
+def _mover_metrics(nav: Navigator, robot_side: SimulatedRobot, movers) -> dict:
+    """What moved, and how well the robot tracked it: the tracker's errors against the truth
+    (median and p95 over confirmed mover tracks and scans), its false tracks, its cost."""
+    m = {"count": len(movers), "mean_speed_mps": movers.mean_speed_mps()}
+    tracker = nav.perceiver.tracker if nav.perceiver is not None else None
+    m["tracking"] = tracker is not None
+    if tracker is None:
+        return m
+    err = np.array(robot_side.track_errors, dtype=float).reshape(-1, 2)
+    matched = err[np.isfinite(err[:, 0])]
+    pct = lambda a, q: float(np.percentile(a, q)) if len(a) else None  # noqa: E731
+    m.update(tracks_born=tracker.born, mover_track_samples=int(len(err)), false_track_samples=int(len(err) - len(matched)),
+             position_error_m={"median": pct(matched[:, 0], 50), "p95": pct(matched[:, 0], 95)},
+             velocity_error_mps={"median": pct(matched[:, 1], 50), "p95": pct(matched[:, 1], 95)},
+             tracker_time_ms=summary_stats_ms(np.array(tracker.update_times_s)))
+    return m
 
 
 def _laser_mount_m(robot: RobotParams, cfg: NavConfig) -> tuple[float, float]:
@@ -215,9 +265,9 @@ def _stack_metrics(nav: Navigator, cfg: NavConfig, prior_map: bool) -> dict:
 
 
 def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprint, cfg: NavConfig,
-                optimal_path_m: float | None = None, extra_obstacles=None) -> dict:
+                optimal_path_m: float | None = None, extra_obstacles=None, movers=None) -> dict:
     """The navigation metrics of a run (keys carry units); clearance is to the true world,
-    ``grid`` and the ``extra_obstacles`` circles."""
+    ``grid``, the ``extra_obstacles`` circles and the ``movers`` where they were then."""
     xy = run.states[:, :2]
     steps = run.steps
     duration = steps * run.dt_s
@@ -226,6 +276,9 @@ def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprin
     driven = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
     extra = np.zeros((0, 3)) if extra_obstacles is None else extra_obstacles
     clear = np.array([min(fp.clearance(s, grid), fp.clearance_to_circles(s, extra)) for s in run.states])
+    if movers is not None:          # state k is the pose at k dt
+        clear = np.minimum(clear, [fp.clearance_to_circles(s, movers.circles_at(k * run.dt_s))
+                                   for k, s in enumerate(run.states)])
     twist = wheels_to_twist(run.commands, run.robot.wheel_base_m)
     cte = cross_track_errors_m(xy[1:], plan.vertices)          # to the planned grid path
     ref_err = cross_track_errors_m(xy[1:], plan.path.xy_m)     # to the (possibly rounded) reference

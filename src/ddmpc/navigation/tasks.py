@@ -19,7 +19,7 @@ from ddmpc.planning import BarnWorld, load_barn, random_grid
 from ddmpc.sim.latency import LatencyConfig
 from ddmpc.sim.plant import PlantConfig
 
-__all__ = ["TASKS", "BARN_DT_S", "barn_config", "barn_world_row", "default_barn_file", "flat_metrics",
+__all__ = ["TASKS", "BARN_DT_S", "barn_config", "dynabarn_config", "dynabarn_world_row", "default_dynabarn_file", "barn_world_row", "default_barn_file", "flat_metrics",
            "task_config", "sood_config", "sood_worlds", "SOOD_START", "SOOD_GOAL", "BarnRun", "barn_run"]
 
 TASKS = ("default", "barn", "sood")
@@ -131,16 +131,55 @@ def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sen
     return flat_metrics(m)
 
 
-def flat_metrics(m: dict) -> dict:
+def flat_metrics(m: dict, prefix: str = "") -> dict:
     """A metrics dict with nested statistics flattened (``step_time_ms`` -> ``step_time_ms_median``
-    ...) and lists joined, so that it is one row of a table."""
+    ..., at any depth) and lists joined, so that it is one row of a table."""
     row = {}
     for key, value in m.items():
         if isinstance(value, dict):
-            for stat, v in value.items():
-                row[f"{key}_{stat}"] = v
+            row.update(flat_metrics(value, f"{prefix}{key}_"))
         elif isinstance(value, (list, tuple)):
-            row[key] = ",".join(map(str, value))
+            row[prefix + key] = ",".join(map(str, value))
         else:
-            row[key] = value
+            row[prefix + key] = value
     return row
+
+
+def default_dynabarn_file() -> Path | None:
+    """``../shared/datasets/dynabarn/dynabarn_dev.json`` next to the project, if present."""
+    here = Path(__file__).resolve()
+    for root in [Path.cwd(), *here.parents]:
+        candidate = root.parent / "shared" / "datasets" / "dynabarn" / "dynabarn_dev.json"
+        if candidate.exists():
+            return candidate
+    return None
+
+
+#: DynaBARN's horizon (steps of BARN_DT_S): 1.5 s, to see a crossing mover coming; BARN's 1 s
+#: saw a 1.7 m/s cylinder only 1.7 m ahead
+DYNABARN_HORIZON = 30
+
+
+def dynabarn_config(tracking: bool = True, controller: str = "nmpc-rti", plant: str = "kinematic",
+                    **overrides) -> NavConfig:
+    """The DynaBARN set-up: BARN's (the Jackal, its laser, no map, 1 m arrival, 100 s) with the
+    movers tracked (``tracking``; off: every return static, the ablation) and a longer horizon."""
+    sensing = SensingConfig(mode="lidar", tracking=tracking)
+    return barn_config(sensing, plant, controller, **{"horizon": DYNABARN_HORIZON, **overrides})
+
+
+def dynabarn_world_row(dynabarn_file: str, world: int, controller: str = "nmpc-rti", tracking: bool = True,
+                       seed: int = 0, latency: str = "measured", latency_s: float = 0.0) -> dict:
+    """One DynaBARN world as the challenge runs it (goal only, the laser, 1 m arrival, 100 s,
+    any contact a collision, scored against 20 m): a flat row of the navigation metrics, with
+    ``level`` (easy, medium, hard) and the tracker's errors; a job of the batch engine."""
+    from ddmpc.navigation.simulate import navigate
+    from ddmpc.planning.movers import DYNABARN_PATH_M, dynabarn_level, load_dynabarn
+
+    w = load_dynabarn(dynabarn_file, int(world))
+    robot = preset("jackal")
+    cfg = dynabarn_config(tracking, controller, goal_tolerance_m=w.goal_tolerance_m, time_limit_s=w.time_limit_s,
+                          latency=LatencyConfig(latency, latency_s))
+    m = navigate(w.grid, w.start_pose, w.goal_xy, robot, cfg, seed=seed, optimal_path_m=DYNABARN_PATH_M,
+                 movers=w.movers).metrics
+    return {"level": dynabarn_level(int(world)), **flat_metrics(m)}

@@ -13,7 +13,8 @@ from ddmpc.perception.laser import (
                                     planar_ranges,
 )
 from ddmpc.perception.occupancy import LogOddsConfig, LogOddsMap
+from ddmpc.perception.tracking import MoverTracker, Track, TrackerConfig, cluster_returns
 
 __all__ = ["LASER_PRESETS", "LaserConfig", "LaserWorld", "Scan", "cast_scan", "laser_from_options",
            "measured_ranges", "planar_ranges",
-           "LogOddsConfig", "LogOddsMap"]
+           "LogOddsConfig", "LogOddsMap", "MoverTracker", "Track", "TrackerConfig", "cluster_returns"]

@@ -114,22 +114,36 @@ def laser_from_options(preset: str, range_m: float | None = None, beams: int | N
 class LaserWorld:
     """What a laser can hit: ``circles`` ``(k, 3)`` ``[x, y, r]`` (m), and optionally the
     occupied cells of a grid (``occupied`` ``(nx, ny)``, ``origin_m``, ``cell_size_m``) and a
-    rectangular border ``extent_m`` ``(x0, x1, y0, y1)``."""
+    rectangular border ``extent_m`` ``(x0, x1, y0, y1)``; ``movers``: cylinders that move (an
+    object with ``circles_at(t_s) -> (n, 3)``, a :class:`~ddmpc.planning.Movers`), cast where
+    they are at the scan's time (:meth:`at`)."""
 
     circles: np.ndarray
     occupied: np.ndarray | None = None
     origin_m: np.ndarray = field(default_factory=lambda: np.zeros(2))
     cell_size_m: float = 1.0
     extent_m: tuple[float, float, float, float] | None = None
+    movers: object = None
+
+    @property
+    def moving(self) -> bool:
+        return self.movers is not None and len(self.movers) > 0
+
+    def at(self, t_s: float) -> LaserWorld:
+        """The world as it stands at ``t_s``: the movers as circles where they are then."""
+        if not self.moving:
+            return self
+        return LaserWorld(np.vstack([self.circles, self.movers.circles_at(t_s)]), self.occupied, self.origin_m,
+                          self.cell_size_m, self.extent_m)
 
     @classmethod
-    def from_grid(cls, grid, extra_circles=None) -> LaserWorld:
+    def from_grid(cls, grid, extra_circles=None, movers=None) -> LaserWorld:
         """The world of an :class:`~ddmpc.planning.OccupancyGrid` (its exact circles when it has
-        them, else its cells; its border) plus ``extra_circles`` ``(k, 3)``."""
+        them, else its cells; its border) plus ``extra_circles`` ``(k, 3)`` and ``movers``."""
         extra = np.zeros((0, 3)) if extra_circles is None else np.asarray(extra_circles, dtype=float).reshape(-1, 3)
         if grid.circles is not None:
-            return cls(np.vstack([grid.circles, extra]), None, grid.origin_m, grid.cell_size_m, grid.extent_m)
-        return cls(extra, grid.occupied, grid.origin_m, grid.cell_size_m, grid.extent_m)
+            return cls(np.vstack([grid.circles, extra]), None, grid.origin_m, grid.cell_size_m, grid.extent_m, movers)
+        return cls(extra, grid.occupied, grid.origin_m, grid.cell_size_m, grid.extent_m, movers)
 
 
 @dataclass
@@ -166,9 +180,10 @@ class Scan:
 
 def cast_scan(world: LaserWorld, pose, laser: LaserConfig, time_s: float = 0.0,
               rng: np.random.Generator | None = None) -> Scan:
-    """Cast ``laser`` from robot ``pose`` ``(3,)`` into ``world``; noise and dropouts are drawn
-    from ``rng`` (none without one: the exact ranges)."""
+    """Cast ``laser`` from robot ``pose`` ``(3,)`` into ``world`` as it stands at ``time_s``;
+    noise and dropouts are drawn from ``rng`` (none without one: the exact ranges)."""
     pose = np.asarray(pose, dtype=float)
+    world = world.at(time_s)
     c, s = math.cos(pose[2]), math.sin(pose[2])
     mx, my = laser.mount_m
     ranges = planar_ranges(world, (pose[0] + c * mx - s * my, pose[1] + s * mx + c * my), float(pose[2]), laser)

@@ -101,19 +101,31 @@ class LogOddsMap:
         """``(nx, ny)`` bool: cells a scan has touched or the prior described."""
         return self.log_odds != 0.0
 
-    def update(self, scan: Scan) -> int:
+    def update(self, scan: Scan, free_only: np.ndarray | None = None) -> int:
         """Fold one scan in; returns how many cells became obstacles for the first time (a cell
         at an obstacle's edge, hit by one beam and crossed by the next, may flip back and forth:
-        that is not news)."""
+        that is not news). ``free_only`` ``(beams,)`` bool: beams whose return is not to be
+        mapped (a mover's): the cells they cross are still free, up to a cell short of the return."""
         o = scan.origin()
+        if free_only is None:
+            free_only = np.zeros(len(scan.ranges_m), dtype=np.bool_)
         flipped = _integrate(self.log_odds, self.hit_sum, self.hit_count, self.ever_occupied,
                              (o[0] - self.origin_m[0]) / self.cell_size_m, (o[1] - self.origin_m[1]) / self.cell_size_m,
-                             scan.pose[2], scan.angles_rad, scan.ranges_m,
+                             scan.pose[2], scan.angles_rad, scan.ranges_m, free_only,
                              min(self.free_range_m, scan.laser.range_max_m) / self.cell_size_m, self.origin_m[0],
                              self.origin_m[1], self.cell_size_m, self.cfg.hit, self.cfg.miss, self.cfg.min_log_odds,
                              self.cfg.max_log_odds, self._threshold)
         self.scans += 1
         return int(flipped)
+
+    def firmly_occupied(self, xy: np.ndarray) -> np.ndarray:
+        """``(m,)`` bool: do the points ``(m, 2)`` lie in cells held as obstacles for several
+        scans (within one hit of the clamp)? Outside the map: no."""
+        ij = np.floor((np.asarray(xy, dtype=float) - self.origin_m) / self.cell_size_m).astype(np.int64)
+        inside = (ij[:, 0] >= 0) & (ij[:, 1] >= 0) & (ij[:, 0] < self.log_odds.shape[0]) & (ij[:, 1] < self.log_odds.shape[1])
+        out = np.zeros(len(ij), dtype=bool)
+        out[inside] = self.log_odds[ij[inside, 0], ij[inside, 1]] >= self.cfg.max_log_odds - self.cfg.hit
+        return out
 
     def planning_grid(self) -> OccupancyGrid:
         """The map as the planner sees it: believed obstacles, unknown as free."""
@@ -204,20 +216,23 @@ def _blocks(lo, threshold, pts, clearance, gx, gy, cell):
 
 
 @nb.njit(cache=True)
-def _integrate(lo, hit_sum, hit_count, ever, px, py, heading, angles, ranges, free_cells, gx, gy, cell,
+def _integrate(lo, hit_sum, hit_count, ever, px, py, heading, angles, ranges, free_only, free_cells, gx, gy, cell,
                l_hit, l_miss, l_min, l_max, threshold):
     """Trace each beam from the laser at grid coordinates ``(px, py)`` (in cells) through the
     cells it crosses (Amanatides-Woo); the crossed cells get ``l_miss``, the end cell ``l_hit``
-    and the return's world position. Returns how many cells a hit took over ``threshold`` for
-    the first time (``ever`` marks them)."""
+    and the return's world position (not for a ``free_only`` beam, which stops a cell short).
+    Returns how many cells a hit took over ``threshold`` for the first time (``ever`` marks them)."""
     nx, ny = lo.shape
     flipped = 0
     for k in range(angles.shape[0]):
         r = ranges[k]
         if math.isnan(r):
             continue
-        hit = math.isfinite(r)
-        length = r / cell if hit else free_cells
+        hit = math.isfinite(r) and not free_only[k]
+        if math.isfinite(r) and free_only[k]:
+            length = max(0.0, r / cell - 1.0)
+        else:
+            length = r / cell if hit else free_cells
         a = heading + angles[k]
         dx, dy = math.cos(a), math.sin(a)
         i, j, step_i, step_j, t_max_i, t_max_j, t_di, t_dj = dda_start(px, py, dx, dy)

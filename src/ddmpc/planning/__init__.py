@@ -14,6 +14,7 @@ from ddmpc.planning.grid import (
                                  square_distances,
 )
 from ddmpc.planning.mapfile import load_map
+from ddmpc.planning.movers import Movers, dynabarn_level, load_dynabarn, parse_mover
 from ddmpc.planning.search import PlanningError, astar, line_of_sight, shortcut
 from ddmpc.planning.waypoints import (
                                  corners,
@@ -26,5 +27,5 @@ from ddmpc.planning.waypoints import (
 )
 
 __all__ = ["MAX_MAP_CELLS", "OccupancyGrid", "cell_circles", "square_distances", "BarnWorld", "MapError", "from_array", "from_ascii", "from_png", "load_barn",
-           "load_map", "random_grid", "PlanningError", "astar", "line_of_sight", "shortcut", "corners",
+           "load_map", "random_grid", "Movers", "dynabarn_level", "load_dynabarn", "parse_mover", "PlanningError", "astar", "line_of_sight", "shortcut", "corners",
            "polyline_path", "rounded_path", "speed_profile", "turn_angles", "uniform_resolution", "variable_resolution"]

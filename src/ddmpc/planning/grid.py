@@ -275,6 +275,8 @@ class BarnWorld:
     goal_tolerance_m: float
     time_limit_s: float
     index: int
+    #: what moves in it (a :class:`~ddmpc.planning.movers.Movers`; DynaBARN's), None when nothing does
+    movers: object = None
 
 
 #: the most cells a map may have (a 4000 x 4000 grid; BARN worlds at 5 cm have about 14 000)

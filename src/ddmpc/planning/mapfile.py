@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ddmpc.planning.grid import MAX_MAP_CELLS, MapError, OccupancyGrid, from_array, from_ascii, from_png, load_barn
+from ddmpc.planning.movers import is_dynabarn_file, load_dynabarn
 
 __all__ = ["load_map", "load_map_yaml", "save_map_yaml", "MAP_MODES"]
 
@@ -121,7 +122,7 @@ def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_o
              option: str = "map"):
     """Load ``path`` by its extension: ``.txt``/``.map`` ASCII, ``.png`` image, ``.npy`` array,
     ``.yaml``/``.yml`` ROS map_server map (its own resolution; ``unknown_occupied`` says what
-    its unknown cells are), ``.json`` BARN file (needs ``world``; returns a :class:`BarnWorld`).
+    its unknown cells are), ``.json`` BARN or DynaBARN file (needs ``world``; returns a :class:`BarnWorld`).
     Errors name ``option`` (what gave the file: ``map``, or a front end's own option or
     parameter) and the file's fields and ``world`` under its name: ``map.image``, ``map.world``
     for ``map``, ``prior-map.image`` for ``--prior-map``."""
@@ -131,6 +132,8 @@ def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_o
     suffix = p.suffix.lower()
     try:
         if suffix == ".json":
+            if is_dynabarn_file(p):
+                return load_dynabarn(p, 300 if world is None else world)
             return load_barn(p, 0 if world is None else world)
         if suffix in (".yaml", ".yml"):
             return load_map_yaml(p, unknown_occupied)

@@ -146,6 +146,11 @@ class ClosedLoop:
         self._k = -1
 
     @property
+    def steps_done(self) -> int:
+        """The control periods run so far: the simulated clock is ``steps_done * dt_s``."""
+        return max(self._k, 0)
+
+    @property
     def tracking(self) -> TrackingMode | None:
         """What is followed now (a policy's current route, None while it is idle)."""
         if self.policy is not None:

@@ -24,6 +24,9 @@ def add_parser(sub) -> None:
     bench.add_argument("--worlds", type=_worlds, metavar="LIST",
                        help="nav: only these BARN worlds (and no Sood ablation), a comma list of indices and ranges "
                             "(0-29,40); default all 150")
+    bench.add_argument("--suite", dest="nav_suite", default="barn", choices=["barn", "dynabarn"],
+                       help="nav: barn (the Sood ablation and the static BARN worlds, default) or dynabarn (the "
+                            "DynaBARN worlds with moving cylinders, tracking and prediction on and off)")
     _latency_options(bench, "measured")
 
 
@@ -53,8 +56,11 @@ def run(args) -> int:
         raise ConfigError("--workers: only the nav suite runs on the batch engine")
     if args.plant != "kinematic" and args.suite != "nav":
         raise ConfigError("--plant: only the nav suite has a physics variant")
-    if args.suite != "nav" and (args.worlds is not None or args.latency != "measured" or args.latency_s is not None):
-        raise ConfigError("--worlds, --latency: only the nav suite has them")
+    if args.suite != "nav" and (args.worlds is not None or args.latency != "measured" or args.latency_s is not None
+                                or args.nav_suite != "barn"):
+        raise ConfigError("--worlds, --latency, --suite: only the nav suite has them")
+    if args.nav_suite == "dynabarn" and (args.sensing != "none" or args.plant != "kinematic"):
+        raise ConfigError("--suite: dynabarn always runs the laser on the kinematic plant (no --sensing, --plant)")
     latency = _latency_config(args)
     if args.plant == "mujoco":
         import importlib.util
@@ -62,7 +68,7 @@ def run(args) -> int:
         if importlib.util.find_spec("mujoco") is None:
             raise ConfigError("--plant: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
     results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant,
-                        latency=latency, worlds=args.worlds)
+                        latency=latency, worlds=args.worlds, nav_suite=args.nav_suite)
     if args.json:
         _write(args.json, json.dumps(_json_ready(results), indent=2))
     return 0

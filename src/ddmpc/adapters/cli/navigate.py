@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 from ddmpc.adapters.cli.options import (
@@ -25,9 +26,9 @@ from ddmpc.model import PRESETS
 
 
 def add_parser(sub) -> None:
-    nav = sub.add_parser("navigate", help="plan and drive through a map (ASCII, PNG, .npy or BARN JSON)")
+    nav = sub.add_parser("navigate", help="plan and drive through a map (ASCII, PNG, .npy, BARN or DynaBARN JSON)")
     nav.add_argument("--map", required=True, metavar="FILE", help="map file")
-    nav.add_argument("--world", type=_seed, help="world index of a BARN-format file")
+    nav.add_argument("--world", type=_seed, help="world index of a BARN-format or DynaBARN file")
     nav.add_argument("--cell-size", type=_float_in(0.01, 100.0), default=1.0, metavar="M",
                      help="cell size of ASCII/PNG/.npy maps (m, default 1)")
     nav.add_argument("--start", type=_floats(3), metavar="X,Y,THETA", help="start pose (default: the map's)")
@@ -49,6 +50,11 @@ def add_parser(sub) -> None:
                      "(any --map format; default none, the world is unknown and planned as free)")
     nav.add_argument("--add-obstacle", type=_floats(3), action="append", default=[], metavar="X,Y,R",
                      help="a cylinder in the true world only (no map shows it); repeatable")
+    nav.add_argument("--add-mover", type=_floats(5), action="append", default=[], metavar="X,Y,VX,VY,R",
+                     help="a cylinder moving at constant velocity in the true world (m, m/s, m); repeatable")
+    nav.add_argument("--tracking", action=argparse.BooleanOptionalAction, default=None,
+                     help="with --sensing lidar: track what moves from the scans and predict it in the MPC "
+                          "(default: on in a world with movers, off in a static one; --no-tracking: the ablation)")
     nav.add_argument("--no-replan", action="store_true", help="with --sensing lidar: never re-plan (ablation)")
     nav.add_argument("--plant", default="kinematic", choices=["kinematic", "mujoco"],
                      help="simulated robot: kinematic, or MuJoCo physics (the Jackal skid-steers; obstacles are solid)")
@@ -75,7 +81,7 @@ def run(args) -> int:
 
     from ddmpc.model import preset
     from ddmpc.navigation import navigate, parse_hacks
-    from ddmpc.navigation.tasks import task_config
+    from ddmpc.navigation.tasks import DYNABARN_HORIZON, task_config
     from ddmpc.planning import BarnWorld, MapError, PlanningError, load_map
     from ddmpc.sim import PlantConfig
 
@@ -104,6 +110,11 @@ def run(args) -> int:
     else:
         raise ConfigError("--goal: required, the map marks no goal cell 'G'")
     sensing, prior, extra = _sensing_options(args, robot, grid, start, goal)
+    movers = _movers(args, loaded.movers if barn else None)
+    tracking = args.tracking if args.tracking is not None else (movers is not None and sensing.enabled)
+    if tracking and not sensing.enabled:
+        raise ConfigError("--tracking: needs the laser (--sensing lidar)")
+    sensing = dataclasses.replace(sensing, tracking=tracking)
     if args.dt is not None and args.dt > 1.0:
         raise ConfigError(f"--dt: must be in (0, 1] s for navigation, got {args.dt:g}")
     if args.time_limit is not None and not 0.5 <= args.time_limit <= 1e5:
@@ -115,6 +126,8 @@ def run(args) -> int:
         fields["dt_s"] = args.dt
     if args.horizon is not None:        # else the task's (NavConfig's) default, not a second copy of it
         fields["horizon"] = args.horizon
+    elif barn and loaded.movers is not None:
+        fields["horizon"] = DYNABARN_HORIZON         # DynaBARN's: to see a crossing mover coming
     if barn:
         fields.update(goal_tolerance_m=loaded.goal_tolerance_m, time_limit_s=loaded.time_limit_s)
     if args.time_limit:
@@ -129,7 +142,8 @@ def run(args) -> int:
     observers = [o for o in (live, render) if o is not None]
     try:
         result = navigate(grid, start, goal, robot, cfg, seed=args.seed, optimal_path_m=optimal, prior=prior,
-                          extra_obstacles=extra, observer=_Observers(observers) if observers else None)
+                          extra_obstacles=extra, observer=_Observers(observers) if observers else None,
+                          movers=movers)
     except (PlanningError, ValueError) as exc:   # ValueError: a bound of the loop, naming its field
         raise ConfigError(_flag_error(exc)) from None
     finally:
@@ -158,6 +172,13 @@ def run(args) -> int:
             rows.append(("contact", f"{c['obstacle']} at ({c['x_m']:.2f}, {c['y_m']:.2f}) m, t = {c['time_s']:.2f} s"))
         if "barn_score" in metrics:
             rows.append(("BARN score", f"{metrics['barn_score']:.3f}"))
+        if "movers" in metrics:
+            mv = metrics["movers"]
+            text = f"{mv['count']} (mean {mv['mean_speed_mps']:.2f} m/s), tracking {'on' if mv['tracking'] else 'off'}"
+            if mv["tracking"] and mv["position_error_m"]["median"] is not None:
+                text += (f"; track error median {mv['position_error_m']['median'] * 100:.1f} cm, "
+                         f"{mv['velocity_error_mps']['median']:.2f} m/s")
+            rows.append(("movers", text))
         width = max(len(r[0]) for r in rows)
         for label, value in rows:
             print(f"  {label:<{width}}  {value}")
@@ -216,6 +237,22 @@ def _physics_render(args):
     from ddmpc.adapters.render3d import PhysicsRender
 
     return PhysicsRender()
+
+
+def _movers(args, world_movers):
+    """The true world's movers: the file's (DynaBARN's) and ``--add-mover``'s; None if nothing moves."""
+    from ddmpc.planning import Movers, parse_mover
+
+    try:
+        rows = [parse_mover(",".join(map(str, v)), "--add-mover") for v in args.add_mover]
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    movers = world_movers if world_movers is not None else Movers.none()
+    if rows:
+        movers = movers.merged(Movers.constant_velocity(rows))
+    if args.plant == "mujoco" and len(movers):
+        raise ConfigError("--plant: the mujoco plant does not simulate moving obstacles yet (--add-mover, DynaBARN)")
+    return movers if len(movers) else None
 
 
 def _sensing_options(args, robot, grid, start, goal):
