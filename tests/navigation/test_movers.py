@@ -1,0 +1,140 @@
+"""Moving worlds: the movers' motion, the DynaBARN file, the laser and the collision check
+against where the movers are then, and the navigation stack among them."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ddmpc.model import preset
+from ddmpc.navigation import navigate
+from ddmpc.navigation.tasks import barn_config, default_dynabarn_file, dynabarn_world_row
+from ddmpc.perception import LASER_PRESETS, LaserWorld, cast_scan
+from ddmpc.planning import MapError, Movers, OccupancyGrid, load_dynabarn, parse_mover
+from ddmpc.sim import LatencyConfig
+
+JACKAL = preset("jackal")
+DYNABARN = default_dynabarn_file()
+needs_dynabarn = pytest.mark.skipif(DYNABARN is None, reason="../shared/datasets/dynabarn not present")
+
+
+def test_keyframed_movers_interpolate_loop_and_go_on():
+    m = Movers.from_keyframes([(0.5, 4.0, [[0, 0, 0], [2, 2, 0], [3, 2, 1]]),       # loops every 4 s
+                               (0.3, math.inf, [[0, 0, 0], [1, 1, 1]])])             # goes on for ever
+    s = m.state_at(1.0)
+    np.testing.assert_allclose(s[0], [1, 0, 0.5, 1, 0])
+    np.testing.assert_allclose(m.state_at(2.5)[0], [2, 0.5, 0.5, 0, 1])
+    np.testing.assert_allclose(m.state_at(3.5)[0, :2], [2, 1])                        # held to the period's end
+    np.testing.assert_allclose(m.state_at(5.0)[0, :2], [1, 0])                        # and again from the start
+    np.testing.assert_allclose(m.state_at(10.0)[1], [10, 10, 0.3, 1, 1])
+    np.testing.assert_allclose(Movers.constant_velocity([[1, 2, 0.5, -1, 0.2]]).circles_at(2.0), [[2, 0, 0.2]])
+
+
+def test_random_walkers_are_seeded_and_keep_their_speed():
+    a = Movers.random_walk(3, (0, 5, 0, 5), 1.2, 0.3, seed=4)
+    b = Movers.random_walk(3, (0, 5, 0, 5), 1.2, 0.3, seed=4)
+    c = Movers.random_walk(3, (0, 5, 0, 5), 1.2, 0.3, seed=5)
+    np.testing.assert_array_equal(a.state_at(7.3), b.state_at(7.3))
+    assert not np.allclose(a.state_at(7.3), c.state_at(7.3))
+    assert np.allclose(np.hypot(*a.state_at(7.3)[:, 3:5].T), 1.2)
+
+
+@pytest.mark.parametrize("text, field", [("1,2,3", "--add-mover: must be five"), ("a,b,c,d,e", "must be X,Y"),
+                                         ("1,2,0,0,0", "radius in"), ("1e9,0,0,0,1", "position within"),
+                                         ("nan,0,0,0,1", "five finite")])
+def test_a_bad_mover_is_refused_naming_it(text, field):
+    with pytest.raises(ValueError, match=field):
+        parse_mover(text, "--add-mover")
+
+
+@pytest.mark.parametrize("mutate, field", [
+    (lambda w: w.pop("start"), r"worlds\[300\].start"),
+    (lambda w: w["walls"][0].update(size=[-1, 2]), r"walls\[0\].size"),
+    (lambda w: w["movers"][0].update(keyframes=[[1, 0, 0], [0, 1, 1]]), r"movers\[0\].keyframes: times must start"),
+    (lambda w: w["movers"][0].update(radius_m="x"), r"movers\[0\]: radius_m"),
+    (lambda w: w["movers"][0].update(period_s=0.5), r"movers\[0\].period_s"),
+])
+def test_a_malformed_dynabarn_world_is_refused_naming_the_field(tmp_path, mutate, field):
+    world = {"index": 300, "start": [11, 0, 3.14], "goal": [-9, 0],
+             "walls": [{"center": [-10, 0], "size": [0.5, 20]}],
+             "movers": [{"radius_m": 0.5, "period_s": 10.0, "keyframes": [[0, 0, 0], [5, 1, 1]]}]}
+    mutate(world)
+    path = tmp_path / "d.json"
+    path.write_text(json.dumps({"worlds": [world]}))
+    with pytest.raises(MapError, match=field):
+        load_dynabarn(path, 300)
+    with pytest.raises(MapError, match="map.world: must be one of the file's worlds"):
+        load_dynabarn(path, 301)
+
+
+@needs_dynabarn
+def test_the_dynabarn_worlds_load_with_their_walls_and_movers():
+    data = json.loads(DYNABARN.read_text())
+    for level, index, speed in (("easy", 300, 0.7), ("medium", 320, 1.2), ("hard", 340, 1.7)):
+        w = load_dynabarn(DYNABARN, index)
+        raw = next(x for x in data["worlds"] if x["index"] == index)
+        assert len(w.movers) == len(raw["movers"]) and abs(w.movers.mean_speed_mps() - speed) < 0.15, level
+        assert w.grid.clearance_at(np.array([[-10.0, 0.0]]))[0] == 0.0      # inside the back wall
+        assert w.grid.clearance_at(np.array([[0.0, 0.0]]))[0] > 5.0         # the arena's middle is open
+        kf = raw["movers"][0]["keyframes"][1]
+        np.testing.assert_allclose(w.movers.circles_at(kf[0])[0, :2], kf[1:], atol=1e-9)
+
+
+def test_the_laser_sees_a_mover_where_it_is_at_the_scans_time():
+    world = LaserWorld(np.zeros((0, 3)), movers=Movers.constant_velocity([[3.0, -2.0, 0.0, 1.0, 0.3]]))
+    laser = LASER_PRESETS["jackal"]
+    ahead = np.argmin(np.abs(laser.angles_rad()))              # the beam straight ahead
+    assert not np.isfinite(cast_scan(world, [0, 0, 0], laser, 0.0).ranges_m[ahead])
+    r = cast_scan(world, [0, 0, 0], laser, 2.0).ranges_m[ahead]       # in front by then
+    assert r == pytest.approx(2.7 - laser.mount_m[0], abs=0.01)
+
+
+def test_a_mover_that_runs_into_a_blind_robot_is_a_collision_at_its_time():
+    """A robot that knows only the (empty) map drives +x; a cylinder comes down across its path.
+    The run ends in a collision at the moment the footprint and the cylinder first meet, and
+    the same run without the mover succeeds."""
+    grid = OccupancyGrid(np.zeros((120, 40), dtype=bool), 0.1, np.array([-1.0, -2.0]))
+    cfg = barn_config(latency=LatencyConfig("none"), time_limit_s=20.0)
+    movers = Movers.constant_velocity([[4.0, 1.8, 0.0, -0.6, 0.3]])
+    hit = navigate(grid, [0, 0, 0], [9, 0], JACKAL, cfg, movers=movers)
+    clear = navigate(grid, [0, 0, 0], [9, 0], JACKAL, cfg)
+    assert clear.metrics["success"] and not hit.metrics["success"] and hit.metrics["collided"]
+    fp = hit.navigator.footprint
+    t_end = hit.run.steps * hit.run.dt_s
+    assert fp.clearance_to_circles(hit.run.states[-1], movers.circles_at(t_end)) < 0.0      # touching at the end
+    before = hit.run.states[-2]
+    assert fp.clearance_to_circles(before, movers.circles_at(t_end - hit.run.dt_s)) > -0.05   # not long before
+    assert hit.metrics["min_clearance_m"] < 0.0
+
+
+@needs_dynabarn
+@pytest.mark.slow
+def test_a_medium_dynabarn_world_is_crossed_with_tracking_and_not_without():
+    """DynaBARN world 320 (1.2 m/s cylinders), the Jackal with its laser, the computation free
+    (deterministic): tracked and predicted, the robot reaches the goal without contact; with
+    every return taken as static (the ablation) a mover hits it."""
+    rows = {t: dynabarn_world_row(str(DYNABARN), 320, tracking=t, latency="none") for t in (True, False)}
+    assert rows[True]["success"] and rows[True]["min_clearance_m"] > 0.0, rows[True]["min_clearance_m"]
+    assert rows[True]["movers_tracks_born"] > 0 and rows[True]["movers_position_error_m_median"] < 0.15
+    assert rows[False]["collided"]
+
+
+def test_the_selector_hands_the_controller_each_mover_where_it_is_at_the_tick():
+    """A mover estimated at the last scan is advanced to the tick's time (and its margin grown)
+    before the controller gets it; a static circle is at rest; one that will come within reach
+    over the horizon counts."""
+    from ddmpc.control.registry import build_controller
+    from ddmpc.navigation.footprint import Footprint
+    from ddmpc.navigation.shaping import ObstacleSelector
+
+    mpc = build_controller({"type": "nmpc-rti", "horizon": 20, "obstacle_rows": True, "qp_solver": "daqp"}, JACKAL, 0.05)
+    fp = Footprint.for_robot(JACKAL)
+    sel = ObstacleSelector(np.array([[1.0, 1.0, 0.1]]), fp, 0.02, reach_m=2.0, limit=None, horizon_s=1.0)
+    sel.set_movers(np.array([[0.0, -3.5, 0.3, 0.0, 2.0, 0.1]]), time_s=1.0)   # 3.2 m off, closing at 2 m/s
+    sel(1.5, np.zeros(3), None, mpc)
+    got = mpc._obstacles
+    grow = fp.radius_m + 0.02
+    # the mover first: within the horizon it comes nearer than the static circle ever is
+    np.testing.assert_allclose(got[0], [0.0, -2.5, 0.3 + 0.05 + grow, 0.0, 2.0, 0.1])
+    np.testing.assert_allclose(got[1], [1.0, 1.0, 0.1 + grow, 0, 0, 0])
