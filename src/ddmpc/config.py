@@ -12,13 +12,13 @@ import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import yaml
-
-from ddmpc.model import PRESETS, RobotParams, preset
-from ddmpc.sim.closed_loop import MAX_PREDICTED_POSES
-from ddmpc.sim.plant import PlantConfig
+# The model, the simulator (numpy, numba) and yaml are imported where they are used, not here:
+# every ``ddmpc`` command imports this module for ConfigError, and most never load a scenario.
+if TYPE_CHECKING:
+    from ddmpc.model import RobotParams
+    from ddmpc.sim.plant import PlantConfig
 
 __all__ = ["ConfigError", "Scenario", "load_scenario", "scenario_from_dict", "builtin_scenarios",
            "REFERENCE_TYPES", "TRACKING_MODES"]
@@ -126,6 +126,8 @@ class Scenario:
 
 
 def _robot(spec: Any) -> RobotParams:
+    from ddmpc.model import PRESETS, RobotParams, preset
+
     if isinstance(spec, str):
         try:
             return preset(spec)
@@ -262,11 +264,15 @@ def _plant(spec: Any) -> PlantConfig:
         if not isinstance(spec["accel_limit"], bool):
             raise ConfigError(f"plant.accel_limit: must be true or false, got {spec['accel_limit']!r}")
         kw["accel_limit"] = spec["accel_limit"]
+    from ddmpc.sim.plant import PlantConfig
+
     return PlantConfig(**kw)
 
 
 def scenario_from_dict(data: Any, source: str = "") -> Scenario:
     """Validate a scenario mapping and return a :class:`Scenario`."""
+    from ddmpc.sim.closed_loop import MAX_PREDICTED_POSES
+
     if not isinstance(data, dict):
         raise ConfigError(f"scenario: must be a mapping of keys, got {type(data).__name__}")
     _mapping(data, "scenario", _TOP_KEYS)
@@ -316,6 +322,8 @@ def load_scenario(name_or_path: str, overrides: dict | None = None) -> Scenario:
         text = path.read_text(encoding="utf-8")
     except (UnicodeDecodeError, OSError) as exc:
         raise ConfigError(f"scenario: cannot read {str(path)!r} as UTF-8 text ({type(exc).__name__})") from None
+    import yaml
+
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

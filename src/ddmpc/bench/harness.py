@@ -423,7 +423,7 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
 
 def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic", latency=None,
               worlds=None, nav_suite: str = "barn") -> dict:
-    """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, nav or batch), print its
+    """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, startup, nav or batch), print its
     tables, return the results. ``latency`` (a :class:`~ddmpc.sim.LatencyConfig`) and
     ``worlds`` (BARN world indices, default all) and ``nav_suite`` ('barn' or 'dynabarn'): the
     nav suite's."""
@@ -444,6 +444,10 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = 
         from ddmpc.bench.loop import bench_loop
 
         results = bench_loop()
+    elif suite == "startup":
+        from ddmpc.bench.loop import bench_startup
+
+        results = bench_startup()
     elif suite == "nav" and nav_suite == "dynabarn":
         from ddmpc.bench.nav import bench_dynabarn
 

@@ -3,8 +3,8 @@
 For each tracking mode and a navigation world: the median, p95 and max of the whole simulated
 tick and of each part (reference window, supervisors, controller, plant, checks), the robot's
 tick (window + supervisors + controller, what a real robot computes) beside the controller's
-step and their ratio, the first tick, the wall time of the whole run, and the start-up of a
-fresh process running ``ddmpc run sine --duration 1``. All ratios come from one run.
+step and their ratio, the first tick, the wall time of the whole run, and the start-up of fresh
+processes (:func:`bench_startup`, also ``ddmpc bench startup`` alone). All ratios come from one run.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_loop"]
+__all__ = ["bench_loop", "bench_startup"]
 
 PARTS = (("window_time_s", "window"), ("supervise_time_s", "supervisors"), ("solve_time_s", "controller"),
          ("plant_time_s", "plant"), ("check_time_s", "checks"))
@@ -66,15 +66,42 @@ def _navigation_task(controller: str):
     return label, result.run, time.perf_counter() - t0
 
 
-def _start_up_s(repeats: int = 2) -> list[float]:
-    """Wall time of fresh processes running a one-second sine (the first may fill caches)."""
+#: what ``bench startup`` starts: the command of issue 28's start-up target, as a user types it
+#: (``python -m ddmpc`` is the console script's ``main()``; the table goes to a pipe)
+START_UP_COMMAND = ("run", "sine", "--duration", "1")
+
+
+def _wall_s(argv: list[str], runs: int) -> list[float]:
+    """Wall time (s) of ``runs`` fresh processes ``argv``, each started and waited for in turn."""
     times = []
-    for _ in range(repeats):
+    for _ in range(runs):
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "ddmpc", "run", "sine", "--duration", "1", "--quiet"],
-                       check=True, capture_output=True, timeout=120)
+        subprocess.run(argv, check=True, capture_output=True, timeout=120)
         times.append(time.perf_counter() - t0)
     return times
+
+
+def bench_startup(runs: int = 6) -> dict:
+    """Start-up of fresh processes: ``ddmpc run sine --duration 1`` (imports, scenario,
+    controller build and warm-up, 10 steps, the table, the interpreter's exit), importing the
+    CLI alone, and the bare interpreter beside them. Each is started ``runs + 1`` times; the
+    first is discarded: it may fill caches (numba's on-disk kernels, the OS's file cache), so
+    the numbers are those of a warm machine, not of the first run after an install."""
+    python = sys.executable
+    cases = (("ddmpc " + " ".join(START_UP_COMMAND), [python, "-m", "ddmpc", *START_UP_COMMAND]),
+             ("python -c 'import ddmpc.adapters.cli'", [python, "-c", "import ddmpc.adapters.cli"]),
+             ("python -c pass (the interpreter alone)", [python, "-c", "pass"]))
+    results = {"runs": runs, "discarded_warm_up_runs": 1, "cases": []}
+    print(f"\n### Start-up of a fresh process (wall s; {runs} runs each after 1 discarded warm-up run)\n")
+    print("| command | median | min | max |")
+    print("|---|---|---|---|")
+    for label, argv in cases:
+        times = _wall_s(argv, runs + 1)[1:]
+        entry = {"command": label, "median_s": float(np.median(times)), "min_s": min(times), "max_s": max(times),
+                 "times_s": times}
+        results["cases"].append(entry)
+        print(f"| `{label}` | {entry['median_s']:.3f} | {entry['min_s']:.3f} | {entry['max_s']:.3f} |")
+    return results
 
 
 def bench_loop(controller: str = "nmpc-rti") -> dict:
@@ -104,8 +131,5 @@ def bench_loop(controller: str = "nmpc-rti") -> dict:
               f"{entry['supervisors_ms']['median']:.3f} | {entry['plant_ms']['median']:.3f} | "
               f"{entry['checks_ms']['median']:.3f} | {f(entry['whole_tick_ms'])} | {entry['first_tick_ms']:.2f} | "
               f"{wall:.2f} |")
-    start = _start_up_s()
-    results["start_up_s"] = start
-    print(f"\nFresh process, `ddmpc run sine --duration 1 --quiet`: {start[0]:.2f} s first, {start[1]:.2f} s second "
-          "(imports, scenario, controller set-up and warm-up, 10 steps)")
+    results["start_up"] = bench_startup()
     return results

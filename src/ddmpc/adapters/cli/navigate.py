@@ -6,6 +6,7 @@ import argparse
 import json
 
 from ddmpc.adapters.cli.options import (
+    ROBOT_NAMES,
     _ensure_parent,
     _flag_error,
     _float_in,
@@ -22,7 +23,6 @@ from ddmpc.adapters.cli.options import (
     _write,
 )
 from ddmpc.config import ConfigError
-from ddmpc.model import PRESETS
 
 
 def add_parser(sub) -> None:
@@ -33,7 +33,7 @@ def add_parser(sub) -> None:
                      help="cell size of ASCII/PNG/.npy maps (m, default 1)")
     nav.add_argument("--start", type=_floats(3), metavar="X,Y,THETA", help="start pose (default: the map's)")
     nav.add_argument("--goal", type=_floats(2), metavar="X,Y", help="goal position (default: the map's)")
-    nav.add_argument("--robot", choices=list(PRESETS), help="robot preset (default: jackal for BARN, else burger)")
+    nav.add_argument("--robot", choices=list(ROBOT_NAMES), help="robot preset (default: jackal for BARN, else burger)")
     nav.add_argument("--controller", default="nmpc-rti", choices=["nmpc-rti", "nmpc-ms", "lmpc", "pure-pursuit"])
     nav.add_argument("--hacks", default="all", metavar="LIST|all|none",
                      help="comma list of resolution, corrective, adaptive (default all)")

@@ -4,12 +4,47 @@ and the names of the core's fields as the command line's options."""
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import re
 import sys
 from pathlib import Path
 
 from ddmpc.config import ConfigError
+
+#: the names ``--controller`` and ``--robot`` accept, written out here because the parser is built
+#: for every command: ``ddmpc.control.registry`` imports every controller (CasADi for the NMPC) and
+#: ``ddmpc.model`` numpy. tests/test_startup.py checks they are the registry's and the presets'.
+CONTROLLER_NAMES = ("lmpc", "lmpc-unconstrained", "nmpc-ms", "nmpc-ss", "nmpc-rti", "pure-pursuit")
+ROBOT_NAMES = ("burger", "waffle", "jackal", "tiago")
+
+
+# --- start-up: the collector ----------------------------------------------------------------
+# Starting a command imports numpy and numba and loads the numba kernels: some 100,000 objects that
+# live as long as the process. Python's collector, run every 700 new objects, walks them again and
+# again while they are made, and the interpreter's teardown walks them once more: 0.5 s of the 1.6 s
+# of a fresh `ddmpc run sine --duration 1` on the reference machine (docs/how-to/benchmarks.md).
+# So main() turns the collector off until the command is set up (_end_startup); in its own process
+# (no argv given: the console script, python -m) it then freezes what exists (gc.freeze: never
+# examined again; it was going to live until exit anyway) before turning the collector back on,
+# and freezes again at the end, before the teardown. Called in-process (the tests) the collector
+# is only paused, and nothing is frozen, so nothing the caller makes later is kept from collection.
+_startup = {"paused": False, "freeze": False}
+
+
+def _begin_startup(own_process: bool) -> None:
+    if gc.isenabled():            # a caller that turned it off keeps it off
+        gc.disable()
+        _startup.update(paused=True, freeze=own_process)
+
+
+def _end_startup() -> None:
+    """The command is set up (imports done, kernels loaded): the collector back on. Idempotent."""
+    if _startup["paused"]:
+        _startup["paused"] = False
+        if _startup["freeze"]:
+            gc.freeze()
+        gc.enable()
 
 
 class _Parser(argparse.ArgumentParser):

@@ -7,6 +7,9 @@ import math
 import sys
 
 from ddmpc.adapters.cli.options import (
+    CONTROLLER_NAMES,
+    ROBOT_NAMES,
+    _end_startup,
     _ensure_parent,
     _json_ready,
     _live_options,
@@ -17,16 +20,13 @@ from ddmpc.adapters.cli.options import (
     _write,
 )
 from ddmpc.config import ConfigError, builtin_scenarios, load_scenario
-from ddmpc.model import PRESETS
 
 
 def add_parser(sub) -> None:
-    from ddmpc.control.registry import CONTROLLERS
-
     run = sub.add_parser("run", help="run a scenario in closed loop and report metrics")
     run.add_argument("scenario", help="built-in scenario name (see 'ddmpc list') or a YAML file")
-    run.add_argument("--controller", choices=list(CONTROLLERS), help="controller name (overrides the file)")
-    run.add_argument("--robot", choices=list(PRESETS), help="robot preset (overrides the file)")
+    run.add_argument("--controller", choices=list(CONTROLLER_NAMES), help="controller name (overrides the file)")
+    run.add_argument("--robot", choices=list(ROBOT_NAMES), help="robot preset (overrides the file)")
     run.add_argument("--horizon", type=_positive_int, help="prediction horizon N (steps)")
     run.add_argument("--dt", type=_positive_float, help="control period (s)")
     run.add_argument("--duration", type=_positive_float, help="run length (s)")
@@ -109,6 +109,7 @@ def _cmd_run(args) -> int:
         loop = build_loop(scenario)
     except ValueError as exc:         # a bound of the loop or the plant, naming its field
         raise ConfigError(str(exc)) from None
+    _end_startup()                    # imported, built and warmed up: the collector back on (options.py)
     frames: list = []
     every = max(1, int(round(0.1 / scenario.dt_s)))   # 10 frames per simulated second
 
@@ -167,6 +168,7 @@ def _cmd_run(args) -> int:
 
 def _cmd_list(_args) -> int:
     from ddmpc.control.registry import controller_descriptions
+    from ddmpc.model import PRESETS
 
     print("scenarios:")
     for name, path in sorted(builtin_scenarios().items()):

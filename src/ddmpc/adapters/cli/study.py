@@ -4,20 +4,26 @@ from __future__ import annotations
 
 import json
 
-from ddmpc.adapters.cli.options import _check_scheduler, _ensure_parent, _flag_error, _int_in, _json_ready, _write
+from ddmpc.adapters.cli.options import (
+    CONTROLLER_NAMES,
+    _check_scheduler,
+    _ensure_parent,
+    _flag_error,
+    _int_in,
+    _json_ready,
+    _write,
+)
 from ddmpc.config import ConfigError
 
 
 def add_parser(sub) -> None:
-    from ddmpc.control.registry import CONTROLLERS
-
     st = sub.add_parser("study", help="what one or two MPC settings do to tracking, effort and cost")
     st.add_argument("scenario", metavar="SCENARIO", help="built-in name or YAML file")
     st.add_argument("--vary", action="append", required=True, metavar="PARAM",
                     help="w4, w3, r (weight scales), horizon, control-horizon or dt; once or twice")
     st.add_argument("--values", action="append", required=True, metavar="LIST",
                     help="comma list of values, one --values per --vary")
-    st.add_argument("--controller", choices=list(CONTROLLERS), help="controller name (overrides the file)")
+    st.add_argument("--controller", choices=list(CONTROLLER_NAMES), help="controller name (overrides the file)")
     st.add_argument("--seeds", type=_int_in(1, 100), default=1, help="seeded runs per value")
     st.add_argument("--perturb", default="none", metavar="SET", help="perturbations drawn per seed (as sweep)")
     st.add_argument("--workers", type=_int_in(1, 256), default=2, help="LocalCluster worker processes")

@@ -4,17 +4,15 @@ from __future__ import annotations
 
 import json
 
-from ddmpc.adapters.cli.options import _int_in, _json_ready, _seed, _write
+from ddmpc.adapters.cli.options import CONTROLLER_NAMES, _int_in, _json_ready, _seed, _write
 from ddmpc.adapters.cli.sweep import check_batch_options
 from ddmpc.config import ConfigError, load_scenario
 
 
 def add_parser(sub) -> None:
-    from ddmpc.control.registry import CONTROLLERS
-
     tune = sub.add_parser("tune", help="search controller weights over scenarios (SciPy differential evolution on Dask)")
     tune.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-    tune.add_argument("--controller", default="nmpc-rti", choices=list(CONTROLLERS))
+    tune.add_argument("--controller", default="nmpc-rti", choices=list(CONTROLLER_NAMES))
     tune.add_argument("--evaluations", type=_int_in(1, 100_000), default=60,
                       help="closed-loop evaluations (whole generations of 20)")
     tune.add_argument("--holdout", default="", metavar="LIST",
