@@ -138,6 +138,29 @@ def cluster_returns(points: np.ndarray, gap_m: float, ranges_m: np.ndarray | Non
     return out
 
 
+def _centre(points: np.ndarray, origin: np.ndarray, radius_m: float, iterations: int = 3) -> np.ndarray:
+    """The centre of a circle of ``radius_m`` through the returns ``points`` ``(m, 2)`` seen from
+    ``origin``: least squares on ``|p - c| - r`` (Gauss-Newton from the nearest return pushed
+    back one radius along its ray). For a round object seen from the side its returns are an
+    arc, and the nearest return alone would shift the centre as the view turns."""
+    d = np.hypot(points[:, 0] - origin[0], points[:, 1] - origin[1])
+    near = points[np.argmin(d)]
+    ray = near - origin
+    c = near + ray / max(float(np.hypot(*ray)), 1e-9) * radius_m
+    if len(points) < 3:
+        return c
+    for _ in range(iterations):
+        diff = c - points
+        dist = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-9)
+        jac = diff / dist[:, None]
+        step = np.linalg.lstsq(jac, -(dist - radius_m), rcond=None)[0]
+        c = c + step
+    # the centre lies behind the returns, never in front of them (a flat cluster can pull it there)
+    if float(np.dot(c - near, ray)) <= 0.0:
+        return near + ray / max(float(np.hypot(*ray)), 1e-9) * radius_m
+    return c
+
+
 class MoverTracker:
     """Tracks from scans (see the module's description). ``update`` each scan, in time order."""
 
@@ -210,26 +233,24 @@ class MoverTracker:
                 width = float(np.hypot(*(c[-1] - c[0])))
                 if width > cfg.max_object_m or np.count_nonzero(firm[idx]) * 2 > len(idx):
                     continue              # structure: a wall, or what the map has long held
-                near = c[np.argmin(r[idx])]
                 radius = float(np.clip(0.5 * width, 0.05, 0.5 * cfg.max_object_m))
-                ray = near - o
-                centre = near + ray / max(float(np.hypot(*ray)), 1e-9) * radius
-                candidates.append((centre, radius, beams[idx]))
+                candidates.append((_centre(c, o, radius), radius, beams[idx], c))
             # the nearest clusters first, at most max_tracks of them
             candidates.sort(key=lambda c: float(np.hypot(*(c[0] - o))))
             candidates = candidates[: cfg.max_tracks]
-            self._associate(candidates, t_s, keep_out)
-        # a track unseen too long is dropped
+            self._associate(candidates, t_s, keep_out, o)
+        # a track unseen too long is dropped, and of two on one object the younger
         self.tracks = [tr for tr in self.tracks if t_s - tr.last_seen_s <= cfg.max_unseen_s]
+        self._merge()
         self.update_times_s.append(time.perf_counter() - t0)
         return keep_out
 
-    def _associate(self, candidates, t_s: float, keep_out: np.ndarray) -> None:
+    def _associate(self, candidates, t_s: float, keep_out: np.ndarray, origin: np.ndarray) -> None:
         cfg = self.cfg
         pairs = []
         for ti, tr in enumerate(self.tracks):
             gate = cfg.gate_m + 2.0 * math.sqrt(max(tr.p[0, 0], tr.p[1, 1]))
-            for ci, (centre, _, _) in enumerate(candidates):
+            for ci, (centre, _, _, _) in enumerate(candidates):
                 d = float(np.hypot(*(centre - tr.x[:2])))
                 if d < gate:
                     pairs.append((d, ti, ci))
@@ -241,10 +262,11 @@ class MoverTracker:
             used_t.add(ti)
             used_c.add(ci)
             tr = self.tracks[ti]
-            centre, radius, idx = candidates[ci]
-            self._correct(tr, centre)
-            # the widest view so far: a part-hidden object only looks narrower than it is
+            _, radius, idx, pts = candidates[ci]
+            # the widest view so far: a part-hidden object only looks narrower than it is; the
+            # centre is then the one of a circle of that radius through the returns
             tr.radius_m = max(tr.radius_m, radius)
+            self._correct(tr, _centre(pts, origin, tr.radius_m))
             tr.hits += 1
             tr.last_seen_s = t_s
             if tr.hits >= cfg.confirm_hits:
@@ -253,8 +275,17 @@ class MoverTracker:
                 tr.moving = speed > cfg.moving_speed_mps or (tr.moving and speed > 0.5 * cfg.moving_speed_mps)
             if tr.moving or not tr.confirmed:
                 keep_out[idx] = True
-        for ci, (centre, radius, idx) in enumerate(candidates):
-            if ci in used_c or len(self.tracks) >= cfg.max_tracks:
+        for ci, (centre, radius, idx, _) in enumerate(candidates):
+            if ci in used_c:
+                continue
+            # a piece of a tracked object (another one hides its middle): the object's, not a new track
+            owner = next((tr for tr in self.tracks
+                          if float(np.hypot(*(centre - tr.x[:2]))) < tr.radius_m + cfg.measurement_std_m * 3), None)
+            if owner is not None:
+                if owner.moving or not owner.confirmed:
+                    keep_out[idx] = True
+                continue
+            if len(self.tracks) >= cfg.max_tracks:
                 continue
             # a new track: at rest as far as anyone knows, with a velocity as uncertain as a mover's
             p = np.diag([cfg.measurement_std_m ** 2] * 2 + [2.0 ** 2] * 2)
@@ -262,6 +293,15 @@ class MoverTracker:
                                      last_seen_s=t_s))
             self.born += 1
             keep_out[idx] = True
+
+    def _merge(self) -> None:
+        """Drop each track whose centre lies inside an older track's circle: one object seen in
+        two pieces (another object hiding its middle) must not become two smaller ones."""
+        keep: list[Track] = []
+        for tr in sorted(self.tracks, key=lambda t: (-t.hits, t.id)):
+            if all(float(np.hypot(*(tr.x[:2] - k.x[:2]))) >= max(k.radius_m, tr.radius_m) for k in keep):
+                keep.append(tr)
+        self.tracks = sorted(keep, key=lambda t: t.id)
 
     # --- what the MPC avoids ---------------------------------------------------------------
     def obstacles(self, t_s: float | None = None) -> np.ndarray:
