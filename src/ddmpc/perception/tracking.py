@@ -23,6 +23,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 __all__ = ["TrackerConfig", "Track", "MoverTracker", "cluster_returns"]
@@ -105,6 +106,41 @@ class Track:
         return float(math.hypot(self.x[2], self.x[3]))
 
 
+@nb.njit(cache=True)
+def _kf_predict(x, p, dt, q):
+    """Constant velocity over ``dt``, white acceleration of variance ``q``: ``x`` ``(4,)`` and
+    ``p`` ``(4, 4)`` in place (x, y, vx, vy)."""
+    f = np.eye(4)
+    f[0, 2] = f[1, 3] = dt
+    x[:] = f @ x
+    p[:, :] = f @ p @ f.T
+    g11, g12, g22 = dt ** 4 / 4 * q, dt ** 3 / 2 * q, dt ** 2 * q
+    for a, b in ((0, 2), (1, 3)):
+        p[a, a] += g11
+        p[a, b] += g12
+        p[b, a] += g12
+        p[b, b] += g22
+
+
+@nb.njit(cache=True)
+def _kf_correct(x, p, zx, zy, r):
+    """A position measurement ``(zx, zy)`` of variance ``r``: ``x`` and ``p`` in place."""
+    s11, s12, s22 = p[0, 0] + r, p[0, 1], p[1, 1] + r
+    det = s11 * s22 - s12 * s12
+    i11, i12, i22 = s22 / det, -s12 / det, s11 / det
+    k = np.empty((4, 2))
+    for i in range(4):
+        k[i, 0] = p[i, 0] * i11 + p[i, 1] * i12
+        k[i, 1] = p[i, 0] * i12 + p[i, 1] * i22
+    ex, ey = zx - x[0], zy - x[1]
+    for i in range(4):
+        x[i] += k[i, 0] * ex + k[i, 1] * ey
+    ph = p[:2, :].copy()
+    for i in range(4):
+        for j in range(4):
+            p[i, j] -= k[i, 0] * ph[0, j] + k[i, 1] * ph[1, j]
+
+
 def cluster_returns(points: np.ndarray, gap_m: float, ranges_m: np.ndarray | None = None,
                     notch_m: float = 0.05) -> list[np.ndarray]:
     """Split returns ``(m, 2)``, in beam order, into clusters of consecutive returns less than
@@ -138,27 +174,52 @@ def cluster_returns(points: np.ndarray, gap_m: float, ranges_m: np.ndarray | Non
     return out
 
 
-def _centre(points: np.ndarray, origin: np.ndarray, radius_m: float, iterations: int = 3) -> np.ndarray:
-    """The centre of a circle of ``radius_m`` through the returns ``points`` ``(m, 2)`` seen from
-    ``origin``: least squares on ``|p - c| - r`` (Gauss-Newton from the nearest return pushed
-    back one radius along its ray). For a round object seen from the side its returns are an
-    arc, and the nearest return alone would shift the centre as the view turns."""
-    d = np.hypot(points[:, 0] - origin[0], points[:, 1] - origin[1])
-    near = points[np.argmin(d)]
-    ray = near - origin
-    c = near + ray / max(float(np.hypot(*ray)), 1e-9) * radius_m
-    if len(points) < 3:
-        return c
+@nb.njit(cache=True)
+def _fit_centre(px, py, ox, oy, radius_m, iterations):
+    """The centre ``(x, y)`` of a circle of ``radius_m`` through the returns ``(px, py)`` seen
+    from ``(ox, oy)``: least squares on ``|p - c| - r`` (Gauss-Newton on the 2 x 2 normal
+    equations, from the nearest return pushed back one radius along its ray). For a round
+    object seen from the side its returns are an arc, and the nearest return alone would
+    shift the centre as the view turns."""
+    k = 0
+    best = math.inf
+    for i in range(px.shape[0]):
+        d = math.hypot(px[i] - ox, py[i] - oy)
+        if d < best:
+            best, k = d, i
+    rx, ry = px[k] - ox, py[k] - oy
+    norm = max(math.hypot(rx, ry), 1e-9)
+    cx0, cy0 = px[k] + rx / norm * radius_m, py[k] + ry / norm * radius_m
+    if px.shape[0] < 3:
+        return cx0, cy0
+    cx, cy = cx0, cy0
     for _ in range(iterations):
-        diff = c - points
-        dist = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-9)
-        jac = diff / dist[:, None]
-        step = np.linalg.lstsq(jac, -(dist - radius_m), rcond=None)[0]
-        c = c + step
+        a11 = a12 = a22 = b1 = b2 = 0.0
+        for i in range(px.shape[0]):
+            dx, dy = cx - px[i], cy - py[i]
+            dist = max(math.hypot(dx, dy), 1e-9)
+            jx, jy = dx / dist, dy / dist
+            res = dist - radius_m
+            a11 += jx * jx
+            a12 += jx * jy
+            a22 += jy * jy
+            b1 -= jx * res
+            b2 -= jy * res
+        det = a11 * a22 - a12 * a12
+        if abs(det) < 1e-12:
+            break
+        cx += (a22 * b1 - a12 * b2) / det
+        cy += (a11 * b2 - a12 * b1) / det
     # the centre lies behind the returns, never in front of them (a flat cluster can pull it there)
-    if float(np.dot(c - near, ray)) <= 0.0:
-        return near + ray / max(float(np.hypot(*ray)), 1e-9) * radius_m
-    return c
+    if (cx - px[k]) * rx + (cy - py[k]) * ry <= 0.0:
+        return cx0, cy0
+    return cx, cy
+
+
+def _centre(points: np.ndarray, origin: np.ndarray, radius_m: float) -> np.ndarray:
+    """:func:`_fit_centre` for returns ``(m, 2)``: ``(2,)``."""
+    return np.array(_fit_centre(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
+                                float(origin[0]), float(origin[1]), float(radius_m), 3))
 
 
 class MoverTracker:
@@ -185,23 +246,11 @@ class MoverTracker:
         dt = t_s - tr.time_s
         if dt <= 0:
             return
-        f = np.eye(4)
-        f[0, 2] = f[1, 3] = dt
-        q = self.cfg.accel_std_mps2 ** 2
-        g = np.array([[dt ** 4 / 4, dt ** 3 / 2], [dt ** 3 / 2, dt ** 2]]) * q
-        qm = np.zeros((4, 4))
-        qm[np.ix_([0, 2], [0, 2])] = g
-        qm[np.ix_([1, 3], [1, 3])] = g
-        tr.x = f @ tr.x
-        tr.p = f @ tr.p @ f.T + qm
+        _kf_predict(tr.x, tr.p, dt, self.cfg.accel_std_mps2 ** 2)
         tr.time_s = t_s
 
     def _correct(self, tr: Track, z: np.ndarray) -> None:
-        r = self.cfg.measurement_std_m ** 2
-        s = tr.p[:2, :2] + np.eye(2) * r
-        k = tr.p[:, :2] @ np.linalg.inv(s)
-        tr.x = tr.x + k @ (z - tr.x[:2])
-        tr.p = (np.eye(4) - k[:, :2] @ np.eye(2, 4)) @ tr.p
+        _kf_correct(tr.x, tr.p, float(z[0]), float(z[1]), self.cfg.measurement_std_m ** 2)
 
     # --- a scan ----------------------------------------------------------------------------
     def update(self, scan, static_map=None) -> np.ndarray:
@@ -234,7 +283,10 @@ class MoverTracker:
                 if width > cfg.max_object_m or np.count_nonzero(firm[idx]) * 2 > len(idx):
                     continue              # structure: a wall, or what the map has long held
                 radius = float(np.clip(0.5 * width, 0.05, 0.5 * cfg.max_object_m))
-                candidates.append((_centre(c, o, radius), radius, beams[idx], c))
+                # to match with: the nearest return pushed back a radius (the fit comes once matched)
+                near = c[np.argmin(r[idx])]
+                ray = near - o
+                candidates.append((near + ray / max(float(np.hypot(*ray)), 1e-9) * radius, radius, beams[idx], c))
             # the nearest clusters first, at most max_tracks of them
             candidates.sort(key=lambda c: float(np.hypot(*(c[0] - o))))
             candidates = candidates[: cfg.max_tracks]
@@ -247,16 +299,16 @@ class MoverTracker:
 
     def _associate(self, candidates, t_s: float, keep_out: np.ndarray, origin: np.ndarray) -> None:
         cfg = self.cfg
-        pairs = []
-        for ti, tr in enumerate(self.tracks):
-            gate = cfg.gate_m + 2.0 * math.sqrt(max(tr.p[0, 0], tr.p[1, 1]))
-            for ci, (centre, _, _, _) in enumerate(candidates):
-                d = float(np.hypot(*(centre - tr.x[:2])))
-                if d < gate:
-                    pairs.append((d, ti, ci))
-        pairs.sort()
+        if not candidates:
+            return
+        centres = np.array([c[0] for c in candidates]).reshape(-1, 2)
+        pos = np.array([tr.x[:2] for tr in self.tracks]).reshape(-1, 2)
+        dist = np.hypot(pos[:, None, 0] - centres[None, :, 0], pos[:, None, 1] - centres[None, :, 1])
+        gate = cfg.gate_m + 2.0 * np.sqrt(np.array([max(tr.p[0, 0], tr.p[1, 1]) for tr in self.tracks]))
+        ti_all, ci_all = np.nonzero(dist < gate[:, None])
+        order = np.lexsort((ci_all, ti_all, dist[ti_all, ci_all]))
         used_t, used_c = set(), set()
-        for _, ti, ci in pairs:           # greedy, nearest first: deterministic and cheap
+        for ti, ci in zip(ti_all[order].tolist(), ci_all[order].tolist()):   # greedy, nearest first: deterministic
             if ti in used_t or ci in used_c:
                 continue
             used_t.add(ti)
@@ -275,12 +327,13 @@ class MoverTracker:
                 tr.moving = speed > cfg.moving_speed_mps or (tr.moving and speed > 0.5 * cfg.moving_speed_mps)
             if tr.moving or not tr.confirmed:
                 keep_out[idx] = True
+        radii = np.array([tr.radius_m for tr in self.tracks]) + cfg.measurement_std_m * 3
         for ci, (centre, radius, idx, _) in enumerate(candidates):
             if ci in used_c:
                 continue
             # a piece of a tracked object (another one hides its middle): the object's, not a new track
-            owner = next((tr for tr in self.tracks
-                          if float(np.hypot(*(centre - tr.x[:2]))) < tr.radius_m + cfg.measurement_std_m * 3), None)
+            inside = np.flatnonzero(dist[:, ci] < radii) if len(radii) else ()
+            owner = self.tracks[int(inside[0])] if len(inside) else None
             if owner is not None:
                 if owner.moving or not owner.confirmed:
                     keep_out[idx] = True
@@ -289,6 +342,7 @@ class MoverTracker:
                 continue
             # a new track: at rest as far as anyone knows, with a velocity as uncertain as a mover's
             p = np.diag([cfg.measurement_std_m ** 2] * 2 + [2.0 ** 2] * 2)
+            centre = _centre(candidates[ci][3], origin, radius)
             self.tracks.append(Track(self.born, np.array([centre[0], centre[1], 0.0, 0.0]), p, t_s, radius,
                                      last_seen_s=t_s))
             self.born += 1
@@ -297,11 +351,17 @@ class MoverTracker:
     def _merge(self) -> None:
         """Drop each track whose centre lies inside an older track's circle: one object seen in
         two pieces (another object hiding its middle) must not become two smaller ones."""
-        keep: list[Track] = []
-        for tr in sorted(self.tracks, key=lambda t: (-t.hits, t.id)):
-            if all(float(np.hypot(*(tr.x[:2] - k.x[:2]))) >= max(k.radius_m, tr.radius_m) for k in keep):
-                keep.append(tr)
-        self.tracks = sorted(keep, key=lambda t: t.id)
+        if len(self.tracks) < 2:
+            return
+        order = sorted(self.tracks, key=lambda t: (-t.hits, t.id))
+        xy = np.array([t.x[:2] for t in order])
+        radius = np.array([t.radius_m for t in order])
+        dist = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+        inside = dist < np.maximum(radius[:, None], radius[None, :])
+        kept = np.zeros(len(order), dtype=bool)
+        for i in range(len(order)):
+            kept[i] = not np.any(inside[i] & kept)
+        self.tracks = sorted((t for t, k in zip(order, kept) if k), key=lambda t: t.id)
 
     # --- what the MPC avoids ---------------------------------------------------------------
     def obstacles(self, t_s: float | None = None) -> np.ndarray:
