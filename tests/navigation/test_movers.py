@@ -138,3 +138,26 @@ def test_the_selector_hands_the_controller_each_mover_where_it_is_at_the_tick():
     # the mover first: within the horizon it comes nearer than the static circle ever is
     np.testing.assert_allclose(got[0], [0.0, -2.5, 0.3 + 0.05 + grow, 0.0, 2.0, 0.1])
     np.testing.assert_allclose(got[1], [1.0, 1.0, 0.1 + grow, 0, 0, 0])
+
+
+@pytest.mark.slow
+def test_the_burger_crosses_the_corridor_with_people_with_tracking_and_not_without(tmp_path):
+    """The built-in corridor (examples/maps/corridor_people.json): four people at 1.0-1.4 m/s,
+    five times the burger's top speed, two walking its length, two crossing it; they do not
+    give way. Through the CLI, as a user runs it (the computation free, so deterministic):
+    tracked and predicted the burger reaches the goal without contact; with every return
+    static a person walks into it."""
+    import subprocess
+    import sys
+
+    rows = {}
+    for flag in ("--tracking", "--no-tracking"):
+        out = tmp_path / f"{flag}.json"
+        subprocess.run([sys.executable, "-m", "ddmpc", "navigate", "--map", "examples/maps/corridor_people.json",
+                        "--sensing", "lidar", "--latency", "none", flag, "--quiet", "--json", str(out)],
+                       check=True, timeout=300)
+        rows[flag] = json.loads(out.read_text())
+    ok = rows["--tracking"]
+    assert ok["success"] and ok["min_clearance_m"] > 0.02 and ok["movers"]["count"] == 4
+    assert ok["movers"]["position_error_m"]["median"] < 0.1
+    assert rows["--no-tracking"]["collided"]

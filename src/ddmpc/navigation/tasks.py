@@ -19,7 +19,7 @@ from ddmpc.planning import BarnWorld, load_barn, random_grid
 from ddmpc.sim.latency import LatencyConfig
 from ddmpc.sim.plant import PlantConfig
 
-__all__ = ["TASKS", "BARN_DT_S", "barn_config", "dynabarn_config", "dynabarn_world_row", "default_dynabarn_file", "barn_world_row", "default_barn_file", "flat_metrics",
+__all__ = ["TASKS", "BARN_DT_S", "barn_config", "dynabarn_config", "moving_world_fields", "dynabarn_world_row", "default_dynabarn_file", "barn_world_row", "default_barn_file", "flat_metrics",
            "task_config", "sood_config", "sood_worlds", "SOOD_START", "SOOD_GOAL", "BarnRun", "barn_run"]
 
 TASKS = ("default", "barn", "sood")
@@ -158,6 +158,15 @@ def default_dynabarn_file() -> Path | None:
 #: DynaBARN's horizon (steps of BARN_DT_S): 1.5 s, to see a crossing mover coming; BARN's 1 s
 #: saw a 1.7 m/s cylinder only 1.7 m ahead
 DYNABARN_HORIZON = 30
+
+
+def moving_world_fields(robot: RobotParams) -> dict:
+    """The control period and horizon for a world that moves: the Jackal's DynaBARN set-up
+    (:data:`DYNABARN_HORIZON` steps of :data:`BARN_DT_S`, 1.5 s), a slower robot (at most 1 m/s)
+    0.1 s and 20 steps: 2 s, to see a person coming at 1.4 m/s 3 m off."""
+    if robot.max_wheel_speed_mps > 1.0:
+        return {"dt_s": BARN_DT_S, "horizon": DYNABARN_HORIZON}
+    return {"dt_s": 0.1, "horizon": 20}
 
 
 def dynabarn_config(tracking: bool = True, controller: str = "nmpc-rti", plant: str = "kinematic",

@@ -277,6 +277,8 @@ class BarnWorld:
     index: int
     #: what moves in it (a :class:`~ddmpc.planning.movers.Movers`; DynaBARN's), None when nothing does
     movers: object = None
+    #: the robot preset the world is made for, None for the benchmark's default (the Jackal)
+    robot: str | None = None
 
 
 #: the most cells a map may have (a 4000 x 4000 grid; BARN worlds at 5 cm have about 14 000)

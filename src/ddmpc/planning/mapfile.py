@@ -133,7 +133,7 @@ def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_o
     try:
         if suffix == ".json":
             if is_dynabarn_file(p):
-                return load_dynabarn(p, 300 if world is None else world)
+                return load_dynabarn(p, world)
             return load_barn(p, 0 if world is None else world)
         if suffix in (".yaml", ".yml"):
             return load_map_yaml(p, unknown_occupied)

@@ -220,11 +220,12 @@ def is_dynabarn_file(path) -> bool:
     return '"movers"' in head and '"walls"' in head
 
 
-def load_dynabarn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
-    """World ``world`` of a DynaBARN file (``../shared/datasets/dynabarn``'s format: walls as
+def load_dynabarn(path, world: int | None, resolution_m: float = 0.05) -> BarnWorld:
+    """World ``world`` (None: the first) of a DynaBARN file (``../shared/datasets/dynabarn``'s format: walls as
     boxes, movers as looping keyframes), its walls rasterised at ``resolution_m``; a
     :class:`~ddmpc.planning.BarnWorld` with ``movers``, the straight 20 m reference path, the
-    challenge's 1 m arrival and 100 s limit. Errors name the field."""
+    challenge's 1 m arrival and 100 s limit (a world's own ``goal_tolerance`` and
+    ``time_limit_s`` when it has them) and its ``robot`` preset, if named. Errors name the field."""
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
@@ -233,6 +234,8 @@ def load_dynabarn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
     if not isinstance(worlds, list) or not worlds:
         raise MapError("map.worlds: must be a non-empty list of worlds")
     by_index = {w.get("index"): w for w in worlds if isinstance(w, dict)}
+    if world is None:           # the file's first world
+        world = worlds[0].get("index") if isinstance(worlds[0], dict) else None
     if world not in by_index:
         known = sorted(i for i in by_index if isinstance(i, int))
         raise MapError(f"map.world: must be one of the file's worlds ({', '.join(map(str, known[:40]))}), got {world}")
@@ -281,8 +284,21 @@ def load_dynabarn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
     grid = OccupancyGrid(occ, resolution_m, lo)
     grid.start_cell = grid.cell_of(start[:2])
     grid.goal_cell = grid.cell_of(goal)
+    robot = w.get("robot")
+    if robot is not None and not (isinstance(robot, str) and robot.isidentifier() and len(robot) < 40):
+        raise MapError(f"{where}.robot: must be a robot preset's name, got {robot!r}")
+    tolerance = _number(w, "goal_tolerance", 1.0, where, hi=100.0)
+    limit = _number(w, "time_limit_s", 100.0, where, hi=1e4)
     # the challenge scores against a 20 m path: the straight line from start to goal
-    return BarnWorld(grid, start, goal, np.vstack([start[:2], goal]), 1.0, 100.0, int(world), movers=movers)
+    return BarnWorld(grid, start, goal, np.vstack([start[:2], goal]), tolerance, limit, int(world), movers=movers,
+                     robot=robot)
+
+
+def _number(w: dict, key: str, default: float, where: str, hi: float) -> float:
+    value = w.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and 0 < value <= hi):
+        raise MapError(f"{where}.{key}: must be a number in (0, {hi:g}], got {value!r}")
+    return float(value)
 
 
 def _vector(value, where: str, size: int) -> np.ndarray:

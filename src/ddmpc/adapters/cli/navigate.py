@@ -33,7 +33,8 @@ def add_parser(sub) -> None:
                      help="cell size of ASCII/PNG/.npy maps (m, default 1)")
     nav.add_argument("--start", type=_floats(3), metavar="X,Y,THETA", help="start pose (default: the map's)")
     nav.add_argument("--goal", type=_floats(2), metavar="X,Y", help="goal position (default: the map's)")
-    nav.add_argument("--robot", choices=list(ROBOT_NAMES), help="robot preset (default: jackal for BARN, else burger)")
+    nav.add_argument("--robot", choices=list(ROBOT_NAMES),
+                     help="robot preset (default: the world file's, else jackal for BARN, burger for the rest)")
     nav.add_argument("--controller", default="nmpc-rti", choices=["nmpc-rti", "nmpc-ms", "lmpc", "pure-pursuit"])
     nav.add_argument("--hacks", default="all", metavar="LIST|all|none",
                      help="comma list of resolution, corrective, adaptive (default all)")
@@ -81,7 +82,7 @@ def run(args) -> int:
 
     from ddmpc.model import preset
     from ddmpc.navigation import navigate, parse_hacks
-    from ddmpc.navigation.tasks import DYNABARN_HORIZON, task_config
+    from ddmpc.navigation.tasks import moving_world_fields, task_config
     from ddmpc.planning import BarnWorld, MapError, PlanningError, load_map
     from ddmpc.sim import PlantConfig
 
@@ -92,7 +93,10 @@ def run(args) -> int:
         raise ConfigError(str(exc)) from None
     barn = isinstance(loaded, BarnWorld)
     grid = loaded.grid if barn else loaded
-    robot = preset(args.robot or ("jackal" if barn else "burger"))
+    try:
+        robot = preset(args.robot or (loaded.robot if barn else None) or ("jackal" if barn else "burger"))
+    except ValueError as exc:       # a world file naming a robot there is no preset of
+        raise ConfigError(f"--map: {exc}") from None
     if args.start is not None:
         start = np.array(args.start)
     elif barn:
@@ -122,12 +126,12 @@ def run(args) -> int:
     fields = {"controller": args.controller, "hacks": hacks, "sensing": sensing,
               "obstacle_avoidance": not args.no_obstacle_avoidance, "plant": PlantConfig(model=args.plant),
               "latency": _latency_config(args)}
+    if movers is not None:         # a world that moves: a horizon to see a mover coming (DynaBARN's for the Jackal)
+        fields.update(moving_world_fields(robot))
     if args.dt:
         fields["dt_s"] = args.dt
     if args.horizon is not None:        # else the task's (NavConfig's) default, not a second copy of it
         fields["horizon"] = args.horizon
-    elif barn and loaded.movers is not None:
-        fields["horizon"] = DYNABARN_HORIZON         # DynaBARN's: to see a crossing mover coming
     if barn:
         fields.update(goal_tolerance_m=loaded.goal_tolerance_m, time_limit_s=loaded.time_limit_s)
     if args.time_limit:
