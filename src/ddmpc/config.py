@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-# The model, the simulator (numpy, numba) and yaml are imported where they are used, not here:
-# every ``ddmpc`` command imports this module for ConfigError, and most never load a scenario.
+# The model, the simulator (numpy, numba), yaml and importlib.resources are imported where they are
+# used, not here: every ``ddmpc`` command imports this module for ConfigError, and most never load a
+# scenario.
 if TYPE_CHECKING:
     from ddmpc.model import RobotParams
     from ddmpc.sim.plant import PlantConfig
@@ -303,6 +303,8 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
 
 def builtin_scenarios() -> dict[str, Path]:
     """Built-in scenario names and their files."""
+    from importlib import resources  # 15-25 ms of imports (zipfile, tempfile): not for every command
+
     root = resources.files("ddmpc") / "scenarios"
     return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir() if str(p).endswith(".yaml")}
 

@@ -3,8 +3,10 @@
 For each tracking mode and a navigation world: the median, p95 and max of the whole simulated
 tick and of each part (reference window, supervisors, controller, plant, checks), the robot's
 tick (window + supervisors + controller, what a real robot computes) beside the controller's
-step and their ratio, the first tick, the wall time of the whole run, and the start-up of fresh
-processes (:func:`bench_startup`, also ``ddmpc bench startup`` alone). All ratios come from one run.
+step and their ratio, the max tick over the median, the first tick (beside the first tick of
+the same run again, and its QP iterations beside the median's), the wall time of the whole
+run, and the start-up of fresh processes (:func:`bench_startup`, also ``ddmpc bench startup``
+alone). All ratios come from one run.
 """
 
 from __future__ import annotations
@@ -39,7 +41,11 @@ def _tracking_task(name: str, overrides: dict):
     loop = build_loop(scenario)
     t_build = time.perf_counter() - t0
     run = loop.run(seed=scenario.seed)
-    return run, t_build, time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    # the same run again in this warm process: its first tick is the first tick's own work, without
+    # what is cold the first time (the difference is what a warm-up could still move)
+    again = loop.run(seed=scenario.seed)
+    return run, t_build, wall, float(again.tick_time_s[0])
 
 
 def _navigation_task(controller: str):
@@ -110,26 +116,35 @@ def bench_loop(controller: str = "nmpc-rti") -> dict:
              ("path (figure8)", lambda: _tracking_task("figure8", {"type": controller})),
              ("point (goal 1, 0.5, 1.57)", lambda: _tracking_task("point", {"type": controller}))]
     for label, task in tasks:
-        run, _, wall = task()
-        rows.append((label, run, wall))
+        run, _, wall, again_s = task()
+        rows.append((label, run, wall, again_s))
     label, run, wall = _navigation_task(controller)
-    rows.append((f"navigation, {label}", run, wall))
+    rows.append((f"navigation, {label}", run, wall, None))
     results = {"controller": controller, "tasks": []}
     print(f"\n### Whole tick against the controller step ({controller}; ms: median / p95 / max)\n")
     print("| task | steps | controller step | robot tick (window + supervisors + controller) | ratio of medians "
-          "| window | supervisors | plant | checks | whole simulated tick | first tick | run wall time (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for label, run, wall in rows:
-        entry = {"task": label, "steps": run.steps, "run_wall_s": wall, "first_tick_ms": float(run.tick_time_s[0] * 1e3)}
+          "| window | supervisors | plant | checks | whole simulated tick | max / median tick | first tick "
+          "| first tick, run again | QP iterations first / median | run wall time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for label, run, wall, again_s in rows:
+        entry = {"task": label, "steps": run.steps, "run_wall_s": wall, "first_tick_ms": float(run.tick_time_s[0] * 1e3),
+                 "first_tick_again_ms": None if again_s is None else again_s * 1e3}
         for key, name in PARTS + (("step_time_s", "robot_tick"), ("tick_time_s", "whole_tick")):
             entry[name + "_ms"] = dict(zip(("median", "p95", "max"), _stats_ms(getattr(run, key))))
         entry["ratio_robot_tick_to_controller"] = entry["robot_tick_ms"]["median"] / entry["controller_ms"]["median"]
+        entry["ratio_max_to_median_tick"] = entry["whole_tick_ms"]["max"] / entry["whole_tick_ms"]["median"]
+        # the first tick's solver work beside a typical tick's: a first tick that is long for its
+        # iterations is a cold start (kernels, caches); one that iterates more is the problem itself
+        entry["first_tick_iterations"] = int(run.iterations[0])
+        entry["median_iterations"] = float(np.median(run.iterations))
         results["tasks"].append(entry)
         f = lambda d: f"{d['median']:.3f} / {d['p95']:.3f} / {d['max']:.3f}"  # noqa: E731
         print(f"| {label} | {run.steps} | {f(entry['controller_ms'])} | {f(entry['robot_tick_ms'])} | "
               f"{entry['ratio_robot_tick_to_controller']:.2f} | {entry['window_ms']['median']:.3f} | "
               f"{entry['supervisors_ms']['median']:.3f} | {entry['plant_ms']['median']:.3f} | "
-              f"{entry['checks_ms']['median']:.3f} | {f(entry['whole_tick_ms'])} | {entry['first_tick_ms']:.2f} | "
-              f"{wall:.2f} |")
+              f"{entry['checks_ms']['median']:.3f} | {f(entry['whole_tick_ms'])} | "
+              f"{entry['ratio_max_to_median_tick']:.1f} | {entry['first_tick_ms']:.2f} | "
+              f"{'-' if again_s is None else format(again_s * 1e3, '.2f')} | "
+              f"{entry['first_tick_iterations']} / {entry['median_iterations']:g} | {wall:.2f} |")
     results["start_up"] = bench_startup()
     return results
