@@ -109,3 +109,30 @@ def test_the_console_command_runs_with_its_own_start_up():
                           "--quiet"], check=True, capture_output=True, text=True, timeout=120)
     metrics = json.loads(out.stdout)
     assert metrics["steps"] == 10 and metrics["solver_failures"] == 0
+
+
+def test_the_start_up_benchmark_discards_its_first_run(monkeypatch):
+    """``ddmpc bench startup``: each command started runs + 1 times, the first left out of the
+    numbers (its processes are stubbed here: this checks the bookkeeping, not the times)."""
+    from ddmpc.bench import loop
+
+    started = []
+
+    def fake_wall_s(argv, runs):
+        started.append((argv, runs))
+        return [10.0] + [1.0 + i for i in range(runs - 1)]    # the warm-up run is the slow one
+
+    monkeypatch.setattr(loop, "_wall_s", fake_wall_s)
+    results = loop.bench_startup(runs=3)
+    assert [runs for _, runs in started] == [4, 4, 4]
+    assert started[0][0][1:] == ["-m", "ddmpc", "run", "sine", "--duration", "1"]
+    assert results["discarded_warm_up_runs"] == 1
+    first = results["cases"][0]
+    assert first["times_s"] == [1.0, 2.0, 3.0] and first["median_s"] == 2.0 and first["max_s"] == 3.0
+
+
+def test_the_start_up_benchmark_runs_the_real_command():
+    from ddmpc.bench.loop import START_UP_COMMAND, _wall_s
+
+    times = _wall_s([sys.executable, "-m", "ddmpc", *START_UP_COMMAND, "--quiet"], 1)
+    assert len(times) == 1 and times[0] > 0
