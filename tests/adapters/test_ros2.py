@@ -219,6 +219,8 @@ def test_a_signal_stops_the_robot_with_a_zero_command_and_exit_0(graph, sig):
     ("speed_limit_topic:=/", "speed_limit_topic"), ("publish_zero_velocity:=7", "publish_zero_velocity"),
     ("controller_frequency:=0.0", "controller_frequency"), ("failure_tolerance:=-5.0", "failure_tolerance"),
     ("transform_tolerance:=1e9", "transform_tolerance"), ("goal_checker_plugins:=['']", "goal_checker_plugins"),
+    # moving obstacles (test_ros2_movers.py has the combinations)
+    ("tracking:=3", "tracking"), ("tracking:=maybe", "tracking"),
 ])
 def test_bad_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
     _assert_refused("controller", param, field)
@@ -237,6 +239,7 @@ def test_the_lifecycle_server_refuses_bad_parameters_too(param, field):
     ("laser:=velodyne", "laser"), ("laser_range_m:=1e9", "laser_range_m"),
     ("initial_pose:=[0.0, 0.0]", "initial_pose"), ("rate_hz:=0.0", "rate_hz"),
     ("plant:=gazebo", "plant"), ("publish_tf:=3", "publish_tf"),
+    ("movers_rate_hz:=0.0", "movers_rate_hz"), ("movers_rate_hz:=fast", "movers_rate_hz"),
 ])
 def test_bad_sim_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
     _assert_refused("sim", param, field)

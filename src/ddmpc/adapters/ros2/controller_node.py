@@ -18,6 +18,14 @@ map_server YAML) or the last ``map`` message (which replaces what was seen); wit
 keeping the robot clear). ``~/status`` reports ``replans``, ``scans`` and
 ``closest_scan_m``.
 
+What moves (``tracking``, on with ``task: dynabarn``): the scans are also tracked
+(:class:`~ddmpc.perception.MoverTracker`, each scan at its stamp); movers stay out of the map
+and the MPC avoids each where it will be. The tracks go out on ``~/tracks``
+(visualization_msgs/MarkerArray, with each scan, stamped with the node's clock, in
+``frame_id``: a cylinder per track in namespace ``tracks/moving``, ``tracks/static`` or
+``tracks/unconfirmed``, where it is predicted to be at the stamp, and an arrow for a mover's
+velocity); ``~/status`` counts ``tracks`` and ``movers``.
+
 Safety: stale odometry -> zero command and a throttled warning; goal reached -> zero
 command; a goal that needs planning (``map_file``) but arrives before the first odometry is
 kept and planned when the pose is known, never driven blind; solver failure -> the
@@ -158,11 +166,18 @@ class ControllerCore:
         nav2 = self.nav2.params
         p = lambda name, default, *a, **k: declare(self, name, nav2.get(name, default), *a, **k)  # noqa: E731
         self.robot = declare_robot(self)
-        task = p("task", "default", f"navigation set-up: {', '.join(TASKS)} (barn: the BARN benchmark's)",
-                 read_only=True)
-        if task not in TASKS:
-            raise ValueError(f"task: must be one of {', '.join(TASKS)}, got {task!r}")
-        base = task_config(task, self.robot)
+        tasks = TASKS if "dynabarn" in TASKS else (*TASKS, "dynabarn")
+        task = p("task", "default", f"navigation set-up: {', '.join(tasks)} (barn: the BARN benchmark's; dynabarn: "
+                 "DynaBARN's, BARN's with the movers tracked and a longer horizon)", read_only=True)
+        if task not in tasks:
+            raise ValueError(f"task: must be one of {', '.join(tasks)}, got {task!r}")
+        if task in TASKS:
+            base = task_config(task, self.robot)
+        else:
+            from ddmpc.navigation import Footprint
+            from ddmpc.navigation.tasks import dynabarn_config
+
+            base = dynabarn_config(footprint=Footprint.for_robot(self.robot))
         kind = p("controller", base.controller, f"controller: {', '.join(NAV_CONTROLLERS)}", read_only=True)
         horizon = p("horizon", base.horizon, "prediction horizon N (steps)", lo=HORIZON_BOUNDS[0],
                     hi=HORIZON_BOUNDS[1], read_only=True)
@@ -174,6 +189,9 @@ class ControllerCore:
                   read_only=True)
         sensing = p("sensing", "lidar", f"{', '.join(SENSING_MODES)}: lidar folds scans into the robot's map, none "
                     "takes the map as the truth", read_only=True)
+        tracking = p("tracking", base.sensing.tracking, "track what moves from the scans (needs sensing lidar): "
+                     "movers stay out of the map, the MPC avoids them where they will be; tracks on ~/tracks",
+                     read_only=True)
         speed = p("reference_speed_mps", base.plan_speed_mps or 0.0, "speed along a plan from outside (m/s); 0: "
                   "half the robot's top speed", lo=0.0, hi=5.0)
         pos_tol = p("goal_position_tolerance_m", base.goal_tolerance_m, "goal reached within this distance (m)",
@@ -250,6 +268,8 @@ class ControllerCore:
             raise ValueError(f"controller: unknown {kind!r}, allowed: {', '.join(NAV_CONTROLLERS)}")
         if sensing not in SENSING_MODES:
             raise ValueError(f"sensing: must be one of {', '.join(SENSING_MODES)}, got {sensing!r}")
+        if tracking and sensing != "lidar":
+            raise ValueError(f"tracking: needs sensing lidar (the tracker sees the scans), got sensing {sensing!r}")
         for name, values in (("weights.q", q), ("weights.r", r), ("weights.r_delta", rd)):
             problem = _weight_problem(name, values)
             if problem:
@@ -262,7 +282,7 @@ class ControllerCore:
             goal_heading_tolerance_rad=yaw_tol, safety_margin_m=safety, inflation_margin_m=inflation,
             obstacle_avoidance=avoid,
             sensing=dataclasses.replace(base.sensing, mode=sensing, replan_interval_s=replan_interval,
-                                        map_margin_m=map_margin,
+                                        map_margin_m=map_margin, tracking=bool(tracking),
                                         laser=own_laser or base.sensing.laser or LaserConfig()))
 
     def _build(self) -> None:
@@ -290,6 +310,7 @@ class ControllerCore:
         self.pub_pred = self.create_publisher(Path, "~/predicted_path", 10)
         self.pub_ref = self.create_publisher(Path, "~/reference_path", 10)
         self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", 10)
+        self.pub_tracks = self._tracks_publisher()
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
         self.refused = dict.fromkeys(INPUTS, 0)
@@ -297,6 +318,7 @@ class ControllerCore:
         self.scans_thinned = 0
         self._warned_s: dict[str, float] = {}
         self._last_odom_stamp_ns = 0
+        self._last_scan_s = -math.inf
         self._jump_since_ns: int | None = None
         # the plan arrives as bytes: rclpy's own deserialisation costs 50 us a pose in this thread
         self._subs = [self.create_subscription(Odometry, self.odom_topic, self._on_odom, 10),
@@ -322,6 +344,36 @@ class ControllerCore:
         self.get_logger().info(f"ddmpc controller: {self.controller.name} on {self.robot.name}, "
                                f"N={self.nav_cfg.horizon}, dt={self.dt_s} s, hacks {'+'.join(self.nav_cfg.hacks) or 'none'}, "
                                f"sensing {self.nav_cfg.sensing.mode}, frame '{self.frame_id}', pose from {self.pose_source}")
+
+    def _tracks_publisher(self):
+        """``~/tracks`` where the navigator tracks what moves (needs visualization_msgs), else None
+        (the navigator makes its tracker with its map, at the first pose)."""
+        sensing = self.nav_cfg.sensing
+        if not (sensing.enabled and sensing.tracking):
+            return None
+        try:
+            from visualization_msgs.msg import MarkerArray
+        except ImportError:
+            self.get_logger().info("visualization_msgs not found: no ~/tracks (pip install 'ddmpc[ros2]')")
+            return None
+        return self.create_publisher(MarkerArray, "~/tracks", 10)
+
+    def _publish_tracks(self) -> None:
+        """The tracker's tracks on ``~/tracks``, each where it is predicted to be at the stamp."""
+        from ddmpc.adapters.ros2.messages import TRACK_COLOURS, cylinder_markers
+
+        now = self.get_clock().now()
+        t_s = now.nanoseconds * 1e-9
+        tracks = self.navigator.perceiver.tracker.tracks
+        kinds = ["moving" if tr.confirmed and tr.moving else "static" if tr.confirmed else "unconfirmed"
+                 for tr in tracks]
+        states = np.zeros((len(tracks), 5))
+        for row, tr, kind in zip(states, tracks, kinds):
+            v = tr.x[2:] if kind == "moving" else np.zeros(2)      # judged: a mover goes on, the rest stand
+            row[:] = [*(tr.x[:2] + v * max(0.0, t_s - tr.time_s)), tr.radius_m, *v]
+        self.pub_tracks.publish(cylinder_markers(
+            states, self.frame_id, now.to_msg(), [f"tracks/{k}" for k in kinds],
+            [TRACK_COLOURS[k] for k in kinds], arrows=[k == "moving" for k in kinds], ids=[tr.id for tr in tracks]))
 
     def _listen_to_tf(self) -> None:
         """``/tf`` and ``/tf_static`` into a transform graph (needs tf2_msgs)."""
@@ -389,9 +441,9 @@ class ControllerCore:
         for sub in self._subs:
             self.destroy_subscription(sub)
         for pub in (self.pub_cmd, self.pub_pred, self.pub_ref, self.pub_status, self.pub_local_plan,
-                    *(self._costmap_pubs or ())):
+                    *(self._costmap_pubs or ()), *((self.pub_tracks,) if self.pub_tracks is not None else ())):
             self.destroy_publisher(pub)
-        self._costmap_pubs = None
+        self._costmap_pubs = self.pub_tracks = None
         self.remove_on_set_parameters_callback(self._on_parameters)
         self._subs, self.pub_cmd = [], None
         if self.bag is not None:
@@ -490,10 +542,17 @@ class ControllerCore:
             return
         if len(msg.ranges) > MAX_FOLDED_BEAMS:
             self.scans_thinned += 1
+        now_s = self.get_clock().now().nanoseconds * 1e-9
+        # taken at its stamp (a zero stamp: now), in time order: the tracker's filters run on it
+        stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        scan.time_s = self._last_scan_s = max(stamp_ns * 1e-9 if stamp_ns else now_s, self._last_scan_s)
         try:
-            self.navigator.observe_scan(scan, self.state, self.get_clock().now().nanoseconds * 1e-9)
+            self.navigator.observe_scan(scan, self.state, now_s)
         except ValueError as exc:       # the map cannot grow to where the robot is
             self._refuse("scan", str(exc))
+            return
+        if self.pub_tracks is not None and self.navigator.perceiver is not None:
+            self._publish_tracks()
 
     @_guarded("odom")
     def _on_odom(self, msg: Odometry) -> None:
@@ -739,6 +798,8 @@ class ControllerCore:
             values.update(replans=pc.replans, replan_failures=pc.replan_failures, scans=pc.scan_count,
                           closest_scan_m=f"{pc.closest_m:.3f}" if math.isfinite(pc.closest_m) else "inf",
                           map_obstacles=len(selector.circles) if selector is not None else 0)
+            if pc.tracker is not None:
+                values.update(tracks=len(pc.tracker.tracks), movers=len(pc.tracker.movers()))
         values.update({f"refused_{topic}": n for topic, n in self.refused.items()}, callback_errors=self.callback_errors,
                       scans_thinned=self.scans_thinned)
         msg.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]

@@ -13,14 +13,15 @@ import struct
 
 import numba as nb
 import numpy as np
-from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
+from geometry_msgs.msg import Point, PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import LaserScan
 
 __all__ = ["yaw_from_quaternion", "quaternion_from_yaw", "pose_from_odometry", "path_to_array",
            "path_from_cdr", "array_to_path", "make_twist", "odometry_msg", "scan_from_msg", "scan_msg",
-           "grid_from_msg", "grid_msg", "MAX_FOLDED_BEAMS", "MAX_PLAN_POSES"]
+           "grid_from_msg", "grid_msg", "cylinder_markers", "MAX_FOLDED_BEAMS", "MAX_PLAN_POSES", "MOVER_COLOUR",
+           "TRACK_COLOURS", "MARKER_HEIGHT_M"]
 
 #: map_server's trinary thresholds, in percent: above this a cell is occupied, below free_thresh free
 OCCUPIED_PERCENT = 65
@@ -303,3 +304,51 @@ def grid_msg(grid, frame_id: str, stamp) -> OccupancyGridMsg:
     msg.info.origin.orientation.w = 1.0
     msg.data = (grid.occupied.T.astype(np.int8) * 100).reshape(-1).tolist()
     return msg
+
+
+#: the markers' colours (r, g, b, a): the true movers (the sim's ``~/movers``) and the tracks by
+#: what the tracker judges them (the controller's ``~/tracks``)
+MOVER_COLOUR = (0.2, 0.45, 0.95, 0.6)
+TRACK_COLOURS = {"moving": (0.95, 0.25, 0.1, 0.8), "static": (0.55, 0.55, 0.55, 0.6),
+                 "unconfirmed": (0.95, 0.8, 0.1, 0.6)}
+#: a cylinder marker's height (m); a velocity arrow is drawn on its top, 1 s of travel long
+MARKER_HEIGHT_M = 0.4
+
+
+def cylinder_markers(states, frame_id: str, stamp, ns, colour, arrows=None, ids=None,
+                     height_m: float = MARKER_HEIGHT_M):
+    """A visualization_msgs/MarkerArray of moving circles ``states`` ``(n, 5)`` ``[x_m, y_m,
+    radius_m, vx_mps, vy_mps]``: first a DELETEALL (what the last array showed goes), then a
+    cylinder each in namespace ``ns`` (a string, or one per row), coloured ``colour`` (r, g, b,
+    a; or one per row), and where ``arrows`` ``(n,)`` is true an ARROW in ``<ns>/velocity``
+    from its top along its velocity, 1 s of travel. ``ids``: the markers' ids (default 0..n-1)."""
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    states = np.asarray(states, dtype=float).reshape(-1, 5)
+    n = len(states)
+    names = [ns] * n if isinstance(ns, str) else list(ns)
+    colours = np.broadcast_to(np.asarray(colour, dtype=float), (n, 4)) if n else np.zeros((0, 4))
+    arrows = np.zeros(n, dtype=bool) if arrows is None else np.asarray(arrows, dtype=bool)
+    ids = range(n) if ids is None else ids
+    clear = Marker(action=Marker.DELETEALL)
+    clear.header.frame_id, clear.header.stamp = frame_id, stamp
+    out = MarkerArray(markers=[clear])
+    for (x, y, r, vx, vy), name, rgba, arrow, i in zip(states, names, colours, arrows, ids):
+        m = Marker(ns=name, id=int(i), type=Marker.CYLINDER, action=Marker.ADD)
+        m.header.frame_id, m.header.stamp = frame_id, stamp
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = float(x), float(y), 0.5 * height_m
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = 2.0 * float(r)
+        m.scale.z = float(height_m)
+        m.color.r, m.color.g, m.color.b, m.color.a = (float(c) for c in rgba)
+        out.markers.append(m)
+        if arrow:
+            a = Marker(ns=f"{name}/velocity", id=int(i), type=Marker.ARROW, action=Marker.ADD)
+            a.header = m.header
+            a.pose.orientation.w = 1.0
+            a.points = [Point(x=float(x), y=float(y), z=float(height_m)),
+                        Point(x=float(x + vx), y=float(y + vy), z=float(height_m))]
+            a.scale.x, a.scale.y, a.scale.z = 0.04, 0.09, 0.1       # shaft and head diameters, head length
+            a.color = m.color
+            out.markers.append(a)
+    return out

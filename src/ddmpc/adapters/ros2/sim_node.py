@@ -8,13 +8,20 @@ publishes ``odom`` (nav_msgs/Odometry) at ``rate_hz``. A command older than
 ``cmd_timeout_s`` counts as zero.
 
 The world: ``world_file`` (any map ddmpc reads: ASCII, PNG, npy, map_server YAML, a BARN
-file with ``world_index``) plus ``obstacles`` (``[x, y, r, ...]`` cylinders that no map
-shows). The laser (``laser``: a preset, by default the robot's own, or ``none``) is cast
-from the *true* pose into that world and published on ``scan`` (sensor_msgs/LaserScan,
+or DynaBARN file with ``world_index``) plus ``obstacles`` (``[x, y, r, ...]`` cylinders that
+no map shows). The laser (``laser``: a preset, by default the robot's own, or ``none``) is
+cast from the *true* pose into that world and published on ``scan`` (sensor_msgs/LaserScan,
 sensor-data QoS, frame ``scan_frame_id``) at the laser's rate; on the physics plant it is cast
-in the physics scene from the laser's mounted, tilting pose. ``~/status`` reports the
-footprint's clearance to the world, and the contacts as the evaluation counts them (on the
-physics plant: physics steps in which the body touched an obstacle).
+in the physics scene from the laser's mounted, tilting pose.
+
+A DynaBARN world's movers move with the node's clock (their time 0 is the node's start): the
+laser casts them where they are at each scan's stamp, the contact check takes them where they
+are at each step, and ``~/movers`` (visualization_msgs/MarkerArray) shows them, the truth, at
+``movers_rate_hz`` in ``frame_id``: a cylinder each and an arrow for its velocity (1 s of
+travel). The physics plant does not move them yet (refused). ``~/status`` reports the
+footprint's clearance to the world (movers included; ``movers`` counts them), and the
+contacts as the evaluation counts them (on the physics plant: physics steps in which the body
+touched an obstacle).
 
 TF (``publish_tf``, needs tf2_msgs from ``ddmpc-ros2-interfaces``): ``/tf`` carries
 ``frame_id`` -> ``child_frame_id`` (the odometry's pose) with every odometry message, and
@@ -74,13 +81,20 @@ class SimNode(Node):
                         read_only=True)
         self.scan_frame = p("scan_frame_id", "base_scan", "frame of the published scans", read_only=True)
         publish_tf = p("publish_tf", True, "publish /tf (odometry) and /tf_static (the laser's mount)", read_only=True)
+        movers_rate = p("movers_rate_hz", 10.0, "a DynaBARN world's movers on ~/movers this often (Hz)", lo=0.1,
+                        hi=100.0, read_only=True)
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             raise ValueError(f"initial_pose: must be 3 finite numbers [x_m, y_m, theta_rad], got {list(pose)!r}")
         if plant_model not in PLANT_MODELS:
             raise ValueError(f"plant: must be one of {', '.join(PLANT_MODELS)}, got {plant_model!r}")
         self._load_world(world_file, world_cell, world_index, pose)
-        self.laser_world = (LaserWorld.from_grid(self.world, self.obstacles) if self.world is not None
+        if self.movers is not None and plant_model == "mujoco":
+            raise ValueError("plant: the mujoco plant does not simulate moving obstacles yet (world_file has movers); "
+                             "use kinematic")
+        self.laser_world = (LaserWorld.from_grid(self.world, self.obstacles, self.movers) if self.world is not None
                             else LaserWorld(self.obstacles))
+        #: the movers' time 0 (ns of the node's clock)
+        self.t0_ns = self.get_clock().now().nanoseconds
         self.laser = None
         if laser_name != "none":
             if laser_name not in LASER_PRESETS:
@@ -118,6 +132,30 @@ class SimNode(Node):
         self.timer = self.create_timer(1.0 / rate, self._tick)
         if self.laser is not None:
             self.scan_timer = self.create_timer(1.0 / self.laser.rate_hz, self._scan)
+        self.pub_movers = None
+        if self.movers is not None:
+            self._start_movers(movers_rate)
+
+    def _start_movers(self, rate_hz: float) -> None:
+        try:
+            from visualization_msgs.msg import MarkerArray
+        except ImportError:
+            self.get_logger().info("visualization_msgs not found: no ~/movers (pip install 'ddmpc[ros2]')")
+            return
+        self.pub_movers = self.create_publisher(MarkerArray, "~/movers", 10)
+        self.movers_timer = self.create_timer(1.0 / rate_hz, self._publish_movers)
+
+    def movers_time_s(self, now_ns: int) -> float:
+        """The movers' time at ``now_ns`` of the node's clock (s since the node's start)."""
+        return (now_ns - self.t0_ns) * 1e-9
+
+    def _publish_movers(self) -> None:
+        from ddmpc.adapters.ros2.messages import MOVER_COLOUR, cylinder_markers
+
+        now = self.get_clock().now()
+        states = self.movers.state_at(self.movers_time_s(now.nanoseconds))
+        self.pub_movers.publish(cylinder_markers(states, self.frame_id, now.to_msg(), "movers", MOVER_COLOUR,
+                                                 arrows=np.ones(len(states), dtype=bool)))
 
     def _start_tf(self) -> None:
         try:
@@ -140,9 +178,13 @@ class SimNode(Node):
         from ddmpc.planning import BarnWorld, load_map
 
         self.world = None
+        self.movers = None           # a DynaBARN world's (a Movers), None when nothing moves
         if world_file:
             loaded = load_map(world_file, cell_size_m=cell_m, world=index, option="world_file")
             self.world = loaded.grid if isinstance(loaded, BarnWorld) else loaded
+            movers = getattr(loaded, "movers", None)
+            if movers is not None and len(movers):
+                self.movers = movers
         extent = self.world.extent_m if self.world is not None else (pose[0], pose[0], pose[1], pose[1])
         from rcl_interfaces.msg import ParameterDescriptor
 
@@ -156,9 +198,13 @@ class SimNode(Node):
         values = [float(v) for v in raw]
         self.obstacles = added_obstacles(values, extent, (("initial_pose", pose),), name="obstacles")
 
-    def clearance_m(self, state) -> float:
-        """The footprint's clearance to the true world (negative: in contact)."""
+    def clearance_m(self, state, now_ns: int | None = None) -> float:
+        """The footprint's clearance to the true world (negative: in contact), the movers where
+        they are at ``now_ns`` of the node's clock (default: now)."""
         c = self.footprint.clearance_to_circles(state, self.obstacles) if len(self.obstacles) else math.inf
+        if self.movers is not None:
+            now_ns = self.get_clock().now().nanoseconds if now_ns is None else now_ns
+            c = min(c, self.footprint.clearance_to_circles(state, self.movers.circles_at(self.movers_time_s(now_ns))))
         if self.world is not None:
             c = min(c, self.footprint.clearance(state, self.world))
         return c
@@ -178,7 +224,8 @@ class SimNode(Node):
 
     def _scan(self) -> None:
         now = self.get_clock().now()
-        scan = self.plant.scan(self.laser_world, self.laser, now.nanoseconds * 1e-9, self.scan_rng)
+        # the movers where they are at the scan's stamp
+        scan = self.plant.scan(self.laser_world, self.laser, self.movers_time_s(now.nanoseconds), self.scan_rng)
         self.pub_scan.publish(scan_msg(scan, self.scan_frame, now.to_msg()))
 
     def _tick(self) -> None:
@@ -193,7 +240,7 @@ class SimNode(Node):
             self.pub_tf.publish(transforms_msg([(self.frame_id, self.child_frame_id, measured)], stamp))
         if self.world is None and not len(self.obstacles):
             return
-        clearance = self.clearance_m(self.plant.state)
+        clearance = self.clearance_m(self.plant.state, self.get_clock().now().nanoseconds)
         self.min_clearance_m = min(self.min_clearance_m, clearance)
         # in physics a contact is the body touching an obstacle; else the footprint overlapping one
         self.contacts += self.plant.pop_contacts() if self.physics else clearance < 0.0
@@ -204,7 +251,8 @@ class SimNode(Node):
             msg = DiagnosticStatus(level=level, name="ddmpc_sim", message="contact" if touching else "clear")
             msg.values = [KeyValue(key="clearance_m", value=f"{clearance:.4f}"),
                           KeyValue(key="min_clearance_m", value=f"{self.min_clearance_m:.4f}"),
-                          KeyValue(key="contact_steps", value=str(self.contacts))]
+                          KeyValue(key="contact_steps", value=str(self.contacts)),
+                          KeyValue(key="movers", value=str(len(self.movers) if self.movers is not None else 0))]
             self.pub_status.publish(msg)
 
 
