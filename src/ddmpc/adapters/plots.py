@@ -123,17 +123,23 @@ def _draw_map(ax, grid) -> None:
         for cx, cy, r in grid.circles:
             ax.add_patch(Circle((cx, cy), r, color="0.3"))
     else:
-        for i, j in np.argwhere(grid.occupied):
-            ax.add_patch(Rectangle(grid.origin_m + np.array([i, j]) * grid.cell_size_m, grid.cell_size_m,
-                                   grid.cell_size_m, color="0.3"))
+        # one image, not a patch per cell: a 5 cm DynaBARN map has 12 000 wall cells, and a patch
+        # each took seconds per frame of an animation
+        rgba = np.zeros(grid.occupied.T.shape + (4,))
+        rgba[grid.occupied.T] = (0.3, 0.3, 0.3, 1.0)
+        ax.imshow(rgba, origin="lower", interpolation="nearest", extent=(x0, x1, y0, y1), zorder=1)
 
 
-def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None, perceiver=None) -> None:
+def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None, perceiver=None,
+                movers=None) -> None:
     """Write an animated GIF of the robot (body and heading), its trail and its predicted
     horizon to ``path`` (over the map ``grid`` when given). With a ``perceiver`` (a run with the
     laser) the robot's own map is drawn as it grew (black: seen obstacles, white: seen free,
-    grey: unknown), the true world faint beneath it. The title gives the simulated time and
-    the playback speed; the view holds the whole run, its reference and every prediction."""
+    grey: unknown), the true world faint beneath it. With ``movers`` (a
+    :class:`~ddmpc.planning.Movers`) the true movers are drawn where they are (red), and with a
+    tracker the robot's tracks (blue circles) and where it predicts them at the horizon's end
+    (an arrow). The title gives the simulated time and the playback speed; the view holds the
+    whole run, its reference and every prediction."""
     pts = [run.states[:, :2], run.predicted[np.isfinite(run.predicted[:, 0, 0])][:, :, :2].reshape(-1, 2)]
     if run.path is not None:
         pts.append(run.path.xy_m)
@@ -145,6 +151,8 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None,
     if grid is not None:
         gx0, gx1, gy0, gy1 = grid.extent_m
         x0, x1, y0, y1 = max(x0, gx0), min(x1, gx1), max(y0, gy0), min(y1, gy1)
+        if movers is not None:      # what moves comes from anywhere in the world: show all of it
+            x0, x1, y0, y1 = gx0, gx1, gy0, gy1
     fig, ax = _figure_for_extent(x0, x1, y0, y1, width_in=7.0, extra_h_in=0.8)
     if grid is not None:
         _draw_map(ax, grid)
@@ -166,6 +174,16 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None,
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+    mover_patches, track_artists = [], []
+    if movers is not None:
+        from matplotlib.patches import Circle
+
+        for j, (cx, cy, rad) in enumerate(movers.circles_at(0.0)):
+            mover_patches.append(ax.add_patch(Circle((cx, cy), rad, color="C3", alpha=0.5, zorder=4,
+                                                     label="movers (true)" if j == 0 else None)))
+        track_times = (np.array([snap[0] for snap in perceiver.map_snapshots])
+                       if perceiver is not None and perceiver.track_snapshots else None)
+        horizon_s = run.dt_s * (run.predicted.shape[1] - 1)
     trail, = ax.plot([], [], "C0", lw=1.5, label="driven", zorder=3)
     body, = ax.plot([], [], "C0", lw=2, zorder=3)
     pred, = ax.plot([], [], "C3.-", lw=1, ms=3, label="predicted horizon", zorder=3)
@@ -185,6 +203,19 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None,
             i = max(0, int(np.searchsorted(snapshot_times, run.t_s[k], side="right")) - 1)
             _, occupied, known = perceiver.map_at(i)
             live_image.set_data(np.where(occupied, 0.0, np.where(known, 1.0, 0.8)).T)
+        if mover_patches:
+            for patch, (cx, cy, _) in zip(mover_patches, movers.circles_at(run.t_s[k])):
+                patch.center = (cx, cy)
+            for a in track_artists:
+                a.remove()
+            track_artists.clear()
+            if track_times is not None:
+                i = max(0, int(np.searchsorted(track_times, run.t_s[k], side="right")) - 1)
+                for x, y, rad, vx, vy, _ in perceiver.track_snapshots[i]:
+                    track_artists.append(ax.add_patch(Circle((x, y), rad, fill=False, ec="C0", lw=1.2, zorder=5)))
+                    if vx or vy:
+                        track_artists.append(ax.arrow(x, y, vx * horizon_s, vy * horizon_s, color="C0", lw=0.8,
+                                                      head_width=0.15, length_includes_head=True, zorder=5))
         return trail, body, pred
 
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)

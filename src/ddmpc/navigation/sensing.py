@@ -159,6 +159,7 @@ class Perceiver:
         self.reach_m = reach_m
         self.scans: list = []        # spread over the run, for the figure
         self.map_snapshots: list = []   # (time_s, packed occupied, packed known), as the scans
+        self.track_snapshots: list = []   # the tracker's moving circles (k, 6) then, as the scans
         self.scan_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
         self.map_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
         self.replan_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
@@ -192,9 +193,12 @@ class Perceiver:
             # the map as it stood, for the animation: two packed bit planes (a BARN map is 5 kB)
             self.map_snapshots.append((float(scan.time_s), np.packbits(self.live.occupied), np.packbits(self.live.known),
                                        self.live.log_odds.shape))
+            if self.tracker is not None:
+                self.track_snapshots.append(self.tracker.obstacles())
             if len(self.scans) > self.KEEP_SCANS:
                 self.scans = self.scans[::2]
                 self.map_snapshots = self.map_snapshots[::2]
+                self.track_snapshots = self.track_snapshots[::2]
                 self._keep_every *= 2
         if self.selector is not None:
             self.refresh_obstacles(scan.pose[:2])

@@ -200,7 +200,7 @@ def run(args) -> int:
 
         _ensure_parent(args.animate)
         animate_run(dataclasses.replace(result.run, path=result.plan.path), args.animate, grid=grid,
-                    perceiver=result.perceiver)
+                    perceiver=result.perceiver, movers=result.movers)
     if render is not None:
         _ensure_parent(args.render)
         render.save(args.render)
