@@ -22,7 +22,7 @@ from ddmpc.sim.plant import PlantConfig
 __all__ = ["TASKS", "BARN_DT_S", "barn_config", "dynabarn_config", "moving_world_fields", "dynabarn_world_row", "default_dynabarn_file", "barn_world_row", "default_barn_file", "flat_metrics",
            "task_config", "sood_config", "sood_worlds", "SOOD_START", "SOOD_GOAL", "BarnRun", "barn_run"]
 
-TASKS = ("default", "barn", "sood")
+TASKS = ("default", "barn", "dynabarn", "sood")
 #: BARN's control period (s): the Jackal at 2 m/s moves 10 cm per tick
 BARN_DT_S = 0.05
 #: the Sood setting's start pose and goal (m, rad)
@@ -60,6 +60,8 @@ def task_config(task: str, robot: RobotParams, **fields) -> NavConfig:
     a control period of 0.05 s for a robot faster than 1 m/s, else 0.1 s."""
     if task == "barn":
         return barn_config(**{"footprint": Footprint.for_robot(robot), **fields})
+    if task == "dynabarn":
+        return dynabarn_config(**{"footprint": Footprint.for_robot(robot), **fields})
     if task == "sood":
         return sood_config(**fields)
     if task == "default":

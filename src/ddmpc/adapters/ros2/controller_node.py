@@ -166,18 +166,11 @@ class ControllerCore:
         nav2 = self.nav2.params
         p = lambda name, default, *a, **k: declare(self, name, nav2.get(name, default), *a, **k)  # noqa: E731
         self.robot = declare_robot(self)
-        tasks = TASKS if "dynabarn" in TASKS else (*TASKS, "dynabarn")
-        task = p("task", "default", f"navigation set-up: {', '.join(tasks)} (barn: the BARN benchmark's; dynabarn: "
+        task = p("task", "default", f"navigation set-up: {', '.join(TASKS)} (barn: the BARN benchmark's; dynabarn: "
                  "DynaBARN's, BARN's with the movers tracked and a longer horizon)", read_only=True)
-        if task not in tasks:
-            raise ValueError(f"task: must be one of {', '.join(tasks)}, got {task!r}")
-        if task in TASKS:
-            base = task_config(task, self.robot)
-        else:
-            from ddmpc.navigation import Footprint
-            from ddmpc.navigation.tasks import dynabarn_config
-
-            base = dynabarn_config(footprint=Footprint.for_robot(self.robot))
+        if task not in TASKS:
+            raise ValueError(f"task: must be one of {', '.join(TASKS)}, got {task!r}")
+        base = task_config(task, self.robot)
         kind = p("controller", base.controller, f"controller: {', '.join(NAV_CONTROLLERS)}", read_only=True)
         horizon = p("horizon", base.horizon, "prediction horizon N (steps)", lo=HORIZON_BOUNDS[0],
                     hi=HORIZON_BOUNDS[1], read_only=True)
