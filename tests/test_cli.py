@@ -113,8 +113,6 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["navigate", "--map", "examples/maps/rooms.txt", "--add-mover", "1,2,0,0,-1"], "--add-mover: position within"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--add-mover", "1,2,30,0,0.3"], "--add-mover: position within"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--tracking"], "--tracking: needs the laser"),
-    (["navigate", "--map", "examples/maps/rooms.txt", "--add-mover", "1,2,0,0,0.3", "--plant", "mujoco"],
-     "--plant: the mujoco plant does not simulate moving obstacles"),
     (["bench", "nav", "--worlds", "5-2"], "--worlds: a range must run upwards"),
 ])
 def test_bad_options_exit_2(argv, expected, capsys):

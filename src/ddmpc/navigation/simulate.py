@@ -140,7 +140,8 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     the robot's own unless ``cfg.sensing`` names another (:meth:`SensingConfig.laser_for`).
     ``movers`` (a :class:`~ddmpc.planning.Movers`): what moves in the true world; the laser
     sees them where they are at each scan, and a collision is checked at every substep
-    against where they are then (the kinematic plant only).
+    against where they are then (the kinematic plant); the physics plant moves them as
+    kinematic bodies before every physics step, and a contact with one is a collision.
     ``observer``: an object with ``start(context)`` (called before the run with the plan, the
     perceiver, the added obstacles, the footprint and the loop) and ``step(t_s, info)`` (after
     each step): a live view. ``record_inputs``: keep what the navigator was fed each tick
@@ -151,8 +152,6 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     sensing = cfg.sensing.enabled
     physics = cfg.plant.model == "mujoco"
     moving = movers is not None and len(movers) > 0
-    if moving and physics:
-        raise ValueError("movers: the mujoco plant does not simulate moving obstacles yet; use the kinematic plant")
     # the laser it senses with: its own unless another was chosen (raises on a mismatch not chosen)
     cfg = dataclasses.replace(cfg, sensing=cfg.sensing.for_robot(robot))
     t_plan = time.perf_counter()

@@ -14,8 +14,11 @@ Details that matter, found while measuring the two-wheeled body:
 It implements the same :class:`~ddmpc.sim.plant.Plant` contract as the kinematic plant, so
 every controller, scenario and metric works on it unchanged. Each physics step's contacts
 between the chassis and an obstacle are recorded (:attr:`MujocoPlant.contacts`), and
-:meth:`MujocoPlant.cast` casts a laser in the scene from its mounted, tilting pose. Needs the
-``mujoco`` extra.
+:meth:`MujocoPlant.scan` casts a laser in the scene from its mounted, tilting pose. A world's
+movers are mocap bodies moved, before every physics step, to where they are at that step's
+time (the plant's clock: :attr:`MujocoPlant.time_s`); a chassis contact with one is a
+collision (``obstacle`` ``mover_<i>``), and the laser sees them where they are at the scan's
+time. Needs the ``mujoco`` extra.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ddmpc.model import RobotParams, wrap_angle
-from ddmpc.sim.mujoco_scene import ROBOT_GROUP, body_spec, scene_mjcf
+from ddmpc.sim.mujoco_scene import MOVER_PREFIX, ROBOT_GROUP, body_spec, scene_mjcf
 from ddmpc.sim.plant import Plant, PlantConfig
 
 __all__ = ["MujocoPlant", "Contact", "steady_state", "effective_track_m", "MAX_CONTACTS_KEPT"]
@@ -51,9 +54,9 @@ class MujocoPlant(Plant):
     """The robot simulated by MuJoCo; commands are wheel rim speeds for the nominal radius.
 
     ``world``: a :class:`~ddmpc.perception.LaserWorld` whose circles, cells and border become
-    solid obstacles (None: an empty floor). ``laser_mount_m``: where the laser site sits on
-    the chassis ``(x, y)``. ``timestep_s``: the physics step (default: the body's, see
-    :class:`~ddmpc.sim.mujoco_scene.BodySpec`)."""
+    solid obstacles and whose movers move in the scene (None: an empty floor).
+    ``laser_mount_m``: where the laser site sits on the chassis ``(x, y)``. ``timestep_s``: the
+    physics step (default: the body's, see :class:`~ddmpc.sim.mujoco_scene.BodySpec`)."""
 
     def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float, timestep_s: float | None = None,
                  world=None, laser_mount_m=(0.0, 0.0)) -> None:
@@ -89,6 +92,22 @@ class MujocoPlant(Plant):
         self.contact_steps = 0
         self._new_contacts = 0
         self._t_s = 0.0
+        #: the world's movers (a :class:`~ddmpc.planning.Movers`), None if nothing moves, and the
+        #: index of each one's mocap body in ``data.mocap_pos``
+        self.movers = world.movers if getattr(world, "moving", False) else None
+        if self.movers is not None:
+            self._mocap = np.array([self.model.body(f"{MOVER_PREFIX}{i}").mocapid[0] for i in range(len(self.movers))])
+
+    @property
+    def time_s(self) -> float:
+        """The simulated time (s) since the last reset: the start of the next control period (the
+        loop's clock, ``periods x dt_s``)."""
+        return self._step * self.dt_s
+
+    def _move_movers(self, t_s: float) -> None:
+        """Put the movers' mocap bodies where the movers are at ``t_s``."""
+        xy = self.movers.circles_at(t_s)[:, :2]
+        self.data.mocap_pos[self._mocap, :2] = xy
 
     @property
     def state(self) -> np.ndarray:
@@ -99,6 +118,8 @@ class MujocoPlant(Plant):
 
     def _place(self, state):
         self._mj.mj_resetData(self.model, self.data)
+        if self.movers is not None:
+            self._move_movers(0.0)
         self.data.qpos[0:3] = [state[0], state[1], self._r_true]
         self.data.qpos[3:7] = [math.cos(0.5 * state[2]), 0.0, 0.0, math.sin(0.5 * state[2])]
         self._mj.mj_forward(self.model, self.data)
@@ -153,6 +174,7 @@ class MujocoPlant(Plant):
         path = []
         m, d, step, chassis = self.model, self.data, self._mj.mj_step, self._chassis
         i, start_s = 0, 0.0
+        movers, t0 = self.movers, self.time_s
         for duration_s, target in targets:
             # The command is a rim speed for the nominal radius: the motor turns at target / r_nominal
             # (the radius scale was applied by the base class to the rim speed, so undo it here).
@@ -162,6 +184,8 @@ class MujocoPlant(Plant):
             # the physics steps up to this part's end (rounded: a part shorter than half a step has none)
             end = self._steps if start_s >= self.dt_s - 1e-9 else min(self._steps, int(round(start_s / self.timestep_s)))
             while i < end:
+                if movers is not None:      # where they are at this physics step's time
+                    self._move_movers(t0 + i * self.timestep_s)
                 step(m, d)
                 n = d.ncon      # every physics step: a brush shorter than a control period still counts
                 if n and (d.contact.geom[:n] == chassis).any():
@@ -170,6 +194,8 @@ class MujocoPlant(Plant):
                     path.append(self.state)
                 i += 1
         self._t_s += self._steps * self.timestep_s
+        if movers is not None:              # and where they are at the period's end (a scan, a frame)
+            self._move_movers(t0 + self.dt_s)
         self.substep_states = np.array(path)
         qv = d.qvel
         return np.array([np.mean(qv[self._dofs[0]]), np.mean(qv[self._dofs[1]])]) * self._r_true
@@ -195,10 +221,13 @@ class MujocoPlant(Plant):
         a = np.asarray(angles_rad, dtype=float)
         return (rot @ np.vstack([np.cos(a), np.sin(a), np.zeros_like(a)])).T
 
-    def ray_ranges(self, angles_rad, range_max_m: float) -> np.ndarray:
+    def ray_ranges(self, angles_rad, range_max_m: float, time_s: float | None = None) -> np.ndarray:
         """Ranges (m, ``inf``: no return) of beams at ``angles_rad`` cast by MuJoCo
         (``mj_multiRay``) against every geom of the scene but the robot's, the floor included:
-        the exact reference for :meth:`scan`."""
+        the exact reference for :meth:`scan`. ``time_s``: the movers are put where they are
+        then first (None: where the last physics step left them)."""
+        if self.movers is not None and time_s is not None:
+            self._move_movers(time_s)
         pos, _ = self.laser_pose()
         vec = np.ascontiguousarray(self.beam_directions(angles_rad)).reshape(-1)
         n = len(vec) // 3
@@ -219,17 +248,19 @@ class MujocoPlant(Plant):
         and passes over the obstacles if it climbs above them. The beams' azimuths are the
         untilted ones, an error of the order of the tilt squared (0.2 mm at 5 m for a 0.5 degree
         tilt). It is 20-40 times faster than ``mj_multiRay`` on a BARN world; ``exact=True``
-        uses ``mj_multiRay`` (:meth:`ray_ranges`)."""
+        uses ``mj_multiRay`` (:meth:`ray_ranges`). Movers are cast where they are at ``time_s``
+        (``world.at(time_s)``; the mocap bodies moved there for ``mj_multiRay``)."""
         from ddmpc.perception import Scan, measured_ranges, planar_ranges
         from ddmpc.sim.mujoco_scene import OBSTACLE_HEIGHT_M
 
         angles = laser.angles_rad()
         if exact:
-            ranges = self.ray_ranges(angles, laser.range_max_m)
+            ranges = self.ray_ranges(angles, laser.range_max_m, time_s)
         else:
             pos, rot = self.laser_pose()
             heading = math.atan2(rot[1, 0], rot[0, 0])
-            planar = planar_ranges(world, pos[:2], heading, laser) if world is not None else np.full(laser.beams, np.inf)
+            planar = (planar_ranges(world.at(time_s), pos[:2], heading, laser) if world is not None
+                      else np.full(laser.beams, np.inf))
             dz = self.beam_directions(angles)[:, 2]
             flat = np.sqrt(np.maximum(1.0 - dz * dz, 1e-12))
             ranges = planar / flat

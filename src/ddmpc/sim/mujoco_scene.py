@@ -18,6 +18,11 @@ and an obstacle is a collision.
 The world (:class:`~ddmpc.perception.LaserWorld`): its circles become upright cylinders, the
 occupied cells of a grid without circles become boxes (runs of cells merged into rectangles,
 so a 200 x 200 room map is a few hundred boxes, not 40 000), and its border becomes four walls.
+Its movers (:attr:`~ddmpc.perception.LaserWorld.movers`) become mocap bodies, ``mover_<i>``, an
+upright cylinder each with the obstacles' contact bits: kinematic bodies the plant moves to
+where they are before every physics step, which push the robot and are not pushed (MuJoCo
+pairs no static or mocap geom with another: a mover crossing a wall or a mover touches
+nothing). A world without movers has none.
 """
 
 from __future__ import annotations
@@ -30,13 +35,15 @@ import numpy as np
 from ddmpc.model import RobotParams
 
 __all__ = ["BodySpec", "body_spec", "robot_mjcf", "scene_mjcf", "merge_cells", "MAX_OBSTACLE_GEOMS",
-           "OBSTACLE_HEIGHT_M", "ROBOT_GROUP"]
+           "OBSTACLE_HEIGHT_M", "ROBOT_GROUP", "MOVER_PREFIX"]
 
 #: the most static obstacle pieces a physics scene may have (a bound on the model's size)
 MAX_OBSTACLE_GEOMS = 50_000
 #: height of every obstacle (m): above any laser of the presets
 OBSTACLE_HEIGHT_M = 1.0
 
+#: the name of mover i's body and geom is this prefix and i
+MOVER_PREFIX = "mover_"
 #: the geom group of the robot's own geoms (a laser does not see them)
 ROBOT_GROUP = 1
 # contact bits: floor-wheel pairs on bit 0, chassis-obstacle pairs on bit 1
@@ -201,12 +208,24 @@ def _obstacles_mjcf(world) -> list[str]:
     return geoms
 
 
+def _movers_mjcf(world) -> list[str]:
+    """The world's movers as mocap bodies where they are at time 0 (none without movers)."""
+    if not getattr(world, "moving", False):
+        return []
+    h = OBSTACLE_HEIGHT_M
+    return [f'    <body name="{MOVER_PREFIX}{i}" mocap="true" pos="{x:.6f} {y:.6f} {0.5 * h}">\n'
+            f'      <geom name="{MOVER_PREFIX}{i}" type="cylinder" size="{r:.6f} {0.5 * h}" contype="{_OBSTACLE}"'
+            f' conaffinity="{_OBSTACLE}" rgba="0.85 0.2 0.6 1"/>\n'
+            '    </body>\n'
+            for i, (x, y, r) in enumerate(np.asarray(world.movers.circles_at(0.0), dtype=float).reshape(-1, 3))]
+
+
 def scene_mjcf(spec: BodySpec, world=None, timestep_s: float = 0.002,
                laser_mount_m: tuple[float, float] = (0.0, 0.0), floor_half_m: float = 50.0) -> str:
-    """The whole scene: floor, light, the robot, and ``world``'s obstacles (a
+    """The whole scene: floor, light, the robot, and ``world``'s obstacles and movers (a
     :class:`~ddmpc.perception.LaserWorld`, or None for an empty floor)."""
     body, actuators = robot_mjcf(spec, laser_mount_m)
-    obstacles = _obstacles_mjcf(world) if world is not None else []
+    obstacles = _obstacles_mjcf(world) + _movers_mjcf(world) if world is not None else []
     return f"""<mujoco model="ddmpc_{spec.drive}">
   <option timestep="{timestep_s}" cone="elliptic" impratio="10" integrator="implicitfast"/>
   <default>

@@ -254,8 +254,6 @@ def _movers(args, world_movers):
     movers = world_movers if world_movers is not None else Movers.none()
     if rows:
         movers = movers.merged(Movers.constant_velocity(rows))
-    if args.plant == "mujoco" and len(movers):
-        raise ConfigError("--plant: the mujoco plant does not simulate moving obstacles yet (--add-mover, DynaBARN)")
     return movers if len(movers) else None
 
 
