@@ -24,6 +24,7 @@ markdown_extensions:
 hooks:
   - docs/hooks/gen_ros_params.py
   - docs/hooks/gen_cli.py
+  - docs/hooks/gen_results.py
   - docs/hooks/sphinx_roles.py
 
 plugins:
@@ -93,6 +94,7 @@ nav:
       - The lifted linear MPC: explanation/lmpc.md
       - NMPC and the real-time iteration: explanation/nmpc.md
       - One navigation stack: explanation/navigation-stack.md
+      - Things that move: explanation/moving-obstacles.md
       - Bad input and faults: explanation/faults.md
       - Limits and choices: explanation/limits.md
   - Results:
@@ -100,4 +102,5 @@ nav:
       - Navigation benchmarks: results/navigation.md
       - BARN with the laser: results/navigation-laser.md
       - BARN in physics: results/barn-physics.md
+      - DynaBARN (things that move): results/dynabarn.md
       - Soak: results/soak.md

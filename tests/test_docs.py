@@ -80,3 +80,22 @@ def test_the_added_controller_is_the_one_that_ran(capsys):
         CONTROLLERS.update(registered)
     assert scope["run"].controller == "heading-p" and "heading-p" not in CONTROLLERS
     assert 0.0 < float(capsys.readouterr().out.strip().splitlines()[-1]) < 0.1
+
+
+def test_a_results_page_is_rendered_from_its_committed_run():
+    """The DynaBARN page's tables come from the committed --json of the run (docs/hooks/gen_results.py):
+    each level's row shows that run's numbers, with its command and date."""
+    import importlib.util
+    import json
+
+    spec = importlib.util.spec_from_file_location("gen_results", ROOT / "docs" / "hooks" / "gen_results.py")
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    path = ROOT / "docs" / "results" / "data" / "bench-dynabarn.json"
+    data = json.loads(path.read_text())
+    text = hook.on_page_markdown("x\n<!-- ddmpc-results: results/data/bench-dynabarn.json -->\ny",
+                                 None, {"docs_dir": str(ROOT / "docs")}, None)
+    easy = data["dynabarn"]["tracked"]["levels"]["easy"]
+    assert f"| tracked, predicted | easy | {easy['worlds']} | {easy['success_rate']:.0%} | {easy['collisions']} |" in text
+    assert data["meta"]["command"] in text and data["meta"]["date"] in text
+    assert "<!-- ddmpc-results" not in text

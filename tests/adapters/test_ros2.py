@@ -23,46 +23,18 @@ from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
-from ddmpc.adapters.ros2.runtime import end_process  # noqa: E402
 from ddmpc.metrics import cross_track_errors_m  # noqa: E402
+from tests.adapters.rosgraph import private_domain, ros_graph  # noqa: E402
 
 # a hung graph fails in two minutes, not at CI's limit
 pytestmark = [pytest.mark.ros2, pytest.mark.timeout(120)]
 
 
-def _domain() -> int:
-    return 10 + (os.getpid() * 7 + int(time.time() * 1000)) % 90
-
-
 @pytest.fixture
 def graph(tmp_path, monkeypatch):
     """Start processes on a private domain; yields (start, probe); ends them all afterwards."""
-    domain = _domain()
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    procs = []
-
-    def start(module: str, *ros_args: str):
-        log = open(tmp_path / f"{module.rsplit('.', 1)[-1]}-{len(procs)}.log", "w")
-        cmd = [sys.executable, "-m", module]
-        if ros_args:
-            cmd += ["--ros-args", *[a for kv in ros_args for a in ("-p", kv)]]
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
-        procs.append((proc, log))
-        return proc
-
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    probe = Probe(context)
-    try:
-        yield start, probe
-    finally:
-        probe.destroy_node()
-        rclpy.shutdown(context=context)
-        for proc, log in procs:
-            end_process(proc)
-            log.close()
+    with ros_graph(tmp_path, monkeypatch, Probe, salt=7) as g:
+        yield g
 
 
 class Probe(Node):
@@ -246,7 +218,7 @@ def test_bad_sim_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param,
 
 
 def _assert_refused(node: str, param: str, field: str, module: str | None = None, program: str | None = None):
-    env = {**os.environ, "ROS_DOMAIN_ID": str(_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = {**os.environ, "ROS_DOMAIN_ID": str(private_domain(7)), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     proc = subprocess.run([sys.executable, "-m", f"ddmpc.adapters.ros2.{module or node + '_node'}", "--ros-args",
                            "-p", param], capture_output=True, text=True, timeout=60, env=env)
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]

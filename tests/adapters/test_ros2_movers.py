@@ -24,7 +24,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
-from ddmpc.adapters.ros2.runtime import end_process  # noqa: E402
+from tests.adapters.rosgraph import private_domain, ros_graph  # noqa: E402
 
 pytestmark = [pytest.mark.ros2, pytest.mark.timeout(120)]
 
@@ -48,37 +48,11 @@ def _world(path) -> str:
     return str(path)
 
 
-def _domain() -> int:
-    return 10 + (os.getpid() * 11 + int(time.time() * 1000)) % 90
-
-
 @pytest.fixture
 def graph(tmp_path, monkeypatch):
     """Start processes on a private domain; yields (start, probe); ends them all afterwards."""
-    domain = _domain()
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    procs = []
-
-    def start(module: str, *ros_args: str):
-        log = open(tmp_path / f"{module.rsplit('.', 1)[-1]}-{len(procs)}.log", "w")
-        cmd = [sys.executable, "-m", module, "--ros-args", *[a for kv in ros_args for a in ("-p", kv)]]
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
-        procs.append((proc, log))
-        return proc
-
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    probe = Probe(context)
-    try:
-        yield start, probe
-    finally:
-        probe.destroy_node()
-        rclpy.shutdown(context=context)
-        for proc, log in procs:
-            end_process(proc)
-            log.close()
+    with ros_graph(tmp_path, monkeypatch, Probe, salt=11) as g:
+        yield g
 
 
 def _stamp_s(header) -> float:
@@ -190,7 +164,7 @@ def test_bad_combinations_at_start_up_are_one_line_and_exit_2(tmp_path, node, pa
     world = _world(tmp_path / "crossing.json")
     if node == "sim":
         params = [f"world_file:={world}", *params]
-    env = {**os.environ, "ROS_DOMAIN_ID": str(_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = {**os.environ, "ROS_DOMAIN_ID": str(private_domain(11)), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     proc = subprocess.run([sys.executable, "-m", f"ddmpc.adapters.ros2.{node}_node", "--ros-args",
                            *[a for kv in params for a in ("-p", kv)]], capture_output=True, text=True, timeout=60,
                           env=env)
@@ -231,7 +205,7 @@ def test_the_sims_contact_check_and_laser_take_the_movers_where_they_are(tmp_pat
 
     world = _world(tmp_path / "crossing.json")
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=_domain())
+    rclpy.init(context=context, domain_id=private_domain(11))
     try:
         node = SimNode(context=context, parameter_overrides=[
             Parameter("world_file", value=world), Parameter("world_index", value=300),

@@ -462,5 +462,8 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = 
         results = bench_batch()
     else:
         raise ValueError(f"bench: unknown suite {suite!r}")
-    print(f"\n({time.perf_counter() - start:.0f} s)")
+    wall = time.perf_counter() - start
+    print(f"\n({wall:.0f} s)")
+    # where and when it ran, beside the numbers: what a results page prints next to its tables
+    results["meta"] = {"suite": suite, "date": time.strftime("%Y-%m-%d"), "machine": info, "wall_time_s": wall}
     return results

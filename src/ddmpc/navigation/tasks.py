@@ -82,14 +82,19 @@ def sood_worlds(n_worlds: int = 10, seed0: int = 0):
     return worlds
 
 
-def default_barn_file() -> Path | None:
-    """``../shared/datasets/barn/barn_0-149.json`` next to the project, if present."""
+def _shared_dataset(*parts: str) -> Path | None:
+    """``../shared/datasets/<parts>`` beside the working folder or the project, if present."""
     here = Path(__file__).resolve()
     for root in [Path.cwd(), *here.parents]:
-        candidate = root.parent / "shared" / "datasets" / "barn" / "barn_0-149.json"
+        candidate = root.parent.joinpath("shared", "datasets", *parts)
         if candidate.exists():
             return candidate
     return None
+
+
+def default_barn_file() -> Path | None:
+    """``../shared/datasets/barn/barn_0-149.json`` next to the project, if present."""
+    return _shared_dataset("barn", "barn_0-149.json")
 
 
 @dataclass(frozen=True)
@@ -149,12 +154,7 @@ def flat_metrics(m: dict, prefix: str = "") -> dict:
 
 def default_dynabarn_file() -> Path | None:
     """``../shared/datasets/dynabarn/dynabarn_dev.json`` next to the project, if present."""
-    here = Path(__file__).resolve()
-    for root in [Path.cwd(), *here.parents]:
-        candidate = root.parent / "shared" / "datasets" / "dynabarn" / "dynabarn_dev.json"
-        if candidate.exists():
-            return candidate
-    return None
+    return _shared_dataset("dynabarn", "dynabarn_dev.json")
 
 
 #: DynaBARN's horizon (steps of BARN_DT_S): 1.5 s, to see a crossing mover coming; BARN's 1 s

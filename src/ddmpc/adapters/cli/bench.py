@@ -70,5 +70,8 @@ def run(args) -> int:
     results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant,
                         latency=latency, worlds=args.worlds, nav_suite=args.nav_suite)
     if args.json:
+        import sys
+
+        results.setdefault("meta", {})["command"] = "ddmpc " + " ".join(sys.argv[1:])
         _write(args.json, json.dumps(_json_ready(results), indent=2))
     return 0

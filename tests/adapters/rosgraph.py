@@ -1,0 +1,52 @@
+"""A private ROS 2 graph for a live test: processes started on a domain of their own, loopback
+only, each ended by its own handle, and the test's own probe node."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import time
+
+
+def private_domain(salt: int = 7) -> int:
+    """A ROS domain for this test process (10-99), unlikely to be another test's."""
+    return 10 + (os.getpid() * salt + int(time.time() * 1000)) % 90
+
+
+@contextlib.contextmanager
+def ros_graph(tmp_path, monkeypatch, probe_factory, salt: int = 7):
+    """Yields ``(start, probe)``: ``start(module, *"name:=value")`` runs ``python -m module`` with
+    those parameters (its output logged under ``tmp_path``), ``probe`` is ``probe_factory(context)``;
+    afterwards every process is ended by its own handle and the context shut down."""
+    import rclpy
+
+    from ddmpc.adapters.ros2.runtime import end_process
+
+    domain = private_domain(salt)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    procs = []
+
+    def start(module: str, *ros_args: str):
+        log = open(tmp_path / f"{module.rsplit('.', 1)[-1]}-{len(procs)}.log", "w")
+        cmd = [sys.executable, "-m", module]
+        if ros_args:
+            cmd += ["--ros-args", *[a for kv in ros_args for a in ("-p", kv)]]
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
+        procs.append((proc, log))
+        return proc
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    probe = probe_factory(context)
+    try:
+        yield start, probe
+    finally:
+        probe.destroy_node()
+        rclpy.shutdown(context=context)
+        for proc, log in procs:
+            end_process(proc)
+            log.close()
