@@ -279,3 +279,17 @@ def test_a_seeded_cross_entropy_search_over_params_beats_the_defaults():
     assert info["success"]
     best = _cross_entropy(env, seed=0)
     assert best > default + 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(env_worlds.default_dynabarn_file() is None, reason="../shared/datasets/dynabarn not present")
+def test_a_dynabarn_world_is_an_episode_with_its_movers_tracked_and_judged():
+    """world=320 (a DynaBARN index) reads the DynaBARN file beside the project; the params mode
+    drives the stack with the movers tracked (DynaBARN's set-up) and the episode ends on arrival
+    without contact; a mover is part of the laser's world and of the collision check."""
+    env = BarnEnv(world=320, action_mode="params")
+    ret, info, _, _ = _episode(env, DEFAULT_PARAMS)
+    assert info["success"] and not info["collision"]
+    assert env._nav.perceiver.tracker is not None and env._nav.perceiver.tracker.movers()
+    assert env._laser_world.moving and env._collision.movers is not None
+    check_env(BarnEnv(world=320, action_mode="cmd"), skip_render_check=True)

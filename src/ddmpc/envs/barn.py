@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -49,9 +50,10 @@ from ddmpc.control.weights import MpcWeights
 from ddmpc.envs.common import ActionController, to_robot_frame
 from ddmpc.envs.worlds import barn_world, resolve_barn_file, small_world
 from ddmpc.model import preset, twist_to_wheels
-from ddmpc.navigation import Command, NavConfig, Navigator, NavRecord, SimulatedRobot
+from ddmpc.navigation import Command, NavConfig, Navigator, NavRecord, SensingConfig, SimulatedRobot
 from ddmpc.navigation.config import footprint_of
-from ddmpc.navigation.tasks import BarnRun, barn_run
+from ddmpc.navigation.simulate import CollisionCheck
+from ddmpc.navigation.tasks import BarnRun, barn_run, moving_world_fields
 from ddmpc.perception import LASER_PRESETS, LaserWorld
 from ddmpc.planning import BarnWorld
 from ddmpc.sim import ClosedLoop, LatencyConfig
@@ -94,7 +96,8 @@ class BarnEnvConfig:
     barn_file : the BARN file (default: :func:`~ddmpc.navigation.tasks.default_barn_file`).
     plant : ``'kinematic'`` or ``'mujoco'``.
     action_mode : ``'cmd'`` or ``'params'`` (:data:`ACTION_MODES`).
-    sensing : the Navigator's (``params``): ``'none'`` (it knows the map) or ``'lidar'`` (its laser only).
+    sensing : the Navigator's (``params``): ``'none'`` (it knows the map) or ``'lidar'`` (its laser only);
+        in a DynaBARN world (indices 300-359) always the laser, the movers tracked.
     controller : the Navigator's controller (``params``).
     hold_ticks : control ticks (0.05 s) per step; None: 1 for ``cmd``, 10 for ``params``.
     time_limit_s : None: the world's (BARN: 100 s).
@@ -155,7 +158,7 @@ def _world_sources(spec, barn_file) -> list:
         elif not isinstance(w, BarnWorld):
             raise ValueError(f"world: an index, 'small', 'small-open' or a BarnWorld, got {w!r}")
         out.append(w)
-    if any(isinstance(w, int) for w in out):
+    if barn_file is not None or any(isinstance(w, int) and not 300 <= w <= 359 for w in out):
         resolve_barn_file(barn_file)         # a clear error now, naming the missing file
     return out
 
@@ -187,8 +190,8 @@ class BarnEnv(gym.Env):
     def __init__(self, **kwargs) -> None:
         self.config = BarnEnvConfig(**kwargs)
         self._sources = _world_sources(self.config.world, self.config.barn_file)
-        self._barn_file = (resolve_barn_file(self.config.barn_file) if any(isinstance(w, int) for w in self._sources)
-                           else None)
+        # the file given, else each index's own (BARN's beside the project, DynaBARN's for 300-359)
+        self._barn_file = Path(self.config.barn_file) if self.config.barn_file is not None else None
         self.robot = preset("jackal")
         self.laser = LASER_PRESETS[self.robot.laser]
         v_max = self.robot.max_wheel_speed_mps
@@ -230,16 +233,12 @@ class BarnEnv(gym.Env):
         run = self._barn_run(self.world)
         cfg = run.cfg
         grid = self.world.grid
-        self._laser_world = LaserWorld.from_grid(grid)
+        movers = self.world.movers if self.world.movers is not None and len(self.world.movers) else None
+        self._laser_world = LaserWorld.from_grid(grid, movers=movers)
         physics = cfg.plant.model == "mujoco"
         fp = footprint_of(run.robot, cfg) if self.config.action_mode == "cmd" else self._navigator(run).footprint
-        self._collided = False
-
-        def collided(states) -> bool:    # as navigate() judges it
-            hit = (self.loop.plant.pop_contacts() > 0 if physics
-                   else any(fp.clearance(s, grid) < 0.0 for s in states))
-            self._collided = self._collided or hit
-            return hit
+        # contact judged as navigate() judges it (the same check, movers included)
+        self._collision = CollisionCheck(grid, fp, movers=movers, physics=physics)
 
         start = np.asarray(self.world.start_pose, dtype=float)
         if self.config.action_mode == "cmd":
@@ -261,9 +260,10 @@ class BarnEnv(gym.Env):
             controller = nav.controller
         fp.clearance(start, grid)         # the compiled check loads now, not in the first step
         limit = self.config.time_limit_s or cfg.time_limit_s
-        self.loop = ClosedLoop(run.robot, controller, None, start, limit, cfg.plant, collision=collided,
+        self.loop = ClosedLoop(run.robot, controller, None, start, limit, cfg.plant, collision=self._collision,
                                world=self._laser_world if physics else None, laser_mount_m=self.laser.mount_m,
                                policy=policy, latency=cfg.latency)
+        self._collision.bind(self.loop)
         if isinstance(policy, SimulatedRobot):
             policy.bind(self.loop)
         pose, _ = self.loop.reset(seed=sim_seed)
@@ -292,7 +292,7 @@ class BarnEnv(gym.Env):
             if terminated or truncated:
                 break
         truncated = truncated and not terminated
-        collided = self._collided
+        collided = self._collision.collided
         success = bool(terminated and not collided)
         d = self._distance_to_goal(pose)
         r = self.config.rewards
@@ -316,8 +316,13 @@ class BarnEnv(gym.Env):
         return barn_world(self._barn_file, source)
 
     def _barn_run(self, world: BarnWorld) -> BarnRun:
-        return barn_run(world, self.config.sensing, self.config.plant, controller=self.config.controller,
-                        latency=LatencyConfig(mode=self.config.latency))
+        fields = {}
+        if world.movers is not None:
+            # a DynaBARN world: its rules (the laser only) and set-up (the movers tracked, a horizon
+            # to see them coming), whatever ``sensing`` says: no map shows what moves
+            fields = {"sensing": SensingConfig(mode="lidar", tracking=True), **moving_world_fields(preset("jackal"))}
+        return barn_run(world, fields.pop("sensing", self.config.sensing), self.config.plant,
+                        controller=self.config.controller, latency=LatencyConfig(mode=self.config.latency), **fields)
 
     def _navigator(self, run: BarnRun) -> Navigator:
         """The stack, built once (its controller and solver) and reset per episode; built anew
@@ -338,9 +343,7 @@ class BarnEnv(gym.Env):
             q_e = None if base.q_e is None else tuple(scale * x for x in base.q_e)
             nav.set_weights(MpcWeights(q=tuple(scale * x for x in base.q), r=base.r, r_delta=base.r_delta, q_e=q_e))
         nav.set_speed_limit(None if speed >= self.robot.max_wheel_speed_mps else speed)
-        if nav.selector is not None:
-            # the margin the MPC keeps from obstacles (NavConfig.safety_margin_m), at run time
-            nav.selector.grow = nav.footprint.radius_m + margin
+        nav.set_safety_margin(margin)
         self._params = a
 
     def _distance_to_goal(self, pose) -> float:
@@ -359,5 +362,5 @@ class BarnEnv(gym.Env):
 
     def _info(self, pose, terms: dict, success: bool) -> dict:
         return {"world": self.world_index, "reward_terms": dict(terms), "success": success,
-                "collision": self._collided, "distance_to_goal_m": self._distance,
+                "collision": self._collision.collided, "distance_to_goal_m": self._distance,
                 "time_s": self._ticks * self.loop.dt_s, "pose": np.asarray(pose, dtype=float).copy()}

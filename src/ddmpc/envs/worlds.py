@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ddmpc.navigation.tasks import default_barn_file
-from ddmpc.planning import BarnWorld, load_barn
+from ddmpc.navigation.tasks import default_barn_file, default_dynabarn_file
+from ddmpc.planning import BarnWorld, load_barn, load_map
 
 __all__ = ["BARN_FILE_NAME", "SMALL_WORLD_START", "SMALL_WORLD_GOAL", "small_world", "barn_world", "resolve_barn_file"]
 
@@ -70,9 +70,17 @@ def resolve_barn_file(barn_file: str | os.PathLike | None) -> Path:
 
 @lru_cache(maxsize=256)
 def _cached_barn(path: str, index: int) -> BarnWorld:
-    return load_barn(path, index)
+    return load_map(path, world=index)       # a BARN or a DynaBARN file, by its contents
 
 
-def barn_world(barn_file: Path, index: int) -> BarnWorld:
-    """World ``index`` of ``barn_file`` (read once per process)."""
-    return _cached_barn(str(barn_file), int(index))
+def barn_world(barn_file: Path | None, index: int) -> BarnWorld:
+    """World ``index`` of ``barn_file`` (read once per process), a BARN or a DynaBARN file; without
+    a file, DynaBARN's indices (300-359) are read from the DynaBARN file beside the project and
+    the others from the BARN file."""
+    if barn_file is None and 300 <= int(index) <= 359:
+        path = default_dynabarn_file()
+        if path is None:
+            raise FileNotFoundError("DynaBARN worlds: ../shared/datasets/dynabarn/dynabarn_dev.json is missing; "
+                                    "pass barn_file=...")
+        return _cached_barn(str(path), int(index))
+    return _cached_barn(str(resolve_barn_file(barn_file)), int(index))

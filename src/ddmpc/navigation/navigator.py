@@ -227,6 +227,13 @@ class Navigator:
             raise ValueError(f"speed_limit: must be > 0 m/s or none, got {limit_mps!r}")
         self.speed_limit_mps = limit_mps
 
+    def set_safety_margin(self, margin_m: float) -> None:
+        """The margin the MPC keeps beyond the footprint from every obstacle (m), from the next
+        tick on (no rebuild); raises ValueError naming ``navigation.safety_margin_m``."""
+        self.cfg = dataclasses.replace(self.cfg, safety_margin_m=float(margin_m))    # validated there
+        if self.selector is not None:
+            self.selector.grow = self.footprint.radius_m + self.cfg.safety_margin_m
+
     def set_weights(self, weights: MpcWeights) -> None:
         """New base weights at run time (no rebuild); the 'adaptive' hack blends from them."""
         self.cfg = dataclasses.replace(self.cfg, weights=weights)

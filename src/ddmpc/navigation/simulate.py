@@ -23,7 +23,7 @@ from ddmpc.perception import LASER_PRESETS, LaserConfig, LaserWorld, cast_scan
 from ddmpc.planning import OccupancyGrid, PlanningError
 from ddmpc.sim import ClosedLoop, RunResult
 
-__all__ = ["NavResult", "SimulatedRobot", "navigate", "nav_metrics"]
+__all__ = ["NavResult", "SimulatedRobot", "CollisionCheck", "navigate", "nav_metrics"]
 
 
 @dataclass
@@ -158,21 +158,12 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     nav = Navigator(robot, cfg, prior=prior if sensing else grid)
     fp = nav.footprint
     world = LaserWorld.from_grid(grid, extra, movers if moving else None)
+    collided = CollisionCheck(grid, fp, extra, movers if moving else None, physics)
     robot_side = SimulatedRobot(nav, world, cfg.sensing.laser if sensing else None, cfg.dt_s, seed, record_inputs)
     if sensing:
         robot_side.look(0.0, start_pose, start_pose)        # look before planning
     plan = nav.set_goal(goal_xy, pose=start_pose)
     plan_time = time.perf_counter() - t_plan
-
-    def collided(states) -> bool:
-        if physics:      # in physics a collision is a contact of the body with an obstacle
-            return loop.plant.pop_contacts() > 0
-        if moving:       # each substep against where the movers are then (the step's substeps span one period)
-            t_end, n = loop.steps_done * cfg.dt_s, len(states)
-            if any(fp.clearance_to_circles(s, movers.circles_at(t_end - cfg.dt_s * (n - 1 - i) / n)) < 0.0
-                   for i, s in enumerate(states)):
-                return True
-        return any(fp.clearance(s, grid) < 0.0 or fp.clearance_to_circles(s, extra) < 0.0 for s in states)
 
     fp.clearance(start_pose, grid)     # loads the compiled check now, not in the first tick
     limit = cfg.time_limit_s or _default_time_limit_s(grid, start_pose, goal_xy, robot, cfg, plan)
@@ -180,6 +171,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
                       world=world if physics else None, laser_mount_m=_laser_mount_m(robot, cfg), policy=robot_side,
                       latency=cfg.latency)
     robot_side.bind(loop)
+    collided.bind(loop)
     if observer is not None:
         observer.start({"plan": plan, "perceiver": nav.perceiver, "extra_obstacles": extra, "footprint": fp,
                         "loop": loop})
@@ -209,6 +201,41 @@ def _mover_metrics(nav: Navigator, robot_side: SimulatedRobot, movers) -> dict:
              velocity_error_mps={"median": pct(matched[:, 1], 50), "p95": pct(matched[:, 1], 95)},
              tracker_time_ms=summary_stats_ms(np.array(tracker.update_times_s)))
     return m
+
+
+class CollisionCheck:
+    """The simulator's judge of contact, a ``collision`` of :class:`~ddmpc.sim.ClosedLoop`: the
+    footprint ``fp`` against the true world (``grid``, the ``extra`` circles, the ``movers``
+    where they are at each substep's time), or in physics a contact of the body. :meth:`bind`
+    it to the loop it judges (its clock, its plant) before the first tick."""
+
+    def __init__(self, grid: OccupancyGrid, fp: Footprint, extra=None, movers=None, physics: bool = False) -> None:
+        self.grid, self.fp, self.physics = grid, fp, physics
+        self.extra = np.zeros((0, 3)) if extra is None else np.asarray(extra, dtype=float).reshape(-1, 3)
+        self.movers = movers if movers is not None and len(movers) else None
+        self.loop: ClosedLoop | None = None
+        self.collided = False           #: any contact so far
+
+    def bind(self, loop: ClosedLoop) -> None:
+        self.loop = loop
+        self.collided = False
+
+    def __call__(self, states) -> bool:
+        hit = self._hit(states)
+        self.collided = self.collided or hit
+        return hit
+
+    def _hit(self, states) -> bool:
+        if self.physics:      # in physics a collision is a contact of the body with an obstacle
+            return self.loop.plant.pop_contacts() > 0
+        fp = self.fp
+        if self.movers is not None:   # each substep against where the movers are then (the substeps span one period)
+            dt = self.loop.dt_s
+            t_end, n = self.loop.steps_done * dt, len(states)
+            if any(fp.clearance_to_circles(s, self.movers.circles_at(t_end - dt * (n - 1 - i) / n)) < 0.0
+                   for i, s in enumerate(states)):
+                return True
+        return any(fp.clearance(s, self.grid) < 0.0 or fp.clearance_to_circles(s, self.extra) < 0.0 for s in states)
 
 
 def _laser_mount_m(robot: RobotParams, cfg: NavConfig) -> tuple[float, float]:
