@@ -136,12 +136,14 @@ def run(args) -> int:
         fields.update(goal_tolerance_m=loaded.goal_tolerance_m, time_limit_s=loaded.time_limit_s)
     if args.time_limit:
         fields["time_limit_s"] = args.time_limit
+    # before anything imports mujoco (the physics set-up measures the robot in it): the render's
+    # GL backend must be chosen first
+    render = _physics_render(args)
     try:      # the task's set-up (BARN's, or a map file's), the bench's on the physics plant too
         cfg = task_config("barn" if barn else "default", robot, **fields)
     except ValueError as exc:
         raise ConfigError(_flag_error(exc)) from None
     optimal = float(np.sum(np.hypot(*np.diff(loaded.path_xy, axis=0).T))) if barn else None
-    render = _physics_render(args)
     live = _live_view(args, cfg.dt_s, grid=grid if not sensing.enabled else None)
     observers = [o for o in (live, render) if o is not None]
     try:
