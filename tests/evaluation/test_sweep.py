@@ -112,3 +112,30 @@ def test_weight_tuning_in_parallel_improves_the_cost_and_reports_held_out_scenar
     assert result["holdout_start_cost"] > 0 and result["holdout_best_cost"] > 0
     again = tune_weights(["line"], "lmpc", max_evaluations=40, workers=1)
     assert again["best_weights"] == result["best_weights"]      # seeded: the same with 1 worker
+
+
+def _tiny_dynabarn(path):
+    """A DynaBARN-format file with world 300: an empty arena, one cylinder crossing far ahead."""
+    import json
+
+    world = {"index": 300, "start": [0.0, 0.0, 0.0], "goal": [4.0, 0.0],
+             "walls": [{"center": [-1.0, 0.0], "size": [0.2, 4.0]}],
+             "movers": [{"radius_m": 0.3, "period_s": 40.0, "keyframes": [[0.0, 8.0, -5.0], [40.0, 8.0, 35.0]]}]}
+    path.write_text(json.dumps({"worlds": [world]}))
+    return path
+
+
+def test_a_navigation_sweep_runs_a_dynabarn_world_with_its_movers(tmp_path, capsys):
+    """``sweep --nav DYNABARN.json`` runs the file's worlds by their index, with the laser and the
+    movers tracked (its row has the movers' metrics); without the laser it is refused naming --sensing."""
+    import json
+
+    nav = _tiny_dynabarn(tmp_path / "dyn.json")
+    out = tmp_path / "rows.jsonl"
+    assert main(["sweep", "--nav", str(nav), "--sensing", "none", "--quiet"]) == 2
+    assert "--sensing: a DynaBARN file" in capsys.readouterr().err
+    assert main(["sweep", "--nav", str(nav), "--sensing", "lidar", "--controllers", "nmpc-rti", "--workers", "1",
+                 "--out", str(out), "--quiet"]) == 0
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(rows) == 1 and rows[0]["world"] == 300 and rows[0]["status"] == "ok"
+    assert rows[0]["movers_count"] == 1 and rows[0]["movers_tracking"] is True and rows[0]["level"] == "easy"

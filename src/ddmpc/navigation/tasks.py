@@ -127,9 +127,16 @@ def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sen
     :func:`~ddmpc.navigation.for_physics` does, else the kinematic plant's settings); ``latency``
     and ``latency_s``: a :class:`~ddmpc.sim.LatencyConfig`'s mode and fixed latency (s). A flat
     row of the navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``);
-    a job of the batch engine (:mod:`ddmpc.evaluation.batch`)."""
+    a job of the batch engine (:mod:`ddmpc.evaluation.batch`). A DynaBARN file is run as
+    :func:`dynabarn_world_row` runs it, the movers tracked."""
     from ddmpc.navigation.simulate import navigate
+    from ddmpc.planning.movers import is_dynabarn_file
 
+    if is_dynabarn_file(barn_file):     # a world that moves: DynaBARN's rules (the laser) and set-up
+        if sensing != "lidar":
+            raise ValueError("sensing: a DynaBARN world is driven with the laser ('lidar')")
+        return dynabarn_world_row(barn_file, world, controller, tracking=True, seed=seed, latency=latency,
+                                  latency_s=latency_s)
     b = load_barn(barn_file, int(world))
     run = barn_run(b, sensing, plant, controller=controller, hacks=tuple(hacks), dt_s=dt_s, calibrated=calibrated,
                    latency=LatencyConfig(latency, latency_s))

@@ -74,7 +74,6 @@ def _nav_sweep_jobs(args, controllers):
 
     from ddmpc.evaluation.sweep import nav_jobs
     from ddmpc.navigation import NAV_CONTROLLERS, parse_hacks
-    from ddmpc.planning import load_barn
 
     for c in controllers:
         if c not in NAV_CONTROLLERS:
@@ -90,8 +89,16 @@ def _nav_sweep_jobs(args, controllers):
         raise ConfigError(f"--nav: must be a BARN file (.json), optionally with :WORLDS, got {spec!r}")
     import json
 
+    from ddmpc.planning import load_map
+    from ddmpc.planning.movers import is_dynabarn_file
+
+    dynabarn = is_dynabarn_file(file)
+    if dynabarn and args.sensing != "lidar":
+        raise ConfigError("--sensing: a DynaBARN file is driven as the challenge does, with the laser (--sensing lidar)")
     try:
-        count = len(json.loads(Path(file).read_text(encoding="utf-8"))["worlds"]) if not worlds else None
+        listed = json.loads(Path(file).read_text(encoding="utf-8"))["worlds"]
+        # a DynaBARN file lists its worlds by index (300-359, some held out), a BARN file maps 0..n-1
+        all_worlds = [int(w["index"]) for w in listed] if dynabarn else list(range(len(listed)))
     except (OSError, ValueError, KeyError, TypeError):
         raise ConfigError(f"--nav: {file!r} is not a readable BARN file") from None
     if worlds:
@@ -102,11 +109,13 @@ def _nav_sweep_jobs(args, controllers):
             raise ConfigError(f"--nav: WORLDS must be N or N-M, got {worlds!r}") from None
         if not indices or len(indices) > 100_000 or indices[0] < 0:
             raise ConfigError(f"--nav: WORLDS must be an increasing range of world numbers, got {worlds!r}")
+        if dynabarn:          # the range's worlds the file holds (DynaBARN's development set has gaps)
+            indices = [i for i in indices if i in set(all_worlds)] or indices
     else:
-        indices = list(range(count))
+        indices = all_worlds
     try:
-        load_barn(file, indices[0])
-        load_barn(file, indices[-1])          # the range's ends exist: a bad range fails before any run
+        load_map(file, world=indices[0])
+        load_map(file, world=indices[-1])          # the range's ends exist: a bad range fails before any run
     except ValueError as exc:
         raise ConfigError(f"--nav: {_flag_error(exc)}") from None
     return nav_jobs(file, indices, controllers, args.sensing, hacks)
