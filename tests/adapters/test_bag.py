@@ -80,3 +80,41 @@ def test_a_navigation_bag_draws_the_footprint_and_the_obstacles(tmp_path):
     assert len(obstacles) == len(cylinders) + 1 and all(m.header.frame_id == "odom" for m in obstacles)
     np.testing.assert_allclose([m.scale.x / 2 for m in obstacles[:-1]], cylinders[:, 2])
     assert tf > 10
+
+
+@pytest.mark.slow
+def test_a_navigation_bag_draws_the_movers_and_the_tracks(tmp_path):
+    """``navigate --bag`` in a world with a constant-velocity mover: ``/movers`` (cylinders in
+    odom) is where the mover is at each message's time, and ``/tracks`` holds the robot's tracks
+    (a DELETEALL first, cylinders, a velocity arrow for a track that moves)."""
+    from ddmpc.planning import Movers
+
+    bag = tmp_path / "movers.mcap"
+    row = [3.5, 6.5, 0.0, 0.3, 0.3]       # in the first room, seen from the start (1.5, 9.5)
+    assert main(["navigate", "--map", "examples/maps/rooms.txt", "--sensing", "lidar", "--add-mover", ",".join(map(str, row)),
+                 "--time-limit", "3", "--latency", "none", "--bag", str(bag), "--quiet"]) == 0
+    movers = Movers.constant_velocity([row])
+    drawn, tracks = [], []
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        assert topics["/movers"] == topics["/tracks"] == "visualization_msgs/msg/MarkerArray"
+        for conn, t_ns, raw in reader.messages():
+            if conn.topic in ("/movers", "/tracks"):
+                msg = reader.deserialize(raw, conn.msgtype)
+                stamp = msg.markers[0].header.stamp
+                assert stamp.sec * 10**9 + stamp.nanosec == t_ns
+                (drawn if conn.topic == "/movers" else tracks).append((t_ns * 1e-9, msg.markers))
+    assert len(drawn) > 20
+    for t, markers in drawn[::7]:
+        (m,) = markers
+        assert m.type == 3 and m.header.frame_id == "odom" and not m.frame_locked
+        np.testing.assert_allclose([m.pose.position.x, m.pose.position.y, m.scale.x / 2], movers.circles_at(t)[0],
+                                   atol=1e-3)
+    assert len({round(m[0].pose.position.y, 3) for _, m in drawn}) > 10      # it moves
+    assert tracks and all(m[0].action == 3 for _, m in tracks)
+    arrows = [m for _, ms in tracks for m in ms[1:] if m.type == 0]
+    assert arrows and all(len(a.points) == 2 for a in arrows)
+    # the mover is tracked: a cylinder within 0.3 m of where it truly was at that scan
+    near = [t for t, ms in tracks for m in ms[1:] if m.type == 3 and np.hypot(
+        *(np.array([m.pose.position.x, m.pose.position.y]) - movers.circles_at(t)[0, :2])) < 0.3]
+    assert len(near) > 3, len(near)

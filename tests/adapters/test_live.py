@@ -92,3 +92,69 @@ def test_live_options_are_checked(argv, expected, capsys):
     assert main(["run", "sine", "--duration", "1", "--quiet", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and expected in err[0], err
+
+
+def test_the_live_view_draws_the_movers_where_they_are_and_the_tracks(monkeypatch):
+    """In navigation the view draws the true movers (from the observer's context) where they are
+    at each step on ``/ddmpc/movers`` and the robot's latest tracks at each scan on
+    ``/ddmpc/tracks`` (a cylinder each, an arrow for one that moves). The messages are caught
+    as they are logged: Foxglove's message classes are replaced by plain records."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    import ddmpc.adapters.live as live
+    from ddmpc.model import preset
+    from ddmpc.navigation import SensingConfig, navigate
+    from ddmpc.navigation.tasks import barn_config
+    from ddmpc.planning import Movers, OccupancyGrid
+    from ddmpc.sim import LatencyConfig
+
+    for name in ("ArrowPrimitive", "Color", "CylinderPrimitive", "FrameTransform", "FrameTransforms", "Grid", "LaserScan",
+                 "PackedElementField", "Pose", "PosesInFrame", "Quaternion", "SceneEntity", "SceneUpdate", "Vector2",
+                 "Vector3"):
+        monkeypatch.setattr(live, name, lambda **kw: SimpleNamespace(**kw))
+    logged = []
+    monkeypatch.setattr(live.foxglove, "log", lambda topic, msg, log_time=None: logged.append((topic, log_time, msg)))
+    grid = OccupancyGrid(np.zeros((120, 40), dtype=bool), 0.1, np.array([-1.0, -2.0]))
+    movers = Movers.constant_velocity([[4.0, 1.5, 0.0, -0.3, 0.3]])
+    cfg = barn_config(sensing=SensingConfig(mode="lidar", tracking=True), latency=LatencyConfig("none"), time_limit_s=3.0)
+    with live.LiveView("127.0.0.1:0", cfg.dt_s) as view:
+        navigate(grid, [0, 0, 0], [9, 0], preset("jackal"), cfg, observer=view, movers=movers)
+    drawn = [(ns * 1e-9, msg) for topic, ns, msg in logged if topic == "/ddmpc/movers"]
+    tracks = [(ns * 1e-9, msg) for topic, ns, msg in logged if topic == "/ddmpc/tracks"]
+    assert len(drawn) == sum(topic == "/tf" for topic, _, _ in logged) > 20      # one per step
+    for t, msg in drawn:
+        (entity,) = msg.entities
+        (cyl,) = entity.cylinders
+        assert entity.frame_id == "odom"
+        np.testing.assert_allclose([cyl.pose.position.x, cyl.pose.position.y, cyl.size.x / 2], movers.circles_at(t)[0],
+                                   atol=1e-3)
+    assert tracks and all(len(m.entities) == 1 for _, m in tracks)
+    assert any(m.entities[0].arrows for _, m in tracks)
+    # the mover is tracked: a cylinder within 0.3 m of where it truly was then (the scan's step)
+    near = [t for t, m in tracks for c in m.entities[0].cylinders
+            if np.hypot(c.pose.position.x - movers.circles_at(t)[0, 0], c.pose.position.y - movers.circles_at(t)[0, 1]) < 0.3]
+    assert len(near) > 3, len(near)
+
+
+def test_a_client_sees_the_movers_and_the_tracks_of_a_navigation_live():
+    """``ddmpc navigate --add-mover ... --sensing lidar --foxglove PORT``: the movers and the
+    tracks are channels (foxglove.SceneUpdate) with messages during the run."""
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "ddmpc", "navigate", "--map", "examples/maps/rooms.txt", "--sensing",
+                             "lidar", "--add-mover", "3.5,6.5,0,0.3,0.3", "--time-limit", "6", "--latency", "none",
+                             "--foxglove", str(port), "--realtime", "--quiet"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    try:
+        seen = asyncio.run(_watch(port, 5.0))
+    finally:
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 0, proc.stderr.read()
+    for topic in ("/ddmpc/movers", "/ddmpc/tracks"):
+        assert seen["schemas"].get(topic) == "foxglove.SceneUpdate", seen["schemas"]
+        assert seen["counts"].get(topic, 0) >= 1, seen["counts"]

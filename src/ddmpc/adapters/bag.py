@@ -3,7 +3,9 @@
 ``/tf`` (tf2_msgs/TFMessage) carries ``odom`` -> ``base_footprint`` at every odometry message,
 so Foxglove's 3D panel and RViz (``ros2 bag play``) can place the robot and draw the paths in
 the ``odom`` frame; ``/ddmpc/footprint`` and ``/ddmpc/obstacles`` (visualization_msgs/MarkerArray,
-cylinders) draw the robot's circles (frame-locked to ``base_footprint``) and the obstacles.
+cylinders) draw the robot's circles (frame-locked to ``base_footprint``) and the obstacles;
+in a world that moves ``/movers`` (the true movers at every step) and ``/tracks`` (the robot's
+tracked movers at each scan, with a velocity arrow) are MarkerArrays too.
 
 Written with Foxglove's ``mcap`` / ``mcap-ros2-support`` libraries; the message definitions
 come from ``rosbags``' ROS 2 Kilted type store, so ``ros2 bag``, Foxglove and ``rosbags`` all
@@ -86,21 +88,43 @@ class BagWriter:
             "header": {"stamp": _stamp(t_s), "frame_id": self.frame_id}, "child_frame_id": child_frame_id,
             "transform": {"translation": _vec(x, y), "rotation": _quat(yaw)}}]}, t_s)
 
+    def _marker(self, header: dict, ns: str, i: int, kind: int, position, scale, rgba, frame_locked=False,
+                points=(), action: int = 0) -> dict:
+        return {
+            "header": header, "ns": ns, "id": i, "type": kind, "action": action,
+            "pose": {"position": _vec(*position), "orientation": _quat(0.0)}, "scale": _vec(*scale),
+            "color": dict(zip("rgba", map(float, rgba))), "lifetime": {"sec": 0, "nanosec": 0},
+            "frame_locked": frame_locked, "points": [_vec(*p) for p in points], "colors": [], "texture_resource": "",
+            "texture": {"header": header, "format": "", "data": b""},
+            "uv_coordinates": [], "text": "", "mesh_resource": "",
+            "mesh_file": {"filename": "", "data": b""}, "mesh_use_embedded_materials": False}
+
     def cylinders(self, t_s: float, circles, topic: str, frame_id: str, rgba=(0.3, 0.3, 0.3, 0.9),
                   height_m: float = 0.3) -> None:
         """Circles ``(k, 3)`` ``[x_m, y_m, r_m]`` in ``frame_id`` as cylinder markers."""
         header = {"stamp": _stamp(t_s), "frame_id": frame_id}
-        markers = []
-        for i, (x, y, r) in enumerate(np.asarray(circles, dtype=float).reshape(-1, 3)):
-            markers.append({
-                "header": header, "ns": topic.rsplit("/", 1)[-1], "id": i, "type": 3, "action": 0,
-                "pose": {"position": _vec(x, y, 0.5 * height_m), "orientation": _quat(0.0)},
-                "scale": _vec(2 * r, 2 * r, height_m),
-                "color": dict(zip("rgba", map(float, rgba))), "lifetime": {"sec": 0, "nanosec": 0},
-                "frame_locked": frame_id != self.frame_id, "points": [], "colors": [], "texture_resource": "",
-                "texture": {"header": header, "format": "", "data": b""},
-                "uv_coordinates": [], "text": "", "mesh_resource": "",
-                "mesh_file": {"filename": "", "data": b""}, "mesh_use_embedded_materials": False})
+        ns = topic.rsplit("/", 1)[-1]
+        markers = [self._marker(header, ns, i, 3, (x, y, 0.5 * height_m), (2 * r, 2 * r, height_m), rgba,
+                                frame_locked=frame_id != self.frame_id)
+                   for i, (x, y, r) in enumerate(np.asarray(circles, dtype=float).reshape(-1, 3))]
+        self._write(topic, "visualization_msgs/msg/MarkerArray", {"markers": markers}, t_s)
+
+    def tracks(self, t_s: float, tracks, topic: str = "/tracks", ahead_s: float = 1.0, rgba=(0.1, 0.6, 0.9, 0.4),
+               height_m: float = 0.35) -> None:
+        """Tracked movers ``(k, 6)`` ``[x_m, y_m, r_m, vx_mps, vy_mps, growth_mps]`` in ``frame_id``:
+        a DELETEALL marker first (the count changes from scan to scan), then a cylinder per track
+        (ids ``0..k-1``) and, for one that moves, an arrow from it to where it will be ``ahead_s``
+        later (ids ``k..``)."""
+        header = {"stamp": _stamp(t_s), "frame_id": self.frame_id}
+        ns = topic.rsplit("/", 1)[-1]
+        rows = np.asarray(tracks, dtype=float).reshape(-1, 6)
+        markers = [self._marker(header, ns, 0, 3, (0, 0, 0), (0, 0, 0), (0, 0, 0, 0), action=3)]
+        markers += [self._marker(header, ns, i, 3, (x, y, 0.5 * height_m), (2 * r, 2 * r, height_m), rgba)
+                    for i, (x, y, r, *_) in enumerate(rows)]
+        for i, (x, y, _, vx, vy, _) in enumerate(rows):
+            if vx or vy:
+                markers.append(self._marker(header, ns, len(rows) + i, 0, (0, 0, 0), (0.04, 0.1, 0.1), rgba[:3] + (1.0,),
+                                            points=[(x, y, height_m), (x + vx * ahead_s, y + vy * ahead_s, height_m)]))
         self._write(topic, "visualization_msgs/msg/MarkerArray", {"markers": markers}, t_s)
 
     def twist(self, t_s: float, v_mps: float, omega_radps: float, topic: str = "/cmd_vel") -> None:
@@ -112,10 +136,14 @@ class BagWriter:
         self._write(topic, "nav_msgs/msg/Path", {"header": header, "poses": poses}, t_s)
 
 
-def write_run_bag(run, path: str, footprint=None, obstacles=None) -> int:
+def write_run_bag(run, path: str, footprint=None, obstacles=None, movers=None, tracks=None) -> int:
     """Write a :class:`~ddmpc.sim.RunResult` as a bag; returns the number of messages.
     ``footprint``: a :class:`~ddmpc.navigation.Footprint` (default: the robot's circle);
-    ``obstacles`` ``(k, 3)``: circles to draw."""
+    ``obstacles`` ``(k, 3)``: circles to draw; ``movers``: a :class:`~ddmpc.planning.Movers`,
+    the true movers, drawn on ``/movers`` where they are at every step; ``tracks``: pairs
+    ``(t_s, (k, 6))``, the robot's tracked movers at each scan (a navigation's
+    ``perceiver.track_snapshots`` with the times of its ``map_snapshots``), drawn on ``/tracks``
+    with a velocity arrow (1 s ahead)."""
     count = 0
     with BagWriter(path) as bag:
         if footprint is not None:
@@ -133,13 +161,23 @@ def write_run_bag(run, path: str, footprint=None, obstacles=None) -> int:
             count += 1
         twist = wheels_to_twist(run.commands, run.robot.wheel_base_m)
         achieved = wheels_to_twist(run.wheels, run.robot.wheel_base_m)
+        pending = sorted(((float(t), rows) for t, rows in (tracks or ())), key=lambda p: p[0])
         for k in range(run.steps):
             t = float(run.t_s[k])
             bag.odometry(t, run.states[k], *(achieved[k - 1] if k else (0.0, 0.0)))
             bag.tf(t, run.states[k])
             bag.twist(t, *twist[k])
             count += 3
+            while pending and pending[0][0] <= t:     # the tracks in time order with the rest
+                bag.tracks(float(pending[0][0]), pending.pop(0)[1])
+                count += 1
+            if movers is not None:
+                bag.cylinders(t, movers.circles_at(t), "/movers", bag.frame_id, rgba=(0.9, 0.2, 0.1, 0.8))
+                count += 1
             if np.all(np.isfinite(run.predicted[k])):
                 bag.path(t, run.predicted[k], "/ddmpc/predicted_path")
                 count += 1
+        for t, rows in pending:        # scans after the last step
+            bag.tracks(float(t), rows)
+            count += 1
     return count

@@ -4,7 +4,9 @@ default) that streams, while the run goes on, what the 3D panel and the plots ne
 Topics (Foxglove's own schemas): ``/tf`` (FrameTransforms: ``odom`` -> ``base_link``, and
 ``map`` -> ``odom`` in navigation), ``/ddmpc/footprint`` (SceneUpdate: the robot's circles,
 in ``base_link``), ``/ddmpc/reference_path`` and ``/ddmpc/predicted_path`` (PosesInFrame),
-``/ddmpc/obstacles`` (SceneUpdate: cylinders), ``/map`` (Grid: the map, or the robot's own
+``/ddmpc/obstacles`` (SceneUpdate: cylinders), in a world that moves ``/ddmpc/movers``
+(SceneUpdate: the true movers where they are at each step) and ``/ddmpc/tracks`` (SceneUpdate:
+the robot's latest tracked movers, each with a velocity arrow 1 s long, at each scan), ``/map`` (Grid: the map, or the robot's own
 map when it senses), ``/scan`` (LaserScan, in ``base_link``) and ``/ddmpc/metrics`` (JSON:
 time, v, omega, solve time, status, per step). The static topics are repeated every second so
 that a client that connects late sees them. ``realtime`` paces the run at wall-clock speed so
@@ -19,6 +21,7 @@ import time
 import foxglove
 import numpy as np
 from foxglove.messages import (
+    ArrowPrimitive,
     Color,
     CylinderPrimitive,
     FrameTransform,
@@ -91,11 +94,13 @@ class LiveView:
         self._t0_wall = None
         self._last_static = -math.inf
         self._scans_sent = 0
+        self.movers = None      #: the true movers (a :class:`~ddmpc.planning.Movers`) or None
 
     def start(self, context: dict) -> None:
         """A navigation's context, before its run (see :func:`~ddmpc.navigation.navigate`)."""
         self.path = context["plan"].path
         self.perceiver = context.get("perceiver")
+        self.movers = context.get("movers")
         self.obstacles = np.vstack([self.obstacles, context.get("extra_obstacles", np.zeros((0, 3)))])
         fp = context.get("footprint")
         if fp is not None:
@@ -137,6 +142,10 @@ class LiveView:
         if self.perceiver is not None and self.perceiver.scan_count > self._scans_sent and self.perceiver.scans:
             self._scans_sent = self.perceiver.scan_count
             self._scan(self.perceiver.scans[-1], t_s)
+            if self.perceiver.tracker is not None:
+                self._tracks(self.perceiver.tracker.obstacles(), t_s)
+        if self.movers is not None:
+            self._movers(t_s)
         if t_s - self._last_static >= _STATIC_EVERY_S:
             self._last_static = t_s
             self._static(t_s)
@@ -154,6 +163,36 @@ class LiveView:
         foxglove.log("/scan", LaserScan(timestamp=_stamp(t_s), frame_id="base_link", pose=_pose(mx, my, 0.0),
                                         start_angle=float(scan.angles_rad[0]), end_angle=float(scan.angles_rad[-1]),
                                         ranges=ranges.tolist()), log_time=int(t_s * 1e9))
+
+    def _movers(self, t_s: float) -> None:
+        cyl = [CylinderPrimitive(pose=_pose(x, y, 0.0), size=Vector3(x=2 * r, y=2 * r, z=0.5), bottom_scale=1.0,
+                                 top_scale=1.0, color=Color(r=0.9, g=0.2, b=0.1, a=0.8))
+               for x, y, r in self.movers.circles_at(t_s)]
+        foxglove.log("/ddmpc/movers", SceneUpdate(entities=[SceneEntity(timestamp=_stamp(t_s), frame_id="odom",
+                                                                        id="movers", cylinders=cyl)]),
+                     log_time=int(t_s * 1e9))
+
+    def _tracks(self, rows, t_s: float, ahead_s: float = 1.0) -> None:
+        """The tracked movers ``(k, 6)`` ``[x, y, r, vx, vy, growth]``: one entity, replaced whole
+        at each scan (so a lost track goes), a cylinder and, if it moves, an arrow ``ahead_s`` long."""
+        color = Color(r=0.1, g=0.6, b=0.9, a=0.5)
+        cyl, arrows = [], []
+        for x, y, r, vx, vy, _ in np.asarray(rows, dtype=float).reshape(-1, 6):
+            cyl.append(CylinderPrimitive(pose=_pose(x, y, 0.0), size=Vector3(x=2 * r, y=2 * r, z=0.6), bottom_scale=1.0,
+                                         top_scale=1.0, color=color))
+            speed = math.hypot(vx, vy)
+            if speed > 0:
+                length = speed * ahead_s
+                head = min(0.15, 0.5 * length)
+                yaw = math.atan2(vy, vx)
+                arrows.append(ArrowPrimitive(pose=Pose(position=Vector3(x=float(x), y=float(y), z=0.6),
+                                                       orientation=Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw),
+                                                                              w=math.cos(0.5 * yaw))),
+                                             shaft_length=length - head, shaft_diameter=0.04, head_length=head,
+                                             head_diameter=0.1, color=Color(r=0.1, g=0.6, b=0.9, a=1.0)))
+        foxglove.log("/ddmpc/tracks", SceneUpdate(entities=[SceneEntity(timestamp=_stamp(t_s), frame_id="odom",
+                                                                        id="tracks", cylinders=cyl, arrows=arrows)]),
+                     log_time=int(t_s * 1e9))
 
     def _static(self, t_s: float) -> None:
         ns = int(t_s * 1e9)

@@ -174,7 +174,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     collided.bind(loop)
     if observer is not None:
         observer.start({"plan": plan, "perceiver": nav.perceiver, "extra_obstacles": extra, "footprint": fp,
-                        "loop": loop})
+                        "loop": loop, "movers": movers if moving else None})
     run = loop.run(seed=seed, on_step=observer.step if observer is not None else None)
     metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra, movers if moving else None)
     metrics["added_obstacles"] = int(len(extra))

@@ -211,8 +211,11 @@ def run(args) -> int:
 
         _ensure_parent(args.bag)
         known = grid.circles if grid.circles is not None else grid.obstacle_circles()
+        pc = result.perceiver
+        tracks = ([(snap[0], rows) for snap, rows in zip(pc.map_snapshots, pc.track_snapshots)]
+                  if pc is not None and pc.track_snapshots else None)
         write_run_bag(dataclasses.replace(result.run, path=result.plan.path), args.bag, footprint=cfg.footprint,
-                      obstacles=np.vstack([known, result.extra_obstacles]))
+                      obstacles=np.vstack([known, result.extra_obstacles]), movers=result.movers, tracks=tracks)
     return 0
 
 
