@@ -143,7 +143,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     against where they are then (the kinematic plant); the physics plant moves them as
     kinematic bodies before every physics step, and a contact with one is a collision.
     ``observer``: an object with ``start(context)`` (called before the run with the plan, the
-    perceiver, the added obstacles, the footprint and the loop) and ``step(t_s, info)`` (after
+    perceiver, the added obstacles, the footprint, the loop and the movers) and ``step(t_s, info)`` (after
     each step): a live view. ``record_inputs``: keep what the navigator was fed each tick
     (``NavResult.inputs``), to replay it elsewhere."""
     start_pose = np.asarray(start_pose, dtype=float)

@@ -69,7 +69,7 @@ def add_parser(sub) -> None:
     nav.add_argument("--plot", metavar="FILE")
     nav.add_argument("--animate", metavar="FILE")
     nav.add_argument("--bag", metavar="FILE.mcap", help="write the run as a ROS 2 bag with /tf, the footprint and "
-                     "the obstacles as markers (needs the 'bags' extra)")
+                     "the obstacles as markers, and the movers and the robot's tracks (needs the 'bags' extra)")
     _live_options(nav)
     nav.add_argument("--json", metavar="FILE", help="write the metrics as JSON ('-' for stdout)")
     nav.add_argument("--quiet", action="store_true")
