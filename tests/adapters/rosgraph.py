@@ -50,3 +50,14 @@ def ros_graph(tmp_path, monkeypatch, probe_factory, salt: int = 7):
         for proc, log in procs:
             end_process(proc)
             log.close()
+
+
+def spin_until(probe, predicate, timeout_s: float, what: str) -> None:
+    """Spin ``probe``'s executor (``probe.executor_``) until ``predicate()`` holds, at most
+    ``timeout_s``; else fail naming ``what`` (a probe's method: ``spin_until = spin_until``)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        probe.executor_.spin_once(timeout_sec=0.05)
+        if predicate():
+            return
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")

@@ -63,12 +63,14 @@ async def _watch(port: int, seconds: float) -> dict:
     return {"topics": {t for t, _ in topics.values()}, "schemas": dict(topics.values()), "counts": counts}
 
 
-def test_a_client_on_loopback_sees_the_run_live():
+def _run_and_watch(args: list[str], watch_s: float) -> dict:
+    """``ddmpc ARGS --foxglove PORT --realtime --quiet`` watched by a client for ``watch_s``; the
+    process ended by its own handle, its exit status checked."""
     port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "ddmpc", "run", "sine", "--duration", "6", "--foxglove",
-                             str(port), "--realtime", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen([sys.executable, "-m", "ddmpc", *args, "--foxglove", str(port), "--realtime", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        seen = asyncio.run(_watch(port, 4.0))
+        seen = asyncio.run(_watch(port, watch_s))
     finally:
         try:
             proc.wait(timeout=60)
@@ -76,6 +78,11 @@ def test_a_client_on_loopback_sees_the_run_live():
             proc.kill()
             proc.wait(timeout=10)
     assert proc.returncode == 0, proc.stderr.read()
+    return seen
+
+
+def test_a_client_on_loopback_sees_the_run_live():
+    seen = _run_and_watch(["run", "sine", "--duration", "6"], 4.0)
     assert {"/tf", "/ddmpc/predicted_path", "/ddmpc/reference_path", "/ddmpc/footprint", "/ddmpc/metrics"} <= seen["topics"]
     assert seen["schemas"]["/tf"] == "foxglove.FrameTransforms"
     assert seen["counts"].get("/tf", 0) >= 1 and seen["counts"].get("/ddmpc/predicted_path", 0) >= 1, seen["counts"]
@@ -141,20 +148,8 @@ def test_the_live_view_draws_the_movers_where_they_are_and_the_tracks(monkeypatc
 def test_a_client_sees_the_movers_and_the_tracks_of_a_navigation_live():
     """``ddmpc navigate --add-mover ... --sensing lidar --foxglove PORT``: the movers and the
     tracks are channels (foxglove.SceneUpdate) with messages during the run."""
-    port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "ddmpc", "navigate", "--map", "examples/maps/rooms.txt", "--sensing",
-                             "lidar", "--add-mover", "3.5,6.5,0,0.3,0.3", "--time-limit", "6", "--latency", "none",
-                             "--foxglove", str(port), "--realtime", "--quiet"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
-    try:
-        seen = asyncio.run(_watch(port, 5.0))
-    finally:
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
-    assert proc.returncode == 0, proc.stderr.read()
+    seen = _run_and_watch(["navigate", "--map", "examples/maps/rooms.txt", "--sensing", "lidar", "--add-mover",
+                           "3.5,6.5,0,0.3,0.3", "--time-limit", "6", "--latency", "none"], 5.0)
     for topic in ("/ddmpc/movers", "/ddmpc/tracks"):
         assert seen["schemas"].get(topic) == "foxglove.SceneUpdate", seen["schemas"]
         assert seen["counts"].get(topic, 0) >= 1, seen["counts"]

@@ -24,7 +24,7 @@ from rclpy.node import Node  # noqa: E402
 
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
 from ddmpc.metrics import cross_track_errors_m  # noqa: E402
-from tests.adapters.rosgraph import private_domain, ros_graph  # noqa: E402
+from tests.adapters.rosgraph import private_domain, ros_graph, spin_until  # noqa: E402
 
 # a hung graph fails in two minutes, not at CI's limit
 pytestmark = [pytest.mark.ros2, pytest.mark.timeout(120)]
@@ -56,13 +56,7 @@ class Probe(Node):
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
         self.plan_pub = self.create_publisher(Path, "plan", 10)
 
-    def spin_until(self, predicate, timeout_s: float, what: str):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.executor_.spin_once(timeout_sec=0.05)
-            if predicate():
-                return
-        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+    spin_until = spin_until
 
     def wait_for_graph(self):
         # up: the sim publishing, the controller listening and past its first pose (a goal before

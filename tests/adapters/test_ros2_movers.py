@@ -10,7 +10,6 @@ import math
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -24,7 +23,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
-from tests.adapters.rosgraph import private_domain, ros_graph  # noqa: E402
+from tests.adapters.rosgraph import private_domain, ros_graph, spin_until  # noqa: E402
 
 pytestmark = [pytest.mark.ros2, pytest.mark.timeout(120)]
 
@@ -86,13 +85,7 @@ class Probe(Node):
                                  lambda m: self.sim_status.append({kv.key: kv.value for kv in m.values}), 50)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
 
-    def spin_until(self, predicate, timeout_s: float, what: str):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.executor_.spin_once(timeout_sec=0.05)
-            if predicate():
-                return
-        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+    spin_until = spin_until
 
 
 def _truth_at(movers, t_s: float):
