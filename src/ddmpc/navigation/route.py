@@ -24,6 +24,7 @@ from ddmpc.planning import (
     uniform_resolution,
     variable_resolution,
 )
+from ddmpc.planning.clearance import live_clearance
 
 __all__ = ["NavPlan", "plan_route", "corner_radii"]
 
@@ -40,14 +41,38 @@ class NavPlan:
     corner_radii_m: np.ndarray
 
 
+def _near_start(grid: OccupancyGrid, start_xy, radius_m: float) -> tuple[tuple[slice, slice], np.ndarray]:
+    """The free cells whose centre lies within ``radius_m`` of ``start_xy`` (m): the index box
+    round the start (slices into the grid) and a bool mask of that box. Only the box is
+    measured: a re-plan is not to pay for the whole map."""
+    lo = np.floor((np.asarray(start_xy[:2], dtype=float) - radius_m - grid.origin_m) / grid.cell_size_m).astype(int) - 1
+    hi = np.floor((np.asarray(start_xy[:2], dtype=float) + radius_m - grid.origin_m) / grid.cell_size_m).astype(int) + 2
+    lo, hi = np.clip(lo, 0, grid.shape), np.clip(hi, 0, grid.shape)
+    box = (slice(lo[0], hi[0]), slice(lo[1], hi[1]))
+    ij = np.indices((hi[0] - lo[0], hi[1] - lo[1])).transpose(1, 2, 0) + lo
+    near = np.hypot(*(grid.cell_center(ij) - np.asarray(start_xy[:2])).transpose(2, 0, 1)) <= radius_m
+    return box, near & ~grid.occupied[box]
+
+
 def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: NavConfig,
-               free_start_m: float = 0.0) -> NavPlan:
+               free_start_m: float = 0.0, cached: bool = True) -> NavPlan:
     """A* on the grid inflated by the footprint's inscribed radius and the margin (the MPC keeps
     the whole footprint clear, so a long robot may still plan through a gap it fits through
     lengthwise), then the reference. ``free_start_m``: inflated (not occupied) cells this
-    close to the start are passable, so a re-plan from beside an obstacle can leave it."""
+    close to the start are passable, so a re-plan from beside an obstacle can leave it.
+    ``cached``: a grid without exact circles (the live map's) takes its clearance from
+    :func:`~ddmpc.planning.clearance.live_clearance`, updated from the cells changed since the
+    last plan on its geometry (the same route; False: computed afresh, for comparison)."""
     fp = footprint_of(robot, cfg)
-    blocked = grid.inflated(fp.inscribed_radius_m + cfg.inflation_margin_m)
+    inflate_m = fp.inscribed_radius_m + cfg.inflation_margin_m
+    if cached and (grid.circles is None or not len(grid.circles)):
+        # the live map changes a little between re-plans: its clearance, updated from the changed
+        # cells, exact as far as this plan reads it (the inflation and the start's half cell
+        # more), and beyond the corner search's keep-clear distance (most of its points settled
+        # by the grid's bound)
+        keep_clear_m = fp.bounding_radius_m + cfg.safety_margin_m
+        live_clearance(grid, max(inflate_m + grid.cell_size_m, keep_clear_m + 2.0 * grid.cell_size_m))
+    blocked = grid.inflated(inflate_m)
     start_cell, goal_cell = grid.cell_of(start_xy), grid.cell_of(goal_xy)
     for name, c in (("start", start_cell), ("goal", goal_cell)):
         if not grid.inside(c):
@@ -58,20 +83,20 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
     blocked = blocked.copy()
     blocked[start_cell] = blocked[goal_cell] = False   # the robot is there already / must get there
     if free_start_m > 0:
-        ij = np.indices(grid.shape).transpose(1, 2, 0)
-        near = np.hypot(*(grid.cell_center(ij) - np.asarray(start_xy[:2])).transpose(2, 0, 1)) <= free_start_m
-        near &= ~grid.occupied
+        box, near = _near_start(grid, start_xy, free_start_m)
         # leave, never approach: of the inflated cells near the start only those at least as clear
         # as the robot's own (within half a cell) are passable. Freeing them all let a route run
         # along a wall within the MPC's margin, which the MPC would not follow: a stall. Where no
         # route leaves that way (boxed in), every free cell near the start is passable, as before.
-        clear = grid.clearance_grid()
+        # (exact up to the inflation and half a cell: a clearer start frees none of the inflated cells)
+        clear = grid.clearance_grid(exact_below_m=inflate_m + 0.5 * grid.cell_size_m)
         try:
-            blocked_leaving = blocked & ~(near & (clear >= clear[start_cell] - 0.5 * grid.cell_size_m))
+            blocked_leaving = blocked.copy()
+            blocked_leaving[box] &= ~(near & (clear[box] >= clear[start_cell] - 0.5 * grid.cell_size_m))
             cells = astar(blocked_leaving, start_cell, goal_cell, connectivity=cfg.connectivity)
             blocked = blocked_leaving
         except PlanningError:
-            blocked = blocked & ~near
+            blocked[box] &= ~near
             cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)
     else:
         cells = astar(blocked, start_cell, goal_cell, connectivity=cfg.connectivity)

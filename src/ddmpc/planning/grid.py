@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 from scipy import ndimage
 
@@ -51,7 +52,9 @@ class OccupancyGrid:
             raise MapError(f"map.cell_size_m: must be > 0, got {self.cell_size_m!r}")
         self.origin_m = np.asarray(self.origin_m, dtype=float)
         self._clearance: np.ndarray | None = None
+        self._capped: tuple[np.ndarray, float] | None = None   # (clearance, cap_m): from use_clearance
         self._squares = None      # (occupied cells, their KD-tree or None, the origin it was built at): by clearance_at
+        self._any_occupied: bool | None = None    # by clears
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -76,11 +79,26 @@ class OccupancyGrid:
     def inflated(self, radius_m: float) -> np.ndarray:
         """Cells whose centre lies within ``radius_m`` of an obstacle cell or circle (or of the
         map border), as a bool array like ``occupied``."""
-        return self.clearance_grid() < radius_m
+        return self.clearance_grid(exact_below_m=radius_m) < radius_m
 
-    def clearance_grid(self) -> np.ndarray:
+    def use_clearance(self, clearance: np.ndarray, cap_m: float) -> None:
+        """Take ``clearance`` (m, ``shape``), computed elsewhere, as this grid's clearance exact
+        below ``cap_m`` and ``cap_m`` where a cell is at least that clear (see
+        :mod:`ddmpc.planning.clearance`, which keeps the live map's up to date between re-plans).
+        :meth:`clearance_grid` hands it to those that ask for no more, :meth:`inflated` up to the
+        cap and :meth:`clears` (a lower bound); the exact grid is still computed for the rest."""
+        clearance = np.asarray(clearance, dtype=float)
+        if clearance.shape != self.shape:
+            raise MapError(f"clearance: must be {self.shape} like the grid, got {clearance.shape}")
+        self._capped = (clearance, float(cap_m))
+
+    def clearance_grid(self, exact_below_m: float = math.inf) -> np.ndarray:
         """Distance (m) from each cell centre to the nearest obstacle (cell boundary or circle),
-        the map border counting as an obstacle."""
+        the map border counting as an obstacle. ``exact_below_m``: only values below this need
+        be exact; a cell at least that clear may read less, though never less than it (a capped
+        grid of :meth:`use_clearance`, when its cap is at least this)."""
+        if self._capped is not None and self._capped[1] >= exact_below_m:
+            return self._capped[0]
         if self._clearance is None:
             padded = np.pad(~self.occupied, 1, constant_values=False)
             # distance between centres, minus half a cell: to the obstacle cell's boundary
@@ -144,10 +162,22 @@ class OccupancyGrid:
             offset = np.hypot(*(xy[inside] - self.cell_center(cells.astype(float))).T)
             # (and 1e-9 m: the bound is tight at a corner diagonal to a square, where rounding could
             # put it a hair above the exact value)
-            lower[inside] = (self.clearance_grid()[cells[:, 0], cells[:, 1]] - offset
+            lower[inside] = (self.clearance_grid(exact_below_m=0.0)[cells[:, 0], cells[:, 1]] - offset
                              - (math.sqrt(2.0) - 1.0) * 0.5 * self.cell_size_m - 1e-9)
         unsure = lower < clearance_m
-        return bool(not unsure.any() or np.min(self.clearance_at(xy[unsure])) >= clearance_m)
+        if not unsure.any():
+            return True
+        if self.circles is None and self._has_obstacle_cells():
+            # the exact question for the rest, compiled: is an occupied square nearer than
+            # clearance_m? (clearance_at's answer: with occupied cells the border is not counted)
+            return not _square_within(self.occupied, np.ascontiguousarray(xy[unsure]), float(self.origin_m[0]),
+                                      float(self.origin_m[1]), float(self.cell_size_m), float(clearance_m))
+        return bool(np.min(self.clearance_at(xy[unsure])) >= clearance_m)
+
+    def _has_obstacle_cells(self) -> bool:
+        if self._any_occupied is None:
+            self._any_occupied = bool(self.occupied.any())
+        return self._any_occupied
 
     def obstacle_circles(self) -> np.ndarray:
         """Obstacles as circles ``(k, 3)`` for the MPC: the exact ones where given, otherwise four
@@ -162,6 +192,32 @@ class OccupancyGrid:
         """``(x_min, x_max, y_min, y_max)`` of the grid (m)."""
         x0, y0 = self.origin_m
         return (x0, x0 + self.shape[0] * self.cell_size_m, y0, y0 + self.shape[1] * self.cell_size_m)
+
+
+@nb.njit(cache=True)
+def _square_within(occupied, xy, ox, oy, cell, clearance_m):
+    """Whether an occupied square of the grid lies nearer than ``clearance_m`` to a point of
+    ``xy`` ``(n, 2)``: each point looks at the squares of the box round it (a cell more each way
+    than the disc needs, against rounding), measured as :func:`square_distances` measures."""
+    nx, ny = occupied.shape
+    for n in range(xy.shape[0]):
+        px, py = xy[n, 0], xy[n, 1]
+        i0 = max(int(math.floor((px - clearance_m - ox) / cell)) - 1, 0)
+        i1 = min(int(math.floor((px + clearance_m - ox) / cell)) + 2, nx)
+        j0 = max(int(math.floor((py - clearance_m - oy) / cell)) - 1, 0)
+        j1 = min(int(math.floor((py + clearance_m - oy) / cell)) + 2, ny)
+        for i in range(i0, i1):
+            lx = ox + i * cell
+            dx = max(max(lx - px, px - (lx + cell)), 0.0)
+            if dx >= clearance_m:
+                continue
+            for j in range(j0, j1):
+                if occupied[i, j]:
+                    ly = oy + j * cell
+                    dy = max(max(ly - py, py - (ly + cell)), 0.0)
+                    if math.hypot(dx, dy) < clearance_m:
+                        return True
+    return False
 
 
 def _square_tree(cells: np.ndarray, origin_m, cell_size_m: float):

@@ -1,0 +1,220 @@
+"""The clearance grid of a map that changes a little between re-plans (the robot's live map),
+kept up to date from the cells that changed instead of recomputed over the whole map.
+
+A re-plan on the live map needs the cells within the planner's inflation of an obstacle and,
+near the robot, how clear each cell is: distances up to a fraction of a metre. So distances
+are kept *capped*, as squared numbers of cells: ``d2[i, j] = min(D**2, k**2)``, where ``D`` is
+the distance (cells) from the centre of cell ``(i, j)`` to the centre of the nearest obstacle
+cell (the ring of cells just outside the map counting as obstacles, as in
+:meth:`~ddmpc.planning.OccupancyGrid.clearance_grid`) and ``k`` the cap in cells. A capped
+distance depends only on the obstacles within ``k`` cells, so a changed cell changes ``d2``
+only within ``k`` cells of it:
+
+* a cell that became an obstacle lowers ``d2`` to its own distance where that is less (a
+  stamp of the disc of radius ``k`` round it);
+* a cell that stopped being one (the log-odds map changed its mind, rare) may have been the
+  nearest obstacle of the cells round it: those whose ``d2`` equals their squared distance
+  to it are recomputed from the obstacles within ``k`` cells of them.
+
+Below the cap the values are exact integers, so the clearance in metres,
+``max(sqrt(d2) * cell - cell / 2, 0)``, is the number the full Euclidean distance transform
+gives, bit for bit; at the cap it is ``(k - 1/2) * cell``, the cap in metres, which every
+cell at least that clear gets (:attr:`ClearanceCache.cap_m`).
+
+:func:`live_clearance` hands a grid its clearance from a small cache of these, one per map
+geometry (a re-plan gets a fresh :class:`~ddmpc.planning.OccupancyGrid` of the live map each
+time, so the state lives here): the changed cells are found by comparing the grid's
+occupancy with the one the cache last saw, so the answer is the full computation's whatever
+happened in between (another map of the same geometry included).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import OrderedDict
+
+import numba as nb
+import numpy as np
+
+__all__ = ["ClearanceCache", "live_clearance", "capped_clearance"]
+
+
+@nb.njit(cache=True)
+def _border_d2(nx, ny, k2):
+    """Squared distance (cells) of each cell's centre to the nearest cell just outside the
+    ``nx`` x ``ny`` map (the nearest of that ring is straight across), capped at ``k2``."""
+    out = np.empty((nx, ny), dtype=np.int64)
+    for i in range(nx):
+        for j in range(ny):
+            b = min(i + 1, nx - i, j + 1, ny - j)
+            out[i, j] = min(b * b, k2)
+    return out
+
+
+@nb.njit(cache=True)
+def _stamp(d2, cells, k):
+    """Lower ``d2`` round each obstacle cell of ``cells`` ``(m, 2)`` to the squared distance
+    from it (0 on it), within ``k`` cells (beyond, the capped value cannot drop)."""
+    nx, ny = d2.shape
+    for n in range(cells.shape[0]):
+        ci, cj = cells[n, 0], cells[n, 1]
+        for i in range(max(ci - k, 0), min(ci + k + 1, nx)):
+            di2 = (i - ci) * (i - ci)
+            for j in range(max(cj - k, 0), min(cj + k + 1, ny)):
+                dd = di2 + (j - cj) * (j - cj)
+                if dd < d2[i, j]:
+                    d2[i, j] = dd
+
+
+@nb.njit(cache=True)
+def _mark_dependents(d2, cells, k, mark):
+    """Mark the cells whose nearest obstacle (as ``d2`` holds it, before the change) may have
+    been one of the freed ``cells`` ``(m, 2)``: those at exactly their ``d2`` from it."""
+    nx, ny = d2.shape
+    for n in range(cells.shape[0]):
+        ci, cj = cells[n, 0], cells[n, 1]
+        for i in range(max(ci - k, 0), min(ci + k + 1, nx)):
+            for j in range(max(cj - k, 0), min(cj + k + 1, ny)):
+                if d2[i, j] == (i - ci) * (i - ci) + (j - cj) * (j - cj):
+                    mark[i, j] = True
+
+
+@nb.njit(cache=True)
+def _recompute(d2, occupied, cells, k, k2):
+    """Set ``d2`` at each of ``cells`` ``(m, 2)`` from scratch: the capped squared distance
+    to the nearest obstacle of ``occupied`` within ``k`` cells, or to the map's border."""
+    nx, ny = d2.shape
+    for n in range(cells.shape[0]):
+        ci, cj = cells[n, 0], cells[n, 1]
+        b = min(ci + 1, nx - ci, cj + 1, ny - cj)
+        best = min(b * b, k2)
+        for i in range(max(ci - k, 0), min(ci + k + 1, nx)):
+            di2 = (i - ci) * (i - ci)
+            if di2 >= best:
+                continue
+            for j in range(max(cj - k, 0), min(cj + k + 1, ny)):
+                if occupied[i, j]:
+                    dd = di2 + (j - cj) * (j - cj)
+                    if dd < best:
+                        best = dd
+        d2[ci, cj] = best
+
+
+def _edge_cells(occupied: np.ndarray) -> np.ndarray:
+    """Indices ``(m, 2)`` of the obstacle cells with a free 4-neighbour in the map. The nearest
+    obstacle of a free cell is always one of them (a step from an obstacle towards the cell
+    brings it closer), so stamping these alone gives every free cell its distance."""
+    inner = occupied.copy()
+    inner[1:] &= occupied[:-1]
+    inner[:-1] &= occupied[1:]
+    inner[:, 1:] &= occupied[:, :-1]
+    inner[:, :-1] &= occupied[:, 1:]
+    return np.argwhere(occupied & ~inner)
+
+
+def capped_d2(occupied: np.ndarray, k: int) -> np.ndarray:
+    """``min(D**2, k**2)`` for every cell of ``occupied`` (the module's docstring), computed
+    from scratch: the border's distances, then a stamp round every edge obstacle cell."""
+    d2 = _border_d2(occupied.shape[0], occupied.shape[1], k * k)
+    d2[occupied] = 0
+    _stamp(d2, _edge_cells(occupied), k)
+    return d2
+
+
+def _metres(d2: np.ndarray, cell_size_m: float) -> np.ndarray:
+    """Clearance (m) from squared cell distances, as :meth:`OccupancyGrid.clearance_grid`
+    computes it from the distance transform (the same operations, so the same bits)."""
+    return np.maximum(np.sqrt(d2.astype(float)) * cell_size_m - 0.5 * cell_size_m, 0.0)
+
+
+def capped_clearance(occupied: np.ndarray, cell_size_m: float, k: int) -> np.ndarray:
+    """The clearance grid (m) of ``occupied``, exact below ``(k - 1/2)`` cells and that cap
+    where a cell is at least that clear, computed from scratch (no cache)."""
+    return _metres(capped_d2(np.asarray(occupied, dtype=bool), k), cell_size_m)
+
+
+def cap_cells(cap_m: float, cell_size_m: float) -> int:
+    """The smallest cap ``k`` (cells) whose clearance cap ``(k - 1/2) * cell`` is at least ``cap_m``."""
+    return max(1, int(math.ceil(cap_m / cell_size_m + 0.5)))
+
+
+class ClearanceCache:
+    """The capped clearance grid of a map of one geometry (``shape`` cells of ``cell_size_m``,
+    cap ``k`` cells), updated from the changes to its occupancy (:meth:`update`)."""
+
+    def __init__(self, shape, cell_size_m: float, k: int) -> None:
+        self.shape = tuple(int(n) for n in shape)
+        self.cell_size_m = float(cell_size_m)
+        self.k = int(k)
+        #: the cap (m): values below are exact, cells at least this clear read this
+        self.cap_m = float(_metres(np.array([self.k * self.k]), self.cell_size_m)[0])
+        self._occupied: np.ndarray | None = None
+        self._d2: np.ndarray | None = None
+        #: cells changed and cells recomputed at the last update, and whether it started afresh (for tests)
+        self.last_changed = 0
+        self.last_recomputed = 0
+        self.last_full = False
+
+    def update(self, occupied: np.ndarray) -> np.ndarray:
+        """The clearance grid (m, a new array) of ``occupied`` (bool, this cache's shape)."""
+        occupied = np.asarray(occupied, dtype=bool)
+        if occupied.shape != self.shape:
+            raise ValueError(f"occupied: the cache is for {self.shape} cells, got {occupied.shape}")
+        if self._d2 is None:
+            self._reset(occupied)
+        else:
+            changed = occupied != self._occupied
+            added = np.argwhere(changed & occupied)
+            freed = np.argwhere(changed & ~occupied)
+            self.last_changed = len(added) + len(freed)
+            # (many changes at once, another map: starting afresh costs about as much, and less)
+            if self.last_changed > max(256, len(added) + np.count_nonzero(self._occupied)):
+                self._reset(occupied)
+            else:
+                self._apply(occupied, added, freed)
+        return _metres(self._d2, self.cell_size_m)
+
+    def _reset(self, occupied: np.ndarray) -> None:
+        self._d2 = capped_d2(occupied, self.k)
+        self._occupied = occupied.copy()
+        self.last_full, self.last_recomputed = True, 0
+
+    def _apply(self, occupied: np.ndarray, added: np.ndarray, freed: np.ndarray) -> None:
+        """The changes: first mark what the freed cells were nearest to (on the old distances),
+        then stamp the new obstacles, then recompute the marked cells on the new occupancy."""
+        k = self.k
+        redo = np.zeros(0, dtype=np.int64).reshape(0, 2)
+        if len(freed):
+            mark = np.zeros(self.shape, dtype=np.bool_)
+            _mark_dependents(self._d2, freed, k, mark)
+            redo = np.argwhere(mark & ~occupied)
+        _stamp(self._d2, added, k)         # (0 on each new obstacle)
+        _recompute(self._d2, occupied, redo, k, k * k)
+        self._occupied = occupied.copy()
+        self.last_full, self.last_recomputed = False, len(redo)
+
+
+#: the caches :func:`live_clearance` keeps, the latest used last (a few maps in one process)
+_CACHES: OrderedDict = OrderedDict()
+_KEEP = 4
+_LOCK = threading.Lock()
+
+
+def live_clearance(grid, cap_m: float) -> None:
+    """Give ``grid`` (an :class:`~ddmpc.planning.OccupancyGrid` without exact circles) its
+    clearance grid, exact up to at least ``cap_m`` (:meth:`OccupancyGrid.use_clearance`), from
+    the cache of its geometry, updated from the cells that changed since that cache's last
+    call. Thread-safe; at most a few geometries are kept (the live map grows now and then:
+    its new geometry starts afresh)."""
+    if grid.circles is not None and len(grid.circles):
+        raise ValueError("grid: a grid with exact circles has no cached clearance; use clearance_grid()")
+    k = cap_cells(cap_m, grid.cell_size_m)
+    key = (grid.shape, float(grid.cell_size_m), tuple(np.round(grid.origin_m / grid.cell_size_m, 6)), k)
+    with _LOCK:
+        cache = _CACHES.pop(key, None) or ClearanceCache(grid.shape, grid.cell_size_m, k)
+        _CACHES[key] = cache
+        while len(_CACHES) > _KEEP:
+            _CACHES.popitem(last=False)
+        clearance = cache.update(grid.occupied)
+    grid.use_clearance(clearance, cache.cap_m)

@@ -1,0 +1,178 @@
+"""Cheap re-plans: the live map's clearance kept up to date from the changed cells
+(:mod:`ddmpc.planning.clearance`), the free-start box, the compiled exact check of ``clears``.
+Each must give what the full computation gives, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from ddmpc.planning import OccupancyGrid
+from ddmpc.planning.clearance import ClearanceCache, cap_cells, capped_clearance, live_clearance
+
+
+def exact_clearance(occupied: np.ndarray, cell: float) -> np.ndarray:
+    """The full computation, as OccupancyGrid.clearance_grid did it before the cache: scipy's
+    Euclidean distance transform, the border an obstacle."""
+    padded = np.pad(~occupied, 1, constant_values=False)
+    return np.maximum(ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * cell - 0.5 * cell, 0.0)
+
+
+def _blobs(rng, shape, n, max_r=3) -> np.ndarray:
+    """A bool mask of ``n`` random discs (what a laser sees of cylinders: clusters of cells)."""
+    ii, jj = np.indices(shape)
+    out = np.zeros(shape, dtype=bool)
+    for _ in range(n):
+        ci, cj, r = rng.integers(0, shape[0]), rng.integers(0, shape[1]), rng.integers(0, max_r + 1)
+        out |= (ii - ci) ** 2 + (jj - cj) ** 2 <= r * r
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("k", [1, 3, 12])
+def test_the_capped_clearance_is_the_distance_transform_below_the_cap(seed, k):
+    """From scratch: bit for bit the distance transform's value where that is below the cap, the
+    cap where it is not."""
+    rng = np.random.default_rng(seed)
+    occ = _blobs(rng, (120, 90), 12) | (rng.random((120, 90)) < 0.001)
+    cache = ClearanceCache(occ.shape, 0.05, k)
+    exact = exact_clearance(occ, 0.05)
+    got = capped_clearance(occ, 0.05, k)
+    assert np.array_equal(got, np.minimum(exact, cache.cap_m))
+    assert np.array_equal(got[exact < cache.cap_m], exact[exact < cache.cap_m])
+    assert (exact >= cache.cap_m).any() and (exact < cache.cap_m).any()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_an_incrementally_updated_clearance_equals_the_full_computation(seed):
+    """A map that changes as a live one does (obstacles seen, a few cells freed again, now and
+    then many at once): after every update the cache's grid is the full computation's, capped."""
+    rng = np.random.default_rng(100 + seed)
+    shape, cell, k = (90, 60), 0.05, int(rng.integers(2, 13))
+    cache = ClearanceCache(shape, cell, k)
+    occ = _blobs(rng, shape, 5)
+    incremental = freed_cells = 0
+    for step in range(25):
+        if step % 9 == 8:                                  # many at once (a new view)
+            occ = _blobs(rng, shape, 40)
+        else:
+            occ = occ | _blobs(rng, shape, int(rng.integers(0, 4)), max_r=2)
+            flip = (rng.random(shape) < 0.05) & occ       # the log-odds map changes its mind
+            occ = occ & ~flip
+        got = cache.update(occ)
+        assert np.array_equal(got, np.minimum(exact_clearance(occ, cell), cache.cap_m)), f"step {step}"
+        incremental += not cache.last_full
+        freed_cells += cache.last_recomputed
+    assert incremental >= 15 and freed_cells > 0          # both kinds of update were exercised
+
+
+def test_freeing_the_only_nearby_obstacle_restores_the_clearance_round_it():
+    """A single obstacle seen then freed: every cell round it is clear to the cap (or the border) again."""
+    occ = np.zeros((40, 40), dtype=bool)
+    cache = ClearanceCache(occ.shape, 0.1, 6)
+    before = cache.update(occ)
+    occ[20, 20] = True
+    assert cache.update(occ)[20, 23] < cache.cap_m
+    occ[20, 20] = False
+    assert np.array_equal(cache.update(occ), before) and cache.last_recomputed > 0
+
+
+def test_a_grid_handed_a_capped_clearance_stays_exact_for_what_asks_more():
+    """inflated() past the cap and clearance_grid() without a bound compute the exact grid."""
+    rng = np.random.default_rng(7)
+    occ = _blobs(rng, (60, 50), 6)
+    grid = OccupancyGrid(occ, 0.05)
+    live_clearance(grid, 0.2)
+    exact = exact_clearance(occ, 0.05)
+    assert np.array_equal(grid.inflated(0.2), exact < 0.2)
+    assert np.array_equal(grid.inflated(0.6), exact < 0.6)
+    assert np.array_equal(grid.clearance_grid(), exact)
+    assert grid.clearance_grid(exact_below_m=0.2).max() < exact.max()     # the capped one, where it does
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_clears_on_a_capped_grid_answers_as_the_exact_clearance_does(seed):
+    """``clears`` takes the capped grid as the lower bound it is, and measures the rest exactly
+    (the compiled check of the occupied squares)."""
+    rng = np.random.default_rng(seed)
+    occ = _blobs(rng, (50, 40), 8) | (rng.random((50, 40)) < 0.01)
+    grid = OccupancyGrid(occ, 0.05, np.array([0.3, -0.2]))
+    live_clearance(grid, 0.15)
+    for _ in range(200):
+        pts = rng.uniform([0.2, -0.3], [2.9, 1.9], (int(rng.integers(1, 12)), 2))
+        exact = grid.clearance_at(pts)
+        for keep in (0.02, 0.1, 0.3, 0.6):
+            assert grid.clears(pts, keep) == bool(np.min(exact) >= keep)
+
+
+def test_the_cap_in_cells_covers_the_cap_asked_for():
+    for cell in (0.05, 0.1, 0.3):
+        for cap in (0.01, 0.245, 0.5, 1.0):
+            k = cap_cells(cap, cell)
+            assert (k - 0.5) * cell >= cap - 1e-12 and (k - 1.5) * cell < cap
+
+
+def _live_like_sequence(seed: int):
+    """Grids of a map that fills in as a robot drives through a field of cylinders (seen a few at
+    a time, a few cells freed again), with the robot's pose along a line through it."""
+    rng = np.random.default_rng(seed)
+    shape, cell = (120, 200), 0.05
+    ii, jj = np.indices(shape)
+    centres = rng.uniform([10, 40], [110, 170], (45, 2))
+    occ = np.zeros(shape, dtype=bool)
+    for step in range(8):
+        for ci, cj in centres[step * 5:(step + 1) * 5 + 2]:
+            occ |= (ii - ci) ** 2 + (jj - cj) ** 2 <= 2.2 ** 2
+        occ &= ~((rng.random(shape) < 0.02) & occ)
+        start = np.array([3.0, 0.5 + 1.1 * step])
+        yield OccupancyGrid(occ.copy(), cell), start, np.array([3.0, 9.5])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_replanned_routes_equal_the_from_scratch_ones(seed):
+    """plan_route on the live map with the cached clearance gives the route planned from scratch:
+    the same cells, corners, corner radii and speeds, re-plan after re-plan (from beside
+    obstacles too: the free-start box)."""
+    from ddmpc.model import preset
+    from ddmpc.navigation.config import NavConfig
+    from ddmpc.navigation.route import plan_route
+    from ddmpc.planning import PlanningError
+
+    robot, cfg = preset("jackal"), NavConfig()
+    planned = 0
+    for grid, start, goal in _live_like_sequence(seed):
+        fresh = OccupancyGrid(grid.occupied.copy(), grid.cell_size_m, grid.origin_m.copy())
+        try:
+            want = plan_route(fresh, start, goal, robot, cfg, free_start_m=0.45, cached=False)
+        except PlanningError:
+            with pytest.raises(PlanningError):
+                plan_route(grid, start, goal, robot, cfg, free_start_m=0.45)
+            continue
+        got = plan_route(grid, start, goal, robot, cfg, free_start_m=0.45)
+        assert got.cells == want.cells
+        assert np.array_equal(got.vertices, want.vertices)
+        assert np.array_equal(got.corner_radii_m, want.corner_radii_m)
+        assert np.array_equal(got.speed_mps, want.speed_mps)
+        planned += 1
+    assert planned >= 4
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_free_start_box_holds_every_cell_near_the_start(seed):
+    """The cells within the radius of the start, found in the box round it, are those the whole
+    map's distances find (the start at the map's edge too)."""
+    from ddmpc.navigation.route import _near_start
+
+    rng = np.random.default_rng(seed)
+    grid = OccupancyGrid(rng.random((60, 40)) < 0.1, 0.05, np.array([-1.0, 0.5]))
+    for start in [rng.uniform([-1.0, 0.5], [2.0, 2.5]) for _ in range(20)] + [np.array([-1.0, 0.5])]:
+        r = float(rng.uniform(0.05, 0.6))
+        ij = np.indices(grid.shape).transpose(1, 2, 0)
+        want = np.hypot(*(grid.cell_center(ij) - start).transpose(2, 0, 1)) <= r
+        want &= ~grid.occupied
+        box, near = _near_start(grid, start, r)
+        got = np.zeros(grid.shape, dtype=bool)
+        got[box] = near
+        assert np.array_equal(got, want)
+
