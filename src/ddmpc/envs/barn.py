@@ -262,7 +262,7 @@ class BarnEnv(gym.Env):
         limit = self.config.time_limit_s or cfg.time_limit_s
         self.loop = ClosedLoop(run.robot, controller, None, start, limit, cfg.plant, collision=self._collision,
                                world=self._laser_world if physics else None, laser_mount_m=self.laser.mount_m,
-                               policy=policy, latency=cfg.latency)
+                               policy=policy, latency=cfg.latency, localisation=cfg.localisation)
         self._collision.bind(self.loop)
         if isinstance(policy, SimulatedRobot):
             policy.bind(self.loop)

@@ -17,6 +17,7 @@ from ddmpc.model import RobotParams
 from ddmpc.navigation.footprint import Footprint
 from ddmpc.navigation.sensing import SensingConfig
 from ddmpc.sim.latency import LatencyConfig
+from ddmpc.sim.odometry import LOCALISATIONS
 from ddmpc.sim.plant import PlantConfig
 
 __all__ = ["HACKS", "NAV_CONTROLLERS", "HORIZON_BOUNDS", "NavConfig", "parse_hacks", "controller_spec", "for_physics",
@@ -85,6 +86,14 @@ class NavConfig:
     #: wall time it took (a re-plan inside a tick holds the previous command meanwhile); 'fixed'
     #: for reproducible runs, 'none' for the old, free computation (see :mod:`ddmpc.sim.latency`)
     latency: LatencyConfig = field(default_factory=lambda: LatencyConfig(mode="measured"))
+    #: the simulator's: the pose the robot navigates on, its 'odometry' (wheel encoders and a
+    #: gyro, drifting; its map is built in that frame) or the 'truth' (an oracle no robot has)
+    localisation: str = "odometry"
+    #: the simulator's referee (m): with it, a run ends as a success when the robot's *true*
+    #: pose comes within this of the goal, as a benchmark's referee ends an episode (BARN's
+    #: 1 m); None: a run ends when the robot believes it arrived, and is judged a success if it
+    #: truly is within its own tolerance (or :data:`~ddmpc.navigation.simulate.GOAL_JUDGE_MIN_M`)
+    goal_judge_m: float | None = None
     #: arrival within this distance of the goal ends a route whatever the progress along it (a
     #: benchmark's rule, BARN's 1 m); None: the end of the route within ``goal_tolerance_m``
     arrival_radius_m: float | None = None
@@ -97,6 +106,11 @@ class NavConfig:
     model_wheel_base_m: float | None = None
 
     def __post_init__(self) -> None:
+        if self.localisation not in LOCALISATIONS:
+            raise ValueError(f"navigation.localisation: must be one of {', '.join(LOCALISATIONS)}, got {self.localisation!r}")
+        if self.goal_judge_m is not None and not (isinstance(self.goal_judge_m, (int, float))
+                                                  and 0.001 <= self.goal_judge_m <= 100):
+            raise ValueError(f"navigation.goal_judge_m: must be in [0.001, 100] m, got {self.goal_judge_m!r}")
         if self.controller not in NAV_CONTROLLERS:
             raise ValueError(f"navigation.controller: must be one of {', '.join(NAV_CONTROLLERS)}, "
                              f"got {self.controller!r}")

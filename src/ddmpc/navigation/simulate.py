@@ -23,7 +23,13 @@ from ddmpc.perception import LASER_PRESETS, LaserConfig, LaserWorld, cast_scan
 from ddmpc.planning import OccupancyGrid, PlanningError
 from ddmpc.sim import ClosedLoop, RunResult
 
-__all__ = ["NavResult", "SimulatedRobot", "CollisionCheck", "navigate", "nav_metrics"]
+__all__ = ["NavResult", "SimulatedRobot", "CollisionCheck", "navigate", "nav_metrics", "GOAL_JUDGE_MIN_M"]
+
+#: a run ends at its goal when the robot believes it arrived (its own tolerance, on its own
+#: localisation); it is judged a success if it truly is within its tolerance or this, if wider
+#: (m): about a small robot's size, so that a point goal's 10 cm is the controller's stopping
+#: rule, not a test of the odometry
+GOAL_JUDGE_MIN_M = 0.25
 
 
 @dataclass
@@ -78,6 +84,13 @@ class SimulatedRobot:
         return self.navigator.tracking
 
     def finished(self, stamp_s: float, pose) -> bool:
+        """The run's end: the navigator arrived (at ``pose``, where it believes it is), or, with a
+        referee (``goal_judge_m``), the robot's true pose is within the referee's radius."""
+        judge = self.navigator.cfg.goal_judge_m
+        if judge is not None and self.loop is not None and self.navigator.goal is not None:
+            true_xy = self.loop.plant.state[:2]
+            if math.hypot(*(true_xy - self.navigator.goal[:2])) <= judge:
+                return True
         return self.navigator.finished(stamp_s, pose)
 
     def bind(self, loop: ClosedLoop) -> None:
@@ -169,7 +182,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     limit = cfg.time_limit_s or _default_time_limit_s(grid, start_pose, goal_xy, robot, cfg, plan)
     loop = ClosedLoop(robot, nav.controller, nav.tracking, start_pose, limit, cfg.plant, collision=collided,
                       world=world if physics else None, laser_mount_m=_laser_mount_m(robot, cfg), policy=robot_side,
-                      latency=cfg.latency)
+                      latency=cfg.latency, localisation=cfg.localisation)
     robot_side.bind(loop)
     collided.bind(loop)
     if observer is not None:
@@ -258,8 +271,12 @@ def _default_time_limit_s(grid, start_pose, goal_xy, robot: RobotParams, cfg: Na
 
 
 def _sim_metrics(run: RunResult, loop: ClosedLoop, nav: Navigator) -> dict:
-    """What the simulation itself cost and saw: its plant, its laser, the first physics contact."""
+    """What the simulation itself cost and saw: its plant, its laser, the first physics contact,
+    how far the robot's odometry drifted from the truth by the run's end."""
+    drift_m, drift_rad = loop.plant.odometry_drift
     m = {"plant": nav.cfg.plant.model, "simulated_s": run.steps * run.dt_s,
+         "localisation": nav.cfg.localisation, "odometry_drift_m": drift_m, "odometry_heading_drift_rad": drift_rad,
+         "odometry_distance_m": loop.plant.odometry.distance_m,
          "plant_time_total_s": float(np.sum(run.plant_time_s)),
          "scan_time_total_s": float(np.sum(nav.perceiver.scan_times_s)) if nav.perceiver is not None else 0.0}
     if nav.cfg.plant.model == "mujoco":
@@ -297,7 +314,12 @@ def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprin
     xy = run.states[:, :2]
     steps = run.steps
     duration = steps * run.dt_s
-    success = bool(run.finished and not run.collided)
+    # the judge looks at where the robot truly is: one that localises on odometry may believe
+    # it arrived where it has not (within GOAL_JUDGE_MIN_M, or the run's own tolerance if wider)
+    goal_error = float(np.hypot(*(xy[-1] - plan.vertices[-1])))
+    judge_m = cfg.goal_judge_m or max(cfg.arrival_radius_m or cfg.goal_tolerance_m, GOAL_JUDGE_MIN_M)
+    off_goal = bool(run.finished and not run.collided and goal_error > judge_m)
+    success = bool(run.finished and not run.collided and not off_goal)
     timed_out = bool(not run.finished and not run.collided)
     driven = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
     extra = np.zeros((0, 3)) if extra_obstacles is None else extra_obstacles
@@ -310,6 +332,7 @@ def nav_metrics(run: RunResult, plan: NavPlan, grid: OccupancyGrid, fp: Footprin
     ref_err = cross_track_errors_m(xy[1:], plan.path.xy_m)     # to the (possibly rounded) reference
     m = {
         "success": success, "collided": bool(run.collided), "timed_out": timed_out,
+        "off_goal": off_goal, "goal_error_m": goal_error,
         "time_to_goal_s": duration if success else None,
         "path_length_m": driven, "planned_length_m": float(plan.path.length_m),
         "rms_cross_track_error_m": float(np.sqrt(np.mean(cte ** 2))) if len(cte) else 0.0,

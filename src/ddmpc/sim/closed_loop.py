@@ -104,7 +104,8 @@ class ClosedLoop:
                  initial_state, duration_s: float, plant: PlantConfig | None = None,
                  stop_when_finished: bool = True, supervisors=(), collision=None,
                  delay_compensation_steps: int = 0, hold_at_goal: bool = True, world=None,
-                 laser_mount_m=(0.0, 0.0), policy=None, latency: LatencyConfig | None = None) -> None:
+                 laser_mount_m=(0.0, 0.0), policy=None, latency: LatencyConfig | None = None,
+                 localisation: str = "truth") -> None:
         """``supervisors``: callables ``(t_s, observation, window, controller)`` run before each
         controller step (adaptive weights, obstacle selection: they may call the controller's
         ``set_weights`` / ``set_obstacles``). ``collision``: a callable ``(state) -> bool`` on the
@@ -116,7 +117,9 @@ class ClosedLoop:
         (see :func:`~ddmpc.sim.make_plant`). ``policy``: computes each tick's command in place of
         ``controller`` x ``tracking`` x ``supervisors`` (see the module's doc); ``controller``
         must then be the policy's. ``latency``: how long each tick's computation delays its
-        command (default: none, the command acts at once)."""
+        command (default: none, the command acts at once). ``localisation``: the pose the robot
+        is given, its ``'odometry'`` (wheel encoders and gyro, drifting) or the ``'truth'`` (the
+        default here: the tracking tutorials' assumption; navigation asks for odometry)."""
         self.robot = robot
         self.controller = controller
         self.policy = policy
@@ -133,7 +136,8 @@ class ClosedLoop:
         if self.n_steps * (controller.horizon + 1) > MAX_PREDICTED_POSES:
             raise ValueError(f"duration_s: {self.n_steps} steps x horizon {controller.horizon} is more than the "
                              f"{MAX_PREDICTED_POSES:g} predicted poses a run may record")
-        self.plant = make_plant(robot, plant or PlantConfig(), self.dt_s, world=world, laser_mount_m=laser_mount_m)
+        self.plant = make_plant(robot, plant or PlantConfig(), self.dt_s, world=world, laser_mount_m=laser_mount_m,
+                                localisation=localisation)
         self.stop_when_finished = stop_when_finished
         self.supervisors = tuple(supervisors)
         if not (isinstance(delay_compensation_steps, int) and 0 <= delay_compensation_steps <= 100):

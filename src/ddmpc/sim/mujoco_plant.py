@@ -59,8 +59,8 @@ class MujocoPlant(Plant):
     physics step (default: the body's, see :class:`~ddmpc.sim.mujoco_scene.BodySpec`)."""
 
     def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float, timestep_s: float | None = None,
-                 world=None, laser_mount_m=(0.0, 0.0)) -> None:
-        super().__init__(robot, config, dt_s)
+                 world=None, laser_mount_m=(0.0, 0.0), localisation: str = "truth") -> None:
+        super().__init__(robot, config, dt_s, localisation)
         import mujoco
 
         self._mj = mujoco
@@ -81,6 +81,10 @@ class MujocoPlant(Plant):
         self._side = np.array([0 if n.startswith("left") else 1 for n in names])
         dof = np.array([self.model.joint(n).dofadr[0] for n in names])
         self._dofs = (dof[self._side == 0], dof[self._side == 1])
+        # each side's wheel angles, what its encoders count (the odometry's travel)
+        qadr = np.array([self.model.joint(n).qposadr[0] for n in names])
+        self._angles = (qadr[self._side == 0], qadr[self._side == 1])
+        self._angles_start = np.zeros(2)
         self._chassis = self.model.geom("chassis").id
         self._chassis_body = self.model.body("chassis").id
         self._laser_site = self.model.site("laser").id
@@ -168,7 +172,18 @@ class MujocoPlant(Plant):
         n, self._new_contacts = self._new_contacts, 0
         return n
 
+    def _wheel_angles(self) -> np.ndarray:
+        """Each side's mean wheel angle ``(2,)`` (rad, unbounded: a hinge's angle accumulates)."""
+        q = self.data.qpos
+        return np.array([np.mean(q[self._angles[0]]), np.mean(q[self._angles[1]])])
+
+    def _wheel_travel_m(self, start):
+        # the encoders count the wheels' turning, for the nominal radius: a scrubbing skid-steer's
+        # wheels turn further than its body goes
+        return (self._wheel_angles() - self._angles_start) * self._r_nominal
+
     def _advance(self, targets):
+        self._angles_start = self._wheel_angles()
         # poses every few physics steps (about 10 ms apart) for the kinematic collision check
         every = max(1, self._steps // 10)
         path = []

@@ -4,6 +4,10 @@ The plant integrates the unicycle with RK4 substeps and adds what a real robot d
 a command: a delay of k control steps, a wheel acceleration limit, saturation, a wheel
 geometry that differs from the nominal one, process noise on the motion and noise on
 the pose measurement. Every random draw comes from the generator seeded in :meth:`reset`.
+
+It also keeps the robot's odometry (:mod:`ddmpc.sim.odometry`): wheel encoders and a gyro,
+integrated, drifting as a real robot's do. What :meth:`Plant.measure` returns is the plant's
+``localisation``: that odometry, or the true pose (an oracle; the default for tracking runs).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import numpy as np
 
 from ddmpc.model import RobotParams, wrap_angle
 from ddmpc.sim.kernels import advance_unicycle
+from ddmpc.sim.odometry import LOCALISATIONS, ODOMETRY_HEADINGS, Odometry, heading_change_rad, wheel_travel_from_poses
 
 __all__ = ["PlantConfig", "Plant", "KinematicPlant", "PLANT_MODELS"]
 
@@ -47,6 +52,12 @@ class PlantConfig:
     wheel_slip_std : per step and wheel, the rim speed loses ``|N(0, std)|`` of itself (slip), >= 0.
     stuck_wheel : fault injection: 'none', 'left' or 'right' wheel stuck at zero ...
     stuck_from_s, stuck_until_s : ... between these times (s).
+    odometry_heading : where the odometry's heading comes from: 'gyro' (an IMU's yaw rate, as
+        the Jackal's and the TurtleBot3's EKFs fuse it) or 'wheels' (the encoders alone).
+    gyro_bias_std_rad_s : each run draws the gyro's bias from N(0, this), rad/s, in [0, 0.1]: what
+        is left after a power-on calibration (0.00175 rad/s = 0.1 deg/s, a MEMS IMU's).
+    gyro_noise_rad_s_rthz : the gyro's white rate noise density, rad/s/sqrt(Hz), in [0, 0.1]
+        (2.6e-4 = 0.015 deg/s/sqrt(Hz), the TurtleBot3's ICM-20648).
     """
 
     substeps: int = 4
@@ -61,8 +72,18 @@ class PlantConfig:
     stuck_wheel: str = "none"
     stuck_from_s: float = 0.0
     stuck_until_s: float = 0.0
+    odometry_heading: str = "gyro"
+    gyro_bias_std_rad_s: float = 0.00175
+    gyro_noise_rad_s_rthz: float = 2.6e-4
 
     def __post_init__(self) -> None:
+        if self.odometry_heading not in ODOMETRY_HEADINGS:
+            raise ValueError(f"plant.odometry_heading: must be one of {', '.join(ODOMETRY_HEADINGS)}, "
+                             f"got {self.odometry_heading!r}")
+        for name in ("gyro_bias_std_rad_s", "gyro_noise_rad_s_rthz"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value <= 0.1):
+                raise ValueError(f"plant.{name}: must be in [0, 0.1], got {value!r}")
         if self.stuck_wheel not in ("none", "left", "right"):
             raise ValueError(f"plant.stuck_wheel: must be none, left or right, got {self.stuck_wheel!r}")
         if not (isinstance(self.wheel_slip_std, (int, float)) and 0 <= self.wheel_slip_std <= 1):
@@ -87,10 +108,19 @@ class Plant(ABC):
     Subclasses integrate the motion (:meth:`_advance`).
 
     ``reset(state, seed)`` then ``apply(command)`` once per control step; ``measure()``
-    returns the (noisy) pose the controller sees, ``state`` the true one.
+    returns the (noisy) pose the controller sees, ``state`` the true one. ``localisation``
+    (:data:`~ddmpc.sim.odometry.LOCALISATIONS`): what that pose is, the robot's odometry
+    (:attr:`odometry`, always kept) or the true pose.
     """
 
-    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float) -> None:
+    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float, localisation: str = "truth") -> None:
+        if localisation not in LOCALISATIONS:
+            raise ValueError(f"localisation: must be one of {', '.join(LOCALISATIONS)}, got {localisation!r}")
+        self.localisation = localisation
+        #: the robot's dead reckoning; its encoders assume the nominal track
+        self.odometry = Odometry(robot.wheel_base_m, config.odometry_heading, config.gyro_bias_std_rad_s,
+                                 config.gyro_noise_rad_s_rthz)
+        self._slip = np.ones(2)
         self.robot = robot
         self.config = config
         self.dt_s = dt_s
@@ -120,6 +150,16 @@ class Plant(ABC):
         it: ``targets`` ``[(duration_s, target (2,)), ...]``, durations summing to the period;
         return the rim speeds achieved at its end."""
 
+    def _wheel_travel_m(self, start: np.ndarray) -> np.ndarray:
+        """What each wheel's encoder counted in the last period ``(2,)`` (m, left and right, read
+        for the nominal radius), the robot having gone from ``start`` through
+        ``substep_states``: here the ground each wheel of the true track rolled, divided by the
+        radius scale and the step's slip (a slipping wheel turns more than the ground moves). A
+        physics plant reads its wheel joints instead."""
+        ground = wheel_travel_from_poses(start, self.substep_states, self.wheel_base_m)
+        # a wheel that lost (nearly) all its grip: its ground is its ramp down, read at most 10 x
+        return ground / (self.config.wheel_radius_scale * np.maximum(self._slip, 0.1))
+
     @abstractmethod
     def _perturb(self, delta: np.ndarray) -> None:
         """Add ``delta`` ``(3,)`` to the true pose (process noise)."""
@@ -140,15 +180,25 @@ class Plant(ABC):
         self._step = 0
         self._place(np.array(state, dtype=float))
         self.substep_states = self.state.reshape(1, 3).copy()
+        # the odometry's own stream, so that choosing it changes no other draw
+        self.odometry.reset(self.state, np.random.default_rng(None if seed is None else [int(seed), 1]))
         return self.measure()
 
     def measure(self) -> np.ndarray:
+        """The pose the robot's software is given ``(3,)``: its odometry or the true pose (the
+        ``localisation``), with the measurement noise added."""
+        pose = self.odometry.pose.copy() if self.localisation == "odometry" else self.state.copy()
         std = self.config.measurement_noise_std
         if any(std):
-            noisy = self.state + self._rng.normal(0.0, std)
-            noisy[2] = wrap_angle(noisy[2])
-            return noisy
-        return self.state.copy()
+            pose = pose + self._rng.normal(0.0, std)
+            pose[2] = wrap_angle(pose[2])
+        return pose
+
+    @property
+    def odometry_drift(self) -> tuple[float, float]:
+        """How far the odometry is from the truth now: ``(position_m, heading_rad)``."""
+        d = self.odometry.pose - self.state
+        return float(math.hypot(d[0], d[1])), float(abs(wrap_angle(d[2])))
 
     def apply(self, command) -> np.ndarray:
         """Advance one control step with wheel-speed ``command`` ``(2,)`` (m/s); returns the
@@ -172,6 +222,7 @@ class Plant(ABC):
         limit = self.robot.max_wheel_speed_mps * cfg.wheel_radius_scale
         # one slip draw per step whatever the segments (the random stream stays that of one command)
         slip = (1.0 - np.minimum(np.abs(self._rng.normal(0.0, cfg.wheel_slip_std, 2)), 1.0)) if cfg.wheel_slip_std else None
+        self._slip = slip if slip is not None else np.ones(2)
         t_s = self._step * self.dt_s + 1e-9        # counted, so 80 x 0.1 s is 8 s, not 7.99999
         self.fault_active = cfg.stuck_wheel != "none" and cfg.stuck_from_s <= t_s < cfg.stuck_until_s
         stuck = 0 if cfg.stuck_wheel == "left" else 1
@@ -186,12 +237,15 @@ class Plant(ABC):
             targets.append((end - offset, target))
         if self.fault_active:
             self.wheels[stuck] = 0.0
+        start = self.state.copy()
         self.wheels = self._advance(targets)
+        travel = self._wheel_travel_m(start)     # the encoders count the wheels, not a push
         self._step += 1
         std = self.config.process_noise_std
         if any(std):
             self._perturb(self._rng.normal(0.0, std))
             self.substep_states[-1] = self.state
+        self.odometry.update(travel, heading_change_rad(start, self.substep_states), self.dt_s)
         return self.wheels.copy()
 
     @staticmethod
@@ -204,8 +258,8 @@ class Plant(ABC):
 class KinematicPlant(Plant):
     """Kinematic differential-drive plant: RK4 substeps, the wheel acceleration limit."""
 
-    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float) -> None:
-        super().__init__(robot, config, dt_s)
+    def __init__(self, robot: RobotParams, config: PlantConfig, dt_s: float, localisation: str = "truth") -> None:
+        super().__init__(robot, config, dt_s, localisation)
         self._state = np.zeros(3)
         # load the compiled kernel now, not in the first control step
         advance_unicycle(np.zeros(3), np.zeros(2), np.zeros(2), 1, 0.01, 0.0, True, 1.0, np.empty((1, 3)))

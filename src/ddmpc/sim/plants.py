@@ -10,10 +10,11 @@ __all__ = ["make_plant"]
 
 
 def make_plant(robot: RobotParams, config: PlantConfig, dt_s: float, world=None,
-               laser_mount_m=(0.0, 0.0)) -> Plant:
+               laser_mount_m=(0.0, 0.0), localisation: str = "truth") -> Plant:
     """The plant named by ``config.model``. ``world`` (a :class:`~ddmpc.perception.LaserWorld`)
     becomes solid geometry in the physics plant, with a laser site at ``laser_mount_m``; the
-    kinematic plant passes through obstacles (its collisions are the loop's footprint check)."""
+    kinematic plant passes through obstacles (its collisions are the loop's footprint check).
+    ``localisation``: what its ``measure()`` returns, the odometry or the true pose."""
     if config.model == "mujoco":
         try:
             import mujoco  # noqa: F401
@@ -21,5 +22,5 @@ def make_plant(robot: RobotParams, config: PlantConfig, dt_s: float, world=None,
             raise ValueError("plant.model: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')") from None
         from ddmpc.sim.mujoco_plant import MujocoPlant
 
-        return MujocoPlant(robot, config, dt_s, world=world, laser_mount_m=laser_mount_m)
-    return KinematicPlant(robot, config, dt_s)
+        return MujocoPlant(robot, config, dt_s, world=world, laser_mount_m=laser_mount_m, localisation=localisation)
+    return KinematicPlant(robot, config, dt_s, localisation)

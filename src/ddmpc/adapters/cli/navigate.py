@@ -66,6 +66,9 @@ def add_parser(sub) -> None:
     nav.add_argument("--time-limit", type=_positive_float, help="give up after this long (s)")
     nav.add_argument("--seed", type=_seed, default=0)
     _latency_options(nav, "measured")
+    nav.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
+                     help="the pose the robot navigates on: odometry (wheel encoders and a gyro, drifting, as a real "
+                          "robot's; default) or truth (the simulator's pose, which no robot has)")
     nav.add_argument("--plot", metavar="FILE")
     nav.add_argument("--animate", metavar="FILE")
     nav.add_argument("--bag", metavar="FILE.mcap", help="write the run as a ROS 2 bag with /tf, the footprint and "
@@ -125,7 +128,7 @@ def run(args) -> int:
         raise ConfigError(f"--time-limit: must be in [0.5, 1e5] s, got {args.time_limit:g}")
     fields = {"controller": args.controller, "hacks": hacks, "sensing": sensing,
               "obstacle_avoidance": not args.no_obstacle_avoidance, "plant": PlantConfig(model=args.plant),
-              "latency": _latency_config(args)}
+              "latency": _latency_config(args), "localisation": args.localisation}
     if movers is not None:         # a world that moves: a horizon to see a mover coming (DynaBARN's for the Jackal)
         fields.update(moving_world_fields(robot))
     if args.dt:
@@ -164,7 +167,10 @@ def run(args) -> int:
                  f"{sensing.laser.rate_hz:g} Hz), {'prior map' if prior is not None else 'no map'}, "
                  f"{metrics['replans']} re-plans"),
                 ("plant", args.plant),
-                ("result", "success" if metrics["success"] else ("COLLISION" if metrics["collided"] else "timeout")),
+                ("result", "success" if metrics["success"] else ("COLLISION" if metrics["collided"] else
+                                                                  "off the goal" if metrics["off_goal"] else "timeout")),
+                ("localisation", f"{metrics['localisation']}, drift {metrics['odometry_drift_m'] * 100:.1f} cm "
+                 f"over {metrics['odometry_distance_m']:.1f} m, truly {metrics['goal_error_m']:.2f} m from the goal"),
                 ("time", f"{metrics['steps'] * cfg.dt_s:.2f} s"),
                 ("path length", f"{metrics['path_length_m']:.2f} m"),
                 ("RMS cross-track (to plan)", f"{metrics['rms_cross_track_error_m'] * 100:.2f} cm"),

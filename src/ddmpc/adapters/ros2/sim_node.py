@@ -4,8 +4,11 @@ graph without hardware or Gazebo.
 Subscribes ``cmd_vel`` (Twist, or TwistStamped with ``cmd_vel_stamped``), advances the
 plant (``plant``: ``kinematic``, RK4 with wheel limits, or ``mujoco``, rigid-body physics with
 the world as solid geometry and the Jackal as a skid-steer; optional noise and delay) and
-publishes ``odom`` (nav_msgs/Odometry) at ``rate_hz``. A command older than
-``cmd_timeout_s`` counts as zero.
+publishes ``odom`` (nav_msgs/Odometry) at ``rate_hz``: with ``localisation`` ``odometry``
+(the default) the robot's own dead reckoning, wheel encoders and a gyro that drift as a real
+robot's do (:mod:`ddmpc.sim.odometry`); ``truth`` for the simulator's pose. The truth is always on
+``~/ground_truth`` (same frame, to measure the drift). A command older than ``cmd_timeout_s``
+counts as zero.
 
 The world: ``world_file`` (any map ddmpc reads: ASCII, PNG, npy, map_server YAML, a BARN
 or DynaBARN file with ``world_index``) plus ``obstacles`` (``[x, y, r, ...]`` cylinders that
@@ -18,7 +21,8 @@ A DynaBARN world's movers move with the node's clock (their time 0 is the node's
 laser casts them where they are at each scan's stamp, the contact check takes them where they
 are at each step, and ``~/movers`` (visualization_msgs/MarkerArray) shows them, the truth, at
 ``movers_rate_hz`` in ``frame_id``: a cylinder each and an arrow for its velocity (1 s of
-travel). The physics plant does not move them yet (refused). ``~/status`` reports the
+travel); on the physics plant they are mocap bodies on the plant's own clock (its steps),
+which then times the scans and ``~/movers`` too. ``~/status`` reports the
 footprint's clearance to the world (movers included; ``movers`` counts them), and the
 contacts as the evaluation counts them (on the physics plant: physics steps in which the body
 touched an obstacle).
@@ -49,6 +53,7 @@ from ddmpc.adapters.ros2.tf import transforms_msg  # tf2_msgs is imported only w
 from ddmpc.model import twist_to_wheels, wheels_to_twist
 from ddmpc.perception import LASER_PRESETS, LaserWorld, laser_from_options
 from ddmpc.sim import PLANT_MODELS, PlantConfig, make_plant
+from ddmpc.sim.odometry import LOCALISATIONS
 
 __all__ = ["SimNode", "main"]
 
@@ -83,14 +88,16 @@ class SimNode(Node):
         publish_tf = p("publish_tf", True, "publish /tf (odometry) and /tf_static (the laser's mount)", read_only=True)
         movers_rate = p("movers_rate_hz", 10.0, "a DynaBARN world's movers on ~/movers this often (Hz)", lo=0.1,
                         hi=100.0, read_only=True)
+        localisation = p("localisation", "odometry", "what odom carries: the robot's odometry (wheel encoders and a "
+                         "gyro, drifting, as a real robot's) or the truth; the truth is always on ~/ground_truth",
+                         read_only=True)
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             raise ValueError(f"initial_pose: must be 3 finite numbers [x_m, y_m, theta_rad], got {list(pose)!r}")
         if plant_model not in PLANT_MODELS:
             raise ValueError(f"plant: must be one of {', '.join(PLANT_MODELS)}, got {plant_model!r}")
         self._load_world(world_file, world_cell, world_index, pose)
-        if self.movers is not None and plant_model == "mujoco":
-            raise ValueError("plant: the mujoco plant does not simulate moving obstacles yet (world_file has movers); "
-                             "use kinematic")
+        if localisation not in LOCALISATIONS:
+            raise ValueError(f"localisation: must be one of {', '.join(LOCALISATIONS)}, got {localisation!r}")
         self.laser_world = (LaserWorld.from_grid(self.world, self.obstacles, self.movers) if self.world is not None
                             else LaserWorld(self.obstacles))
         #: the movers' time 0 (ns of the node's clock)
@@ -112,7 +119,8 @@ class SimNode(Node):
                 raise ValueError("plant: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')") from None
         self.physics = plant_model == "mujoco"
         self.plant = make_plant(self.robot, config, 1.0 / rate, world=self.laser_world,
-                                laser_mount_m=self.laser.mount_m if self.laser is not None else (0.0, 0.0))
+                                laser_mount_m=self.laser.mount_m if self.laser is not None else (0.0, 0.0),
+                                localisation=localisation)
         self.plant.reset(np.array(pose, dtype=float), seed=int(seed))
         from ddmpc.navigation import Footprint
 
@@ -123,6 +131,7 @@ class SimNode(Node):
         self.command = np.zeros(2)
         self.last_cmd_ns: int | None = None
         self.pub = self.create_publisher(Odometry, "odom", 10)
+        self.pub_truth = self.create_publisher(Odometry, "~/ground_truth", 10)
         self.pub_scan = self.create_publisher(LaserScan, "scan", qos_profile_sensor_data)
         self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", 10)
         self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd, 10)
@@ -146,7 +155,11 @@ class SimNode(Node):
         self.movers_timer = self.create_timer(1.0 / rate_hz, self._publish_movers)
 
     def movers_time_s(self, now_ns: int) -> float:
-        """The movers' time at ``now_ns`` of the node's clock (s since the node's start)."""
+        """The movers' time (s) at ``now_ns`` of the node's clock: the node's time since its start;
+        in physics the plant's own clock, which moves its mocap bodies (one clock for the
+        contacts, the scans and ~/movers, whatever the node's load)."""
+        if self.physics:
+            return self.plant.time_s
         return (now_ns - self.t0_ns) * 1e-9
 
     def _publish_movers(self) -> None:
@@ -236,6 +249,8 @@ class SimNode(Node):
         stamp = self.get_clock().now().to_msg()
         measured = self.plant.measure()
         self.pub.publish(odometry_msg(measured, v, w, self.frame_id, self.child_frame_id, stamp))
+        # the simulator's truth in the same frame (the odom frame starts where the truth does)
+        self.pub_truth.publish(odometry_msg(self.plant.state, v, w, self.frame_id, self.child_frame_id, stamp))
         if self.pub_tf is not None:
             self.pub_tf.publish(transforms_msg([(self.frame_id, self.child_frame_id, measured)], stamp))
         if self.world is None and not len(self.obstacles):
