@@ -176,3 +176,48 @@ def test_the_free_start_box_holds_every_cell_near_the_start(seed):
         got[box] = near
         assert np.array_equal(got, want)
 
+
+@pytest.mark.parametrize("seed", range(4))
+def test_an_arc_try_has_the_points_of_the_rounded_path(seed):
+    """corner_fit lays down each try's points itself: bit for bit those of rounded_path."""
+    from ddmpc.planning import rounded_path
+    from ddmpc.planning.corner_fit import arc_try_points
+
+    rng = np.random.default_rng(seed)
+    for _ in range(300):
+        v = rng.uniform(-3, 3, (3, 2))
+        if seed == 1:                                      # grid-like: cell centres, slight jogs
+            v = np.round(v * 20) / 20 + 0.025
+        if rng.random() < 0.1:
+            v[2] = v[1] + (v[1] - v[0]) * rng.uniform(0.1, 2)     # straight on: no arc
+        r = float(rng.choice([0.0, 0.03, 0.3, 2.0, rng.uniform(0.02, 3)]))
+        want = rounded_path(v, [0.0, r, 0.0], spacing_m=0.02).xy_m
+        assert np.array_equal(arc_try_points(v, r, 0.02), want)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_corner_fit_finds_the_radii_of_the_route_corner_search(seed):
+    """corner_fit.corner_radii gives route.corner_radii's radii on routes planned on random maps."""
+    from ddmpc.model import preset
+    from ddmpc.navigation.config import NavConfig, footprint_of
+    from ddmpc.navigation.route import corner_radii, plan_route
+    from ddmpc.planning import turn_angles
+    from ddmpc.planning.corner_fit import corner_radii as fitted
+
+    robot, cfg = preset("jackal"), NavConfig()
+    fp = footprint_of(robot, cfg)
+    compared = 0
+    for grid, start, goal in _live_like_sequence(10 + seed):
+        try:
+            plan = plan_route(grid, start, goal, robot, cfg, free_start_m=0.45)
+        except Exception:
+            continue
+        angles = turn_angles(plan.vertices)
+        args = (plan.vertices, angles, fp.bounding_radius_m + cfg.safety_margin_m, cfg.corner_radius_m,
+                cfg.corner_depth_m)
+        for keep_scale in (1.0, 0.3):                 # tight and loose: arcs that fit and arcs that do not
+            a = (args[0], args[1], args[2] * keep_scale, args[3], args[4])
+            want = corner_radii(grid, *a)
+            assert np.array_equal(fitted(grid, *a), want)
+            compared += int((want > 0).sum())
+    assert compared > 0
