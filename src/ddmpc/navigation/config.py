@@ -20,10 +20,12 @@ from ddmpc.sim.latency import LatencyConfig
 from ddmpc.sim.odometry import LOCALISATIONS
 from ddmpc.sim.plant import PlantConfig
 
-__all__ = ["HACKS", "NAV_CONTROLLERS", "HORIZON_BOUNDS", "NavConfig", "parse_hacks", "controller_spec", "for_physics",
+__all__ = ["HACKS", "RESOLUTION_FORMS", "NAV_CONTROLLERS", "HORIZON_BOUNDS", "NavConfig", "parse_hacks", "controller_spec", "for_physics",
            "sensed_planning", "PHYSICS_MARGIN_M", "footprint_of"]
 
 HACKS = ("resolution", "corrective", "adaptive")
+#: how the 'resolution' hack acts (:attr:`NavConfig.resolution_form`)
+RESOLUTION_FORMS = ("waypoints", "profile")
 NAV_CONTROLLERS = ("nmpc-rti", "nmpc-ms", "lmpc", "pure-pursuit")
 #: the prediction horizon's bounds (steps), for every front end
 HORIZON_BOUNDS = (1, 200)
@@ -61,6 +63,11 @@ class NavConfig:
     dense_spacing_m: float = 0.1
     sparse_spacing_m: float = 0.5
     turn_zone_m: float = 0.6
+    #: how 'resolution' acts: 'waypoints' (the MPC tracks the kept waypoints: a stage's position
+    #: weight is full at a waypoint and falls to ``free_waypoint_weight`` between sparse ones; the
+    #: speed profile below as well) or 'profile' (only the speed profile: fast straights, slow turns)
+    resolution_form: str = "waypoints"
+    free_waypoint_weight: float = 0.1     #: 'waypoints' form: position weight between waypoints (x full)
     corner_depth_m: float = 0.124         #: deepest cut of a corrective arc inside its corner (0.3 m radius at 90 deg)
     corner_radius_m: float = 2.0          #: largest arc radius of a corrective turn
     turn_rate_fraction: float = 0.5       #: speed cap on arcs: omega <= this x the robot's limit
@@ -117,6 +124,11 @@ class NavConfig:
         for h in self.hacks:
             if h not in HACKS:
                 raise ValueError(f"navigation.hacks: unknown hack {h!r}; allowed: {', '.join(HACKS)}")
+        if self.resolution_form not in RESOLUTION_FORMS:
+            raise ValueError(f"navigation.resolution_form: must be one of {', '.join(RESOLUTION_FORMS)}, "
+                             f"got {self.resolution_form!r}")
+        if not (isinstance(self.free_waypoint_weight, (int, float)) and 0.0 <= self.free_waypoint_weight <= 1.0):
+            raise ValueError(f"navigation.free_waypoint_weight: must be in [0, 1], got {self.free_waypoint_weight!r}")
         lo, hi = HORIZON_BOUNDS
         if not (isinstance(self.horizon, int) and lo <= self.horizon <= hi):
             raise ValueError(f"navigation.horizon: must be a whole number in [{lo}, {hi}], got {self.horizon!r}")

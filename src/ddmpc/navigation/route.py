@@ -4,6 +4,7 @@ See :mod:`ddmpc.navigation.navigator` for what each hack does."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -25,6 +26,8 @@ from ddmpc.planning import (
     variable_resolution,
 )
 from ddmpc.planning.clearance import live_clearance
+from ddmpc.planning.waypoints import waypoints_along
+from ddmpc.reference import TrackedWaypoints
 
 __all__ = ["NavPlan", "plan_route", "corner_radii"]
 
@@ -117,6 +120,8 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
         path = rounded_path(vertices, radii)
     else:
         path = polyline_path(waypoints)
+    if "resolution" in cfg.hacks and cfg.resolution_form == "waypoints":
+        path, waypoints = _tracked_through_waypoints(path, vertices, angles, cfg)
     vmax = robot.max_wheel_speed_mps
     accel = cfg.accel_fraction * robot.max_wheel_accel_mps2
     clearance = None
@@ -150,6 +155,34 @@ def plan_route(grid: OccupancyGrid, start_xy, goal_xy, robot: RobotParams, cfg: 
     speed = speed_profile(path, top, accel, corner_s_m=corner_s, corner_speed_mps=corner_v,
                           clearance_m=clearance, slow_clearance_m=slow, max_omega_radps=omega)
     return NavPlan(cells, vertices, waypoints, path, speed, radii)
+
+
+def _tracked_through_waypoints(path, vertices: np.ndarray, angles: np.ndarray, cfg: NavConfig):
+    """The waypoint form of the 'resolution' hack: ``path`` with the waypoints it is tracked
+    through attached, and those waypoints ``(m, 2)``.
+
+    Sood et al. 2022 hand the MPC the waypoints themselves (one waypoint a stage), so sparse
+    waypoints on a straight leave it free between them and dense ones in a turn pin it. A
+    time-indexed reference here keeps its stages ``v(s) dt`` apart (the speed profile), so
+    the waypoints act on the cost instead: the reference states stay the path's (which runs
+    through every waypoint), and each stage's position weight is full where it passes a
+    waypoint and falls to ``cfg.free_waypoint_weight`` within ``cfg.dense_spacing_m`` of it
+    (:class:`~ddmpc.reference.TrackedWaypoints`): through a turn, where the waypoints are
+    ``dense_spacing_m`` apart, every stage is pinned; on a straight only the stages near its
+    sparse waypoints are, and between them the heading weight alone holds the robot's course.
+    This is the smallest change that makes the waypoints' density the thing the MPC tracks;
+    dropping the path between waypoints (a reference interpolated between waypoint poses)
+    would change nothing more, since they lie on it.
+
+    The waypoints are laid along the path that is tracked (:func:`waypoints_along`): with
+    corrective turns on, dense through each arc and ``turn_zone_m`` either side of its
+    midpoint, so rounding the corners and pinning them compose.
+    """
+    turns = vertices[angles > math.radians(1.0)]
+    knots = waypoints_along(path, _arc_length_of(path, turns), cfg.dense_spacing_m, cfg.sparse_spacing_m,
+                            cfg.turn_zone_m)
+    tracked = dataclasses.replace(path, waypoints=TrackedWaypoints(knots, cfg.dense_spacing_m, cfg.free_waypoint_weight))
+    return tracked, path.at(knots)[0]
 
 
 def _arc_length_of(path, points: np.ndarray) -> np.ndarray:

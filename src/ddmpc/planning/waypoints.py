@@ -3,6 +3,8 @@ the speed profile that goes with it.
 
 * :func:`corners` - the polyline's vertices where the heading changes.
 * :func:`variable_resolution` - waypoints dense through turns, sparse on straights.
+* :func:`waypoints_along` - the same along a path already drawn (a rounded one): the arc
+  lengths of the waypoints the MPC is to track it through.
 * :func:`polyline_path` - a :class:`~ddmpc.reference.PathTable` through waypoints (segment
   headings; a heading step at each corner).
 * :func:`speed_profile` - the reference speed along the path: slow through sharp corners
@@ -17,7 +19,7 @@ import numpy as np
 
 from ddmpc.reference import PathTable
 
-__all__ = ["corners", "turn_angles", "variable_resolution", "uniform_resolution", "polyline_path",
+__all__ = ["corners", "turn_angles", "variable_resolution", "waypoints_along", "uniform_resolution", "polyline_path",
            "rounded_path", "speed_profile"]
 
 
@@ -87,6 +89,42 @@ def variable_resolution(vertices_m: np.ndarray, dense_m: float = 0.1, sparse_m: 
             pts.append(a + d * s)
             flags.append(bool(s < zone_a or s > length - zone_b - 1e-9))
     return np.array(pts), np.array(flags)
+
+
+def waypoints_along(path: PathTable, turn_s_m, dense_m: float = 0.1, sparse_m: float = 0.5,
+                    turn_zone_m: float = 0.5) -> np.ndarray:
+    """Arc lengths ``(m,)`` of waypoints along ``path``: dense (``dense_m``) within
+    ``turn_zone_m`` of a turn (the arc lengths ``turn_s_m``, a rounded corner's midpoint) and
+    wherever the path curves (a corrective arc, however long), sparse (``sparse_m``) elsewhere;
+    a sparse step stops where a dense stretch starts; both ends are waypoints.
+
+    On a polyline (no arcs, turns at its vertices) these are :func:`variable_resolution`'s
+    waypoints; on a rounded path they lie on the arcs, so corner rounding and the waypoints
+    compose: the waypoints are dense through the arc the robot is to drive.
+    """
+    s = path.s_m
+    length = float(s[-1])
+    turns = np.atleast_1d(np.asarray(turn_s_m, dtype=float))
+    curved = np.abs(path.curvature_inv_m) > 1e-9
+    # where each dense stretch starts: a turn zone's start, an arc's first sample
+    starts = np.sort(np.concatenate([turns - turn_zone_m,
+                                     s[np.flatnonzero(curved & ~np.concatenate([[False], curved[:-1]]))]]))
+    out = [0.0]
+    cur = 0.0
+    while cur < length - 1e-9:
+        i = min(int(np.searchsorted(s, cur, side="right")) - 1, len(s) - 1)
+        if curved[i] or np.any((turns - turn_zone_m - 1e-9 <= cur) & (cur < turns + turn_zone_m - 1e-9)):
+            nxt = cur + dense_m
+        else:
+            nxt = cur + sparse_m
+            ahead = starts[starts > cur + 1e-9]
+            if len(ahead) and ahead[0] < nxt:
+                nxt = float(ahead[0])
+        cur = min(nxt, length)
+        if length - cur < 0.25 * dense_m:       # no sliver of a step before the end
+            cur = length
+        out.append(cur)
+    return np.array(out)
 
 
 def polyline_path(waypoints_m: np.ndarray, spacing_m: float = 0.01) -> PathTable:

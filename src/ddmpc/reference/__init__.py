@@ -9,9 +9,10 @@ from ddmpc.reference.trajectories import (
                                       PathTable,
                                       Reference,
                                       SineReference,
+                                      TrackedWaypoints,
                                       WaypointReference,
 )
 
 __all__ = ["Reference", "SineReference", "CircleReference", "FigureEightReference", "LineReference",
-           "WaypointReference", "CsvTrajectory", "PathTable", "RefWindow", "TrackingMode",
+           "WaypointReference", "CsvTrajectory", "PathTable", "TrackedWaypoints", "RefWindow", "TrackingMode",
            "TrajectoryTracking", "PathTracking", "PointTracking"]

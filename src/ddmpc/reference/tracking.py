@@ -34,8 +34,9 @@ class RefWindow:
              headings are unwrapped and aligned to the measured heading.
     wheels : ``(N, 2)`` feed-forward wheel speeds ``[v_left_mps, v_right_mps]``.
     is_goal : True when the window is a single pose to stop at (point tracking).
-    state_weight_scale : optional ``(3,)`` factors on the controller's state weights for
-        this window (None: the weights as they are).
+    state_weight_scale : optional factors on the controller's state weights for this window,
+        ``(3,)`` for every stage or ``(N, 3)`` one row per stage 1..N (None: the weights as
+        they are).
     """
 
     states: np.ndarray
@@ -140,6 +141,13 @@ class PathTracking(TrackingMode):
     ``arrival_radius_m``, optional: finished as soon as the robot is this close to the path's
     end, whatever its progress along the path (a benchmark's arrival rule, BARN's 1 m);
     otherwise it must have followed the path to its end and be within ``goal_tolerance_m``.
+
+    A path with :class:`~ddmpc.reference.TrackedWaypoints` (``path.waypoints``) is tracked
+    through its waypoints: the window's reference states are the path's, as always, but each
+    stage's position weight is scaled by :meth:`TrackedWaypoints.stage_position_weights` at
+    that stage's arc length (``state_weight_scale`` ``(N, 3)``, the heading weight kept), so
+    the stages that pass a waypoint are pinned to it and those between sparse waypoints are
+    left (nearly) free.
     """
 
     def __init__(self, reference: Reference | PathTable, speed_mps: float, wheel_base_m: float,
@@ -184,7 +192,14 @@ class PathTracking(TrackingMode):
         path_window(p.s_m, p.xy_m[:, 0], p.xy_m[:, 1], p.theta_rad, p.curvature_inv_m,
                     _NO_PROFILE if self.speed_profile_mps is None else self.speed_profile_mps,
                     s0, self.speed_mps, 0.0, dt_s, float(state[2]), False, self.wheel_base_m, states, wheels)
-        return RefWindow(states, wheels)
+        if p.waypoints is None:
+            return RefWindow(states, wheels)
+        # the stages' arc lengths, from the speeds the kernel advanced by (forward, no
+        # deceleration: the wheels' mean is v(s), 0 past the end, where s stays at the end)
+        stage_s = np.minimum(s0 + dt_s * np.cumsum(0.5 * (wheels[:, 0] + wheels[:, 1])), p.length_m)
+        scale = np.ones((horizon, 3))
+        scale[:, 0] = scale[:, 1] = p.waypoints.stage_position_weights(stage_s)
+        return RefWindow(states, wheels, state_weight_scale=scale)
 
     def finished(self, t_s, state):
         end = self.path.xy_m[-1]

@@ -26,7 +26,48 @@ __all__ = [
     "WaypointReference",
     "CsvTrajectory",
     "PathTable",
+    "TrackedWaypoints",
 ]
+
+
+@dataclass(frozen=True)
+class TrackedWaypoints:
+    """The waypoints a path is tracked through (the variable-resolution hack's waypoint form).
+
+    ``s_m`` ``(m,)`` their arc lengths along the path, increasing, from 0 to its length;
+    ``reach_m`` how far along the path either side a waypoint pins the reference (the dense
+    spacing: waypoints that close together pin every point between them);
+    ``free_weight`` the position weight, as a fraction of the full one, farther than that
+    from every waypoint. See :meth:`stage_position_weights`.
+    """
+
+    s_m: np.ndarray
+    reach_m: float
+    free_weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        s = np.asarray(self.s_m, dtype=float)
+        if s.ndim != 1 or len(s) < 2 or not np.all(np.diff(s) > 0):
+            raise ValueError("waypoints.s_m: must be at least two increasing arc lengths")
+        if not (math.isfinite(self.reach_m) and self.reach_m > 0):
+            raise ValueError(f"waypoints.reach_m: must be > 0, got {self.reach_m!r}")
+        if not 0.0 <= self.free_weight <= 1.0:
+            raise ValueError(f"waypoints.free_weight: must be in [0, 1], got {self.free_weight!r}")
+        object.__setattr__(self, "s_m", np.ascontiguousarray(s))
+
+    def stage_position_weights(self, s_m: np.ndarray) -> np.ndarray:
+        """The position weight (a fraction of the full one) of reference points at arc lengths
+        ``s_m``: 1 at a waypoint, falling linearly to ``free_weight`` at ``reach_m`` from it (a
+        hat round each waypoint; the hats of two waypoints ``reach_m`` apart sum to 1 everywhere
+        between them, so dense waypoints pin the whole stretch, whatever the phase of the
+        control grid, and a waypoint on a sparse straight pulls about one stage's worth)."""
+        s = np.asarray(s_m, dtype=float)
+        k = self.s_m
+        j = np.clip(np.searchsorted(k, s), 1, len(k) - 1)
+        lo, hi = k[j - 1], k[j]
+        pin = (np.maximum(0.0, 1.0 - np.abs(s - lo) / self.reach_m)
+               + np.maximum(0.0, 1.0 - np.abs(hi - s) / self.reach_m))
+        return self.free_weight + (1.0 - self.free_weight) * np.minimum(pin, 1.0)
 
 
 @dataclass(frozen=True)
@@ -35,12 +76,15 @@ class PathTable:
 
     ``s_m`` ``(n,)`` arc length from the start; ``xy_m`` ``(n, 2)``; ``theta_rad`` ``(n,)``
     unwrapped tangent heading; ``curvature_inv_m`` ``(n,)`` signed curvature.
+    ``waypoints``, optional: the :class:`TrackedWaypoints` that path tracking weights the
+    position error by (None: every point of the path counts in full).
     """
 
     s_m: np.ndarray
     xy_m: np.ndarray
     theta_rad: np.ndarray
     curvature_inv_m: np.ndarray
+    waypoints: TrackedWaypoints | None = None
 
     @property
     def length_m(self) -> float:
