@@ -1,9 +1,6 @@
 """The variable-resolution hack in its two forms: the MPC tracks the kept waypoints (dense
 in turns, sparse on straights), or only the speed profile follows them."""
 
-import dataclasses
-import math
-
 import numpy as np
 import pytest
 
@@ -12,7 +9,7 @@ from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.model import preset
 from ddmpc.navigation import NavConfig, navigate
 from ddmpc.navigation.route import plan_route
-from ddmpc.planning import corners, from_ascii, polyline_path, rounded_path, variable_resolution
+from ddmpc.planning import from_ascii, polyline_path, rounded_path, variable_resolution
 from ddmpc.planning.waypoints import waypoints_along
 from ddmpc.reference import PathTracking, RefWindow, TrackedWaypoints
 from ddmpc.sim import LatencyConfig

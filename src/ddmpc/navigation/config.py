@@ -20,8 +20,8 @@ from ddmpc.sim.latency import LatencyConfig
 from ddmpc.sim.odometry import LOCALISATIONS
 from ddmpc.sim.plant import PlantConfig
 
-__all__ = ["HACKS", "RESOLUTION_FORMS", "NAV_CONTROLLERS", "HORIZON_BOUNDS", "NavConfig", "parse_hacks", "controller_spec", "for_physics",
-           "sensed_planning", "PHYSICS_MARGIN_M", "footprint_of"]
+__all__ = ["HACKS", "RESOLUTION_FORMS", "NAV_CONTROLLERS", "HORIZON_BOUNDS", "NavConfig", "parse_hacks",
+           "controller_spec", "for_physics", "sensed_planning", "PHYSICS_MARGIN_M", "footprint_of"]
 
 HACKS = ("resolution", "corrective", "adaptive")
 #: how the 'resolution' hack acts (:attr:`NavConfig.resolution_form`)
