@@ -44,7 +44,10 @@ class Probe(Node):
         super().__init__("probe", context=context)
         self.executor_ = rclpy.executors.SingleThreadedExecutor(context=context)
         self.executor_.add_node(self)
-        self.odom, self.cmds, self.status = [], [], []
+        self.odom, self.cmds, self.status, self.truth = [], [], [], []
+        self.create_subscription(Odometry, "/ddmpc_sim/ground_truth", lambda m: self.truth.append(
+            (time.monotonic(), m.pose.pose.position.x, m.pose.pose.position.y,
+             2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w))), 50)
         self.create_subscription(Odometry, "odom", lambda m: self.odom.append(
             (time.monotonic(), m.pose.pose.position.x, m.pose.pose.position.y,
              2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w))), 50)
@@ -88,6 +91,10 @@ def test_goal_is_reached_and_the_robot_stops(graph, tmp_path):
     _, x, y, th = probe.odom[-1]
     assert math.hypot(x - goal[0], y - goal[1]) < 0.03
     assert abs(math.remainder(th - goal[2], 2 * math.pi)) < math.radians(4)
+    # odom is the robot's odometry (a gyro's noise and bias: not the truth, close to it after
+    # 0.7 m); the truth is beside it on ~/ground_truth
+    _, tx, ty, tth = probe.truth[-1]
+    assert 0.0 < abs(math.remainder(th - tth, 2 * math.pi)) < math.radians(1) and math.hypot(x - tx, y - ty) < 0.01
     late = [c for c in probe.cmds if c[0] > t_reached + 0.3]
     assert late and all(v == 0.0 and w == 0.0 for _, v, w in late)
     # the node's own bag, closed on shutdown, holds what it did
@@ -206,6 +213,7 @@ def test_the_lifecycle_server_refuses_bad_parameters_too(param, field):
     ("initial_pose:=[0.0, 0.0]", "initial_pose"), ("rate_hz:=0.0", "rate_hz"),
     ("plant:=gazebo", "plant"), ("publish_tf:=3", "publish_tf"),
     ("movers_rate_hz:=0.0", "movers_rate_hz"), ("movers_rate_hz:=fast", "movers_rate_hz"),
+    ("localisation:=gps", "localisation"), ("localisation:=3", "localisation"),
 ])
 def test_bad_sim_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
     _assert_refused("sim", param, field)

@@ -151,7 +151,7 @@ def test_a_crossing_mover_is_tracked_where_it_truly_is(graph, tmp_path):
     ("controller", ["sensing:=none", "tracking:=true"], "tracking"),
     ("controller", ["task:=dynabarn", "sensing:=none"], "tracking"),       # DynaBARN's set-up tracks
     ("sim", ["world_index:=7"], "world_file"),                             # not one of the file's worlds
-    ("sim", ["world_index:=300", "plant:=mujoco"], "plant"),               # physics has no movers yet
+    ("sim", ["world_index:=300", "localisation:=gps"], "localisation"),
 ])
 def test_bad_combinations_at_start_up_are_one_line_and_exit_2(tmp_path, node, params, field):
     world = _world(tmp_path / "crossing.json")
@@ -213,6 +213,44 @@ def test_the_sims_contact_check_and_laser_take_the_movers_where_they_are(tmp_pat
             scan = node.plant.scan(node.laser_world, node.laser, node.movers_time_s(node.t0_ns + int(3e9)))
             # 3 s in, the mover's centre is 1 m ahead (its near side 0.75 m, the laser mounted 3 cm back)
             assert abs(scan.ranges_m[beam] - (1.0 - MOVER_RADIUS_M + 0.032)) < 0.02, scan.ranges_m[beam]
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+@pytest.mark.slow
+def test_the_physics_sim_moves_the_movers_on_its_own_clock_into_a_parked_robot(tmp_path):
+    """In process, no graph, ``plant:=mujoco``: the movers are mocap bodies on the plant's clock
+    (its steps, whatever the node's load): a robot parked on the mover's line is untouched
+    for the first 3 s of steps and touched by 6 s; the laser, on the same clock, sees the
+    mover 1 m ahead at 3 s; the odometry of a robot standing still stays at its start."""
+    pytest.importorskip("mujoco")
+    from rclpy.parameter import Parameter
+
+    from ddmpc.adapters.ros2.sim_node import SimNode
+
+    world = _world(tmp_path / "crossing.json")
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=private_domain(11))
+    try:
+        node = SimNode(context=context, parameter_overrides=[
+            Parameter("world_file", value=world), Parameter("world_index", value=300), Parameter("plant", value="mujoco"),
+            Parameter("robot", value="burger"), Parameter("laser", value="burger"),
+            Parameter("initial_pose", value=[1.5, 0.0, -math.pi / 2]), Parameter("publish_tf", value=False)])
+        try:
+            steps_per_s = int(round(1.0 / node.plant.dt_s))
+            for _ in range(3 * steps_per_s):
+                node.plant.apply(np.zeros(2))
+            assert node.plant.pop_contacts() == 0 and node.movers_time_s(0) == pytest.approx(3.0)
+            angles = node.laser.angles_rad()
+            beam = int(np.argmin(np.abs(np.remainder(angles + math.pi, 2 * math.pi) - math.pi)))
+            scan = node.plant.scan(node.laser_world, node.laser, node.movers_time_s(0))
+            assert abs(scan.ranges_m[beam] - (1.0 - MOVER_RADIUS_M - node.laser.mount_m[0])) < 0.05, scan.ranges_m[beam]
+            for _ in range(3 * steps_per_s):
+                node.plant.apply(np.zeros(2))
+            assert node.plant.contact_steps > 0 and node.plant.contacts[0].obstacle.startswith("mover_")
+            assert node.plant.contacts[0].time_s > 3.0
         finally:
             node.destroy_node()
     finally:
