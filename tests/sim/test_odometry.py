@@ -188,3 +188,24 @@ def test_the_judge_looks_at_the_true_pose():
     assert not biased["success"] and biased["off_goal"] and biased["goal_error_m"] > 0.25, biased
     clear = navigate(grid, start, goal, BURGER, dataclasses.replace(cfg, localisation="truth"), seed=1).metrics
     assert clear["success"] and not clear["off_goal"] and clear["goal_error_m"] < 0.1, clear
+
+
+@pytest.mark.slow
+def test_with_a_known_map_the_laser_keeps_the_robot_on_it():
+    """rooms.txt known as a prior map, the laser on, a gyro with a bad bias (seed 1 draws about
+    0.011 rad/s): matching each scan to the map keeps the stack's pose within 5 cm of the truth
+    and the robot reaches the goal (truly), although its odometry drifted by more than 0.5 m;
+    with the matching off the same run does not succeed (the odometry alone)."""
+    from ddmpc.navigation import SensingConfig
+    from ddmpc.planning import load_map
+
+    rooms = load_map("examples/maps/rooms.txt")
+    start = np.array([*rooms.cell_center(rooms.start_cell), 0.0])
+    goal = rooms.cell_center(rooms.goal_cell)
+    cfg = NavConfig(plant=PlantConfig(gyro_bias_std_rad_s=0.02), sensing=SensingConfig(mode="lidar"))
+    on = navigate(rooms, start, goal, BURGER, cfg, seed=1, prior=rooms).metrics
+    assert on["odometry_drift_m"] > 0.5 and on["map_localisation"]["matches"] > 100, on
+    assert on["success"] and on["pose_error_m"] < 0.05 and on["goal_error_m"] < 0.15, on
+    off = navigate(rooms, start, goal, BURGER, dataclasses.replace(cfg, map_localisation=False), seed=1,
+                   prior=rooms).metrics
+    assert off["map_localisation"] is None and not off["success"], off

@@ -211,9 +211,11 @@ def test_the_burger_in_physics_drives_round_a_post_its_map_lacks(tmp_path, prior
     the rooms), the route is re-planned, the goal is reached and the body never touches
     anything. Without a map the re-planned routes start beside walls: they once ran along a wall
     within the MPC's margin, and the robot stalled at a corner until the time ran out. It
-    navigates on its odometry, which in physics drifts by 1-2 % of the path (the wheels slip):
-    it arrives where it believes the goal is, truly within 0.5 m of it after 18 m (its 10 cm
-    tolerance is beyond odometry alone: that is a localiser's job), and the drift is reported."""
+    navigates on its odometry, which in physics drifts by 1-2 % of the path (the wheels slip).
+    With the prior map each scan is matched to it: the robot truly arrives (within 15 cm).
+    Without a map its own map is built in the odometry's frame: it arrives where it believes
+    the goal is, truly within 0.5 m of it after 18 m (its 10 cm tolerance is beyond odometry
+    alone), and the drift is reported."""
     out = tmp_path / "m.json"
     maps = ["--prior-map", "examples/maps/rooms.txt"] if prior else []
     proc = subprocess.run([sys.executable, "-m", "ddmpc", "navigate", "--map", "examples/maps/rooms.txt",
@@ -223,6 +225,8 @@ def test_the_burger_in_physics_drives_round_a_post_its_map_lacks(tmp_path, prior
     m = json.loads(out.read_text())
     assert (m["success"] or m["off_goal"]) and m["contact"] is None and m["replans"] >= 1, m
     assert m["goal_error_m"] < 0.5 and m["localisation"] == "odometry" and 0.0 < m["odometry_drift_m"] < 0.5, m
+    if prior:
+        assert m["success"] and m["goal_error_m"] < 0.15 and m["map_localisation"]["matches"] >= 10, m
     assert m["min_clearance_m"] > 0.0
 
 

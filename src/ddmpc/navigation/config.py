@@ -101,6 +101,9 @@ class NavConfig:
     #: 1 m); None: a run ends when the robot believes it arrived, and is judged a success if it
     #: truly is within its own tolerance (or :data:`~ddmpc.navigation.simulate.GOAL_JUDGE_MIN_M`)
     goal_judge_m: float | None = None
+    #: with a known map and the laser, match each scan to the map and correct the odometry's
+    #: drift (as AMCL does for Nav2); off: the odometry alone
+    map_localisation: bool = True
     #: arrival within this distance of the goal ends a route whatever the progress along it (a
     #: benchmark's rule, BARN's 1 m); None: the end of the route within ``goal_tolerance_m``
     arrival_radius_m: float | None = None

@@ -36,6 +36,13 @@ updated by each scan; routes are planned on it and re-planned when newly seen ob
 them. Without a map it covers the box round the poses and goals given, ``map_margin_m``
 wider, and grows as they move (whole cells, so the order of scans and goals does not change
 the cells).
+
+Poses. The poses it is fed are the robot's odometry (or a localiser's). With a known map and
+the laser (``cfg.map_localisation``) each scan is matched to that map
+(:class:`~ddmpc.perception.localisation.MapLocaliser`, AMCL's job in Nav2), and every pose is
+corrected onto the map before it is used: the goal, the map and the route are in the map's
+frame. Without a map the robot's own map is built in the odometry's frame and the poses are
+used as they come.
 """
 
 from __future__ import annotations
@@ -57,6 +64,7 @@ from ddmpc.navigation.route import NavPlan, plan_route
 from ddmpc.navigation.sensing import Perceiver
 from ddmpc.navigation.shaping import AdaptiveWeights, ObstacleSelector
 from ddmpc.perception import LogOddsMap
+from ddmpc.perception.localisation import MapLocaliser
 from ddmpc.planning import MAX_MAP_CELLS, OccupancyGrid, PlanningError, polyline_path
 from ddmpc.reference import PathTracking, PointTracking, RefWindow, TrackingMode
 
@@ -142,6 +150,8 @@ class Navigator:
         self.known: OccupancyGrid | None = None      # the map taken as the truth (sensing 'none')
         self.prior: OccupancyGrid | None = None
         self.perceiver: Perceiver | None = None
+        #: matches scans to the known map and corrects the odometry (None: poses used as fed)
+        self.localiser: MapLocaliser | None = None
         self.plans: deque[NavPlan] = deque(maxlen=MAX_KEPT_PLANS)   # a node runs for days
         self.speed_limit_mps: float | None = None
         self._clear_goal()
@@ -166,7 +176,7 @@ class Navigator:
         self._clear_goal()
         self.goal = goal
         if pose is not None:
-            self.pose = np.asarray(pose, dtype=float).copy()
+            self.pose = self._on_map(pose)
         if self.pose is None:
             self.pending = True
             return None
@@ -217,6 +227,7 @@ class Navigator:
         self.controller.reset()
         self.plans.clear()
         self.perceiver = None
+        self.localiser = None
         self.pose = None
         if self.prior is not None:
             self.observe_map(self.prior)
@@ -261,9 +272,14 @@ class Navigator:
         dock onto is not the goal.) For a loop that stops a run there."""
         if self._arrived:
             return True
-        if self.tracking is None or not self.tracking.finished(stamp_s, np.asarray(pose, dtype=float)):
+        if self.tracking is None or not self.tracking.finished(stamp_s, self._on_map(pose)):
             return False
         return not self._docking_due()
+
+    def _on_map(self, pose) -> np.ndarray:
+        """A fed pose ``(3,)`` in the map's frame: corrected by the localiser, if there is one."""
+        pose = np.asarray(pose, dtype=float)
+        return self.localiser.to_map(pose) if self.localiser is not None else pose.copy()
 
     # --- what the robot knows ------------------------------------------------------------
     def observe_map(self, grid: OccupancyGrid) -> None:
@@ -275,6 +291,11 @@ class Navigator:
             return
         geometry = _map_geometry(grid, min(grid.cell_size_m, self.cfg.sensing.map_resolution_m))  # may refuse it
         self.prior = grid
+        if self.cfg.map_localisation:
+            # a new map: localise on it from the correction so far (a map of the same place)
+            previous = self.localiser.map_from_odom if self.localiser is not None else np.zeros(3)
+            self.localiser = MapLocaliser(grid)
+            self.localiser.map_from_odom = previous
         self._start_perceiver(LogOddsMap.like(geometry, _regrid(grid, geometry)),
                               grid.circles if grid.circles is not None else np.zeros((0, 3)))
 
@@ -285,6 +306,7 @@ class Navigator:
         if not self.sensing:
             return
         pose = np.asarray(pose, dtype=float)
+        pose = self.localiser.correct(scan, pose) if self.localiser is not None else pose.copy()
         self.pose = pose.copy()
         self._cover(pose[:2], slack=self.perceiver is not None)
         self.perceiver.observe(scan, pose, cast_time_s)
@@ -296,7 +318,7 @@ class Navigator:
         blocks the route, the reference window, the weights and obstacles, the controller's
         step. ``velocity`` (the measured twist) is accepted for the interface's sake and not
         used. Zero, with no step, when idle or arrived."""
-        pose = np.asarray(pose, dtype=float)
+        pose = self._on_map(pose)
         self.pose = pose.copy()
         event, replanned = "", None
         if self.pending:

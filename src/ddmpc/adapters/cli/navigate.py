@@ -169,8 +169,10 @@ def run(args) -> int:
                 ("plant", args.plant),
                 ("result", "success" if metrics["success"] else ("COLLISION" if metrics["collided"] else
                                                                   "off the goal" if metrics["off_goal"] else "timeout")),
-                ("localisation", f"{metrics['localisation']}, drift {metrics['odometry_drift_m'] * 100:.1f} cm "
-                 f"over {metrics['odometry_distance_m']:.1f} m, truly {metrics['goal_error_m']:.2f} m from the goal"),
+                ("localisation", f"{metrics['localisation']}"
+                 f"{' on the map' if metrics['map_localisation'] else ''}, odometry drift "
+                 f"{metrics['odometry_drift_m'] * 100:.1f} cm over {metrics['odometry_distance_m']:.1f} m, pose error "
+                 f"{metrics['pose_error_m'] * 100:.1f} cm, truly {metrics['goal_error_m']:.2f} m from the goal"),
                 ("time", f"{metrics['steps'] * cfg.dt_s:.2f} s"),
                 ("path length", f"{metrics['path_length_m']:.2f} m"),
                 ("RMS cross-track (to plan)", f"{metrics['rms_cross_track_error_m'] * 100:.2f} cm"),
