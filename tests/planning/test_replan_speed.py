@@ -221,3 +221,19 @@ def test_the_corner_fit_finds_the_radii_of_the_route_corner_search(seed):
             assert np.array_equal(fitted(grid, *a), want)
             compared += int((want > 0).sum())
     assert compared > 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_compiled_clearance_at_is_the_square_distances(seed):
+    """clearance_at on a grid of cells (the ring search) gives square_distances' numbers, bit for
+    bit: points inside, on cell edges, outside the map, sparse and dense maps."""
+    from ddmpc.planning.grid import square_distances
+
+    rng = np.random.default_rng(seed)
+    occ = (rng.random((45, 30)) < (0.002 if seed % 2 else 0.1))
+    occ[rng.integers(0, 45), rng.integers(0, 30)] = True
+    grid = OccupancyGrid(occ, 0.05, np.array([-0.7, 1.3]))
+    pts = np.vstack([rng.uniform([-1.5, 0.5], [2.0, 3.5], (1500, 2)),
+                     grid.origin_m + rng.integers(-3, 48, (300, 2)) * 0.05])      # on cell corners
+    want = square_distances(pts, np.argwhere(occ), grid.origin_m, grid.cell_size_m)
+    assert np.array_equal(grid.clearance_at(pts), want)

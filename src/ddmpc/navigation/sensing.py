@@ -20,6 +20,7 @@ import numpy as np
 
 from ddmpc.model import RobotParams
 from ddmpc.perception import LASER_PRESETS, LaserConfig, LogOddsMap, MoverTracker, TrackerConfig
+from ddmpc.planning.clearance import warm_up
 
 __all__ = ["SENSING_MODES", "MAX_ADDED_OBSTACLES", "SensingConfig", "Perceiver", "added_obstacles"]
 
@@ -173,6 +174,8 @@ class Perceiver:
         self._blocked_pending = False
         #: what moves, tracked from the scans (None without ``cfg.tracking``)
         self.tracker = MoverTracker(cfg.tracker) if cfg.tracking else None
+        if cfg.replan:
+            warm_up()        # the re-plan's compiled kernels, loaded now rather than in the first re-plan
 
     def observe(self, scan, measured_pose, cast_time_s: float = 0.0) -> int:
         """Fold ``scan`` in, placed at ``measured_pose`` (where the robot thinks it is);

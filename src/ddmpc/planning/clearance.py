@@ -37,7 +37,7 @@ from collections import OrderedDict
 import numba as nb
 import numpy as np
 
-__all__ = ["ClearanceCache", "live_clearance", "capped_clearance"]
+__all__ = ["ClearanceCache", "live_clearance", "capped_clearance", "warm_up"]
 
 
 @nb.njit(cache=True)
@@ -68,64 +68,130 @@ def _stamp(d2, cells, k):
 
 
 @nb.njit(cache=True)
-def _mark_dependents(d2, cells, k, mark):
-    """Mark the cells whose nearest obstacle (as ``d2`` holds it, before the change) may have
-    been one of the freed ``cells`` ``(m, 2)``: those at exactly their ``d2`` from it."""
+def _dependents(d2, occupied, cells, k):
+    """The free cells ``(m, 2)`` whose nearest obstacle (as ``d2`` holds it, before the change)
+    may have been one of the freed ``cells`` ``(f, 2)``: those at exactly their ``d2`` from
+    one, each once. Only the boxes round the freed cells are visited (twice: mark, collect)."""
     nx, ny = d2.shape
+    mark = np.zeros((nx, ny), dtype=np.uint8)
+    count = 0
     for n in range(cells.shape[0]):
         ci, cj = cells[n, 0], cells[n, 1]
         for i in range(max(ci - k, 0), min(ci + k + 1, nx)):
             for j in range(max(cj - k, 0), min(cj + k + 1, ny)):
-                if d2[i, j] == (i - ci) * (i - ci) + (j - cj) * (j - cj):
-                    mark[i, j] = True
+                if mark[i, j] == 0 and not occupied[i, j] and d2[i, j] == (i - ci) * (i - ci) + (j - cj) * (j - cj):
+                    mark[i, j] = 1
+                    count += 1
+    out = np.empty((count, 2), dtype=np.int64)
+    m = 0
+    for n in range(cells.shape[0]):
+        ci, cj = cells[n, 0], cells[n, 1]
+        for i in range(max(ci - k, 0), min(ci + k + 1, nx)):
+            for j in range(max(cj - k, 0), min(cj + k + 1, ny)):
+                if mark[i, j] == 1:
+                    mark[i, j] = 2
+                    out[m, 0], out[m, 1] = i, j
+                    m += 1
+    return out
 
 
 @nb.njit(cache=True)
 def _recompute(d2, occupied, cells, k, k2):
     """Set ``d2`` at each of ``cells`` ``(m, 2)`` from scratch: the capped squared distance
-    to the nearest obstacle of ``occupied`` within ``k`` cells, or to the map's border."""
+    to the nearest obstacle of ``occupied`` within ``k`` cells, or to the map's border. Rows
+    and columns are visited nearest first (0, -1, +1, -2, ...), so the search stops as soon as
+    the next cannot beat the best found."""
     nx, ny = d2.shape
     for n in range(cells.shape[0]):
         ci, cj = cells[n, 0], cells[n, 1]
         b = min(ci + 1, nx - ci, cj + 1, ny - cj)
         best = min(b * b, k2)
-        for i in range(max(ci - k, 0), min(ci + k + 1, nx)):
-            di2 = (i - ci) * (i - ci)
+        for t in range(2 * k + 1):
+            di = (t + 1) // 2 if t % 2 else -(t // 2)
+            di2 = di * di
             if di2 >= best:
+                break
+            i = ci + di
+            if i < 0 or i >= nx:
                 continue
-            for j in range(max(cj - k, 0), min(cj + k + 1, ny)):
-                if occupied[i, j]:
-                    dd = di2 + (j - cj) * (j - cj)
-                    if dd < best:
-                        best = dd
+            for u in range(2 * k + 1):
+                dj = (u + 1) // 2 if u % 2 else -(u // 2)
+                dd = di2 + dj * dj
+                if dd >= best:
+                    break
+                j = cj + dj
+                if 0 <= j < ny and occupied[i, j]:
+                    best = dd
         d2[ci, cj] = best
 
 
-def _edge_cells(occupied: np.ndarray) -> np.ndarray:
+@nb.njit(cache=True)
+def _edge_cells(occupied):
     """Indices ``(m, 2)`` of the obstacle cells with a free 4-neighbour in the map. The nearest
     obstacle of a free cell is always one of them (a step from an obstacle towards the cell
     brings it closer), so stamping these alone gives every free cell its distance."""
-    inner = occupied.copy()
-    inner[1:] &= occupied[:-1]
-    inner[:-1] &= occupied[1:]
-    inner[:, 1:] &= occupied[:, :-1]
-    inner[:, :-1] &= occupied[:, 1:]
-    return np.argwhere(occupied & ~inner)
+    nx, ny = occupied.shape
+    edge = np.zeros((nx, ny), dtype=np.bool_)
+    count = 0
+    for i in range(nx):
+        for j in range(ny):
+            if occupied[i, j] and ((i > 0 and not occupied[i - 1, j]) or (i < nx - 1 and not occupied[i + 1, j])
+                                   or (j > 0 and not occupied[i, j - 1]) or (j < ny - 1 and not occupied[i, j + 1])):
+                edge[i, j] = True
+                count += 1
+    out = np.empty((count, 2), dtype=np.int64)
+    m = 0
+    for i in range(nx):
+        for j in range(ny):
+            if edge[i, j]:
+                out[m, 0], out[m, 1] = i, j
+                m += 1
+    return out
 
 
 def capped_d2(occupied: np.ndarray, k: int) -> np.ndarray:
     """``min(D**2, k**2)`` for every cell of ``occupied`` (the module's docstring), computed
-    from scratch: the border's distances, then a stamp round every edge obstacle cell."""
+    from scratch: the border's distances, 0 on the obstacles, then a stamp round every edge
+    obstacle cell."""
     d2 = _border_d2(occupied.shape[0], occupied.shape[1], k * k)
     d2[occupied] = 0
     _stamp(d2, _edge_cells(occupied), k)
     return d2
 
 
+@nb.njit(cache=True)
+def _changes(occupied, before):
+    """The cells ``(m, 2)`` that became obstacles and those that stopped being ones, in one pass."""
+    nx, ny = occupied.shape
+    n_added = n_freed = 0
+    for i in range(nx):
+        for j in range(ny):
+            if occupied[i, j] != before[i, j]:
+                if occupied[i, j]:
+                    n_added += 1
+                else:
+                    n_freed += 1
+    added = np.empty((n_added, 2), dtype=np.int64)
+    freed = np.empty((n_freed, 2), dtype=np.int64)
+    a = f = 0
+    for i in range(nx):
+        for j in range(ny):
+            if occupied[i, j] != before[i, j]:
+                if occupied[i, j]:
+                    added[a, 0], added[a, 1] = i, j
+                    a += 1
+                else:
+                    freed[f, 0], freed[f, 1] = i, j
+                    f += 1
+    return added, freed
+
+
 def _metres(d2: np.ndarray, cell_size_m: float) -> np.ndarray:
     """Clearance (m) from squared cell distances, as :meth:`OccupancyGrid.clearance_grid`
-    computes it from the distance transform (the same operations, so the same bits)."""
-    return np.maximum(np.sqrt(d2.astype(float)) * cell_size_m - 0.5 * cell_size_m, 0.0)
+    computes it from the distance transform (the same operations, so the same bits), looked
+    up in a table of the values 0..max(d2) (capped, there are few)."""
+    table = np.maximum(np.sqrt(np.arange(int(d2.max()) + 1).astype(float)) * cell_size_m - 0.5 * cell_size_m, 0.0)
+    return table[d2]
 
 
 def capped_clearance(occupied: np.ndarray, cell_size_m: float, k: int) -> np.ndarray:
@@ -150,6 +216,7 @@ class ClearanceCache:
         #: the cap (m): values below are exact, cells at least this clear read this
         self.cap_m = float(_metres(np.array([self.k * self.k]), self.cell_size_m)[0])
         self._occupied: np.ndarray | None = None
+        self._n_occupied = 0
         self._d2: np.ndarray | None = None
         #: cells changed and cells recomputed at the last update, and whether it started afresh (for tests)
         self.last_changed = 0
@@ -164,12 +231,11 @@ class ClearanceCache:
         if self._d2 is None:
             self._reset(occupied)
         else:
-            changed = occupied != self._occupied
-            added = np.argwhere(changed & occupied)
-            freed = np.argwhere(changed & ~occupied)
+            added, freed = _changes(occupied, self._occupied)
             self.last_changed = len(added) + len(freed)
-            # (many changes at once, another map: starting afresh costs about as much, and less)
-            if self.last_changed > max(256, len(added) + np.count_nonzero(self._occupied)):
+            # (many obstacles gone, another map: starting afresh costs less. Each freed cell has
+            # some twenty dependents to recompute, about what stamping an obstacle costs)
+            if 20 * len(freed) > self._n_occupied + 1000 or self.last_changed > self._n_occupied + 1000:
                 self._reset(occupied)
             else:
                 self._apply(occupied, added, freed)
@@ -178,21 +244,33 @@ class ClearanceCache:
     def _reset(self, occupied: np.ndarray) -> None:
         self._d2 = capped_d2(occupied, self.k)
         self._occupied = occupied.copy()
+        self._n_occupied = int(np.count_nonzero(occupied))
         self.last_full, self.last_recomputed = True, 0
 
     def _apply(self, occupied: np.ndarray, added: np.ndarray, freed: np.ndarray) -> None:
         """The changes: first mark what the freed cells were nearest to (on the old distances),
         then stamp the new obstacles, then recompute the marked cells on the new occupancy."""
         k = self.k
-        redo = np.zeros(0, dtype=np.int64).reshape(0, 2)
-        if len(freed):
-            mark = np.zeros(self.shape, dtype=np.bool_)
-            _mark_dependents(self._d2, freed, k, mark)
-            redo = np.argwhere(mark & ~occupied)
+        redo = _dependents(self._d2, occupied, freed, k) if len(freed) else np.zeros((0, 2), dtype=np.int64)
         _stamp(self._d2, added, k)         # (0 on each new obstacle)
         _recompute(self._d2, occupied, redo, k, k * k)
         self._occupied = occupied.copy()
+        self._n_occupied += len(added) - len(freed)
         self.last_full, self.last_recomputed = False, len(redo)
+
+
+def warm_up() -> None:
+    """Load (or compile) the re-plan's compiled kernels now, on a tiny map: the first call of
+    each in a process costs tens of milliseconds, which the first re-plan is not to pay."""
+    from ddmpc.planning.grid import OccupancyGrid
+
+    occ = np.zeros((6, 6), dtype=bool)
+    occ[2, 2] = True
+    cache = ClearanceCache(occ.shape, 0.1, 2)
+    cache.update(occ)
+    occ[2, 2], occ[3, 3] = False, True
+    cache.update(occ)
+    OccupancyGrid(occ, 0.1).clears(np.array([[0.05, 0.05], [0.35, 0.35]]), 0.2)
 
 
 #: the caches :func:`live_clearance` keeps, the latest used last (a few maps in one process)

@@ -126,6 +126,12 @@ class OccupancyGrid:
         for cell obstacles (distance to the nearest occupied square) and for the map border
         (outside the map counts as an obstacle; negative outside)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        if self.circles is None and self._has_obstacle_cells() and np.all(np.isfinite(xy)):
+            # cells only (the live map's): each point searches the blocks of cells round its own,
+            # nearest first, until no farther one can hold a nearer square (compiled; the same
+            # distances as square_distances, so the same numbers)
+            return _nearest_square(self.occupied, np.ascontiguousarray(xy), float(self.origin_m[0]),
+                                   float(self.origin_m[1]), float(self.cell_size_m))
         x0, x1, y0, y1 = self.extent_m
         best = np.minimum.reduce([xy[:, 0] - x0, x1 - xy[:, 0], xy[:, 1] - y0, y1 - xy[:, 1]])
         if self._squares is None or not np.array_equal(self._squares[2], self.origin_m):
@@ -154,6 +160,13 @@ class OccupancyGrid:
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
         if clearance_m <= 0.0:        # the bound holds only where the cell is clear of obstacles
             return bool(np.min(self.clearance_at(xy)) >= clearance_m)
+        if self.circles is None and self._has_obstacle_cells():
+            # cells only (the live map's): the same two steps compiled, point by point (the corner
+            # search asks some fifty times a re-plan). The answer is the exact one whatever the
+            # bound's last bits: a point it does not settle is measured.
+            return bool(_clears_cells(self.clearance_grid(exact_below_m=0.0), self.occupied, np.ascontiguousarray(xy),
+                                      float(self.origin_m[0]), float(self.origin_m[1]), float(self.cell_size_m),
+                                      float(clearance_m)))
         ij = np.floor((xy - self.origin_m) / self.cell_size_m).astype(int)
         inside = np.all((ij >= 0) & (ij < np.array(self.shape)), axis=1)
         lower = np.full(len(xy), -np.inf)
@@ -165,14 +178,7 @@ class OccupancyGrid:
             lower[inside] = (self.clearance_grid(exact_below_m=0.0)[cells[:, 0], cells[:, 1]] - offset
                              - (math.sqrt(2.0) - 1.0) * 0.5 * self.cell_size_m - 1e-9)
         unsure = lower < clearance_m
-        if not unsure.any():
-            return True
-        if self.circles is None and self._has_obstacle_cells():
-            # the exact question for the rest, compiled: is an occupied square nearer than
-            # clearance_m? (clearance_at's answer: with occupied cells the border is not counted)
-            return not _square_within(self.occupied, np.ascontiguousarray(xy[unsure]), float(self.origin_m[0]),
-                                      float(self.origin_m[1]), float(self.cell_size_m), float(clearance_m))
-        return bool(np.min(self.clearance_at(xy[unsure])) >= clearance_m)
+        return bool(not unsure.any() or np.min(self.clearance_at(xy[unsure])) >= clearance_m)
 
     def _has_obstacle_cells(self) -> bool:
         if self._any_occupied is None:
@@ -192,6 +198,93 @@ class OccupancyGrid:
         """``(x_min, x_max, y_min, y_max)`` of the grid (m)."""
         x0, y0 = self.origin_m
         return (x0, x0 + self.shape[0] * self.cell_size_m, y0, y0 + self.shape[1] * self.cell_size_m)
+
+
+#: block edge (cells) of the buckets :func:`_nearest_square` sorts the occupied cells into
+_BUCKET = 8
+
+
+@nb.njit(cache=True)
+def _buckets(occupied, b):
+    """The occupied cells sorted into blocks of ``b`` x ``b`` cells: ``(start, cells)``, block
+    ``(p, q)``'s cells being ``cells[start[p * nq + q]:start[p * nq + q + 1]]``."""
+    nx, ny = occupied.shape
+    nq = (ny + b - 1) // b
+    start = np.zeros(((nx + b - 1) // b) * nq + 1, dtype=np.int64)
+    for i in range(nx):
+        for j in range(ny):
+            if occupied[i, j]:
+                start[(i // b) * nq + j // b + 1] += 1
+    for k in range(1, start.shape[0]):
+        start[k] += start[k - 1]
+    fill = start[:-1].copy()
+    cells = np.empty((start[-1], 2), dtype=np.int64)
+    for i in range(nx):
+        for j in range(ny):
+            if occupied[i, j]:
+                k = (i // b) * nq + j // b
+                cells[fill[k], 0], cells[fill[k], 1] = i, j
+                fill[k] += 1
+    return start, cells
+
+
+@nb.njit(cache=True)
+def _nearest_square(occupied, xy, ox, oy, cell):
+    """Distance (m) from each point of ``xy`` ``(n, 2)`` to the nearest occupied square (at
+    least one must be), measured as :func:`square_distances` measures. The occupied cells are
+    sorted into blocks of ``_BUCKET`` cells; each point visits the rings of blocks round its
+    own, nearest first: a block ``m`` rings out is at least ``(m - 1) * _BUCKET`` cells away,
+    so the search stops once that (less a cell, against rounding in finding the point's cell)
+    reaches the best distance found, or once the rings cover the map."""
+    nx, ny = occupied.shape
+    b = _BUCKET
+    start, cells = _buckets(occupied, b)
+    n_p, n_q = (nx + b - 1) // b, (ny + b - 1) // b
+    out = np.empty(xy.shape[0])
+    for n in range(xy.shape[0]):
+        px, py = xy[n, 0], xy[n, 1]
+        bp = int(math.floor((px - ox) / cell)) // b
+        bq = int(math.floor((py - oy) / cell)) // b
+        best = math.inf
+        m = 0
+        while ((m - 1) * b - 1) * cell < best:
+            for p in range(max(bp - m, 0), min(bp + m, n_p - 1) + 1):
+                edge_row = p == bp - m or p == bp + m
+                for q in range(max(bq - m, 0), min(bq + m, n_q - 1) + 1):
+                    if not edge_row and q != bq - m and q != bq + m:
+                        continue                         # inside the ring: seen already
+                    k = p * n_q + q
+                    for c in range(start[k], start[k + 1]):
+                        lx, ly = ox + cells[c, 0] * cell, oy + cells[c, 1] * cell
+                        d = math.hypot(max(max(lx - px, px - (lx + cell)), 0.0),
+                                       max(max(ly - py, py - (ly + cell)), 0.0))
+                        if d < best:
+                            best = d
+            if bp - m <= 0 and bq - m <= 0 and bp + m >= n_p - 1 and bq + m >= n_q - 1:
+                break                                    # every block seen
+            m += 1
+        out[n] = best
+    return out
+
+
+@nb.njit(cache=True)
+def _clears_cells(clear, occupied, xy, ox, oy, cell, clearance_m):
+    """:meth:`OccupancyGrid.clears` for a grid of cells with at least one occupied: each point
+    of ``xy`` ``(n, 2)`` settled by the lower bound from ``clear`` (its cell's clearance, less
+    its offset from the centre, less (sqrt 2 - 1) half cells and 1e-9 m) or else measured
+    (:func:`_square_within`); False at the first point nearer than ``clearance_m``."""
+    nx, ny = occupied.shape
+    slack = (math.sqrt(2.0) - 1.0) * 0.5 * cell + 1e-9
+    for n in range(xy.shape[0]):
+        px, py = xy[n, 0], xy[n, 1]
+        i, j = int(math.floor((px - ox) / cell)), int(math.floor((py - oy) / cell))
+        if 0 <= i < nx and 0 <= j < ny:
+            offset = math.hypot(px - (ox + (i + 0.5) * cell), py - (oy + (j + 0.5) * cell))
+            if clear[i, j] - offset - slack >= clearance_m:
+                continue
+        if _square_within(occupied, xy[n:n + 1], ox, oy, cell, clearance_m):
+            return False
+    return True
 
 
 @nb.njit(cache=True)
