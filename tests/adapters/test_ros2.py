@@ -194,6 +194,7 @@ def test_a_signal_stops_the_robot_with_a_zero_command_and_exit_0(graph, sig):
     ("transform_tolerance:=1e9", "transform_tolerance"), ("goal_checker_plugins:=['']", "goal_checker_plugins"),
     # moving obstacles (test_ros2_movers.py has the combinations)
     ("tracking:=3", "tracking"), ("tracking:=maybe", "tracking"),
+    ("map_localisation:=3", "map_localisation"), ("map_localisation:=maybe", "map_localisation"),
 ])
 def test_bad_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
     _assert_refused("controller", param, field)

@@ -185,6 +185,9 @@ class ControllerCore:
         tracking = p("tracking", base.sensing.tracking, "track what moves from the scans (needs sensing lidar): "
                      "movers stay out of the map, the MPC avoids them where they will be; tracks on ~/tracks",
                      read_only=True)
+        map_localisation = p("map_localisation", base.map_localisation, "with a map and sensing lidar, match each "
+                             "scan to the map and correct the pose fed (in frame_id) onto it; off where a localiser "
+                             "(AMCL) already publishes map -> odom", read_only=True)
         speed = p("reference_speed_mps", base.plan_speed_mps or 0.0, "speed along a plan from outside (m/s); 0: "
                   "half the robot's top speed", lo=0.0, hi=5.0)
         pos_tol = p("goal_position_tolerance_m", base.goal_tolerance_m, "goal reached within this distance (m)",
@@ -273,7 +276,7 @@ class ControllerCore:
             base, controller=kind, horizon=horizon, dt_s=self.dt_s, weights=self.weights,
             hacks=parse_hacks(hacks, "hacks"), plan_speed_mps=speed or None, goal_tolerance_m=pos_tol,
             goal_heading_tolerance_rad=yaw_tol, safety_margin_m=safety, inflation_margin_m=inflation,
-            obstacle_avoidance=avoid,
+            obstacle_avoidance=avoid, map_localisation=bool(map_localisation),
             sensing=dataclasses.replace(base.sensing, mode=sensing, replan_interval_s=replan_interval,
                                         map_margin_m=map_margin, tracking=bool(tracking),
                                         laser=own_laser or base.sensing.laser or LaserConfig()))
