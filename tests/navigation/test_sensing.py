@@ -212,3 +212,38 @@ def test_the_return_discs_cover_the_surface_between_returns(centre):
     assert len(points) >= 3 and np.all(np.abs(bearings - math.pi) < math.pi / 2)    # the lit side
     body = nav.footprint.radius_m
     assert _held_off_clearance_m(points, centre, r, body, np.linspace(bearings.min(), bearings.max(), 200)) > 0.0
+
+
+@pytest.mark.skipif(BARN_FILE is None, reason="../shared/datasets/barn not present")
+def test_the_mpc_is_handed_only_what_the_laser_has_seen():
+    """BARN world 37 with no map and the Jackal's laser cut to 3 m (its 10 m covers the whole
+    field from the start): at every tick each obstacle circle the MPC is handed lies within
+    the laser's range of where some scan so far was taken, and the MPC is handed some. The
+    MPC given the true cylinders (or the map's before they were seen) fails this."""
+    w = load_barn(BARN_FILE, 37)
+    laser = dataclasses.replace(LASER_PRESETS["jackal"], range_max_m=3.0)
+    run = barn_run(w, SensingConfig(mode="lidar", laser=laser, other_laser=True))
+
+    class Watch:
+        origins, handed, unseen = [], 0, []
+
+        def start(self, ctx):
+            self.pc = ctx["perceiver"]
+
+        def step(self, t_s, info):
+            scan = self.pc.last_scan
+            if not self.origins or not np.array_equal(scan.origin(), self.origins[-1]):
+                self.origins.append(scan.origin())
+            c = self.pc.selector.circles
+            if not len(c):
+                return
+            o = np.array(self.origins)
+            d = np.min(np.hypot(c[:, None, 0] - o[None, :, 0], c[:, None, 1] - o[None, :, 1]), axis=1) - c[:, 2]
+            self.handed = max(self.handed, len(c))
+            if np.any(d > laser.range_max_m + 0.05):
+                self.unseen.append((t_s, float(d.max())))
+
+    watch = Watch()
+    m = navigate(w.grid, w.start_pose, w.goal_xy, run.robot, run.cfg, observer=watch).metrics
+    assert m["success"], m
+    assert watch.handed > 0 and not watch.unseen, watch.unseen[:5]
