@@ -230,3 +230,31 @@ def test_the_mpc_obstacle_constraints_keep_the_margin_and_without_them_it_touche
             assert run.states[-1, 0] > 1.5             # through the post
     assert clearance[True] >= margin - 0.01, clearance
     assert clearance[False] < 0.0, clearance
+
+
+def test_a_solver_that_takes_few_obstacles_gets_the_post_ahead_beside_a_wall():
+    """NMPC-MS takes a fixed number of obstacles (6): beside a wall of posts 0.4 m to the left,
+    the post 1.2 m ahead on the reference is among them (the nearest to the robot, then the
+    nearest to points along the reference), although the six nearest are all wall; and they
+    are handed nearest first."""
+    from ddmpc.navigation import ObstacleSelector
+    from ddmpc.reference import RefWindow
+
+    wall = np.column_stack([np.linspace(-1.0, 1.5, 26), np.full(26, 0.4), np.full(26, 0.05)])
+    post = np.array([[1.2, 0.0, 0.1]])
+
+    class Sink:
+        def set_obstacles(self, rows):
+            self.rows = rows
+
+    sink = Sink()
+    ref = np.column_stack([np.linspace(0.0, 2.0, 21), np.zeros(21), np.zeros(21)])
+    window = RefWindow(ref, np.zeros((20, 2)))
+    ObstacleSelector(np.vstack([wall, post]), Footprint.circle(0.1), 0.02, 5.0, 6)(0.0, np.zeros(3), window, sink)
+    assert len(sink.rows) == 6
+    assert np.any(np.all(np.isclose(sink.rows[:, :2], post[0, :2]), axis=1)), sink.rows[:, :2]
+    d = np.hypot(sink.rows[:, 0], sink.rows[:, 1]) - sink.rows[:, 2]
+    assert np.all(np.diff(d) >= -1e-12)
+    # with room for all, all are taken
+    ObstacleSelector(np.vstack([wall, post]), Footprint.circle(0.1), 0.02, 5.0, 30)(0.0, np.zeros(3), window, sink)
+    assert len(sink.rows) == 27

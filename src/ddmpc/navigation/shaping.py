@@ -3,6 +3,8 @@ circles within reach of the horizon, and the 'adaptive' hack's weights."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ddmpc.control.weights import MpcWeights, StageWeights
@@ -79,8 +81,33 @@ class ObstacleSelector:
         d_soon = d - np.hypot(rows[:, 3], rows[:, 4]) * self.horizon_s
         near = np.flatnonzero(d_soon < self.reach)     # sort only what is within reach
         order = near[np.argsort(d_soon[near], kind="stable")]
-        if self.limit is not None:
-            order = order[: self.limit]
+        if self.limit is not None and len(order) > self.limit:
+            along = window.states[:, :2] if window is not None else np.zeros((0, 2))
+            order = along_the_horizon(rows[order], np.asarray(obs[:2], dtype=float), along, self.limit, order)
         chosen = rows[order]
         chosen[:, 2] += self.grow
         controller.set_obstacles(chosen)
+
+
+
+def along_the_horizon(rows: np.ndarray, xy, reference_xy: np.ndarray, limit: int, order: np.ndarray) -> np.ndarray:
+    """Of candidates ``order`` (nearest the robot first; ``rows`` ``(n, 3+)`` their circles), the
+    ``limit`` a solver that takes only so many is handed: the nearest to the robot at ``xy``
+    ``(2,)``, then the nearest to each of ``limit - 1`` points spread along the reference
+    ``reference_xy`` ``(m, 2)`` (each not yet taken), then the nearest of the rest; nearest
+    first. Beside a wall the ``limit`` nearest to the robot are all wall, and a post just
+    ahead on the route would be left out."""
+    dist = np.hypot(rows[:, 0] - xy[0], rows[:, 1] - xy[1]) - rows[:, 2]
+    taken = np.zeros(len(order), dtype=bool)
+    taken[int(np.argmin(dist))] = True
+    if len(reference_xy) and limit > 1:
+        for p in reference_xy[np.linspace(0, len(reference_xy) - 1, limit - 1).round().astype(int)]:
+            d = np.hypot(rows[:, 0] - p[0], rows[:, 1] - p[1]) - rows[:, 2]
+            d[taken] = np.inf
+            taken[int(np.argmin(d))] = True
+    for i in np.argsort(dist, kind="stable"):
+        if taken.sum() >= limit:
+            break
+        taken[i] = True
+    picked = np.flatnonzero(taken)
+    return order[picked[np.argsort(dist[picked], kind="stable")]]
