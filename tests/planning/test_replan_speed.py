@@ -237,3 +237,34 @@ def test_the_compiled_clearance_at_is_the_square_distances(seed):
                      grid.origin_m + rng.integers(-3, 48, (300, 2)) * 0.05])      # on cell corners
     want = square_distances(pts, np.argwhere(occ), grid.origin_m, grid.cell_size_m)
     assert np.array_equal(grid.clearance_at(pts), want)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_corner_fit_matches_where_the_radius_is_halved(seed):
+    """A corner with an obstacle inside its cut, where the largest arcs do not clear and a
+    halved one does (or none does), and random obstacles about: corner_fit finds
+    route.corner_radii's radius in each."""
+    import math
+
+    from ddmpc.navigation.route import corner_radii
+    from ddmpc.planning import turn_angles
+    from ddmpc.planning.corner_fit import corner_radii as fitted
+
+    rng = np.random.default_rng(50 + seed)
+    halved = zeroed = 0
+    ii, jj = np.indices((120, 120))
+    for _ in range(60):
+        v = np.array([[1.0, 3.0], [3.0, 3.0], [3.0, 5.0]]) + rng.normal(0, 0.05, (3, 2))
+        if rng.random() < 0.5:
+            v = np.round(v * 20) / 20 + 0.025           # on cell centres: an A* route's corners
+        d = rng.uniform(0.1, 0.5)                       # the obstacle, d inside the corner both ways
+        occ = _blobs(rng, (120, 120), 4, max_r=2) | ((ii - (3.0 - d) / 0.05) ** 2 + (jj - (3.0 + d) / 0.05) ** 2 <= 2.0)
+        grid = OccupancyGrid(occ, 0.05)
+        angles = turn_angles(v)
+        for keep in (0.03, 0.08):
+            want = corner_radii(grid, v, angles, keep, 2.0, 0.3)
+            assert np.array_equal(fitted(grid, v, angles, keep, 2.0, 0.3), want)
+            r0 = min(2.0, 0.3 / (1.0 / math.cos(0.5 * angles[1]) - 1.0))
+            halved += bool(0 < want[1] < r0)
+            zeroed += bool(want[1] == 0)
+    assert halved >= 5 and zeroed >= 5, (halved, zeroed)
