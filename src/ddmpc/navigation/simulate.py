@@ -274,13 +274,15 @@ def _sim_metrics(run: RunResult, loop: ClosedLoop, nav: Navigator) -> dict:
     """What the simulation itself cost and saw: its plant, its laser, the first physics contact,
     how far the robot's odometry drifted from the truth by the run's end."""
     drift_m, drift_rad = loop.plant.odometry_drift
-    # where the stack believed the robot was at the end (its localiser's correction applied)
-    believed = nav.pose if nav.pose is not None else loop.plant.state
+    # where the stack believed the robot was at its last tick (the localiser's correction
+    # applied), against where it truly was then
+    believed = nav.pose if nav.pose is not None else run.states[-1]
+    truth_then = run.states[-2] if run.steps else run.states[-1]
     loc = nav.localiser
     m = {"plant": nav.cfg.plant.model, "simulated_s": run.steps * run.dt_s,
          "localisation": nav.cfg.localisation, "odometry_drift_m": drift_m, "odometry_heading_drift_rad": drift_rad,
          "odometry_distance_m": loop.plant.odometry.distance_m,
-         "pose_error_m": float(np.hypot(*(believed[:2] - loop.plant.state[:2]))),
+         "pose_error_m": float(np.hypot(*(believed[:2] - truth_then[:2]))),
          "map_localisation": None if loc is None else {"matches": loc.matches, "refused": loc.refused},
          "plant_time_total_s": float(np.sum(run.plant_time_s)),
          "scan_time_total_s": float(np.sum(nav.perceiver.scan_times_s)) if nav.perceiver is not None else 0.0}

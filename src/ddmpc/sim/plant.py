@@ -55,7 +55,9 @@ class PlantConfig:
     odometry_heading : where the odometry's heading comes from: 'gyro' (an IMU's yaw rate, as
         the Jackal's and the TurtleBot3's EKFs fuse it) or 'wheels' (the encoders alone).
     gyro_bias_std_rad_s : each run draws the gyro's bias from N(0, this), rad/s, in [0, 0.1]: what
-        is left after a power-on calibration (0.00175 rad/s = 0.1 deg/s, a MEMS IMU's).
+        is left after the power-on calibration a TurtleBot3 or a Jackal does standing still
+        (3.5e-4 rad/s = 0.02 deg/s: an ICM-20648's noise averaged over 2 s and its bias stability;
+        2 deg of heading in 100 s).
     gyro_noise_rad_s_rthz : the gyro's white rate noise density, rad/s/sqrt(Hz), in [0, 0.1]
         (2.6e-4 = 0.015 deg/s/sqrt(Hz), the TurtleBot3's ICM-20648).
     """
@@ -73,7 +75,7 @@ class PlantConfig:
     stuck_from_s: float = 0.0
     stuck_until_s: float = 0.0
     odometry_heading: str = "gyro"
-    gyro_bias_std_rad_s: float = 0.00175
+    gyro_bias_std_rad_s: float = 3.5e-4
     gyro_noise_rad_s_rthz: float = 2.6e-4
 
     def __post_init__(self) -> None:
