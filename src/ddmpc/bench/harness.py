@@ -139,7 +139,7 @@ def bench_tracking(horizons=HORIZONS, tasks=TASKS, scaling_duration_s: float = 1
                 print(f"  N={n:<4} {name:<20} {row['median_ms']:8.3f} ms", file=sys.stderr, flush=True)
     _ratio_rows(scaling)
     _print_table(f"Horizon scaling, sine task ({scaling_duration_s:g} s)", scaling, SCALING_COLUMNS)
-    skipped = [n for n in ("cvxpy-ltv", "do-mpc") if not any(r["controller"] == n for r in rows)]
+    skipped = [n for n in ("cvxpy-ltv", "do-mpc") if not any(r["controller"] == n for r in rows + scaling)]
     if skipped:
         print(f"\n(not installed, skipped: {', '.join(skipped)}; `make bench` installs them)")
     return {"machine": machine_info(), "tracking": rows, "scaling": scaling, "skipped": skipped}
