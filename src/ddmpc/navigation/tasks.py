@@ -129,13 +129,15 @@ def barn_run(world: BarnWorld, sensing: str | SensingConfig = "none", plant: str
 
 def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sensing: str = "none",
                    hacks: tuple[str, ...] = HACKS, dt_s: float = BARN_DT_S, seed: int = 0, plant: str = "kinematic",
-                   calibrated: bool = True, latency: str = "measured", latency_s: float = 0.0) -> dict:
+                   calibrated: bool = True, latency: str = "measured", latency_s: float = 0.0,
+                   localisation: str = "odometry") -> dict:
     """One BARN world with the Jackal as the benchmark runs it: success within the file's goal
     tolerance (1 m) of the goal, without a collision, within the time limit; ``sensing``
     'none' (the known map) or 'lidar' (the Jackal's laser and no map); ``plant``
     'kinematic' or 'mujoco' (``calibrated``: set up for physics as
     :func:`~ddmpc.navigation.for_physics` does, else the kinematic plant's settings); ``latency``
-    and ``latency_s``: a :class:`~ddmpc.sim.LatencyConfig`'s mode and fixed latency (s). A flat
+    and ``latency_s``: a :class:`~ddmpc.sim.LatencyConfig`'s mode and fixed latency (s);
+    ``localisation``: the pose the robot is given (:attr:`NavConfig.localisation`). A flat
     row of the navigation metrics (timing statistics as ``*_median`` / ``*_p95`` / ``*_max``);
     a job of the batch engine (:mod:`ddmpc.evaluation.batch`). A DynaBARN file is run as
     :func:`dynabarn_world_row` runs it, the movers tracked."""
@@ -146,10 +148,10 @@ def barn_world_row(barn_file: str, world: int, controller: str = "nmpc-rti", sen
         if sensing != "lidar":
             raise ValueError("sensing: a DynaBARN world is driven with the laser ('lidar')")
         return dynabarn_world_row(barn_file, world, controller, tracking=True, seed=seed, latency=latency,
-                                  latency_s=latency_s)
+                                  latency_s=latency_s, localisation=localisation)
     b = load_barn(barn_file, int(world))
     run = barn_run(b, sensing, plant, controller=controller, hacks=tuple(hacks), dt_s=dt_s, calibrated=calibrated,
-                   latency=LatencyConfig(latency, latency_s))
+                   latency=LatencyConfig(latency, latency_s), localisation=localisation)
     m = navigate(b.grid, b.start_pose, b.goal_xy, run.robot, run.cfg, optimal_path_m=run.optimal_path_m,
                  seed=seed).metrics
     return flat_metrics(m)
@@ -197,7 +199,8 @@ def dynabarn_config(tracking: bool = True, controller: str = "nmpc-rti", plant: 
 
 
 def dynabarn_world_row(dynabarn_file: str, world: int, controller: str = "nmpc-rti", tracking: bool = True,
-                       seed: int = 0, latency: str = "measured", latency_s: float = 0.0) -> dict:
+                       seed: int = 0, latency: str = "measured", latency_s: float = 0.0,
+                       localisation: str = "odometry") -> dict:
     """One DynaBARN world as the challenge runs it (goal only, the laser, 1 m arrival, 100 s,
     any contact a collision, scored against 20 m): a flat row of the navigation metrics, with
     ``level`` (easy, medium, hard) and the tracker's errors; a job of the batch engine."""
@@ -207,7 +210,7 @@ def dynabarn_world_row(dynabarn_file: str, world: int, controller: str = "nmpc-r
     w = load_dynabarn(dynabarn_file, int(world))
     robot = preset("jackal")
     cfg = dynabarn_config(tracking, controller, goal_tolerance_m=w.goal_tolerance_m, time_limit_s=w.time_limit_s,
-                          latency=LatencyConfig(latency, latency_s))
+                          latency=LatencyConfig(latency, latency_s), localisation=localisation)
     m = navigate(w.grid, w.start_pose, w.goal_xy, robot, cfg, seed=seed, optimal_path_m=DYNABARN_PATH_M,
                  movers=w.movers).metrics
     return {"level": dynabarn_level(int(world)), **flat_metrics(m)}
