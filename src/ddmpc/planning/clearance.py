@@ -44,7 +44,7 @@ __all__ = ["ClearanceCache", "live_clearance", "capped_clearance", "warm_up"]
 def _border_d2(nx, ny, k2):
     """Squared distance (cells) of each cell's centre to the nearest cell just outside the
     ``nx`` x ``ny`` map (the nearest of that ring is straight across), capped at ``k2``."""
-    out = np.empty((nx, ny), dtype=np.int64)
+    out = np.empty((nx, ny), dtype=np.int32)      # (k**2 fits: 4 bytes a cell, kept per map)
     for i in range(nx):
         for j in range(ny):
             b = min(i + 1, nx - i, j + 1, ny - j)
@@ -186,18 +186,29 @@ def _changes(occupied, before):
     return added, freed
 
 
-def _metres(d2: np.ndarray, cell_size_m: float) -> np.ndarray:
-    """Clearance (m) from squared cell distances, as :meth:`OccupancyGrid.clearance_grid`
-    computes it from the distance transform (the same operations, so the same bits), looked
-    up in a table of the values 0..max(d2) (capped, there are few)."""
-    table = np.maximum(np.sqrt(np.arange(int(d2.max()) + 1).astype(float)) * cell_size_m - 0.5 * cell_size_m, 0.0)
-    return table[d2]
+@nb.njit(cache=True)
+def _lookup(table, d2):
+    """``table[d2]``, as a new float array."""
+    nx, ny = d2.shape
+    out = np.empty((nx, ny))
+    for i in range(nx):
+        for j in range(ny):
+            out[i, j] = table[d2[i, j]]
+    return out
+
+
+def _metres(d2: np.ndarray, cell_size_m: float, k: int) -> np.ndarray:
+    """Clearance (m) from squared cell distances capped at ``k**2``, as
+    :meth:`OccupancyGrid.clearance_grid` computes it from the distance transform (the same
+    operations, so the same bits), looked up in a table of the ``k**2 + 1`` values."""
+    table = np.maximum(np.sqrt(np.arange(k * k + 1).astype(float)) * cell_size_m - 0.5 * cell_size_m, 0.0)
+    return _lookup(table, d2)
 
 
 def capped_clearance(occupied: np.ndarray, cell_size_m: float, k: int) -> np.ndarray:
     """The clearance grid (m) of ``occupied``, exact below ``(k - 1/2)`` cells and that cap
     where a cell is at least that clear, computed from scratch (no cache)."""
-    return _metres(capped_d2(np.asarray(occupied, dtype=bool), k), cell_size_m)
+    return _metres(capped_d2(np.asarray(occupied, dtype=bool), k), cell_size_m, k)
 
 
 def cap_cells(cap_m: float, cell_size_m: float) -> int:
@@ -214,7 +225,7 @@ class ClearanceCache:
         self.cell_size_m = float(cell_size_m)
         self.k = int(k)
         #: the cap (m): values below are exact, cells at least this clear read this
-        self.cap_m = float(_metres(np.array([self.k * self.k]), self.cell_size_m)[0])
+        self.cap_m = float(_metres(np.array([[self.k * self.k]], dtype=np.int32), self.cell_size_m, self.k)[0, 0])
         self._occupied: np.ndarray | None = None
         self._n_occupied = 0
         self._d2: np.ndarray | None = None
@@ -239,7 +250,7 @@ class ClearanceCache:
                 self._reset(occupied)
             else:
                 self._apply(occupied, added, freed)
-        return _metres(self._d2, self.cell_size_m)
+        return _metres(self._d2, self.cell_size_m, self.k)
 
     def _reset(self, occupied: np.ndarray) -> None:
         self._d2 = capped_d2(occupied, self.k)
@@ -275,7 +286,7 @@ def warm_up() -> None:
 
 #: the caches :func:`live_clearance` keeps, the latest used last (a few maps in one process)
 _CACHES: OrderedDict = OrderedDict()
-_KEEP = 4
+_KEEP = 2
 _LOCK = threading.Lock()
 
 

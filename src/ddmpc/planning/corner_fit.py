@@ -15,21 +15,55 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 __all__ = ["arc_try_points", "corner_radii"]
 
+_NO_ARC = np.zeros((0, 2))
 
-def _leg(cursor: np.ndarray, end: np.ndarray, spacing_m: float) -> np.ndarray | None:
-    """The points of a straight piece from ``cursor`` towards ``end`` (``end`` itself not
-    included), every ``spacing_m`` at most; None when it is too short to have any."""
-    seg = end - cursor
-    length = np.hypot(*seg)
+
+@nb.njit(cache=True)
+def _leg_count(x0, y0, x1, y1, spacing_m):
+    """How many points the straight piece from ``(x0, y0)`` towards ``(x1, y1)`` has (0 when too short)."""
+    length = math.hypot(x1 - x0, y1 - y0)
     if not length > 1e-9:
-        return None
-    n = max(1, int(math.ceil(length / spacing_m)))
-    t = np.arange(n) / n
-    return cursor + seg * t[:, None]
+        return 0
+    return max(1, int(math.ceil(length / spacing_m)))
+
+
+@nb.njit(cache=True)
+def _put_leg(xy, at, x0, y0, x1, y1, n):
+    """Write the piece's ``n`` points (``end`` itself not among them) from row ``at``; as
+    rounded_path computes them: ``cursor + seg * (k / n)``."""
+    sx, sy = x1 - x0, y1 - y0
+    for k in range(n):
+        t = k / n
+        xy[at + k, 0] = x0 + sx * t
+        xy[at + k, 1] = y0 + sy * t
+    return at + n
+
+
+@nb.njit(cache=True)
+def _assemble(leg_a, arc, leg_b, spacing_m):
+    """The try's points: the first leg ``leg_a`` ``[x0, y0, x1, y1]``, the arc's points ``arc``
+    ``(m, 2)``, the second leg ``leg_b``, then its end; a point within 1e-12 m (in arc
+    length) of the one before dropped, as rounded_path drops it."""
+    na = _leg_count(leg_a[0], leg_a[1], leg_a[2], leg_a[3], spacing_m)
+    nb_ = _leg_count(leg_b[0], leg_b[1], leg_b[2], leg_b[3], spacing_m)
+    xy = np.empty((na + arc.shape[0] + nb_ + 1, 2))
+    at = _put_leg(xy, 0, leg_a[0], leg_a[1], leg_a[2], leg_a[3], na)
+    for k in range(arc.shape[0]):
+        xy[at + k, 0], xy[at + k, 1] = arc[k, 0], arc[k, 1]
+    at = _put_leg(xy, at + arc.shape[0], leg_b[0], leg_b[1], leg_b[2], leg_b[3], nb_)
+    xy[at, 0], xy[at, 1] = leg_b[2], leg_b[3]
+    keep = np.ones(xy.shape[0], dtype=np.bool_)
+    s = 0.0
+    for k in range(1, xy.shape[0]):
+        s_next = s + math.hypot(xy[k, 0] - xy[k - 1, 0], xy[k, 1] - xy[k - 1, 1])
+        keep[k] = s_next - s > 1e-12
+        s = s_next
+    return xy[keep]
 
 
 class _Corner:
@@ -52,36 +86,22 @@ class _Corner:
         return min(radius_m * self.tan_half, 0.5 * self.la, 0.5 * self.lb)
 
     def points(self, radius_m: float, spacing_m: float) -> np.ndarray:
-        """The try's points: ``rounded_path(v, [0, radius_m, 0], spacing_m).xy_m``."""
+        """The try's points: ``rounded_path(v, [0, radius_m, 0], spacing_m).xy_m``. The arc's
+        are computed as rounded_path computes them (numpy's cos and sin of the same angles),
+        the legs and the rest compiled with the same operations."""
         v = self.v
-        pieces = []
-        cursor, end, arc = v[0], v[1], None
-        if radius_m > 0 and self.turns:
-            tan_len = self.tangent_length(radius_m)
-            radius = tan_len / self.tan_half
-            p_in, p_out = v[1] - self.ua * tan_len, v[1] + self.ub * tan_len
-            center = p_in + self.normal * radius
-            arc = (p_in, p_out, center, radius, self.phi)
-            end = p_in
-        leg = _leg(cursor, end, spacing_m)
-        if leg is not None:
-            pieces.append(leg)
-        if arc is not None:
-            p_in, p_out, center, radius, phi = arc
-            n = max(2, int(math.ceil(abs(phi) * radius / spacing_m)))
-            start_ang = math.atan2(p_in[1] - center[1], p_in[0] - center[0])
-            ang = start_ang + phi * np.arange(n) / n
-            pieces.append(center + radius * np.column_stack([np.cos(ang), np.sin(ang)]))
-            cursor = p_out
-        else:
-            cursor = end
-        leg = _leg(cursor, v[2], spacing_m)
-        if leg is not None:
-            pieces.append(leg)
-        pieces.append(v[-1:])
-        xy = np.vstack(pieces)
-        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-        return xy[np.concatenate([[True], np.diff(s) > 1e-12])]
+        if not (radius_m > 0 and self.turns):
+            return _assemble(np.concatenate([v[0], v[1]]), _NO_ARC, np.concatenate([v[1], v[2]]), spacing_m)
+        tan_len = self.tangent_length(radius_m)
+        radius = tan_len / self.tan_half
+        p_in, p_out = v[1] - self.ua * tan_len, v[1] + self.ub * tan_len
+        center = p_in + self.normal * radius
+        phi = self.phi
+        n = max(2, int(math.ceil(abs(phi) * radius / spacing_m)))
+        start_ang = math.atan2(p_in[1] - center[1], p_in[0] - center[0])
+        ang = start_ang + phi * np.arange(n) / n
+        arc = center + radius * np.column_stack([np.cos(ang), np.sin(ang)])
+        return _assemble(np.concatenate([v[0], p_in]), arc, np.concatenate([p_out, v[2]]), spacing_m)
 
 
 def arc_try_points(v: np.ndarray, radius_m: float, spacing_m: float) -> np.ndarray:
