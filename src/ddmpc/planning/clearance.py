@@ -273,6 +273,7 @@ class ClearanceCache:
 def warm_up() -> None:
     """Load (or compile) the re-plan's compiled kernels now, on a tiny map: the first call of
     each in a process costs tens of milliseconds, which the first re-plan is not to pay."""
+    from ddmpc.planning.corner_fit import arc_try_points
     from ddmpc.planning.grid import OccupancyGrid
 
     occ = np.zeros((6, 6), dtype=bool)
@@ -281,7 +282,10 @@ def warm_up() -> None:
     cache.update(occ)
     occ[2, 2], occ[3, 3] = False, True
     cache.update(occ)
-    OccupancyGrid(occ, 0.1).clears(np.array([[0.05, 0.05], [0.35, 0.35]]), 0.2)
+    grid = OccupancyGrid(occ, 0.1)
+    grid.clears(np.array([[0.05, 0.05], [0.35, 0.35]]), 0.2)
+    grid.clearance_at(np.array([[0.05, 0.05]]))
+    arc_try_points(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 0.5, 0.02)
 
 
 #: the caches :func:`live_clearance` keeps, the latest used last (a few maps in one process)
