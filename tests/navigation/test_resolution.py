@@ -133,20 +133,24 @@ def test_in_the_waypoint_form_the_window_is_pinned_at_the_kept_waypoints(hacks):
 def test_the_sparse_spacing_changes_the_driven_path_only_in_the_waypoint_form(hacks):
     """Straight then a turn, the robot starting 0.3 rad off the straight: with the waypoints
     tracked, sparser waypoints leave it freer on the straight and it drives another path; in
-    the profile form the waypoints reach neither the path nor the weights: the same path."""
+    the profile form the waypoints reach neither the path nor the weights: the same path. And
+    the profile form is the waypoint form with nothing freed (a free weight of 1). (A free
+    weight of 0.1, more freedom than the default 0.5, whose paths differ by under a mm here.)"""
     from scipy.spatial import cKDTree
 
     grid, start, goal = _world()
     driven = {}
-    for form in ("waypoints", "profile"):
+    for form, free in (("waypoints", 0.1), ("profile", 0.1), ("waypoints", 1.0)):
         for spacing in (0.5, 1.5):
             r = navigate(grid, start, goal, preset("tiago"), _cfg(hacks=hacks, resolution_form=form,
-                                                                  sparse_spacing_m=spacing))
+                                                                  sparse_spacing_m=spacing, free_waypoint_weight=free))
             assert r.metrics["success"]
-            driven[form, spacing] = r.run.states[:, :2]
-    gap = {form: float(np.max(cKDTree(driven[form, 0.5]).query(driven[form, 1.5])[0])) for form in ("waypoints", "profile")}
-    assert gap["profile"] < 1e-9, gap
-    assert gap["waypoints"] > 2e-3, gap
+            driven[form, free, spacing] = r.run.states[:, :2]
+    gap = {(form, free): float(np.max(cKDTree(driven[form, free, 0.5]).query(driven[form, free, 1.5])[0]))
+           for form, free in (("waypoints", 0.1), ("profile", 0.1))}
+    assert gap["profile", 0.1] < 1e-9, gap
+    assert gap["waypoints", 0.1] > 2e-3, gap
+    np.testing.assert_allclose(driven["waypoints", 1.0, 0.5], driven["profile", 0.1, 0.5], atol=1e-9)
 
 
 @pytest.mark.parametrize("controller", ["nmpc-rti", "lmpc", "nmpc-ms"])
@@ -172,3 +176,15 @@ def test_per_stage_weight_scales_act_as_the_scaled_stage_weights(controller):
     plain = build_controller(spec, robot, 0.1)
     _, rec_plain = plain.step(state, RefWindow(states, wheels))
     assert np.max(np.abs(rec_plain.predicted - rec_scaled.predicted)) > 1e-3
+
+
+@pytest.mark.slow
+def test_the_sood_ablation_runs_both_forms_and_the_density_rows(capsys):
+    from ddmpc.bench.nav import bench_sood
+
+    rows = bench_sood(n_worlds=1, latency=LatencyConfig("none"), sparse_spacings_m=(1.0,))["sood"]
+    labels = [r["hacks"] for r in rows]
+    assert labels == ["none", "AR", "AR(p)", "TC", "AW", "AR+TC", "AR(p)+TC", "AR+AW", "AR(p)+AW", "TC+AW",
+                      "AR+TC+AW", "AR(p)+TC+AW", "AR@1m+TC+AW"]
+    assert all(r["runs"] == 1 for r in rows)
+    assert "| AR(p)+TC+AW | " in capsys.readouterr().out

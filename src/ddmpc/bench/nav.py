@@ -15,10 +15,11 @@ import numpy as np
 
 from ddmpc.model import preset
 from ddmpc.navigation import HACKS, navigate
+from ddmpc.navigation.config import RESOLUTION_FORMS
 from ddmpc.navigation.tasks import SOOD_GOAL, SOOD_START, barn_world_row, default_barn_file, sood_config, sood_worlds
 from ddmpc.sim import LatencyConfig
 
-__all__ = ["bench_sood", "bench_barn", "bench_dynabarn", "run_nav_bench", "bench_batch"]
+__all__ = ["bench_sood", "bench_resolution_forms", "bench_barn", "bench_dynabarn", "run_nav_bench", "bench_batch"]
 
 #: the batch engine's job: one BARN world (the task preset's, not a copy)
 BARN_JOB = "ddmpc.navigation.tasks:barn_world_row"
@@ -40,23 +41,45 @@ def _row(label, results):
     return row
 
 
+#: the Sood ablation's sparse spacings (m) for the waypoint density rows (all hacks, the waypoint
+#: form; the default 0.5 m is the ablation's own row)
+SOOD_SPARSE_SPACINGS_M = (0.25, 1.0, 2.0)
+
+
 def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0.1,
-               latency: LatencyConfig | None = None) -> dict:
+               latency: LatencyConfig | None = None, sparse_spacings_m=SOOD_SPARSE_SPACINGS_M, **fields) -> dict:
     """Ablation over every combination of the three hacks on the Sood worlds (TIAGo base);
-    ``latency``: the simulator's (default: navigation's, the measured computation time)."""
+    ``latency``: the simulator's (default: navigation's, the measured computation time).
+
+    Each combination with AR runs in both forms of the hack (:data:`RESOLUTION_FORMS`): the
+    MPC tracks the kept waypoints ('waypoints', labelled AR) or only the speed profile follows
+    them ('profile', labelled AR(p)); and all three hacks in the waypoint form again with the
+    sparse spacing at each of ``sparse_spacings_m`` (labelled AR@1.0m+TC+AW, say): what the
+    waypoints' density itself changes. ``fields``: any other :class:`~ddmpc.navigation.NavConfig`
+    field for every run (``localisation='truth'``, say)."""
     robot = preset("tiago")
     worlds = sood_worlds(n_worlds)
-    rows = []
+    extra = {**fields, **({"latency": latency} if latency is not None else {})}
+    runs = []
     for n in range(len(HACKS) + 1):
         for combo in itertools.combinations(HACKS, n):
-            cfg = sood_config(controller, combo, dt_s, **({"latency": latency} if latency is not None else {}))
-            results = [navigate(grid, SOOD_START, SOOD_GOAL, robot, cfg, seed=seed).metrics
-                       for seed, grid in worlds]
-            label = "+".join(SHORT[h] for h in combo) or "none"
-            rows.append(_row(label, results))
-            print(f"  sood {label:<10} done", file=sys.stderr, flush=True)
+            forms = RESOLUTION_FORMS if "resolution" in combo else (RESOLUTION_FORMS[0],)
+            for form in forms:
+                ar = "AR" if form == "waypoints" else "AR(p)"
+                label = "+".join(ar if h == "resolution" else SHORT[h] for h in combo) or "none"
+                runs.append((label, combo, {"resolution_form": form}))
+    for spacing in sparse_spacings_m:
+        runs.append((f"AR@{spacing:g}m+TC+AW", HACKS, {"resolution_form": "waypoints", "sparse_spacing_m": spacing}))
+    rows = []
+    for label, combo, fields in runs:
+        cfg = sood_config(controller, combo, dt_s, **fields, **extra)
+        results = [navigate(grid, SOOD_START, SOOD_GOAL, robot, cfg, seed=seed).metrics for seed, grid in worlds]
+        rows.append(_row(label, results))
+        print(f"  sood {label:<16} done", file=sys.stderr, flush=True)
     print("\n### Sood et al. 2022 setting: 10 worlds, TIAGo base, "
-          f"{controller}, dt {dt_s} s, N 20 (AR variable resolution, TC corrective turns, AW adaptive weights)\n")
+          f"{controller}, dt {dt_s} s, N 20 (AR variable resolution, the MPC tracking the waypoints; AR(p) its "
+          "speed-profile form; AR@x m: sparse waypoints x m apart (default 0.5); TC corrective turns, AW adaptive "
+          "weights)\n")
     print("| hacks | success | collisions | RMS cross-track (m) | traversal time (s) | RMS lin. jerk (m/s^3) "
           "| RMS ang. jerk (rad/s^3) | min clearance (m) | control rate (Hz) |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -65,6 +88,67 @@ def bench_sood(controller: str = "nmpc-rti", n_worlds: int = 10, dt_s: float = 0
               f"{r['traversal_time_s']:.1f} | {r['rms_linear_jerk']:.2f} | {r['rms_angular_jerk']:.2f} | "
               f"{r['min_clearance_m']:.3f} | {r['control_frequency_hz']:.0f} |")
     return {"sood": rows}
+
+
+def bench_resolution_forms(worlds, controller: str = "nmpc-rti", sensing: str = "lidar", barn_file: Path | None = None,
+                           latency: LatencyConfig | None = None, forms=RESOLUTION_FORMS, **fields) -> dict:
+    """BARN ``worlds`` (indices) with the Jackal, all hacks, once per form of the resolution hack
+    (:data:`RESOLUTION_FORMS`), in this process: success, collisions, timeouts, the mean BARN
+    score and time per form, and the worlds whose score differs most between the first two;
+    ``fields``: any other :class:`~ddmpc.navigation.NavConfig` field for every run."""
+    from ddmpc.navigation.tasks import barn_run, flat_metrics
+    from ddmpc.planning import load_barn
+
+    latency = latency or LatencyConfig("measured")
+    path = barn_file or default_barn_file()
+    if path is None:
+        print("\n(BARN forms skipped: ../shared/datasets/barn/barn_0-149.json not found)")
+        return {"barn_forms": None}
+    indices = list(worlds)
+    out = {}
+    for form in forms:
+        rows = []
+        for w in indices:
+            b = load_barn(str(path), int(w))
+            run = barn_run(b, sensing, controller=controller, latency=latency, resolution_form=form, **fields)
+            m = navigate(b.grid, b.start_pose, b.goal_xy, run.robot, run.cfg, optimal_path_m=run.optimal_path_m).metrics
+            rows.append({"world": w, **flat_metrics(m)})
+        ok = [r for r in rows if r["success"]]
+        out[form] = {"runs": rows, "success": len(ok), "collisions": sum(bool(r["collided"]) for r in rows),
+                     "timeouts": sum(bool(r["timed_out"]) for r in rows),
+                     "mean_barn_score": float(np.mean([r["barn_score"] for r in rows])),
+                     "mean_time_s": float(np.mean([r["time_to_goal_s"] for r in ok])) if ok else float("nan"),
+                     "min_clearance_m": float(np.min([r["min_clearance_m"] for r in rows]))}
+        print(f"  barn form {form} done", file=sys.stderr, flush=True)
+    what = "known map" if sensing == "none" else "Jackal laser, no map"
+    print(f"\n### BARN worlds {_ranges(indices)}: the resolution hack's forms, Jackal, {what}, {controller}, "
+          f"all hacks, latency {latency.mode}\n")
+    print("| form | worlds | success | collisions | timeouts | mean BARN score | mean time (s) | min clearance (m) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for form in forms:
+        r = out[form]
+        print(f"| {form} | {len(indices)} | {r['success']} | {r['collisions']} | {r['timeouts']} | "
+              f"{r['mean_barn_score']:.3f} | {r['mean_time_s']:.2f} | {r['min_clearance_m']:.3f} |")
+    if len(forms) >= 2:
+        a, b = (out[f]["runs"] for f in forms[:2])
+        diffs = sorted(((rb["barn_score"] - ra["barn_score"], ra["world"]) for ra, rb in zip(a, b)), key=lambda d: -abs(d[0]))
+        print(f"\nscore {forms[1]} - {forms[0]}, largest first: " + ", ".join(f"world {w}: {d:+.3f}" for d, w in diffs[:5]))
+    return {"barn_forms": out}
+
+
+def _ranges(indices) -> str:
+    """``[0, 1, 2, 5]`` -> ``'0-2,5'``."""
+    out, run = [], []
+    for i in indices:
+        if run and i == run[-1] + 1:
+            run.append(i)
+            continue
+        if run:
+            out.append(f"{run[0]}-{run[-1]}" if len(run) > 1 else str(run[0]))
+        run = [i]
+    if run:
+        out.append(f"{run[0]}-{run[-1]}" if len(run) > 1 else str(run[0]))
+    return ",".join(out)
 
 
 def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05,

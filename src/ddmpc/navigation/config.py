@@ -65,9 +65,13 @@ class NavConfig:
     turn_zone_m: float = 0.6
     #: how 'resolution' acts: 'waypoints' (the MPC tracks the kept waypoints: a stage's position
     #: weight is full at a waypoint and falls to ``free_waypoint_weight`` between sparse ones; the
-    #: speed profile below as well) or 'profile' (only the speed profile: fast straights, slow turns)
+    #: speed profile below as well) or 'profile' (only the speed profile: fast straights, slow turns;
+    #: the same runs as 'waypoints' with a free weight of 1)
     resolution_form: str = "waypoints"
-    free_waypoint_weight: float = 0.1     #: 'waypoints' form: position weight between waypoints (x full)
+    #: 'waypoints' form: the position weight between waypoints (x the full one). 0.5: at 0.1 the
+    #: robot stalled in one more BARN world with the laser (134, after a re-plan), at 0.5 as in
+    #: 'profile' (149/150 both, score 0.465 both; Sood: the same or slightly lower jerk)
+    free_waypoint_weight: float = 0.5
     corner_depth_m: float = 0.124         #: deepest cut of a corrective arc inside its corner (0.3 m radius at 90 deg)
     corner_radius_m: float = 2.0          #: largest arc radius of a corrective turn
     turn_rate_fraction: float = 0.5       #: speed cap on arcs: omega <= this x the robot's limit
