@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from ddmpc.planning import OccupancyGrid
+from ddmpc.planning import OccupancyGrid, rounded_path
 from ddmpc.planning.clearance import ClearanceCache, cap_cells, capped_clearance, live_clearance
 
 
@@ -200,7 +200,7 @@ def test_the_corner_fit_finds_the_radii_of_the_route_corner_search(seed):
     """corner_fit.corner_radii gives route.corner_radii's radii on routes planned on random maps."""
     from ddmpc.model import preset
     from ddmpc.navigation.config import NavConfig, footprint_of
-    from ddmpc.navigation.route import corner_radii, plan_route
+    from ddmpc.navigation.route import plan_route
     from ddmpc.planning import turn_angles
     from ddmpc.planning.corner_fit import corner_radii as fitted
 
@@ -217,7 +217,7 @@ def test_the_corner_fit_finds_the_radii_of_the_route_corner_search(seed):
                 cfg.corner_depth_m)
         for keep_scale in (1.0, 0.3):                 # tight and loose: arcs that fit and arcs that do not
             a = (args[0], args[1], args[2] * keep_scale, args[3], args[4])
-            want = corner_radii(grid, *a)
+            want = reference_corner_radii(grid, *a)
             assert np.array_equal(fitted(grid, *a), want)
             compared += int((want > 0).sum())
     assert compared > 0
@@ -246,7 +246,6 @@ def test_the_corner_fit_matches_where_the_radius_is_halved(seed):
     route.corner_radii's radius in each."""
     import math
 
-    from ddmpc.navigation.route import corner_radii
     from ddmpc.planning import turn_angles
     from ddmpc.planning.corner_fit import corner_radii as fitted
 
@@ -262,9 +261,28 @@ def test_the_corner_fit_matches_where_the_radius_is_halved(seed):
         grid = OccupancyGrid(occ, 0.05)
         angles = turn_angles(v)
         for keep in (0.03, 0.08):
-            want = corner_radii(grid, v, angles, keep, 2.0, 0.3)
+            want = reference_corner_radii(grid, v, angles, keep, 2.0, 0.3)
             assert np.array_equal(fitted(grid, v, angles, keep, 2.0, 0.3), want)
             r0 = min(2.0, 0.3 / (1.0 / math.cos(0.5 * angles[1]) - 1.0))
             halved += bool(0 < want[1] < r0)
             zeroed += bool(want[1] == 0)
     assert halved >= 5 and zeroed >= 5, (halved, zeroed)
+
+
+def reference_corner_radii(grid, vertices, angles, keep_clear_m, max_radius_m, max_depth_m):
+    """The corrective arcs' radii as they were found before corner_fit: each try laid down by
+    rounded_path and asked of grid.clears, halving R until it fits."""
+    import math
+
+    radii = np.zeros(len(vertices))
+    for i in range(1, len(vertices) - 1):
+        if angles[i] < 1e-3:
+            continue
+        r = min(max_radius_m, max_depth_m / (1.0 / math.cos(0.5 * angles[i]) - 1.0))
+        while r > 0.02:
+            arc = rounded_path(vertices[i - 1:i + 2], [0.0, r, 0.0], spacing_m=0.02)
+            if grid.clears(arc.xy_m, keep_clear_m):
+                break
+            r *= 0.5
+        radii[i] = r if r > 0.02 else 0.0
+    return radii

@@ -26,6 +26,7 @@ from ddmpc.planning import (
     variable_resolution,
 )
 from ddmpc.planning.clearance import live_clearance
+from ddmpc.planning.corner_fit import corner_radii as fitted_corner_radii
 from ddmpc.planning.waypoints import waypoints_along
 from ddmpc.reference import TrackedWaypoints
 
@@ -198,18 +199,9 @@ def corner_radii(grid: OccupancyGrid, vertices: np.ndarray, angles: np.ndarray, 
     """Arc radius at each vertex: the largest whose midpoint, ``R (1/cos(phi/2) - 1)`` inside
     the vertex, is at most ``max_depth_m`` deep (so a slight jog gets a wide, fast arc and a
     right angle a tight one), at most ``max_radius_m``, and whose whole arc keeps
-    ``keep_clear_m`` from every obstacle (checked against the map, halving R until it fits)."""
-    radii = np.zeros(len(vertices))
-    for i in range(1, len(vertices) - 1):
-        if angles[i] < 1e-3:
-            continue
-        r = min(max_radius_m, max_depth_m / (1.0 / math.cos(0.5 * angles[i]) - 1.0))
-        while r > 0.02:
-            arc = rounded_path(vertices[i - 1:i + 2], [0.0, r, 0.0], spacing_m=0.02)
-            if grid.clears(arc.xy_m, keep_clear_m):
-                break
-            r *= 0.5
-        radii[i] = r if r > 0.02 else 0.0
-    return radii
+    ``keep_clear_m`` from every obstacle (checked against the map, halving R until it fits).
+    Compiled in :func:`ddmpc.planning.corner_fit.corner_radii` (the same radii as laying each
+    try down with ``rounded_path`` and asking ``grid.clears``, tested against that)."""
+    return fitted_corner_radii(grid, vertices, angles, keep_clear_m, max_radius_m, max_depth_m)
 
 
