@@ -125,6 +125,7 @@ def _tiny_dynabarn(path):
     return path
 
 
+@pytest.mark.slow           # a navigation with the tracker on the batch engine: half a minute
 def test_a_navigation_sweep_runs_a_dynabarn_world_with_its_movers(tmp_path, capsys):
     """``sweep --nav DYNABARN.json`` runs the file's worlds by their index, with the laser and the
     movers tracked (its row has the movers' metrics); without the laser it is refused naming --sensing."""
