@@ -422,11 +422,11 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
 
 
 def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic", latency=None,
-              worlds=None, nav_suite: str = "barn") -> dict:
+              worlds=None, nav_suite: str = "barn", localisation: str = "odometry") -> dict:
     """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, startup, nav or batch), print its
     tables, return the results. ``latency`` (a :class:`~ddmpc.sim.LatencyConfig`) and
-    ``worlds`` (BARN world indices, default all) and ``nav_suite`` ('barn' or 'dynabarn'): the
-    nav suite's."""
+    ``worlds`` (BARN world indices, default all), ``nav_suite`` ('barn' or 'dynabarn') and
+    ``localisation`` (odometry or truth): the nav suite's."""
     start = time.perf_counter()
     info = machine_info()
     print(f"machine: {info['cpu']}, Python {info['python']}, numpy {info['numpy']}, CasADi {info['casadi']}")
@@ -451,11 +451,12 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = 
     elif suite == "nav" and nav_suite == "dynabarn":
         from ddmpc.bench.nav import bench_dynabarn
 
-        results = bench_dynabarn(worlds=worlds, workers=workers, latency=latency)
+        results = bench_dynabarn(worlds=worlds, workers=workers, latency=latency, localisation=localisation)
     elif suite == "nav":
         from ddmpc.bench.nav import run_nav_bench
 
-        results = run_nav_bench(sensing=sensing, workers=workers, plant=plant, latency=latency, worlds=worlds)
+        results = run_nav_bench(sensing=sensing, workers=workers, plant=plant, latency=latency, worlds=worlds,
+                                localisation=localisation)
     elif suite == "batch":
         from ddmpc.bench.nav import bench_batch
 

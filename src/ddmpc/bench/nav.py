@@ -153,15 +153,16 @@ def _ranges(indices) -> str:
 
 def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None = None, dt_s: float = 0.05,
                sensing: str = "none", workers: int = 1, plant: str = "kinematic",
-               latency: LatencyConfig | None = None) -> dict:
+               latency: LatencyConfig | None = None, localisation: str = "odometry") -> dict:
     """Every BARN world with the Jackal: the known map (``sensing='none'``), or the Jackal's
     laser and no map (``'lidar'``). Success is the benchmark's rule: within the file's goal
     tolerance (1 m) of the goal, without a collision, within the time limit. ``workers`` > 1:
     the worlds run on the batch engine (a Dask LocalCluster of that many processes). ``latency``:
     the simulator's (default: navigation's, the measured computation time); the table shows
-    the latency the commands were applied with."""
+    the latency the commands were applied with. ``localisation``: the pose the robot is given
+    (its odometry by default; 'truth' for the old, flattering runs); the table shows its drift."""
     latency = latency or LatencyConfig("measured")
-    lat = {"latency": latency.mode, "latency_s": latency.fixed_s}
+    lat = {"latency": latency.mode, "latency_s": latency.fixed_s, "localisation": localisation}
     path = barn_file or default_barn_file()
     if path is None:
         print("\n(BARN skipped: ../shared/datasets/barn/barn_0-149.json not found)")
@@ -192,6 +193,9 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
         "min_clearance_m": float(np.min([m["min_clearance_m"] for m in results])),
         "step_time_ms_median": float(np.median([m["step_time_ms_median"] for m in results])),
         "replans_mean": float(np.mean([m["replans"] for m in results])),
+        "localisation": localisation, "off_goal": sum(m["off_goal"] for m in results),
+        "odometry_drift_m_median": float(np.median([m["odometry_drift_m"] for m in results])),
+        "odometry_drift_m_max": float(np.max([m["odometry_drift_m"] for m in results])),
         "wall_time_s": wall, "plant": plant, "latency": results[0]["latency"] if results else latency.mode,
         # the latency the commands were applied with, over every tick of every run (ms)
         "latency_ms_median": float(np.median([m["latency_ms_median"] for m in results])),
@@ -204,6 +208,11 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
     if sensing != "none":
         for key in ("scan_time_ms", "map_update_time_ms", "replan_time_ms"):
             summary[f"{key}_median"] = float(np.median([m[f"{key}_median"] for m in results]))
+        # a run reports its re-plans' median, p95 and max: the median and the largest of the
+        # runs' p95 (over the runs that re-planned)
+        p95s = [m["replan_time_ms_p95"] for m in results if m["replans"]]
+        summary["replan_time_ms_p95_median"] = float(np.median(p95s)) if p95s else 0.0
+        summary["replan_time_ms_p95_max"] = float(np.max(p95s)) if p95s else 0.0
     what = "known map" if sensing == "none" else "Jackal laser (270 deg, 720 beams, 10 m, 20 Hz), no map"
     body = "kinematic plant" if plant == "kinematic" else "MuJoCo skid-steer plant, solid cylinders"
     print(f"\n### BARN: {n} worlds, Jackal (0.508 x 0.430 m, 2 m/s), {what}, {body}, {controller}, dt {dt_s} s\n")
@@ -218,6 +227,13 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
         print(f"\nfailed worlds: {failed}")
     print(f"\nlatency ({summary['latency']}): median {summary['latency_ms_median']:.1f} ms, p95 "
           f"{summary['latency_ms_p95']:.1f} ms (medians over the runs), max {summary['latency_ms_max']:.1f} ms")
+    print(f"\nlocalisation ({localisation}): odometry drift at the end median "
+          f"{summary['odometry_drift_m_median'] * 100:.1f} cm, max {summary['odometry_drift_m_max'] * 100:.1f} cm; "
+          f"{summary['off_goal']} runs ended believing they arrived, truly outside the 1 m")
+    if sensing != "none":
+        print(f"re-plans: median {summary['replan_time_ms_median']:.1f} ms (the median of the runs' medians); "
+              f"p95 {summary['replan_time_ms_p95_median']:.1f} ms (the median of the runs' p95), "
+              f"{summary['replan_time_ms_p95_max']:.1f} ms (the largest)")
     print(f"\nsimulation (plant + laser) per simulated second: {summary['simulation_per_simulated_s'] * 1e3:.1f} ms "
           f"({1.0 / summary['simulation_per_simulated_s']:.0f}x real time)")
     return {"barn": summary, "barn_runs": results}
@@ -249,7 +265,8 @@ def compare_plants(kinematic: list[dict], physics: list[dict], top: int = 10) ->
 
 
 def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: int = 1,
-                  plant: str = "kinematic", latency: LatencyConfig | None = None, worlds=None) -> dict:
+                  plant: str = "kinematic", latency: LatencyConfig | None = None, worlds=None,
+                  localisation: str = "odometry") -> dict:
     """The Sood ablation and BARN with the known map; with ``sensing='lidar'`` BARN with the
     laser and no map too, in the same run, and the ratio of their mean scores. ``workers`` > 1:
     the BARN worlds on the batch engine. ``plant='mujoco'``: BARN (with ``sensing``) on the
@@ -257,7 +274,7 @@ def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: 
     ``latency``: the simulator's (default: the measured computation time); ``worlds``: only
     these BARN worlds (default all), and then no Sood ablation (a subset is a BARN question)."""
     start = time.perf_counter()
-    kw = {"workers": workers, "latency": latency, "worlds": worlds}
+    kw = {"workers": workers, "latency": latency, "worlds": worlds, "localisation": localisation}
     if plant == "mujoco":
         out = bench_barn(controller, sensing=sensing, **kw)
         if out.get("barn"):
@@ -266,7 +283,7 @@ def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: 
             out["physics_drops"] = compare_plants(out["barn_runs"], phys["barn_runs"])
         print(f"\n({time.perf_counter() - start:.0f} s)")
         return out
-    out = bench_sood(controller, latency=latency) if sensing == "none" and worlds is None else {}
+    out = bench_sood(controller, latency=latency, localisation=localisation) if sensing == "none" and worlds is None else {}
     out.update(bench_barn(controller, **kw))
     if sensing != "none" and out.get("barn"):
         lidar = bench_barn(controller, sensing=sensing, **kw)
@@ -283,7 +300,7 @@ DYNABARN_JOB = "ddmpc.navigation.tasks:dynabarn_world_row"
 
 
 def bench_dynabarn(controller: str = "nmpc-rti", worlds=None, dynabarn_file: Path | None = None, workers: int = 1,
-                   latency: LatencyConfig | None = None) -> dict:
+                   latency: LatencyConfig | None = None, localisation: str = "odometry") -> dict:
     """The DynaBARN worlds (moving cylinders; the challenge's rules), the Jackal with its laser,
     twice in one run: with the movers tracked and predicted in the MPC, and the ablation with
     tracking off (every return static, as in a static world). Per difficulty level: success,
@@ -303,7 +320,8 @@ def bench_dynabarn(controller: str = "nmpc-rti", worlds=None, dynabarn_file: Pat
     indices = list(worlds)
     out: dict = {}
     for tracking in (True, False):
-        kw = {"controller": controller, "tracking": tracking, "latency": latency.mode, "latency_s": latency.fixed_s}
+        kw = {"controller": controller, "tracking": tracking, "latency": latency.mode, "latency_s": latency.fixed_s,
+              "localisation": localisation}
         start = time.perf_counter()
         if workers > 1:
             from ddmpc.evaluation.batch import BatchConfig, Job, run_batch

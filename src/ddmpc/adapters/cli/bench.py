@@ -28,6 +28,9 @@ def add_parser(sub) -> None:
                        help="nav: barn (the Sood ablation and the static BARN worlds, default) or dynabarn (the "
                             "DynaBARN worlds with moving cylinders, tracking and prediction on and off)")
     _latency_options(bench, "measured")
+    bench.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
+                       help="nav: the pose the robot navigates on, its odometry (default) or the simulator's truth "
+                            "(the old, flattering runs)")
 
 
 def _worlds(text: str) -> list[int]:
@@ -57,8 +60,8 @@ def run(args) -> int:
     if args.plant != "kinematic" and args.suite != "nav":
         raise ConfigError("--plant: only the nav suite has a physics variant")
     if args.suite != "nav" and (args.worlds is not None or args.latency != "measured" or args.latency_s is not None
-                                or args.nav_suite != "barn"):
-        raise ConfigError("--worlds, --latency, --suite: only the nav suite has them")
+                                or args.nav_suite != "barn" or args.localisation != "odometry"):
+        raise ConfigError("--worlds, --latency, --suite, --localisation: only the nav suite has them")
     if args.nav_suite == "dynabarn" and (args.sensing != "none" or args.plant != "kinematic"):
         raise ConfigError("--suite: dynabarn always runs the laser on the kinematic plant (no --sensing, --plant)")
     latency = _latency_config(args)
@@ -68,7 +71,7 @@ def run(args) -> int:
         if importlib.util.find_spec("mujoco") is None:
             raise ConfigError("--plant: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
     results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant,
-                        latency=latency, worlds=args.worlds, nav_suite=args.nav_suite)
+                        latency=latency, worlds=args.worlds, nav_suite=args.nav_suite, localisation=args.localisation)
     if args.json:
         import sys
 
