@@ -10,9 +10,12 @@ publish what it returns, so a feature added here reaches all of them at once.
 The three hacks of Sood et al. 2022, as ddmpc implements them (each can be switched off):
 
 * ``resolution`` - variable waypoint resolution: waypoints dense through turns and sparse on
-  straights, and the reference's speed follows: fast on the sparse straights, slow in the
-  dense turns (the reference window spans a fixed number of steps, so its reach shrinks in
-  the turns and the MPC stops looking round the corner early).
+  straights, tracked by the MPC (``resolution_form='waypoints'``: a stage's position weight is
+  full at a kept waypoint and ``free_waypoint_weight`` between sparse ones, so the turns are
+  pinned and the straights left free), and the reference's speed follows: fast on the sparse
+  straights, slow in the dense turns (the reference window spans a fixed number of steps, so
+  its reach shrinks in the turns and the MPC stops looking round the corner early).
+  ``'profile'``: the speed profile alone.
 * ``corrective`` - corrective turns: a look-ahead tracker given a sharp grid corner chooses
   its own cut, as deep as its horizon and speed make it, and near a wall that is a collision.
   Instead each corner is replaced by an arc whose depth inside the corner is bounded by the
