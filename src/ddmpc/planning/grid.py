@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
-from scipy import ndimage
 
 __all__ = ["OccupancyGrid", "MapError", "from_ascii", "from_array", "from_png",
            "load_barn", "random_grid", "BarnWorld"]
@@ -100,6 +99,8 @@ class OccupancyGrid:
         if self._capped is not None and self._capped[1] >= exact_below_m:
             return self._capped[0]
         if self._clearance is None:
+            from scipy import ndimage  # here, not at import: a third of a second of start-up
+
             padded = np.pad(~self.occupied, 1, constant_values=False)
             # distance between centres, minus half a cell: to the obstacle cell's boundary
             dist = ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * self.cell_size_m - 0.5 * self.cell_size_m
