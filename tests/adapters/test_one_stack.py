@@ -164,7 +164,7 @@ def test_the_node_takes_the_task_presets_defaults():
             Parameter("robot", value="jackal"), Parameter("task", value="barn")])
         bench = barn_run(load_barn(BARN_FILE, 0), "lidar").cfg if BARN_FILE else None
         assert node.nav_cfg.hacks == parse_hacks("all")
-        assert node.nav_cfg.safety_margin_m == 0.02 and node.nav_cfg.arrival_radius_m == pytest.approx(0.9)  # inside the 1 m
+        assert node.nav_cfg.safety_margin_m == 0.02 and node.nav_cfg.arrival_radius_m == pytest.approx(0.5)  # inside the 1 m
         assert node.navigator.plan_cfg.inflation_margin_m == pytest.approx(0.02 + node.nav_cfg.sensing.return_radius_m)
         if bench is not None:
             assert node.nav_cfg == bench

@@ -30,10 +30,11 @@ SOOD_START = (-4.5, -4.5, 0.0)
 SOOD_GOAL = (4.5, 4.5)
 
 
-#: how far inside a benchmark's goal radius the robot's own arrival lies (m): its odometry drifts
-#: 1-4 cm over a BARN run (measured, kinematic and physics), and a robot that stops where it
-#: believes the referee's line is stands outside it half the time
-ARRIVAL_INSIDE_JUDGE_M = 0.1
+#: where the robot's own arrival lies, as a share of a benchmark's goal radius: its odometry
+#: drifts (BARN with the laser, 2026-12-21: median 0.2 cm kinematic, 3 cm in physics, up to 26
+#: cm on the skid-steer), and a robot that stops where it believes the referee's line is stands
+#: outside it half the time; a BARN entrant drives to the goal itself, the referee ends the run
+ARRIVAL_SHARE_OF_JUDGE = 0.5
 
 
 def barn_config(sensing: str | SensingConfig = "none", plant: str | PlantConfig = "kinematic", controller: str = "nmpc-rti",
@@ -41,14 +42,14 @@ def barn_config(sensing: str | SensingConfig = "none", plant: str | PlantConfig 
                 goal_tolerance_m: float = 1.0, time_limit_s: float = 100.0, **overrides) -> NavConfig:
     """The BARN set-up for the Jackal: its box footprint, 2 cm margins (the fields' gaps are
     narrow), the benchmark's referee (its true pose within ``goal_tolerance_m`` of the goal, 1 m;
-    the robot's own arrival :data:`ARRIVAL_INSIDE_JUDGE_M` inside it), the time
+    the robot's own arrival at :data:`ARRIVAL_SHARE_OF_JUDGE` of it), the time
     limit, the robot's own laser when ``sensing='lidar'`` (or the :class:`SensingConfig` given); ``overrides``:
     any other :class:`NavConfig` field (another robot's footprint, say); on the physics plant (``calibrated``) the
     effective track and the physics margin of :func:`~ddmpc.navigation.for_physics`."""
     robot = preset("jackal")
     # the referee judges the true pose within goal_tolerance_m; the robot itself arrives a little
     # inside it, on its odometry, so that its drift does not leave it standing on the line
-    arrive_m = max(goal_tolerance_m - ARRIVAL_INSIDE_JUDGE_M, 0.5 * goal_tolerance_m)
+    arrive_m = ARRIVAL_SHARE_OF_JUDGE * goal_tolerance_m
     cfg = NavConfig(controller=controller, dt_s=dt_s, footprint=Footprint.for_robot(robot), time_limit_s=time_limit_s,
                     inflation_margin_m=0.02, safety_margin_m=0.02, hacks=tuple(hacks),
                     goal_tolerance_m=arrive_m, arrival_radius_m=arrive_m, goal_judge_m=goal_tolerance_m,
