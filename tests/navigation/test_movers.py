@@ -108,6 +108,23 @@ def test_a_mover_that_runs_into_a_blind_robot_is_a_collision_at_its_time():
     assert hit.metrics["min_clearance_m"] < 0.0
 
 
+@pytest.mark.parametrize("mover, at_fault", [
+    ([6.0, 0.0, -1.0, 0.0, 0.3], True),        # head-on: the robot drives into it
+    ([-5.0, 0.0, 4.0, 0.0, 0.3], False),       # from behind, faster than the robot: it is run into
+])
+def test_a_contact_with_a_mover_says_who_moved_into_whom(mover, at_fault):
+    """A blind robot drives +x: a cylinder coming head-on is driven into (the robot closes on it
+    at speed: at fault); one overtaking it from behind at 4 m/s runs into it (the robot moves
+    away from it: not at fault). The first contact's time is the collision's."""
+    grid = OccupancyGrid(np.zeros((160, 40), dtype=bool), 0.1, np.array([-6.0, -2.0]))
+    cfg = barn_config(latency=LatencyConfig("none"), time_limit_s=20.0)
+    m = navigate(grid, [0, 0, 0], [9, 0], JACKAL, cfg, movers=Movers.constant_velocity([mover])).metrics
+    contact = m["movers"]["contact"]
+    assert m["collided"] and contact is not None and contact["obstacle"] == "mover_0"
+    assert contact["robot_at_fault"] is at_fault, contact
+    assert abs(contact["time_s"] - m["steps"] * cfg.dt_s) <= cfg.dt_s + 1e-9
+
+
 @needs_dynabarn
 @pytest.mark.slow
 def test_a_medium_dynabarn_world_is_crossed_with_tracking_and_not_without():

@@ -193,6 +193,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     metrics["added_obstacles"] = int(len(extra))
     if moving:
         metrics["movers"] = _mover_metrics(nav, robot_side, movers)
+        metrics["movers"]["contact"] = collided.mover_contact
     metrics.update(_stack_metrics(nav, cfg, prior is not None), plan_time_ms=plan_time * 1e3, **_sim_metrics(run, loop, nav))
     return NavResult(run, plan, metrics, nav.controller, list(nav.plans), nav.perceiver, extra, nav, robot_side.inputs,
                      movers if moving else None)
@@ -228,14 +229,21 @@ class CollisionCheck:
         self.movers = movers if movers is not None and len(movers) else None
         self.loop: ClosedLoop | None = None
         self.collided = False           #: any contact so far
+        #: the first contact with a mover: its time, the mover, and whether the robot drove into it
+        #: (its velocity towards the mover above :data:`AT_FAULT_SPEED_MPS`) or was walked into
+        self.mover_contact: dict | None = None
+        self._last = None
 
     def bind(self, loop: ClosedLoop) -> None:
         self.loop = loop
         self.collided = False
+        self.mover_contact = None
+        self._last = None           # the last substep of the step before (the robot's velocity)
 
     def __call__(self, states) -> bool:
         hit = self._hit(states)
         self.collided = self.collided or hit
+        self._last = np.asarray(states[-1], dtype=float).copy()
         return hit
 
     def _hit(self, states) -> bool:
@@ -245,10 +253,33 @@ class CollisionCheck:
         if self.movers is not None:   # each substep against where the movers are then (the substeps span one period)
             dt = self.loop.dt_s
             t_end, n = self.loop.steps_done * dt, len(states)
-            if any(fp.clearance_to_circles(s, self.movers.circles_at(t_end - dt * (n - 1 - i) / n)) < 0.0
-                   for i, s in enumerate(states)):
-                return True
+            for i, s in enumerate(states):
+                t = t_end - dt * (n - 1 - i) / n
+                circles = self.movers.circles_at(t)
+                if fp.clearance_to_circles(s, circles) < 0.0:
+                    self._note_mover_contact(t, states, i, circles)
+                    return True
         return any(fp.clearance(s, self.grid) < 0.0 or fp.clearance_to_circles(s, self.extra) < 0.0 for s in states)
+
+
+    def _note_mover_contact(self, t_s: float, states, i: int, circles) -> None:
+        """Who moved into whom at the first contact with a mover: the robot's velocity (over its
+        last substep) towards the mover nearest its footprint."""
+        if self.mover_contact is not None:
+            return
+        dt = self.loop.dt_s / len(states)
+        prev = states[i - 1] if i > 0 else (self._last if self._last is not None else states[i])
+        v = (np.asarray(states[i][:2]) - np.asarray(prev[:2])) / dt
+        j = int(np.argmin([self.fp.clearance_to_circles(states[i], circles[k:k + 1]) for k in range(len(circles))]))
+        to_mover = circles[j, :2] - np.asarray(states[i][:2])
+        towards = float(np.dot(v, to_mover) / max(np.hypot(*to_mover), 1e-9))
+        self.mover_contact = {"time_s": float(t_s), "obstacle": f"mover_{j}", "robot_towards_mps": towards,
+                              "robot_at_fault": towards > AT_FAULT_SPEED_MPS}
+
+
+#: a robot that closes on a mover faster than this (m/s) at the contact drove into it; slower, it
+#: was walked into (a person who does not give way meets a robot that stands or backs off)
+AT_FAULT_SPEED_MPS = 0.05
 
 
 def _laser_mount_m(robot: RobotParams, cfg: NavConfig) -> tuple[float, float]:
