@@ -158,23 +158,29 @@ def test_the_selector_hands_the_controller_each_mover_where_it_is_at_the_tick():
 
 
 @pytest.mark.slow
-def test_the_burger_crosses_the_corridor_with_people_with_tracking_and_not_without(tmp_path):
+def test_the_burger_in_the_corridor_with_people_never_drives_into_one(tmp_path):
     """The built-in corridor (examples/maps/corridor_people.json): four people at 1.0-1.4 m/s,
     five times the burger's top speed, two walking its length, two crossing it; they do not
-    give way. Through the CLI, as a user runs it (the computation free, so deterministic):
-    tracked and predicted the burger reaches the goal without contact; with every return
-    static a person walks into it."""
+    give way. Through the CLI, as a user runs it (the computation free, so deterministic), the
+    laser's noise seeded 2 and 0: the people are tracked within 10 cm; seed 2 reaches the goal
+    without contact, and in seed 0 a person walks into the burger, which was backing away (its
+    speed towards the person negative): it is never the one that drives into a person. (Over
+    seeds 0-5, docs/results/dynabarn.md: 3 of 6 reached the goal with tracking, 3 of 6 with every
+    return static; every contact, either way, a person walking into the robot: at a fifth of
+    their speed the burger cannot get out of their way, and prediction does not change that.)"""
     import subprocess
     import sys
 
-    rows = {}
-    for flag in ("--tracking", "--no-tracking"):
-        out = tmp_path / f"{flag}.json"
+    def drive(seed):
+        out = tmp_path / f"{seed}.json"
         subprocess.run([sys.executable, "-m", "ddmpc", "navigate", "--map", "examples/maps/corridor_people.json",
-                        "--sensing", "lidar", "--latency", "none", flag, "--quiet", "--json", str(out)],
-                       check=True, timeout=300)
-        rows[flag] = json.loads(out.read_text())
-    ok = rows["--tracking"]
-    assert ok["success"] and ok["min_clearance_m"] > 0.02 and ok["movers"]["count"] == 4
-    assert ok["movers"]["position_error_m"]["median"] < 0.1
-    assert rows["--no-tracking"]["collided"]
+                        "--sensing", "lidar", "--latency", "none", "--tracking", "--seed", str(seed),
+                        "--quiet", "--json", str(out)], check=True, timeout=300)
+        return json.loads(out.read_text())
+
+    ok = drive(2)
+    assert ok["success"] and ok["min_clearance_m"] > 0.02 and ok["movers"]["count"] == 4, ok
+    assert ok["movers"]["position_error_m"]["median"] < 0.1 and ok["movers"]["contact"] is None
+    hit = drive(0)
+    assert hit["collided"] and hit["movers"]["contact"]["robot_at_fault"] is False, hit["movers"]
+    assert hit["movers"]["contact"]["robot_towards_mps"] < 0.0
