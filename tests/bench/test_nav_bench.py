@@ -1,0 +1,70 @@
+"""The navigation benchmark suites on tiny inputs: BARN on a one-world file, the plants'
+comparison, DynaBARN on a one-world file; their summaries are their rows'."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ddmpc.bench import nav
+from ddmpc.sim import LatencyConfig
+
+#: navigation, MuJoCo, Dask, subprocesses: seconds to minutes each; `make test-fast` leaves them out
+pytestmark = pytest.mark.slow
+
+NONE = LatencyConfig("none")
+
+
+def _barn_file(tmp_path):
+    """A one-world BARN-format file: a 6 m corridor of cylinders with a post in the middle."""
+    obstacles = [[x, y] for x in np.arange(-1.0, 5.01, 0.3) for y in (-1.2, 1.2)] + [[2.0, 0.0], [2.0, 0.3]]
+    doc = {"source": "test", "units": "m", "cylinder_radius": 0.075, "start_pose": [-0.5, 0.0, 0.0],
+           "goal": [4.5, 0.0], "goal_tolerance": 0.5, "time_limit_s": 40.0,
+           "worlds": {"0": {"obstacles": obstacles, "path": [[-0.5, 0.0], [2.0, -0.7], [4.5, 0.0]]}}}
+    path = tmp_path / "corridor.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+@pytest.mark.parametrize("sensing", ["none", "lidar"])
+def test_barn_suite_on_one_world_summarises_its_row(tmp_path, sensing, capsys):
+    out = nav.bench_barn(worlds=[0], barn_file=_barn_file(tmp_path), sensing=sensing, latency=NONE)
+    s, (row,) = out["barn"], out["barn_runs"]
+    assert row["world"] == 0 and row["success"] and not row["collided"]
+    assert s["worlds"] == 1 and s["success_rate"] == 1.0 and s["collisions"] == 0
+    assert s["mean_barn_score"] == pytest.approx(row["barn_score"]) and s["localisation"] == "odometry"
+    assert s["odometry_drift_m_max"] == pytest.approx(row["odometry_drift_m"])
+    assert (row["replans"] >= 1) == (sensing == "lidar")      # the post is seen, not known
+    table = capsys.readouterr().out
+    assert "| 1 | 100.0% | 0 | 0 |" in table
+
+
+def test_the_plants_comparison_orders_the_drops_and_names_their_cause():
+    kin = [{"world": w, "barn_score": 0.5} for w in range(4)]
+    phys = [{"world": 0, "barn_score": 0.5, "collided": False, "timed_out": False},
+            {"world": 1, "barn_score": 0.0, "collided": True, "timed_out": False, "contact_time_s": 3.0},
+            {"world": 2, "barn_score": 0.4, "collided": False, "timed_out": False},
+            {"world": 3, "barn_score": 0.0, "collided": False, "timed_out": True}]
+    drops = nav.compare_plants(kin, phys, top=3)
+    assert [d["world"] for d in drops] == [1, 3, 2, 0]          # every world, largest drop first
+    assert [d["cause"] for d in drops] == ["collision", "timeout", "slower", "-"]
+    assert drops[0]["drop"] == pytest.approx(0.5) and drops[2]["drop"] == pytest.approx(0.1)
+
+
+def test_dynabarn_suite_on_one_world_runs_both_arms(tmp_path, capsys):
+    """World 300 of a tiny DynaBARN file (a wall behind the start, one slow mover far off):
+    both arms (tracked, static returns) reach the goal; the levels' table is the rows'."""
+    world = {"index": 300, "start": [0.0, 0.0, 0.0], "goal": [4.0, 0.0],
+             "walls": [{"center": [-1.0, 0.0], "size": [0.2, 4.0]}],
+             "movers": [{"radius_m": 0.3, "period_s": 40.0, "keyframes": [[0.0, 8.0, -5.0], [40.0, 8.0, 35.0]]}]}
+    path = tmp_path / "dyna.json"
+    path.write_text(json.dumps({"worlds": [world]}))
+    out = nav.bench_dynabarn(worlds=[300], dynabarn_file=path, latency=NONE)["dynabarn"]
+    for arm in ("tracked", "static"):
+        (row,) = out[arm]["runs"]
+        assert row["level"] == "easy" and row["success"], row
+        assert out[arm]["levels"]["easy"]["success_rate"] == 1.0 and out[arm]["levels"]["easy"]["worlds"] == 1
+    assert out["tracked"]["runs"][0]["movers_tracking"] and not out["static"]["runs"][0]["movers_tracking"]
+    tr = out["tracker"]
+    assert tr["sensing_tick_ratio"] == pytest.approx(tr["map_update_ms_tracked"] / tr["map_update_ms_static"])
+    assert "tracked, predicted | easy | 1 | 100%" in capsys.readouterr().out
