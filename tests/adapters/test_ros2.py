@@ -367,7 +367,8 @@ def test_a_map_on_the_map_topic_is_planned_on(graph):
 def test_the_physics_sim_publishes_its_scene_scan_and_stops_at_a_post(graph):
     """``plant:=mujoco``: the scan is cast in the physics scene (the post straight ahead at its
     distance from the burger's laser, mounted 3.2 cm behind the centre), and a robot driven
-    at the post stops against it, touching (the kinematic plant would drive through)."""
+    at the post stops against it, touching (the kinematic plant would drive through): its true
+    pose (``~/ground_truth``) held by the post."""
     pytest.importorskip("mujoco")
     from sensor_msgs.msg import LaserScan
 
@@ -394,6 +395,8 @@ def test_the_physics_sim_publishes_its_scene_scan_and_stops_at_a_post(graph):
     for _ in range(20):                                   # keep pushing: the post holds it
         cmd.publish(forward)
         probe.executor_.spin_once(timeout_sec=0.05)
-    x = probe.odom[-1][1]
-    # the chassis (a 0.148 m square) is against the post's face at 0.85 m
+    x = probe.truth[-1][1]
+    # the chassis (a 0.148 m square) is truly against the post's face at 0.85 m; its odometry, the
+    # wheels spinning against the post, believes it went on (odom is what a robot's encoders say)
     assert 0.85 - 0.074 - 0.03 < x < 0.85 - 0.074 + 0.01, x
+    assert probe.odom[-1][1] >= x - 0.005

@@ -88,3 +88,24 @@ def test_an_empty_map_or_a_scan_with_no_returns_leaves_the_guess():
     scan = cast_scan(lw, guess, LASER_PRESETS["burger"], 0.0)
     loc = MapLocaliser(empty)
     assert np.allclose(loc.correct(scan, guess), guess, atol=1e-12) and loc.matches == 0
+
+
+def test_a_scan_mostly_of_what_the_map_lacks_is_not_trusted():
+    """Ringed by posts the map lacks (0.6 m round, hiding the walls), the scan's returns are
+    mostly off the map: the match is refused and the guess kept."""
+    grid = _office()
+    ring = np.array([[2.5 + 0.6 * np.cos(a), 2.0 + 0.6 * np.sin(a), 0.12] for a in np.linspace(0, 2 * np.pi, 14)[:-1]])
+    lw = LaserWorld.from_grid(grid, ring)
+    true = np.array([2.5, 2.0, 0.0])
+    guess = true + np.array([0.03, -0.02, 0.01])
+    loc = MapLocaliser(grid)
+    found = loc.correct(cast_scan(lw, true, LASER_PRESETS["burger"], 0.0, np.random.default_rng(2)), guess)
+    assert loc.refused == 1 and loc.matches == 0 and np.allclose(found, guess)
+
+
+def test_the_localiser_refuses_a_bad_setting_by_name():
+    from ddmpc.perception.localisation import LocaliserConfig
+
+    for field, value in (("window_m", 0.0), ("cap_m", -1.0), ("levels", 0), ("min_fraction", 2.0)):
+        with pytest.raises(ValueError, match=f"localiser.{field}"):
+            LocaliserConfig(**{field: value})

@@ -88,7 +88,8 @@ def test_truth_runs_are_unchanged_by_the_odometry_and_odometry_runs_are_seeded()
         plant = drive(make_plant(BURGER, PlantConfig(**noisy, **gyro), 0.1, localisation=localisation), CURVY)
         return plant.state.copy(), plant.measure()
 
-    a, b = states("truth"), states("truth", gyro_bias_std_rad_s=0.05, gyro_noise_rad_s_rthz=0.05)
+    a = states("truth", gyro_bias_std_rad_s=0.0, gyro_noise_rad_s_rthz=0.0)      # a gyro that draws nothing
+    b = states("truth", gyro_bias_std_rad_s=0.05, gyro_noise_rad_s_rthz=0.05)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
     c, d = states("odometry"), states("odometry")
     assert np.array_equal(c[1], d[1]) and not np.allclose(c[1], a[1], atol=1e-3)
@@ -124,7 +125,7 @@ def test_odometry_refuses_an_unknown_heading_source_by_name():
         PlantConfig(gyro_bias_std_rad_s=-1.0)
     with pytest.raises(ValueError, match="navigation.localisation"):
         NavConfig(localisation="gps")
-    with pytest.raises(ValueError, match="odometry_heading"):
+    with pytest.raises(ValueError, match="odometry.heading"):
         Odometry(0.2, heading="compass")
 
 
@@ -209,3 +210,27 @@ def test_with_a_known_map_the_laser_keeps_the_robot_on_it():
     off = navigate(rooms, start, goal, BURGER, dataclasses.replace(cfg, map_localisation=False), seed=1,
                    prior=rooms).metrics
     assert off["map_localisation"] is None and not off["success"], off
+
+
+def test_the_encoders_do_not_count_a_push():
+    """Process noise pushes the robot (1 cm a step): the encoders count the wheels, not the
+    push, so the odometry misses it and falls behind the truth (about 1 cm x sqrt(steps))."""
+    cfg = PlantConfig(process_noise_std=(0.01, 0.01, 0.0), **EXACT_GYRO)
+    plant = drive(make_plant(BURGER, cfg, 0.1, localisation="odometry"), [([0.1, 0.1], 100)], seed=4)
+    assert plant.odometry_drift[0] > 0.03, plant.odometry_drift
+
+
+@pytest.mark.slow
+def test_a_benchmarks_referee_ends_the_run_on_the_true_pose():
+    """An open floor, the goal 6 m ahead, a referee at 1 m (BARN's rule), the robot's own arrival
+    at 0.5 m, a badly biased gyro (seed 1): the run ends, a success, the moment the true pose is
+    within 1 m (a referee on the robot's belief ends it where the robot is truly farther off)."""
+    from ddmpc.navigation import SensingConfig
+    from ddmpc.planning import OccupancyGrid
+
+    grid = OccupancyGrid(np.zeros((100, 100), dtype=bool), 0.1, origin_m=(-2.0, -5.0))
+    cfg = NavConfig(plant=PlantConfig(gyro_bias_std_rad_s=0.02, gyro_noise_rad_s_rthz=0.0),
+                    sensing=SensingConfig(mode="lidar"), goal_judge_m=1.0, goal_tolerance_m=0.5, arrival_radius_m=0.5)
+    r = navigate(grid, np.zeros(3), np.array([6.0, 0.0]), BURGER, cfg, seed=1)
+    m = r.metrics
+    assert m["success"] and 0.9 < m["goal_error_m"] <= 1.0, m

@@ -293,7 +293,9 @@ class BarnEnv(gym.Env):
                 break
         truncated = truncated and not terminated
         collided = self._collision.collided
-        success = bool(terminated and not collided)
+        # judged on the true pose: the episode ends where the robot believes it arrived (its odometry)
+        true_d = float(np.hypot(*(self.loop.plant.state[:2] - np.asarray(self.world.goal_xy, dtype=float))))
+        success = bool(terminated and not collided and true_d <= self.world.goal_tolerance_m)
         d = self._distance_to_goal(pose)
         r = self.config.rewards
         terms = {"progress": r.progress_per_m * (self._distance - d),

@@ -250,16 +250,18 @@ class CollisionCheck:
         if self.physics:      # in physics a collision is a contact of the body with an obstacle
             return self.loop.plant.pop_contacts() > 0
         fp = self.fp
-        if self.movers is not None:   # each substep against where the movers are then (the substeps span one period)
-            dt = self.loop.dt_s
-            t_end, n = self.loop.steps_done * dt, len(states)
-            for i, s in enumerate(states):
+        dt = self.loop.dt_s if self.loop is not None else 0.0
+        t_end, n = self.loop.steps_done * dt if self.loop is not None else 0.0, len(states)
+        for i, s in enumerate(states):       # substep by substep: the first thing touched is the contact
+            if fp.clearance(s, self.grid) < 0.0 or fp.clearance_to_circles(s, self.extra) < 0.0:
+                return True
+            if self.movers is not None:      # where the movers are at this substep's time (they span one period)
                 t = t_end - dt * (n - 1 - i) / n
                 circles = self.movers.circles_at(t)
                 if fp.clearance_to_circles(s, circles) < 0.0:
                     self._note_mover_contact(t, states, i, circles)
                     return True
-        return any(fp.clearance(s, self.grid) < 0.0 or fp.clearance_to_circles(s, self.extra) < 0.0 for s in states)
+        return False
 
 
     def _note_mover_contact(self, t_s: float, states, i: int, circles) -> None:

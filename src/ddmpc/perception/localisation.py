@@ -54,6 +54,16 @@ class LocaliserConfig:
     min_gain: float = 0.9
     prior_m: float = 0.005
 
+    def __post_init__(self) -> None:
+        bounds = {"window_m": (1e-4, 1.0), "window_rad": (1e-4, 1.0), "cap_m": (1e-3, 5.0), "min_fraction": (0.0, 1.0),
+                  "min_gain": (0.0, 1.0), "prior_m": (0.0, 1.0)}
+        for name, (lo, hi) in bounds.items():
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and lo <= value <= hi):
+                raise ValueError(f"localiser.{name}: must be in [{lo:g}, {hi:g}], got {value!r}")
+        if not (isinstance(self.levels, int) and 1 <= self.levels <= 10):
+            raise ValueError(f"localiser.levels: must be an integer in [1, 10], got {self.levels!r}")
+
 
 def compose(a, b) -> np.ndarray:
     """The planar transform ``a`` applied after ``b`` (``a * b``): ``b``'s pose expressed in ``a``'s frame."""

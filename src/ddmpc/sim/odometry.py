@@ -44,7 +44,7 @@ class Odometry:
     def __init__(self, wheel_base_m: float, heading: str = "gyro", gyro_bias_std_rad_s: float = 0.0,
                  gyro_noise_rad_s_rthz: float = 0.0) -> None:
         if heading not in ODOMETRY_HEADINGS:
-            raise ValueError(f"plant.odometry_heading: must be one of {', '.join(ODOMETRY_HEADINGS)}, got {heading!r}")
+            raise ValueError(f"odometry.heading: must be one of {', '.join(ODOMETRY_HEADINGS)}, got {heading!r}")
         self.wheel_base_m = float(wheel_base_m)
         self.heading = heading
         self.gyro_bias_std_rad_s = float(gyro_bias_std_rad_s)
