@@ -203,12 +203,30 @@ def test_an_invalid_path_and_an_unknown_controller_are_refused(graph):  # noqa: 
     assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.INVALID_CONTROLLER
 
 
+#: the state a transition ends in when it succeeds
+_TARGET_STATE = {Transition.TRANSITION_CONFIGURE: State.PRIMARY_STATE_INACTIVE,
+                 Transition.TRANSITION_ACTIVATE: State.PRIMARY_STATE_ACTIVE,
+                 Transition.TRANSITION_DEACTIVATE: State.PRIMARY_STATE_INACTIVE,
+                 Transition.TRANSITION_CLEANUP: State.PRIMARY_STATE_UNCONFIGURED}
+
+
 def _transition(probe, node, transition_id):
+    """Ask ``node`` for a lifecycle transition; True if it took place. A service whose client has
+    just been discovered may drop its first response (DDS matches the server's reply writer to
+    the client's reader after ``service_is_ready``): a call unanswered for 15 s is judged by the
+    state the node is in, and asked again if it did not happen."""
     client = probe.create_client(ChangeState, f"/{node}/change_state")
     probe.spin_until(client.service_is_ready, 30, f"{node}'s change_state")
-    future = client.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
-    probe.spin_until(future.done, 30, "the transition")
-    return future.result().success
+    for _ in range(2):
+        future = client.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
+        deadline = time.monotonic() + 15.0
+        while time.monotonic() < deadline and not future.done():
+            probe.executor_.spin_once(timeout_sec=0.05)
+        if future.done():
+            return future.result().success
+        if transition_id in _TARGET_STATE and _state(probe, node) == _TARGET_STATE[transition_id]:
+            return True
+    raise AssertionError(f"{node}: no answer to transition {transition_id} in 2 x 15 s")
 
 
 def _state(probe, node):
