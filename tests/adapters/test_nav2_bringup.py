@@ -134,18 +134,23 @@ def test_the_bond_heartbeat_runs_while_active_and_breaks_on_deactivate(graph):  
     beats = []
     probe.create_subscription(Status, "bond", lambda m: beats.append((time.monotonic(), m)), 50)
     _bring_up_server(start, probe)
-    t0 = time.monotonic()
-    _wait(probe, 2.0)
-    recent = [m for t, m in beats if t > t0]
-    assert len(recent) >= 12                                     # 10 Hz, as Nav2's servers
+    n0 = len(beats)
+    # events, not wall-clock rates: 12 beats arrive, and their own stamps say 10 Hz (as Nav2's
+    # servers), however late a loaded machine delivers them
+    probe.spin_until(lambda: len(beats) >= n0 + 12, 20, "12 heartbeats")
+    recent = [m for _, m in beats[n0:]]
     assert all(m.id == "controller_server" and m.active and m.heartbeat_timeout > 0 for m in recent)
     assert len({m.instance_id for m in recent}) == 1
+    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in recent])
+    assert 0.07 < float(np.median(np.diff(stamps))) < 0.13, np.diff(stamps)
     assert _transition(probe, "controller_server", Transition.TRANSITION_DEACTIVATE)
-    t_off = time.monotonic()
+    probe.spin_until(lambda: any(not m.active for _, m in beats), 10, "a broken-bond status on deactivation")
     _wait(probe, 1.0)
-    late = [m for t, m in beats if t > t_off - 0.2 and not m.active]
-    assert late, "no broken-bond status on deactivation"
-    assert not [m for t, m in beats if t > t_off + 0.5 and m.active]
+    first_off = next(i for i, (_, m) in enumerate(beats) if not m.active)
+    off_stamp = beats[first_off][1].header.stamp
+    off_s = off_stamp.sec + 1e-9 * off_stamp.nanosec
+    # no heartbeat stamped after the bond broke
+    assert not [m for _, m in beats[first_off:] if m.active and m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > off_s]
 
 
 def test_the_local_costmap_and_footprint_show_what_the_robot_sees(graph):  # noqa: F811
