@@ -3,11 +3,11 @@ comparison, DynaBARN on a one-world file; their summaries are their rows'."""
 
 import json
 
-import numpy as np
 import pytest
 
 from ddmpc.bench import nav
 from ddmpc.sim import LatencyConfig
+from tests.worlds import corridor_barn_file
 
 #: navigation, MuJoCo, Dask, subprocesses: seconds to minutes each; `make test-fast` leaves them out
 pytestmark = pytest.mark.slow
@@ -15,20 +15,9 @@ pytestmark = pytest.mark.slow
 NONE = LatencyConfig("none")
 
 
-def _barn_file(tmp_path):
-    """A one-world BARN-format file: a 6 m corridor of cylinders with a post in the middle."""
-    obstacles = [[x, y] for x in np.arange(-1.0, 5.01, 0.3) for y in (-1.2, 1.2)] + [[2.0, 0.0], [2.0, 0.3]]
-    doc = {"source": "test", "units": "m", "cylinder_radius": 0.075, "start_pose": [-0.5, 0.0, 0.0],
-           "goal": [4.5, 0.0], "goal_tolerance": 0.5, "time_limit_s": 40.0,
-           "worlds": {"0": {"obstacles": obstacles, "path": [[-0.5, 0.0], [2.0, -0.7], [4.5, 0.0]]}}}
-    path = tmp_path / "corridor.json"
-    path.write_text(json.dumps(doc))
-    return path
-
-
 @pytest.mark.parametrize("sensing", ["none", "lidar"])
 def test_barn_suite_on_one_world_summarises_its_row(tmp_path, sensing, capsys):
-    out = nav.bench_barn(worlds=[0], barn_file=_barn_file(tmp_path), sensing=sensing, latency=NONE)
+    out = nav.bench_barn(worlds=[0], barn_file=corridor_barn_file(tmp_path), sensing=sensing, latency=NONE)
     s, (row,) = out["barn"], out["barn_runs"]
     assert row["world"] == 0 and row["success"] and not row["collided"]
     assert s["worlds"] == 1 and s["success_rate"] == 1.0 and s["collisions"] == 0

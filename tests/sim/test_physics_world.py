@@ -17,6 +17,7 @@ from ddmpc.planning import from_ascii  # noqa: E402
 from ddmpc.sim import PlantConfig  # noqa: E402
 from ddmpc.sim.mujoco_plant import MujocoPlant, effective_track_m, steady_state  # noqa: E402
 from ddmpc.sim.mujoco_scene import body_spec, merge_cells  # noqa: E402
+from tests.worlds import corridor_barn_file  # noqa: E402
 
 #: navigation, MuJoCo, Dask, subprocesses: seconds to minutes each; `make test-fast` leaves them out
 pytestmark = pytest.mark.slow
@@ -174,13 +175,7 @@ def test_a_laser_pitched_down_sees_the_floor():
 
 def barn_file(tmp_path):
     """A small BARN-format world: a 6 m corridor of cylinders with a post in the middle."""
-    obstacles = [[x, y] for x in np.arange(-1.0, 5.01, 0.3) for y in (-1.2, 1.2)] + [[2.0, 0.0], [2.0, 0.3]]
-    doc = {"source": "test", "units": "m", "cylinder_radius": 0.075, "start_pose": [-0.5, 0.0, 0.0],
-           "goal": [4.5, 0.0], "goal_tolerance": 0.5, "time_limit_s": 40.0,
-           "worlds": {"0": {"obstacles": obstacles, "path": [[-0.5, 0.0], [2.0, -0.7], [4.5, 0.0]]}}}
-    path = tmp_path / "corridor.json"
-    path.write_text(json.dumps(doc))
-    return path
+    return corridor_barn_file(tmp_path)
 
 
 def test_a_short_barn_world_is_crossed_in_physics_with_the_laser(tmp_path):
