@@ -179,7 +179,7 @@ class Navigator:
         self._clear_goal()
         self.goal = goal
         if pose is not None:
-            self.pose = self._on_map(pose)
+            self.pose = self.pose_on_map(pose)
         if self.pose is None:
             self.pending = True
             return None
@@ -275,11 +275,11 @@ class Navigator:
         dock onto is not the goal.) For a loop that stops a run there."""
         if self._arrived:
             return True
-        if self.tracking is None or not self.tracking.finished(stamp_s, self._on_map(pose)):
+        if self.tracking is None or not self.tracking.finished(stamp_s, self.pose_on_map(pose)):
             return False
         return not self._docking_due()
 
-    def _on_map(self, pose) -> np.ndarray:
+    def pose_on_map(self, pose) -> np.ndarray:
         """A fed pose ``(3,)`` in the map's frame: corrected by the localiser, if there is one."""
         pose = np.asarray(pose, dtype=float)
         return self.localiser.to_map(pose) if self.localiser is not None else pose.copy()
@@ -321,7 +321,7 @@ class Navigator:
         blocks the route, the reference window, the weights and obstacles, the controller's
         step. ``velocity`` (the measured twist) is accepted for the interface's sake and not
         used. Zero, with no step, when idle or arrived."""
-        pose = self._on_map(pose)
+        pose = self.pose_on_map(pose)
         self.pose = pose.copy()
         event, replanned = "", None
         if self.pending:

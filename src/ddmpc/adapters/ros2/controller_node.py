@@ -822,8 +822,7 @@ class ControllerCore:
                 self.follow_path.tick(None, 0.0, pose_problem=problem, waiting=waiting)
             return
         # the costmap is in the map's frame: draw it round the pose as the navigator corrects it
-        self._publish_costmap(self.navigator.localiser.to_map(state) if self.navigator.localiser is not None else state,
-                              now_ns)
+        self._publish_costmap(self.navigator.pose_on_map(state), now_ns)
         try:
             command, nav = self.navigator.compute_velocity_commands(state, (self.odom_v_mps, 0.0), now_ns * 1e-9)
         except ValueError as exc:       # a bound of the stack (the map cannot grow that far): stop, say why
