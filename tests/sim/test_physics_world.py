@@ -173,6 +173,12 @@ def test_a_laser_pitched_down_sees_the_floor():
         assert np.all((4.5 < r) & (r < 5.1))
 
 
+#: a stated compute latency (10 ms, about an RTI tick with the laser here) instead of the measured
+#: one: the outcome of a run must not depend on how loaded the machine is (a CI run under load
+#: once timed out where an idle machine arrives)
+STATED_LATENCY = ("--latency", "fixed", "--latency-s", "0.01")
+
+
 def barn_file(tmp_path):
     """A small BARN-format world: a 6 m corridor of cylinders with a post in the middle."""
     return corridor_barn_file(tmp_path)
@@ -181,7 +187,7 @@ def barn_file(tmp_path):
 def test_a_short_barn_world_is_crossed_in_physics_with_the_laser(tmp_path):
     out = tmp_path / "m.json"
     proc = subprocess.run([sys.executable, "-m", "ddmpc", "navigate", "--map", str(barn_file(tmp_path)), "--world", "0",
-                           "--sensing", "lidar", "--plant", "mujoco", "--json", str(out), "--quiet"],
+                           "--sensing", "lidar", "--plant", "mujoco", *STATED_LATENCY, "--json", str(out), "--quiet"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     m = json.loads(out.read_text())
@@ -210,11 +216,16 @@ def test_the_burger_in_physics_drives_round_a_post_its_map_lacks(tmp_path, prior
     With the prior map each scan is matched to it: the robot truly arrives (within 15 cm).
     Without a map its own map is built in the odometry's frame: it arrives where it believes
     the goal is, truly within 0.5 m of it after 18 m (its 10 cm tolerance is beyond odometry
-    alone), and the drift is reported."""
+    alone), and the drift is reported. Without a map the route is found by exploring (dead ends
+    are discovered on the way): the drive is 20-41 m and 140-360 s, depending on small
+    differences (latencies from 0 to 30 ms were tried, all arrived, none touched), which is near the
+    default limit (three times the route on the true map at cruise speed); the claim here is arrival
+    without contact, not speed, so the limit is 600 s."""
     out = tmp_path / "m.json"
     maps = ["--prior-map", "examples/maps/rooms.txt"] if prior else []
     proc = subprocess.run([sys.executable, "-m", "ddmpc", "navigate", "--map", "examples/maps/rooms.txt",
                            "--sensing", "lidar", *maps, "--add-obstacle", "7.1,7.8,0.2", "--plant", "mujoco",
+                           *STATED_LATENCY, "--time-limit", "600",
                            "--json", str(out), "--quiet"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     m = json.loads(out.read_text())
