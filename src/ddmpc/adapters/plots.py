@@ -9,7 +9,6 @@ import matplotlib
 matplotlib.use("Agg")  # files only: this module never opens a window
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib import animation  # noqa: E402
 
 from ddmpc.metrics import cross_track_errors_m  # noqa: E402
 from ddmpc.model import wrap_angle  # noqa: E402
@@ -187,7 +186,8 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None,
     trail, = ax.plot([], [], "C0", lw=1.5, label="driven", zorder=3)
     body, = ax.plot([], [], "C0", lw=2, zorder=3)
     pred, = ax.plot([], [], "C3.-", lw=1, ms=3, label="predicted horizon", zorder=3)
-    ax.legend(loc="upper right", fontsize=8)
+    # below the axes, not over the map: there it is drawn once, not redrawn with every frame
+    fig.legend(loc="outside lower center", ncols=4, fontsize=8)
     stride = max(1, math.ceil(run.steps / max_frames))
     frames = list(range(0, run.steps, stride))
     speed = stride * run.dt_s * fps             # simulated seconds per second of playback
@@ -218,9 +218,38 @@ def animate_run(run, path: str, fps: int = 20, max_frames: int = 300, grid=None,
                                                       head_width=0.15, length_includes_head=True, zorder=5))
         return trail, body, pred
 
-    anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
-    anim.save(path, writer=animation.PillowWriter(fps=fps))
+    _save_gif(fig, ax, draw, frames, [trail, body, pred, *mover_patches, *([live_image] if live_image else [])],
+              track_artists, path, fps)
     plt.close(fig)
+
+
+def _save_gif(fig, ax, draw, frames, moving, added, path: str, fps: int) -> None:
+    """Write the frames ``draw(k)`` makes to the GIF ``path``, blitting: the figure is laid out
+    and drawn once without what moves, and each frame redraws only the artists at or above the
+    lowest moving one (so the layering is the full draw's), and ``added`` (artists ``draw`` makes
+    anew). A full draw per frame, as matplotlib's animation writers do (three, with its layout
+    engine), took 55 s for a 17 s navigation's 167 frames here."""
+    from PIL import Image
+
+    floor = min(a.get_zorder() for a in moving)
+    layered = sorted((a for a in ax.get_children() if a.get_zorder() >= floor and a is not ax.patch),
+                     key=lambda a: a.get_zorder())
+    for a in layered:
+        a.set_animated(True)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")            # the layout of the first draw holds for every frame
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for k in frames:
+        draw(k)
+        fig.canvas.restore_region(background)
+        for a in sorted([*layered, *added], key=lambda a: a.get_zorder()):
+            ax.draw_artist(a)
+        # fast octree, undithered: a plot's few flat colours (the default median cut took 54 ms
+        # a frame, more than the drawing)
+        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+                      .quantize(colors=255, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE))
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
 
 
 def plot_navigation(result, grid, title: str = ""):
