@@ -122,7 +122,10 @@ class NavConfig:
     def __post_init__(self) -> None:
         if self.localisation not in LOCALISATIONS:
             raise ValueError(f"navigation.localisation: must be one of {', '.join(LOCALISATIONS)}, got {self.localisation!r}")
+        if not isinstance(self.map_localisation, bool):
+            raise ValueError(f"navigation.map_localisation: must be true or false, got {self.map_localisation!r}")
         if self.goal_judge_m is not None and not (isinstance(self.goal_judge_m, (int, float))
+                                                  and not isinstance(self.goal_judge_m, bool)
                                                   and 0.001 <= self.goal_judge_m <= 100):
             raise ValueError(f"navigation.goal_judge_m: must be in [0.001, 100] m, got {self.goal_judge_m!r}")
         if self.controller not in NAV_CONTROLLERS:
