@@ -3,8 +3,6 @@ circles within reach of the horizon, and the 'adaptive' hack's weights."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ddmpc.control.weights import MpcWeights, StageWeights
