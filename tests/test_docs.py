@@ -99,3 +99,12 @@ def test_a_results_page_is_rendered_from_its_committed_run():
     assert f"| tracked, predicted | easy | {easy['worlds']} | {easy['success_rate']:.0%} | {easy['collisions']} |" in text
     assert data["meta"]["command"] in text and data["meta"]["date"] in text
     assert "<!-- ddmpc-results" not in text
+
+
+def test_the_navigation_tutorials_example_arrives(capsys):
+    """The navigation tutorial's Python example: the TIAGo base crosses its random grid (success,
+    a cross-track error in metres, a clearance above zero)."""
+    doc = "docs/tutorials/navigation.md"
+    exec(compile(_python_blocks(ROOT / doc)[0], doc, "exec"), {"__name__": "__doc_example__"})
+    success, rms_m, clearance_m = capsys.readouterr().out.split()[-3:]
+    assert success == "True" and 0.0 < float(rms_m) < 0.5 and float(clearance_m) > 0.0
