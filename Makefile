@@ -1,5 +1,5 @@
 # Two commands on a fresh machine: `make demo` and `make test`. Both set everything up.
-# `make test-fast`: the tests not marked slow or ros2 (a few minutes); `make docs`: the docs site into out/site/.
+# `make test-fast`: the quick tests (under a minute); `make docs`: the docs site into out/site/.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -22,11 +22,15 @@ demo: $(STAMP)
 	$(VENV)/bin/ddmpc navigate --map examples/maps/rooms.txt --plot out/navigate-rooms.png --json out/navigate-rooms.json
 	@echo "figures and metrics written under out/"
 
-test: $(STAMP)
-	$(PY) -m pytest -q
+# both cores; the ROS 2 graphs and Dask clusters one at a time on one worker (tests/conftest.py)
+PARALLEL := -n 2 --dist loadgroup
 
+test: $(STAMP)
+	$(PY) -m pytest -q $(PARALLEL) --durations=15
+
+# the edit-and-check loop: no ROS 2 graph, Dask cluster, physics or slow test; a tenth of the fuzz
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow and not ros2"
+	DDMPC_FUZZ_SCALE=0.1 $(PY) -m pytest -q $(PARALLEL) -m "not slow and not ros2 and not dask and not physics"
 
 $(VENV)/.docs-installed: $(STAMP) pyproject.toml
 	$(PY) -m pip install --quiet -e ".[docs]"

@@ -10,3 +10,31 @@ _CANDIDATE = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" 
 #: the BARN worlds beside the project, or None where ../shared is absent (tests then skip)
 BARN_FILE = _CANDIDATE if _CANDIDATE.exists() else None
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+#: the kind of every test in a file, set here in one place (``-m "not ros2"`` etc.; ``slow`` is
+#: judged test by test in the files): what each file starts or runs
+KINDS = {
+    "ros2": ("adapters/test_nav2.py", "adapters/test_nav2_bringup.py", "adapters/test_ros2.py",
+             "adapters/test_ros2_hostile.py", "adapters/test_ros2_movers.py"),
+    "dask": ("evaluation/test_cluster.py",),
+    "physics": ("sim/test_physics_world.py", "sim/test_mujoco_plant.py", "sim/test_physics_movers.py"),
+    "fuzz": ("fuzz/test_fuzz_inputs.py", "fuzz/test_fuzz_navigate.py"),
+}
+#: kinds whose tests share one pytest-xdist worker, one test at a time: each ROS 2 graph and Dask
+#: cluster is on loopback with its own domain or ports, but two at once on 2 cores starve each
+#: other's timers (``make test`` runs ``--dist loadgroup``)
+ONE_AT_A_TIME = ("ros2", "dask")
+_TESTS = Path(__file__).resolve().parent
+
+
+def pytest_collection_modifyitems(config, items):
+    import pytest
+
+    kind_of = {file: kind for kind, files in KINDS.items() for file in files}
+    for item in items:
+        kind = kind_of.get(Path(item.fspath).resolve().relative_to(_TESTS).as_posix())
+        if kind is not None:
+            item.add_marker(getattr(pytest.mark, kind))
+            if kind in ONE_AT_A_TIME:
+                item.add_marker(pytest.mark.xdist_group("graphs"))

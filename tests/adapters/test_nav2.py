@@ -28,7 +28,7 @@ from tf2_msgs.msg import TFMessage  # noqa: E402
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
 from tests.adapters.test_ros2 import graph  # noqa: E402,F401 - the fixture
 
-pytestmark = [pytest.mark.ros2, pytest.mark.timeout(150)]
+pytestmark = pytest.mark.timeout(150)
 
 CONTROLLER = "ddmpc.adapters.ros2.controller_node"
 SERVER = "ddmpc.adapters.ros2.controller_server"

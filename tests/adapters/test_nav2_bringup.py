@@ -36,7 +36,7 @@ from tests.adapters.test_nav2 import (  # noqa: E402
 )
 from tests.adapters.test_ros2 import _send_goal, graph  # noqa: E402,F401 - the fixture
 
-pytestmark = [pytest.mark.ros2, pytest.mark.timeout(150)]
+pytestmark = pytest.mark.timeout(150)
 
 
 def _bring_up_server(start, probe, *params, sim_params=()):

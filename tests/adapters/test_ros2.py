@@ -27,7 +27,7 @@ from ddmpc.metrics import cross_track_errors_m  # noqa: E402
 from tests.adapters.rosgraph import private_domain, ros_graph, spin_until  # noqa: E402
 
 # a hung graph fails in two minutes, not at CI's limit
-pytestmark = [pytest.mark.ros2, pytest.mark.timeout(120)]
+pytestmark = pytest.mark.timeout(120)
 
 
 @pytest.fixture

@@ -24,7 +24,7 @@ from ddmpc.adapters.ros2.controller_node import MAX_PLAN_POSES  # noqa: E402
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
 from tests.adapters.test_ros2 import _send_goal, graph  # noqa: E402,F401 - the fixture
 
-pytestmark = [pytest.mark.ros2, pytest.mark.timeout(180)]
+pytestmark = pytest.mark.timeout(180)
 
 SIM, CONTROLLER = "ddmpc.adapters.ros2.sim_node", "ddmpc.adapters.ros2.controller_node"
 

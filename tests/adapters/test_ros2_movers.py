@@ -25,7 +25,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from tests.adapters.rosgraph import private_domain, ros_graph, spin_until  # noqa: E402
 
-pytestmark = [pytest.mark.ros2, pytest.mark.timeout(120)]
+pytestmark = pytest.mark.timeout(120)
 
 #: the mover: radius 0.25 m, from (1.5, -2.5) along +y at 0.5 m/s (across the robot's way to
 #: (3, 0) 1.5 m ahead of its start, 5 s after the sim starts), for 30 s

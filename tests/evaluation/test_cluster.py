@@ -24,7 +24,7 @@ from ddmpc.adapters.cli import main  # noqa: E402
 from ddmpc.evaluation.batch import ResultStore  # noqa: E402
 from ddmpc.navigation.tasks import default_barn_file  # noqa: E402
 
-pytestmark = [pytest.mark.slow, pytest.mark.dask, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
 BIN = Path(sys.executable).parent
 DDMPC = [str(BIN / "ddmpc")]

@@ -1,8 +1,8 @@
 """Property-based tests and fuzzing of everything a user types or writes.
 
 Every malformed scenario file and command line must end with exit code 2 and one line naming
-the field: never a traceback, never a hang. The counters below are reported by the last test
-(run with ``-s`` to see them)."""
+the field: never a traceback, never a hang. Each fuzz test checks that it tried its cases (run with
+``-s`` to see the counts; ``DDMPC_FUZZ_SCALE`` scales them, :mod:`tests.fuzz`)."""
 
 import math
 import string
@@ -10,7 +10,7 @@ import string
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ddmpc.adapters.cli import main
@@ -18,6 +18,7 @@ from ddmpc.config import ConfigError, scenario_from_dict
 from ddmpc.metrics import cross_track_errors_m, jerk
 from ddmpc.model import preset, rk4_step, twist_to_wheels, wheels_to_twist
 from ddmpc.reference import CircleReference, SineReference
+from tests.fuzz import fuzz_cases
 from tests.fuzz.cli import run_main
 
 COUNTS = {"scenario_dicts": 0, "scenario_files": 0, "argv": 0, "crashes": 0}
@@ -56,7 +57,7 @@ def scenario_like():
 
 
 @pytest.mark.slow
-@settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@fuzz_cases(COUNTS, "scenario_dicts", 1500, share=2 / 3)
 @given(scenario_like())
 def test_scenario_loader_never_crashes(data):
     COUNTS["scenario_dicts"] += 1
@@ -72,7 +73,7 @@ def test_scenario_loader_never_crashes(data):
 
 
 @pytest.mark.slow
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@fuzz_cases(COUNTS, "scenario_files", 300, share=2 / 3)
 @given(st.one_of(st.binary(max_size=400), st.text(max_size=300),
                  scenario_like().map(lambda d: yaml.safe_dump(d, allow_unicode=True).encode())))
 def test_scenario_files_exit_2_or_run(tmp_path_factory, blob):
@@ -104,7 +105,7 @@ ARGS = ["run", "sine", "--horizon", "--dt", "--duration", "--seed", "--controlle
 
 
 @pytest.mark.slow
-@settings(max_examples=400, deadline=None)
+@fuzz_cases(COUNTS, "argv", 400, share=1 / 2)
 @given(st.lists(st.one_of(st.sampled_from(ARGS), st.text(string.printable, max_size=6)), max_size=6))
 def test_command_line_exits_2_or_runs(argv):
     COUNTS["argv"] += 1
@@ -163,15 +164,3 @@ def test_cross_track_error_is_nonnegative_and_zero_on_the_path(path, points):
 def test_jerk_of_a_line_is_zero(values, dt):
     ramp = np.arange(len(values)) * 0.5
     np.testing.assert_allclose(jerk(ramp, dt), 0.0, atol=1e-6 / dt**2)
-
-
-def test_zz_report_fuzz_counts(request):
-    print(f"\nfuzz: {COUNTS['scenario_dicts']} scenario mappings, {COUNTS['scenario_files']} scenario files, "
-          f"{COUNTS['argv']} command lines tried; crashes: {COUNTS['crashes']}")
-    names = {item.name.split("[")[0] for item in request.session.items}
-    for name, key, minimum in (("test_scenario_loader_never_crashes", "scenario_dicts", 1000),
-                               ("test_scenario_files_exit_2_or_run", "scenario_files", 200),
-                               ("test_command_line_exits_2_or_runs", "argv", 200)):
-        if name in names:                # each fuzz test that ran really tried its cases
-            assert COUNTS[key] >= minimum, (key, COUNTS[key])
-    assert COUNTS["crashes"] == 0

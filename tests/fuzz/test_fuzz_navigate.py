@@ -1,6 +1,7 @@
 """Fuzzing of ``ddmpc navigate`` and every map format it reads, and of the batch commands'
 options: each case must exit 0 or 2 with one line naming the field, never a traceback or a
-hang. Run with ``-s`` to see the counts (the README quotes them)."""
+hang. Each fuzz test checks that it tried its cases (run with ``-s`` to see the counts, which
+the docs quote; ``DDMPC_FUZZ_SCALE`` scales them, :mod:`tests.fuzz`)."""
 
 import contextlib
 import io
@@ -12,21 +13,16 @@ import zlib
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
+from tests.fuzz import fuzz_cases, fuzz_scale
 from tests.fuzz.cli import run_main
 
 #: every case runs ddmpc navigate or a batch command: minutes in all; `make test-fast` leaves them out
 pytestmark = pytest.mark.slow
 
 COUNTS = {"ascii": 0, "binary": 0, "png": 0, "npy": 0, "barn": 0, "yaml": 0, "options": 0, "drove": 0, "tracebacks": 0}
-
-
-def fuzz(n):
-    """Seeded (derandomised) settings for ``n`` cases: the same cases on every run."""
-    return settings(max_examples=n, deadline=None, derandomize=True, database=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
 
 # The field a message may name: a map key, a command-line option, or the file itself.
@@ -54,7 +50,7 @@ def navigate(path, *extra):
 ascii_rows = st.lists(st.text(alphabet=".#SGx \t", min_size=0, max_size=12), min_size=0, max_size=10)
 
 
-@fuzz(150)
+@fuzz_cases(COUNTS, "ascii", 150)
 @given(rows=ascii_rows, cell=st.sampled_from(["1", "0.2", "0", "-1", "nan", "1e300"]))
 def test_ascii_maps(tmp_path_factory, rows, cell):
     COUNTS["ascii"] += 1
@@ -63,7 +59,7 @@ def test_ascii_maps(tmp_path_factory, rows, cell):
     navigate(path, "--cell-size", cell)
 
 
-@fuzz(100)
+@fuzz_cases(COUNTS, "binary", 100)
 @given(blob=st.binary(max_size=300), suffix=st.sampled_from([".txt", ".png", ".npy", ".json", ".map", ""]))
 def test_binary_junk_in_every_format(tmp_path_factory, blob, suffix):
     COUNTS["binary"] += 1
@@ -80,7 +76,7 @@ def png_bytes(width, height, color_type, bit_depth, pixels: bytes) -> bytes:
     return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(pixels)) + chunk(b"IEND", b"")
 
 
-@fuzz(100)
+@fuzz_cases(COUNTS, "png", 100)
 @given(size=st.tuples(st.integers(0, 40), st.integers(0, 40)) | st.sampled_from([(100_000, 100_000), (1, 10**7)]),
        mode=st.sampled_from(["1", "L", "LA", "RGB", "RGBA", "P", "I;16", "F"]), seed=st.integers(0, 2**16),
        raw=st.booleans())
@@ -105,7 +101,7 @@ def npy_with_header(shape, descr="<f8") -> bytes:
     return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header + b"\x00" * 64
 
 
-@fuzz(100)
+@fuzz_cases(COUNTS, "npy", 100)
 @given(shape=st.lists(st.integers(0, 30), min_size=0, max_size=3) | st.sampled_from([[10**6, 10**6], [2**40, 2]]),
        dtype=st.sampled_from(["bool", "uint8", "int64", "float64", "complex128", "U3", "S2", "datetime64[s]"]),
        lie=st.booleans())
@@ -127,7 +123,9 @@ BARN_OK = {"cylinder_radius": 0.075, "start_pose": [0.0, 0.0, 1.57], "goal": [0.
            "time_limit_s": 10.0, "worlds": {"0": {"obstacles": [[0.6, 1.5], [-0.6, 1.5]], "path": [[0.0, 1.5]]}}}
 
 
-@fuzz(150)
+# not all refusals: some fuzzed BARN files are valid, and navigate drives them (3 of the full 150)
+@pytest.mark.fuzz_cases(COUNTS, "drove", 1 if fuzz_scale() >= 1 else 0)
+@fuzz_cases(COUNTS, "barn", 150)
 @given(top=st.dictionaries(st.sampled_from(list(BARN_OK)), weird, max_size=3),
        world=st.dictionaries(st.sampled_from(["obstacles", "path"]), weird, max_size=2),
        drop=st.sets(st.sampled_from(["cylinder_radius", "start_pose", "goal", "worlds", "obstacles", "path"]), max_size=2),
@@ -154,7 +152,7 @@ YAML_OK = {"image": "m.pgm", "resolution": 0.5, "origin": [0.0, 0.0, 0.0], "nega
            "free_thresh": 0.196, "mode": "trinary"}
 
 
-@fuzz(120)
+@fuzz_cases(COUNTS, "yaml", 120)
 @given(doc=st.dictionaries(st.sampled_from(list(YAML_OK)), weird, max_size=3),
        drop=st.sets(st.sampled_from(list(YAML_OK)), max_size=2),
        size=st.sampled_from([(1, 1), (3, 40), (12, 8), (0, 0)]), junk=st.booleans(), sensing=st.booleans())
@@ -192,10 +190,11 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                  "lidar", "jackal", "burger", "1.5,9.5,0.1", "9.35,5,0.2", "0,0,1e9", "examples/maps/rooms.txt",
                  "rows.txt", "x.jsonl", "nowhere.json:0-3", "examples/maps/rooms.txt:1-2",
                  "127.0.0.1:0", "host:port", "out.mcap", "w4", "horizon", "control-horizon", "1,10", "0.5,nan",
-                 "mujoco", "kinematic", "run.gif"]
+                 "mujoco", "kinematic", "run.gif", "odometry", "truth", "fixed", "measured",
+                 "dynabarn", "1,1,0.5,0,0.3"]
 
 
-@fuzz(120)
+@fuzz_cases(COUNTS, "options", 120)
 @given(argv=st.lists(st.one_of(st.sampled_from(["--runs", "--workers", "--controllers", "--perturb", "--seed",
                                                 "--scheduler", "--compensate-delay", "--evaluations", "--controller",
                                                 "--json", "--dt", "--horizon", "--hacks", "--start", "--goal", "--world",
@@ -203,6 +202,8 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                                                 "--lidar-rate", "--prior-map", "--add-obstacle", "--no-replan",
                                                 "--nav", "--resume", "--out", "--run-time-limit", "--retries",
                                                 "--holdout", "--foxglove", "--realtime", "--bag", "--vary",
+                                                "--localisation", "--latency", "--latency-s", "--tracking",
+                                                "--add-mover", "--suite",
                                                 "--values", "--seeds", "--plant", "--render"]),
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
        command=st.sampled_from(["sweep", "tune", "bench", "navigate", "study"]))
@@ -257,17 +258,3 @@ def test_batch_and_navigate_options(tmp_path_factory, argv, command):
         except ConfigError as exc:
             assert "\n" not in str(exc) and str(exc).startswith(FIELD_PREFIXES), str(exc)
 
-
-def test_zz_report_fuzz_counts(request):
-    names = {item.name.split("[")[0] for item in request.session.items}
-    expected = {"test_ascii_maps": "ascii", "test_binary_junk_in_every_format": "binary",
-                "test_png_maps_of_odd_sizes_and_modes": "png", "test_npy_maps_of_wrong_dtype_or_shape": "npy",
-                "test_barn_json_with_missing_wrong_typed_or_huge_fields": "barn", "test_batch_and_navigate_options": "options",
-                "test_map_server_yaml_maps": "yaml"}
-    ran = [key for name, key in expected.items() if name in names]
-    print("\nfuzz navigate: " + ", ".join(f"{COUNTS[k]} {k}" for k in COUNTS))
-    for key in ran:                      # each fuzz test that ran must really have tried cases
-        assert COUNTS[key] >= 50, (key, COUNTS[key])
-    assert COUNTS["tracebacks"] == 0
-    if len(ran) == len(expected):
-        assert COUNTS["drove"] > 0           # some fuzzed maps were valid and really driven
