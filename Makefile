@@ -14,6 +14,7 @@ $(PY):
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test,cvxpy,bags,ros2,mujoco,sweep,live,gym,docs]"
 	$(VENV)/bin/ddmpc-ros2-interfaces      # tf2_msgs, nav2_msgs and bond, which PyPI lacks (about a minute)
+	$(VENV)/bin/ddmpc warmup               # numba's kernels compiled once, not on each first run (about a minute)
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -179,3 +179,24 @@ def test_every_size_a_file_can_set_is_bounded(tmp_path, capsys, text, field):
     assert main(["run", str(path), "--quiet"]) == 2
     line = capsys.readouterr().err.strip()
     assert "\n" not in line and line.startswith(f"ddmpc: error: {field}")
+
+
+@pytest.mark.slow
+def test_warmup_compiles_the_kernels_into_the_cache(tmp_path):
+    """``ddmpc warmup`` on an empty numba cache (``NUMBA_CACHE_DIR``): each path's kernels are
+    compiled and written there (48 of them here: the condensing, the reference window, the
+    laser, the map, the planner, the tracker, the localiser, the Riccati solver)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    proc = subprocess.run([sys.executable, "-m", "ddmpc", "warmup"], capture_output=True, text=True, env=env,
+                          timeout=280)
+    assert proc.returncode == 0, proc.stderr
+    assert "kernels compiled and cached" in proc.stdout
+    cached = {p.name.split("-")[0] for p in tmp_path.rglob("*.nbi")}
+    for kernel in ("condensing.condense", "kernels.path_window", "laser._cast", "occupancy._integrate",
+                   "search._astar", "tracking._kf_predict", "localisation._search", "riccati.solve_tracking_qp"):
+        assert kernel in cached, kernel
+    assert len(cached) >= 45
