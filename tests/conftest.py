@@ -21,10 +21,11 @@ KINDS = {
     "physics": ("sim/test_physics_world.py", "sim/test_mujoco_plant.py", "sim/test_physics_movers.py"),
     "fuzz": ("fuzz/test_fuzz_inputs.py", "fuzz/test_fuzz_navigate.py"),
 }
-#: kinds whose tests share one pytest-xdist worker, one test at a time: each ROS 2 graph and Dask
-#: cluster is on loopback with its own domain or ports, but two at once on 2 cores starve each
-#: other's timers (``make test`` runs ``--dist loadgroup``)
-ONE_AT_A_TIME = ("ros2", "dask")
+#: kinds whose tests share one pytest-xdist worker, one test at a time (``make test`` runs
+#: ``--dist loadgroup``): two Dask clusters at once on 2 cores starve each other's workers. The ROS 2
+#: graphs run on both workers, each worker's graphs on domains of their own
+#: (``tests/adapters/rosgraph.py``): one at a time, they were most of ``make test``'s time
+ONE_AT_A_TIME = ("dask",)
 _TESTS = Path(__file__).resolve().parent
 
 

@@ -10,9 +10,20 @@ import sys
 import time
 
 
+#: the domains the graph tests draw from; the in-process tests use fixed ones above (77-79, 98, 99)
+DOMAINS = range(10, 70)
+
+
 def private_domain(salt: int = 7) -> int:
-    """A ROS domain for this test process (10-99), unlikely to be another test's."""
-    return 10 + (os.getpid() * salt + int(time.time() * 1000)) % 90
+    """A ROS domain for this test (in :data:`DOMAINS`): each pytest-xdist worker draws from its own
+    share of them, so that two graphs running at once on two workers never share one; within
+    the share the draw varies with the process and the time (another test session on the
+    machine is unlikely to meet it)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:]
+    workers = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    share = len(DOMAINS) // workers
+    index = int(worker) % workers if worker.isdigit() else 0
+    return DOMAINS.start + index * share + (os.getpid() * salt + int(time.time() * 1000)) % share
 
 
 @contextlib.contextmanager

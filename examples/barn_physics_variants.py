@@ -1,0 +1,46 @@
+"""The MuJoCo Jackal with its laser on BARN at stated MPC margins and seeds, with a stated 10 ms
+latency (the runs then do not depend on the machine's load): one JSON row per run, and a
+summary per (margin, seed). docs/results/barn-physics.md quotes it.
+
+    python examples/barn_physics_variants.py ../shared/datasets/barn/barn_0-149.json 0.04,0.06 0,1 out/variants.jsonl
+
+``PLANT=kinematic`` runs the kinematic plant instead. Two worker processes."""
+
+import dataclasses
+import json
+import os
+import sys
+from collections import defaultdict
+from multiprocessing import Pool
+
+from ddmpc.navigation.simulate import navigate
+from ddmpc.navigation.tasks import barn_run
+from ddmpc.planning import load_barn
+from ddmpc.sim.latency import LatencyConfig
+
+
+def one(job):
+    barn, margin, seed, world = job
+    b = load_barn(barn, world)
+    run = barn_run(b, "lidar", os.environ.get("PLANT", "mujoco"), latency=LatencyConfig("fixed", 0.01))
+    cfg = dataclasses.replace(run.cfg, safety_margin_m=margin)
+    m = navigate(b.grid, b.start_pose, b.goal_xy, run.robot, cfg, optimal_path_m=run.optimal_path_m, seed=seed).metrics
+    return {"margin": margin, "seed": seed, "world": world, "success": m["success"], "collided": m["collided"],
+            "timed_out": m["timed_out"], "score": m["barn_score"], "contact": m["contact"]}
+
+
+def main(barn: str, margins: str, seeds: str, out: str) -> None:
+    jobs = [(barn, float(m), int(s), w) for m in margins.split(",") for s in seeds.split(",") for w in range(150)]
+    rows = defaultdict(list)
+    with Pool(2) as pool, open(out, "w") as f:
+        for row in pool.imap_unordered(one, jobs):
+            f.write(json.dumps(row) + "\n")
+            rows[(row["margin"], row["seed"])].append(row)
+    for (margin, seed), rs in sorted(rows.items()):
+        print(f"margin {margin} seed {seed}: {len(rs)} worlds, collisions {sorted(r['world'] for r in rs if r['collided'])}, "
+              f"timeouts {sorted(r['world'] for r in rs if r['timed_out'])}, "
+              f"mean score {sum(r['score'] for r in rs) / len(rs):.3f}")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:5])
