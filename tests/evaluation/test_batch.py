@@ -85,9 +85,9 @@ def _deterministic(rows):
 
 
 def test_the_cli_stopped_by_sigint_then_resumed_gives_the_uninterrupted_rows(tmp_path):
-    # circle: about 0.6 s a run, so that 27 runs are still to go when the signal comes, even on a
-    # loaded machine (line's 0.1 s runs could all finish first)
-    argv = [sys.executable, "-m", "ddmpc", "sweep", "circle", "--controllers", "lmpc", "--runs", "30",
+    # circle: about 0.6 s a run, so that 9 runs (5 s on two workers) are still to go when the
+    # signal comes, even on a loaded machine (line's 0.1 s runs could all finish first)
+    argv = [sys.executable, "-m", "ddmpc", "sweep", "circle", "--controllers", "lmpc", "--runs", "12",
             "--workers", "2", "--quiet"]
     stopped = tmp_path / "stopped.csv"
     # SIGINT at its default in the child: an ignored SIGINT is inherited across exec, and
@@ -107,11 +107,11 @@ def test_the_cli_stopped_by_sigint_then_resumed_gives_the_uninterrupted_rows(tmp
             proc.wait(timeout=10)
     kept = ResultStore(stopped).rows()
     assert proc.returncode == 130, err
-    assert 3 <= len(kept) < 30, len(kept)             # stopped mid-sweep, the finished rows kept
+    assert 3 <= len(kept) < 12, len(kept)             # stopped mid-sweep, the finished rows kept
     resumed = subprocess.run(argv + ["--out", str(stopped), "--resume"], capture_output=True, text=True, timeout=180)
     assert resumed.returncode == 0, resumed.stderr
     whole = tmp_path / "whole.csv"
     subprocess.run(argv + ["--out", str(whole)], capture_output=True, text=True, timeout=180, check=True)
     a, b = ResultStore(stopped).rows(), ResultStore(whole).rows()
-    assert len(a) == len(b) == 30
+    assert len(a) == len(b) == 12
     assert _deterministic(a) == _deterministic(b)

@@ -15,6 +15,7 @@ REFUSED = [
     ("horizon", 20.0), ("dt_s", 0.0), ("dt_s", 5.0), ("safety_margin_m", -0.1), ("inflation_margin_m", math.inf),
     ("goal_tolerance_m", 0.0), ("goal_tolerance_m", math.nan), ("arrival_radius_m", 1e3),
     ("plan_speed_mps", 0.0), ("plan_speed_mps", 1e3), ("model_wheel_base_m", 0.0), ("model_wheel_base_m", 100.0),
+    ("model_wheel_accel_mps2", 0.0), ("model_wheel_accel_mps2", math.nan), ("model_wheel_accel_mps2", 1e3),
 ]
 
 

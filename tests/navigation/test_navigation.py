@@ -258,3 +258,22 @@ def test_a_solver_that_takes_few_obstacles_gets_the_post_ahead_beside_a_wall():
     # with room for all, all are taken
     ObstacleSelector(np.vstack([wall, post]), Footprint.circle(0.1), 0.02, 5.0, 30)(0.0, np.zeros(3), window, sink)
     assert len(sink.rows) == 27
+
+
+def test_the_controllers_acceleration_bound_is_the_configured_one():
+    """``model_wheel_accel_mps2`` bounds what the MPC commands from one tick to the next (the
+    commands it computed, before any plant clips them); without it the robot's own bound
+    (the Jackal's 4 m/s^2) is reached in the same L corridor."""
+    robot = preset("jackal")
+    grid = from_ascii(L_CORRIDOR, cell_size_m=0.8)
+    start = [*grid.cell_center(grid.start_cell), 0.0]
+    goal = grid.cell_center(grid.goal_cell)
+    largest = {}
+    for accel in (None, 1.0):
+        cfg = NavConfig(hacks=("corrective",), obstacle_avoidance=False, cruise_fraction=0.9, inflation_margin_m=0.0,
+                        dt_s=0.05, footprint=Footprint.circle(0.3), model_wheel_accel_mps2=accel)
+        r = navigate(grid, start, goal, robot, cfg)
+        assert r.metrics["success"], r.metrics
+        largest[accel] = float(np.abs(np.diff(r.run.commands, axis=0)).max()) / cfg.dt_s
+    assert largest[1.0] <= 1.0 + 1e-6, largest
+    assert largest[None] > 2.0, largest

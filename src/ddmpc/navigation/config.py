@@ -118,6 +118,10 @@ class NavConfig:
     #: skid-steer turns less than its track says: its drivers calibrate an effective one
     #: (Clearpath's Jackal: 1.5 x the track), see :func:`~ddmpc.sim.mujoco_plant.effective_track_m`
     model_wheel_base_m: float | None = None
+    #: the wheel acceleration bound of the controller's model (m/s^2); None: the robot's. Below
+    #: the motors' limit where traction is what bounds it (a skid-steer braking in a turn
+    #: slides, and its encoders count what the wheels turned, not what the body did)
+    model_wheel_accel_mps2: float | None = None
 
     def __post_init__(self) -> None:
         if self.localisation not in LOCALISATIONS:
@@ -157,6 +161,9 @@ class NavConfig:
             raise ValueError(f"navigation.plan_speed_mps: must be in (0, 20] m/s, got {self.plan_speed_mps!r}")
         if self.model_wheel_base_m is not None and not (0.01 <= self.model_wheel_base_m <= 10.0):
             raise ValueError(f"navigation.model_wheel_base_m: must be in [0.01, 10] m, got {self.model_wheel_base_m!r}")
+        if self.model_wheel_accel_mps2 is not None and not (0.01 <= self.model_wheel_accel_mps2 <= 100.0):
+            raise ValueError("navigation.model_wheel_accel_mps2: must be in [0.01, 100] m/s^2, "
+                             f"got {self.model_wheel_accel_mps2!r}")
 
 
 def footprint_of(robot: RobotParams, cfg: NavConfig) -> Footprint:

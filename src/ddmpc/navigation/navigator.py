@@ -134,8 +134,9 @@ class Navigator:
         self.robot = robot
         self.cfg = cfg
         self.footprint = footprint_of(robot, cfg)
-        self.model = (robot if cfg.model_wheel_base_m is None
-                      else dataclasses.replace(robot, wheel_base_m=cfg.model_wheel_base_m))
+        self.model = dataclasses.replace(
+            robot, wheel_base_m=cfg.model_wheel_base_m or robot.wheel_base_m,
+            max_wheel_accel_mps2=cfg.model_wheel_accel_mps2 or robot.max_wheel_accel_mps2)
         self.controller = build_controller(controller_spec(cfg, self.footprint), self.model, cfg.dt_s)
         self.sensing = cfg.sensing.enabled
         self.plan_cfg = sensed_planning(cfg) if self.sensing else cfg
