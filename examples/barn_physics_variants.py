@@ -5,6 +5,7 @@ quotes it.
 
     python examples/barn_physics_variants.py ../shared/datasets/barn/barn_0-149.json 0.04,0.06 0,1 out/variants.jsonl
     python examples/barn_physics_variants.py BARN.json 0.04 0,1 out/accel.jsonl 4,2.5   # the MPC's wheel acceleration bound (m/s^2)
+    python examples/barn_physics_variants.py BARN.json 0.04 0,1 out/delay.jsonl "" 0,0.01   # delay compensation (s)
 
 ``PLANT=kinematic`` runs the kinematic plant instead. Two worker processes."""
 
@@ -22,30 +23,32 @@ from ddmpc.sim.latency import LatencyConfig
 
 
 def one(job):
-    barn, margin, seed, accel, world = job
+    barn, margin, seed, accel, delay, world = job
     b = load_barn(barn, world)
     run = barn_run(b, "lidar", os.environ.get("PLANT", "mujoco"), latency=LatencyConfig("fixed", 0.01))
     cfg = dataclasses.replace(run.cfg, safety_margin_m=margin,
-                              model_wheel_accel_mps2=accel if accel is not None else run.cfg.model_wheel_accel_mps2)
+                              model_wheel_accel_mps2=accel if accel is not None else run.cfg.model_wheel_accel_mps2,
+                              command_delay_s=delay if delay is not None else run.cfg.command_delay_s)
     m = navigate(b.grid, b.start_pose, b.goal_xy, run.robot, cfg, optimal_path_m=run.optimal_path_m, seed=seed).metrics
-    return {"margin": margin, "seed": seed, "accel": accel, "world": world, "success": m["success"], "collided": m["collided"],
+    return {"margin": margin, "seed": seed, "accel": accel, "delay": delay, "world": world, "success": m["success"], "collided": m["collided"],
             "timed_out": m["timed_out"], "score": m["barn_score"], "contact": m["contact"]}
 
 
-def main(barn: str, margins: str, seeds: str, out: str, accels: str = "") -> None:
+def main(barn: str, margins: str, seeds: str, out: str, accels: str = "", delays: str = "") -> None:
     accel_values = [float(a) for a in accels.split(",")] if accels else [None]
-    jobs = [(barn, float(m), int(s), a, w) for m in margins.split(",") for s in seeds.split(",")
-            for a in accel_values for w in range(150)]
+    delay_values = [float(d) for d in delays.split(",")] if delays else [None]
+    jobs = [(barn, float(m), int(s), a, d, w) for m in margins.split(",") for s in seeds.split(",")
+            for a in accel_values for d in delay_values for w in range(150)]
     rows = defaultdict(list)
     with Pool(2) as pool, open(out, "w") as f:
         for row in pool.imap_unordered(one, jobs):
             f.write(json.dumps(row) + "\n")
-            rows[(row["margin"], row["seed"], row["accel"] or 0.0)].append(row)
-    for (margin, seed, accel), rs in sorted(rows.items()):
-        print(f"margin {margin} seed {seed} accel {accel or 'robot'}: {len(rs)} worlds, collisions {sorted(r['world'] for r in rs if r['collided'])}, "
+            rows[(row["margin"], row["seed"], row["accel"] or 0.0, row["delay"] or 0.0)].append(row)
+    for (margin, seed, accel, delay), rs in sorted(rows.items()):
+        print(f"margin {margin} seed {seed} accel {accel or 'robot'} delay {delay}: {len(rs)} worlds, collisions {sorted(r['world'] for r in rs if r['collided'])}, "
               f"timeouts {sorted(r['world'] for r in rs if r['timed_out'])}, "
               f"mean score {sum(r['score'] for r in rs) / len(rs):.3f}")
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:6])
+    main(*sys.argv[1:7])

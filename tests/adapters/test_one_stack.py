@@ -169,6 +169,10 @@ def test_the_node_takes_the_task_presets_defaults():
         if bench is not None:
             assert node.nav_cfg == bench
         assert math.isclose(node.nav_cfg.dt_s, 0.05)
+        assert node.nav_cfg.command_delay_s is None          # the default: the delay the stack measures
+        node.destroy_node()
+        node = ControllerNode(context=context, parameter_overrides=[Parameter("command_delay_s", value=0.04)])
+        assert node.navigator.command_delay_s() == 0.04      # a drive's delay, stated
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)

@@ -16,6 +16,7 @@ REFUSED = [
     ("goal_tolerance_m", 0.0), ("goal_tolerance_m", math.nan), ("arrival_radius_m", 1e3),
     ("plan_speed_mps", 0.0), ("plan_speed_mps", 1e3), ("model_wheel_base_m", 0.0), ("model_wheel_base_m", 100.0),
     ("model_wheel_accel_mps2", 0.0), ("model_wheel_accel_mps2", math.nan), ("model_wheel_accel_mps2", 1e3),
+    ("command_delay_s", -0.01), ("command_delay_s", 2.0), ("command_delay_s", math.nan), ("command_delay_s", True),
 ]
 
 

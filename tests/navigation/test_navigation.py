@@ -7,11 +7,12 @@ from ddmpc.adapters.cli import main
 from ddmpc.control.lmpc import LmpcConfig
 from ddmpc.control.rti import RealTimeNmpc
 from ddmpc.model import preset
-from ddmpc.navigation import Footprint, NavConfig, navigate, parse_hacks
+from ddmpc.navigation import Footprint, NavConfig, Navigator, navigate, parse_hacks
 from ddmpc.navigation.tasks import barn_run
 from ddmpc.planning import from_ascii, load_barn
 from ddmpc.reference import LineReference, PathTracking
 from ddmpc.sim import ClosedLoop
+from ddmpc.sim.latency import LatencyConfig
 from tests.conftest import BARN_FILE
 
 #: navigation, MuJoCo, Dask, subprocesses: seconds to minutes each; `make test-fast` leaves them out
@@ -277,3 +278,39 @@ def test_the_controllers_acceleration_bound_is_the_configured_one():
         largest[accel] = float(np.abs(np.diff(r.run.commands, axis=0)).max()) / cfg.dt_s
     assert largest[1.0] <= 1.0 + 1e-6, largest
     assert largest[None] > 2.0, largest
+
+
+def test_a_known_delay_is_compensated_by_planning_from_where_the_robot_will_be():
+    """Computation that costs 0.1 s (twice the control period, stated): the Jackal's commands
+    act late, and the tracker swung into the wall of the L corridor's corner; planned from
+    where the previous command takes it meanwhile (the stack's default knows the stated
+    latency), it keeps the 8 cm that it keeps when computing is free. The MPC's own obstacle
+    constraints are off: this is the tracking itself."""
+    robot = preset("jackal")
+    grid = from_ascii(L_CORRIDOR, cell_size_m=0.8)
+    start = [*grid.cell_center(grid.start_cell), 0.0]
+    goal = grid.cell_center(grid.goal_cell)
+    metrics = {}
+    for delay in (0.0, None):
+        cfg = NavConfig(hacks=("corrective",), obstacle_avoidance=False, cruise_fraction=0.9, inflation_margin_m=0.0,
+                        dt_s=0.05, footprint=Footprint.circle(0.3), latency=LatencyConfig("fixed", 0.1),
+                        command_delay_s=delay)
+        metrics[delay] = navigate(grid, start, goal, robot, cfg).metrics
+    assert metrics[0.0]["collided"], metrics[0.0]
+    assert metrics[None]["success"] and metrics[None]["min_clearance_m"] >= 0.08, metrics[None]
+
+
+def test_the_delay_the_stack_expects_is_the_configured_the_stated_or_its_own_measured_one():
+    robot = preset("burger")
+    assert Navigator(robot, NavConfig(latency=LatencyConfig("fixed", 0.03))).command_delay_s() == 0.03
+    assert Navigator(robot, NavConfig(latency=LatencyConfig("fixed", 0.03), command_delay_s=0.0)).command_delay_s() == 0.0
+    assert Navigator(robot, NavConfig(latency=LatencyConfig("none"))).command_delay_s() == 0.0
+    nav = Navigator(robot, NavConfig(latency=LatencyConfig("measured")))
+    assert nav.command_delay_s() == 0.0                     # nothing measured yet
+    grid = from_ascii(L_CORRIDOR, cell_size_m=0.8)
+    nav.observe_map(grid)
+    pose = np.array([*grid.cell_center(grid.start_cell), 0.0])
+    nav.set_goal([*grid.cell_center(grid.goal_cell), 0.0], pose)
+    for k in range(5):
+        nav.compute_velocity_commands(pose, stamp_s=0.1 * k)
+    assert 0.0 < nav.command_delay_s() < 0.5

@@ -122,6 +122,12 @@ class NavConfig:
     #: the motors' limit where traction is what bounds it (a skid-steer braking in a turn
     #: slides, and its encoders count what the wheels turned, not what the body did)
     model_wheel_accel_mps2: float | None = None
+    #: delay compensation (s): a command acts only after the tick's computation (and the drive's
+    #: own delay), so the controller plans from where the robot will be then, driven meanwhile by
+    #: the command it already has (as Autoware's MPC does); 0: plan from the measured pose; None:
+    #: the delay the stack can know, ``latency``'s stated one or the median of its recent ticks'
+    #: computation (a real robot's drive may add its own: state it)
+    command_delay_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.localisation not in LOCALISATIONS:
@@ -161,6 +167,10 @@ class NavConfig:
             raise ValueError(f"navigation.plan_speed_mps: must be in (0, 20] m/s, got {self.plan_speed_mps!r}")
         if self.model_wheel_base_m is not None and not (0.01 <= self.model_wheel_base_m <= 10.0):
             raise ValueError(f"navigation.model_wheel_base_m: must be in [0.01, 10] m, got {self.model_wheel_base_m!r}")
+        if self.command_delay_s is not None and not (isinstance(self.command_delay_s, (int, float))
+                                                     and not isinstance(self.command_delay_s, bool)
+                                                     and 0.0 <= self.command_delay_s <= 1.0):
+            raise ValueError(f"navigation.command_delay_s: must be in [0, 1] s, got {self.command_delay_s!r}")
         if self.model_wheel_accel_mps2 is not None and not (0.01 <= self.model_wheel_accel_mps2 <= 100.0):
             raise ValueError("navigation.model_wheel_accel_mps2: must be in [0.01, 100] m/s^2, "
                              f"got {self.model_wheel_accel_mps2!r}")

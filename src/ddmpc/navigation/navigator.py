@@ -61,7 +61,7 @@ import numpy as np
 from ddmpc.control.base import StepRecord
 from ddmpc.control.registry import build_controller
 from ddmpc.control.weights import MpcWeights
-from ddmpc.model import RobotParams, wheels_to_twist
+from ddmpc.model import RobotParams, rollout, wheels_to_twist, wrap_angle
 from ddmpc.navigation.config import NavConfig, controller_spec, footprint_of, sensed_planning
 from ddmpc.navigation.route import NavPlan, plan_route
 from ddmpc.navigation.sensing import Perceiver
@@ -81,6 +81,9 @@ MAX_COORDINATE_M = 1e6
 MAX_KEPT_PLANS = 1000
 #: without scans, the MPC's obstacles are refreshed from the map after this much driving (m)
 REFRESH_DISTANCE_M = 0.25
+#: how many recent ticks' computation times estimate a measured delay (their median: one slow
+#: tick, a re-plan's or the collector's, does not swing it)
+TICK_TIMES_KEPT = 21
 
 
 @dataclass(frozen=True)
@@ -138,6 +141,8 @@ class Navigator:
             robot, wheel_base_m=cfg.model_wheel_base_m or robot.wheel_base_m,
             max_wheel_accel_mps2=cfg.model_wheel_accel_mps2 or robot.max_wheel_accel_mps2)
         self.controller = build_controller(controller_spec(cfg, self.footprint), self.model, cfg.dt_s)
+        self._last_wheels_mps = np.zeros(2)   # the last command returned (m/s): what drives the wheels now
+        self._tick_times_s: deque = deque(maxlen=TICK_TIMES_KEPT)   # recent ticks' computation (s)
         self.sensing = cfg.sensing.enabled
         self.plan_cfg = sensed_planning(cfg) if self.sensing else cfg
         # the MPC's obstacles: within what the horizon can reach at top speed, and 0.5 m of slack
@@ -229,6 +234,8 @@ class Navigator:
         """Forget the goal, what was sensed (back to the prior map) and the controller's warm start."""
         self._clear_goal()
         self.controller.reset()
+        self._last_wheels_mps = np.zeros(2)
+        self._tick_times_s.clear()
         self.plans.clear()
         self.perceiver = None
         self.localiser = None
@@ -322,6 +329,27 @@ class Navigator:
         blocks the route, the reference window, the weights and obstacles, the controller's
         step. ``velocity`` (the measured twist) is accepted for the interface's sake and not
         used. Zero, with no step, when idle or arrived."""
+        t0 = time.perf_counter()
+        command, record = self._compute(pose, stamp_s)
+        self._last_wheels_mps = command.wheels_mps
+        if record.step is not None:
+            self._tick_times_s.append(time.perf_counter() - t0)
+        return command, record
+
+    def command_delay_s(self) -> float:
+        """How long (s) this tick's command is expected to wait before it acts: the configured
+        delay, else the simulator's stated latency, else the median of the recent ticks'
+        computation (measured latency), else 0."""
+        if self.cfg.command_delay_s is not None:
+            return float(self.cfg.command_delay_s)
+        latency = self.cfg.latency
+        if latency.mode == "fixed":
+            return float(latency.fixed_s)
+        if latency.mode == "measured" and self._tick_times_s:
+            return float(np.median(self._tick_times_s))
+        return 0.0
+
+    def _compute(self, pose, stamp_s: float) -> tuple[Command, NavRecord]:
         pose = self.pose_on_map(pose)
         self.pose = pose.copy()
         event, replanned = "", None
@@ -371,6 +399,13 @@ class Navigator:
                 self.perceiver.refresh_obstacles(pose[:2])     # a map alone, no scans: keep up with the drive
                 self._refreshed_xy = pose[:2].copy()
         t1 = time.perf_counter()
+        delay_s = self.command_delay_s()
+        if delay_s > 0.0:
+            # the wheels keep the last command until this one acts: plan from where they take the
+            # robot (ClosedLoop's delay_compensation_steps does the same for whole steps of a plant's delay)
+            pose = rollout(pose, self._last_wheels_mps[None, :], delay_s, self.model.wheel_base_m)[-1]
+            pose[2] = wrap_angle(pose[2])
+            stamp_s += delay_s
         window = self.tracking.window(stamp_s, pose, self.controller.horizon, self.controller.dt_s)
         t2 = time.perf_counter()
         if self.adaptive is not None and self.goal is not None:

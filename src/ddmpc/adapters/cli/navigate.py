@@ -19,6 +19,7 @@ from ddmpc.adapters.cli.options import (
     _live_view,
     _positive_float,
     _positive_int,
+    _seconds_in,
     _seed,
     _write,
 )
@@ -66,6 +67,10 @@ def add_parser(sub) -> None:
     nav.add_argument("--time-limit", type=_positive_float, help="give up after this long (s)")
     nav.add_argument("--seed", type=_seed, default=0)
     _latency_options(nav, "measured")
+    nav.add_argument("--command-delay", type=_seconds_in(0.0, 1.0), metavar="S",
+                     help="plan each command from where the robot will be S s after its pose (the computation plus "
+                          "a drive's own delay; 0: from the pose itself); default: the latency the stack can know "
+                          "(--latency-s, or the median of its ticks' measured computation)")
     nav.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
                      help="the pose the robot navigates on: odometry (wheel encoders and a gyro, drifting, as a real "
                           "robot's; default) or truth (the simulator's pose, which no robot has)")
@@ -131,6 +136,8 @@ def run(args) -> int:
               "latency": _latency_config(args), "localisation": args.localisation}
     if movers is not None:         # a world that moves: a horizon to see a mover coming (DynaBARN's for the Jackal)
         fields.update(moving_world_fields(robot))
+    if args.command_delay is not None:
+        fields["command_delay_s"] = args.command_delay
     if args.dt:
         fields["dt_s"] = args.dt
     if args.horizon is not None:        # else the task's (NavConfig's) default, not a second copy of it

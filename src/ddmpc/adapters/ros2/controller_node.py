@@ -198,6 +198,9 @@ class ControllerCore:
                    lo=0.0, hi=5.0, read_only=True)
         inflation = p("inflation_margin_m", base.inflation_margin_m, "the planner's margin beyond the footprint (m)",
                       lo=0.0, hi=5.0, read_only=True)
+        delay = p("command_delay_s", -1.0, "plan from where the robot will be this long after the pose (s): the "
+                  "tick's computation plus the drive's own delay; negative: the median of the recent ticks' "
+                  "computation", lo=-1.0, hi=1.0, read_only=True)
         self.odom_timeout_s = p("odom_timeout_s", 0.5, "odometry older than this stops the robot (s)", lo=0.05, hi=10.0)
         self.stamp_tolerance_s = p("stamp_tolerance_s", 1.0, "messages stamped farther than this from the node's "
                                    "clock are refused (s; a zero stamp is taken as now)", lo=0.01, hi=3600.0,
@@ -277,6 +280,7 @@ class ControllerCore:
             hacks=parse_hacks(hacks, "hacks"), plan_speed_mps=speed or None, goal_tolerance_m=pos_tol,
             goal_heading_tolerance_rad=yaw_tol, safety_margin_m=safety, inflation_margin_m=inflation,
             obstacle_avoidance=avoid, map_localisation=bool(map_localisation),
+            command_delay_s=None if delay < 0 else delay,
             sensing=dataclasses.replace(base.sensing, mode=sensing, replan_interval_s=replan_interval,
                                         map_margin_m=map_margin, tracking=bool(tracking),
                                         laser=own_laser or base.sensing.laser or LaserConfig()))
