@@ -184,3 +184,20 @@ def test_the_burger_in_the_corridor_with_people_never_drives_into_one(tmp_path):
     hit = drive(0)
     assert hit["collided"] and hit["movers"]["contact"]["robot_at_fault"] is False, hit["movers"]
     assert hit["movers"]["contact"]["robot_towards_mps"] < 0.0
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.2])
+def test_with_a_delay_to_compensate_the_movers_are_handed_over_where_they_will_be_when_the_command_acts(delay_s):
+    """The stack plans from where the robot will be after ``command_delay_s``: the stages start
+    then, so each mover is advanced to that time too, not only to the tick's."""
+    from ddmpc.navigation import NavConfig, Navigator
+
+    grid = OccupancyGrid(np.zeros((80, 80), dtype=bool), 0.1)
+    nav = Navigator(JACKAL, NavConfig(command_delay_s=delay_s, latency=LatencyConfig("none")), prior=grid)
+    start = np.array([1.0, 4.0, 0.0])
+    nav.set_goal([7.0, 4.0, 0.0], start)
+    nav.selector.set_movers(np.array([[4.0, 1.0, 0.3, 0.0, 2.0, 0.0]]), time_s=1.0)   # crossing at 2 m/s
+    nav.compute_velocity_commands(start, stamp_s=1.0)
+    movers = nav.controller._obstacles[nav.controller._obstacles[:, 4] != 0.0]
+    assert len(movers) == 1
+    np.testing.assert_allclose(movers[0, :2], [4.0, 1.0 + 2.0 * delay_s], atol=1e-9)
