@@ -28,6 +28,7 @@ def test_every_option_of_the_table_exists():
     (lambda: BatchConfig(workers=0), "--workers"),
     (lambda: BatchConfig(time_limit_s=0.0), "--run-time-limit"),
     (lambda: BatchConfig(retries=99), "--retries"),
+    (lambda: BatchConfig(connect_timeout_s=0.5), "--scheduler-timeout"),
     (lambda: ResultStore("rows.txt"), "--out"),
     (lambda: perturb(load_scenario("sine"), "chaos", 0), "--perturb"),
     (lambda: check_vary("sine", [("w5", [1.0])]), "--vary"),

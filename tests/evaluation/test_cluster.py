@@ -248,8 +248,8 @@ def test_the_previous_sigterm_handler_is_back_after_a_sweep(cluster, tmp_path):
 
 def test_a_scheduler_that_is_not_there_is_a_one_line_error_in_bounded_time(tmp_path):
     """Nothing on the port (refused), and a port that accepts but never speaks Dask: each exit 2
-    with one line naming --scheduler, within the engine's 20 s connect limit (plus start-up).
-    The two run side by side, to halve the wait."""
+    with one line naming --scheduler, within the connect limit asked (3 s; 20 by default) plus
+    start-up. The two run side by side, to halve the wait."""
     silent = socket.socket()
     silent.bind(("127.0.0.1", 0))
     silent.listen(8)
@@ -257,7 +257,7 @@ def test_a_scheduler_that_is_not_there_is_a_one_line_error_in_bounded_time(tmp_p
     out.write_text(json.dumps({"_id": "kept"}) + "\n")      # an existing output stays as it was
     addresses = [f"tcp://127.0.0.1:{_free_port()}", f"tcp://127.0.0.1:{silent.getsockname()[1]}"]
     procs = [subprocess.Popen(DDMPC + ["sweep", "line", "--controllers", "lmpc", "--runs", "1", "--quiet",
-                                       "--scheduler", a, "--out", str(out)],
+                                       "--scheduler", a, "--scheduler-timeout", "3", "--out", str(out)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for a in addresses]
     t0 = time.monotonic()
     try:
@@ -266,7 +266,7 @@ def test_a_scheduler_that_is_not_there_is_a_one_line_error_in_bounded_time(tmp_p
         for p in procs:
             _end(p)
         silent.close()
-    assert time.monotonic() - t0 < 60
+    assert time.monotonic() - t0 < 40          # start-up under load included; 20 s more without the option
     for p, (_, err), a in zip(procs, results, addresses):
         lines = err.strip().splitlines()
         assert p.returncode == 2, err

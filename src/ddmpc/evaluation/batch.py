@@ -43,9 +43,6 @@ __all__ = ["Job", "BatchConfig", "BatchSummary", "ResultStore", "SchedulerError"
 
 #: how often the client looks for runs past their time limit (s)
 _WATCH_PERIOD_S = 0.5
-#: how long the client tries to reach an existing scheduler before giving up (s): Dask retries a
-#: refused connection until then (a scheduler may still be starting), so this bounds the wait
-_CONNECT_TIMEOUT_S = 20.0
 
 
 class SchedulerError(ConnectionError):
@@ -87,6 +84,8 @@ class BatchConfig:
     time_limit_s : the longest one run may take; past it the run is a ``timeout`` row.
     retries : how many times a run whose worker died is started again elsewhere.
     progress : a progress bar on stderr.
+    connect_timeout_s : how long to try to reach ``scheduler`` before giving up (s): Dask retries a
+        refused connection until then (a scheduler may still be starting), so this bounds the wait.
     """
 
     workers: int = 2
@@ -94,6 +93,7 @@ class BatchConfig:
     time_limit_s: float = 600.0
     retries: int = 2
     progress: bool = True
+    connect_timeout_s: float = 20.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.workers <= 256:
@@ -102,6 +102,8 @@ class BatchConfig:
             raise ValueError(f"batch.time_limit_s: must be in [0.1, 86400] s, got {self.time_limit_s:g}")
         if not 0 <= self.retries <= 20:
             raise ValueError(f"batch.retries: must be in [0, 20], got {self.retries}")
+        if not 1.0 <= self.connect_timeout_s <= 3600:
+            raise ValueError(f"batch.connect_timeout_s: must be in [1, 3600] s, got {self.connect_timeout_s:g}")
 
 
 @dataclass
@@ -310,7 +312,7 @@ def open_client(cfg: BatchConfig):
     with dask.config.set({"distributed.scheduler.allowed-failures": cfg.retries,
                           "distributed.scheduler.worker-saturation": 1.0}):
         if cfg.scheduler:
-            return _connect(Client, cfg.scheduler), None
+            return _connect(Client, cfg.scheduler, cfg.connect_timeout_s), None
         # the workers' own logs stay quiet: a failure reaches the caller as a row, and a worker's
         # heartbeat racing the cluster's close would print a traceback that means nothing
         cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -318,16 +320,16 @@ def open_client(cfg: BatchConfig):
         return Client(cluster), cluster
 
 
-def _connect(client_cls, address: str):
+def _connect(client_cls, address: str, timeout_s: float):
     """A client of the scheduler at ``address``, or a :class:`SchedulerError` within about
-    ``_CONNECT_TIMEOUT_S``. Dask's own errors for a malformed address (a ValueError from deep in
+    ``timeout_s``. Dask's own errors for a malformed address (a ValueError from deep in
     its address parsing, e.g. 'not enough values to unpack') do not say which setting was wrong,
     and a port that accepts connections but never answers (not a Dask scheduler) makes
     ``Client(address, timeout=...)`` wait for ever: hence the probe first, under a deadline of
     its own."""
-    _probe_scheduler(address, _CONNECT_TIMEOUT_S)
+    _probe_scheduler(address, timeout_s)
     try:
-        return client_cls(address, timeout=f"{_CONNECT_TIMEOUT_S:g}s")
+        return client_cls(address, timeout=f"{timeout_s:g}s")
     except (OSError, TimeoutError) as exc:      # it went away between the probe and now
         raise SchedulerError(f"cannot reach {address!r} ({type(exc).__name__}: {exc})") from None
 

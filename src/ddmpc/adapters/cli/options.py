@@ -224,9 +224,10 @@ _FLAGS = {
     "map.world": "--world", "prior-map.world": "--world", "laser.preset": "--lidar",
     "laser.range_max_m": "--lidar-range", "laser.beams": "--lidar-beams", "laser.fov": "--lidar-fov",
     "laser.rate_hz": "--lidar-rate", "latency.mode": "--latency", "latency.fixed_s": "--latency-s",
+    "navigation.command_delay_s": "--command-delay",
     # sweep, tune, study
     "batch.workers": "--workers", "batch.time_limit_s": "--run-time-limit", "batch.retries": "--retries",
-    "batch.out": "--out", "perturb.set_name": "--perturb", "study.vary": "--vary", "study.values": "--values",
+    "batch.out": "--out", "batch.connect_timeout_s": "--scheduler-timeout", "perturb.set_name": "--perturb", "study.vary": "--vary", "study.values": "--values",
     "study.controller": "--controller",
 }
 # a field path as a whole word, or a quoted text (a value echoed back), which is left as it is;

@@ -33,6 +33,8 @@ def add_parser(sub) -> None:
     sw.add_argument("--seed", type=_seed, default=0, help="first perturbation seed")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler, e.g. tcp://127.0.0.1:8786 "
                     "(default: a LocalCluster)")
+    sw.add_argument("--scheduler-timeout", type=_float_in(1.0, 3600.0), default=20.0, metavar="S",
+                    help="with --scheduler: give up reaching it after this long (default 20 s)")
     sw.add_argument("--workers", type=_int_in(1, 256), default=2, help="LocalCluster worker processes")
     sw.add_argument("--compensate-delay", type=int, default=1, choices=range(0, 11), metavar="STEPS",
                     help="actuator delay the loop compensates (default 1)")
@@ -159,7 +161,7 @@ def run(args) -> int:
         raise ConfigError("--resume: needs --out (the results to resume)")
     try:
         cfg = BatchConfig(workers=args.workers, scheduler=args.scheduler, time_limit_s=args.run_time_limit,
-                          retries=args.retries, progress=not args.quiet)
+                          retries=args.retries, progress=not args.quiet, connect_timeout_s=args.scheduler_timeout)
         with _sigterm_stops_like_ctrl_c() as stop:
             rows, batch = run_batch(jobs, args.out, cfg, resume=args.resume, stop=stop)
     except SchedulerError as exc:       # malformed, refused, no such host, no answer in time
