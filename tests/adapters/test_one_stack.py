@@ -173,6 +173,8 @@ def test_the_node_takes_the_task_presets_defaults():
         node.destroy_node()
         node = ControllerNode(context=context, parameter_overrides=[Parameter("command_delay_s", value=0.04)])
         assert node.navigator.command_delay_s() == 0.04      # a drive's delay, stated
+        node._publish(0.5, 0.0)                              # a command the node sends is what the wheels have
+        np.testing.assert_allclose(node.navigator._sent[-1][1], [0.5, 0.5])
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)

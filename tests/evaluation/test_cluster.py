@@ -271,6 +271,7 @@ def test_a_scheduler_that_is_not_there_is_a_one_line_error_in_bounded_time(tmp_p
         lines = err.strip().splitlines()
         assert p.returncode == 2, err
         assert len(lines) == 1 and lines[0].startswith(f"ddmpc: error: --scheduler: cannot reach '{a}'"), lines
+        assert "within 3 s" in lines[0], lines
     assert out.read_text() == json.dumps({"_id": "kept"}) + "\n"
 
 

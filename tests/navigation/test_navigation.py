@@ -128,6 +128,7 @@ def test_navigate_cli_writes_the_metrics(tmp_path):
                 "min_clearance_m", "rms_linear_jerk", "rms_angular_jerk", "mean_speed_mps", "step_time_ms"):
         assert key in metrics
     assert metrics["success"] and not metrics["collided"]
+    assert metrics["command_delay_ms"] > 0.0        # measured latency: the stack's own estimate
     assert (tmp_path / "nav.png").stat().st_size > 10_000
     from PIL import Image
 
@@ -140,6 +141,7 @@ def test_navigate_cli_writes_the_metrics(tmp_path):
     (["--map", "MAP", "--goal", "9,9"], "goal: (9, 9) is outside the map"),
     (["--map", "BLOCKED"], "cannot be reached"),
     (["--map", "MAP", "--start", "1,2"], "--start: must be 3 comma-separated"),
+    (["--map", "MAP", "--command-delay", "2"], "--command-delay: must be in [0, 1]"),
 ])
 def test_navigate_cli_bad_input_exits_2(argv, expected, tmp_path, capsys):
     (tmp_path / "m.txt").write_text("#####\n#S.G#\n#####\n")
@@ -314,3 +316,25 @@ def test_the_delay_the_stack_expects_is_the_configured_the_stated_or_its_own_mea
     for k in range(5):
         nav.compute_velocity_commands(pose, stamp_s=0.1 * k)
     assert 0.0 < nav.command_delay_s() < 0.5
+
+
+def test_the_command_delay_option_is_the_stacks_delay(tmp_path):
+    out = tmp_path / "nav.json"
+    (tmp_path / "m.txt").write_text("#######\n#S...G#\n#######\n")
+    assert main(["navigate", "--map", str(tmp_path / "m.txt"), "--cell-size", "0.5", "--command-delay", "0.05",
+                 "--json", str(out), "--quiet"]) == 0
+    assert json.loads(out.read_text())["command_delay_ms"] == pytest.approx(50.0)
+
+
+def test_the_robot_is_rolled_forward_through_every_command_still_on_its_way():
+    """A delay of two control periods: the command sent one period ago acts for the second half
+    of it, the one before for the first half; a stop the front end sent itself counts too."""
+    nav = Navigator(preset("jackal"), NavConfig(command_delay_s=0.1))
+    nav.command_sent(1.0, 0.0, 0.0)       # 1 m/s ahead, acting from 0.1 s
+    nav.command_sent(0.0, 0.0, 0.05)      # a stop (stale odometry, say), acting from 0.15 s
+    pose = nav._where_it_will_be(np.zeros(3), 0.1, 0.1)
+    np.testing.assert_allclose(pose, [0.05, 0.0, 0.0], atol=1e-12)
+    nav.command_sent(0.0, 1.0, 0.1)       # the next tick's command acts after this plan: not in it
+    np.testing.assert_allclose(nav._where_it_will_be(np.zeros(3), 0.1, 0.1), [0.05, 0.0, 0.0], atol=1e-12)
+    nav.reset()
+    np.testing.assert_allclose(nav._where_it_will_be(np.zeros(3), 0.1, 0.1), np.zeros(3), atol=1e-12)

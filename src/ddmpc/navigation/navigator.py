@@ -84,6 +84,9 @@ REFRESH_DISTANCE_M = 0.25
 #: how many recent ticks' computation times estimate a measured delay (their median: one slow
 #: tick, a re-plan's or the collector's, does not swing it)
 TICK_TIMES_KEPT = 21
+#: the commands sent that the delay compensation remembers (with a 1 s delay at 5 ms ticks, 200
+#: may still be on their way)
+COMMANDS_KEPT = 256
 
 
 @dataclass(frozen=True)
@@ -141,8 +144,9 @@ class Navigator:
             robot, wheel_base_m=cfg.model_wheel_base_m or robot.wheel_base_m,
             max_wheel_accel_mps2=cfg.model_wheel_accel_mps2 or robot.max_wheel_accel_mps2)
         self.controller = build_controller(controller_spec(cfg, self.footprint), self.model, cfg.dt_s)
-        self._last_wheels_mps = np.zeros(2)   # the last command returned (m/s): what drives the wheels now
-        self._tick_times_s: deque = deque(maxlen=TICK_TIMES_KEPT)   # recent ticks' computation (s)
+        #: the commands sent, ``(stamp_s, wheels_mps)`` in order: each acts from its stamp + the delay
+        self._sent: deque = deque(maxlen=COMMANDS_KEPT)
+        self._tick_times_s: deque = deque(maxlen=TICK_TIMES_KEPT)   # recent following ticks' computation (s)
         self.sensing = cfg.sensing.enabled
         self.plan_cfg = sensed_planning(cfg) if self.sensing else cfg
         # the MPC's obstacles: within what the horizon can reach at top speed, and 0.5 m of slack
@@ -234,7 +238,7 @@ class Navigator:
         """Forget the goal, what was sensed (back to the prior map) and the controller's warm start."""
         self._clear_goal()
         self.controller.reset()
-        self._last_wheels_mps = np.zeros(2)
+        self._sent.clear()
         self._tick_times_s.clear()
         self.plans.clear()
         self.perceiver = None
@@ -331,10 +335,49 @@ class Navigator:
         used. Zero, with no step, when idle or arrived."""
         t0 = time.perf_counter()
         command, record = self._compute(pose, stamp_s)
-        self._last_wheels_mps = command.wheels_mps
+        self._record_sent(stamp_s, command.wheels_mps)
         if record.step is not None:
+            # the whole tick: on a robot a re-plan inside it delays the command too (the simulator
+            # charges it beside the loop, and the scan fold, which is not here, in the tick: the
+            # median over the ticks hides both)
             self._tick_times_s.append(time.perf_counter() - t0)
         return command, record
+
+    def command_sent(self, v_mps: float, omega_radps: float, stamp_s: float) -> None:
+        """What a front end sent at ``stamp_s`` when it is not this tick's command (a stop of its
+        own: stale odometry, a failed callback, deactivation): the wheels have it from then on,
+        and the delay compensation rolls the robot forward through it."""
+        half = 0.5 * float(omega_radps) * self.model.wheel_base_m
+        self._record_sent(float(stamp_s), np.array([v_mps - half, v_mps + half], dtype=float))
+
+    def _record_sent(self, stamp_s: float, wheels) -> None:
+        if self._sent and stamp_s < self._sent[-1][0]:
+            self._sent.clear()                   # the clock went back (a new run, a replayed bag)
+        if self._sent and np.allclose(self._sent[-1][1], wheels, rtol=0.0, atol=1e-12):
+            return                               # the same command again: it already acts
+        if self._sent and stamp_s == self._sent[-1][0]:
+            self._sent.pop()                     # the same instant: the later word counts
+        self._sent.append((stamp_s, np.array(wheels, dtype=float)))
+
+    def _where_it_will_be(self, pose: np.ndarray, stamp_s: float, delay_s: float) -> np.ndarray:
+        """``pose`` at ``stamp_s`` rolled forward to ``stamp_s + delay_s`` through the commands
+        sent before, each acting from its stamp + ``delay_s`` (a delay longer than the control
+        period has several on their way); zero before the first."""
+        acting, pending = np.zeros(2), []
+        for sent_s, wheels in self._sent:
+            if sent_s + delay_s <= stamp_s:
+                acting = wheels
+            elif sent_s < stamp_s:
+                pending.append((sent_s + delay_s, wheels))
+        t = stamp_s
+        for starts_s, wheels in pending + [(stamp_s + delay_s, None)]:
+            if starts_s > t:
+                pose = rollout(pose, acting[None, :], starts_s - t, self.model.wheel_base_m)[-1]
+                t = starts_s
+            if wheels is not None:
+                acting = wheels
+        pose[2] = wrap_angle(pose[2])
+        return pose
 
     def command_delay_s(self) -> float:
         """How long (s) this tick's command is expected to wait before it acts: the configured
@@ -401,10 +444,9 @@ class Navigator:
         t1 = time.perf_counter()
         delay_s = self.command_delay_s()
         if delay_s > 0.0:
-            # the wheels keep the last command until this one acts: plan from where they take the
+            # the wheels keep the commands sent until this one acts: plan from where they take the
             # robot (ClosedLoop's delay_compensation_steps does the same for whole steps of a plant's delay)
-            pose = rollout(pose, self._last_wheels_mps[None, :], delay_s, self.model.wheel_base_m)[-1]
-            pose[2] = wrap_angle(pose[2])
+            pose = self._where_it_will_be(pose, stamp_s, delay_s)
             stamp_s += delay_s
         window = self.tracking.window(stamp_s, pose, self.controller.horizon, self.controller.dt_s)
         t2 = time.perf_counter()

@@ -755,8 +755,13 @@ class ControllerCore:
 
     # --- control loop ------------------------------------------------------------------
     def _publish(self, v: float, omega: float) -> None:
-        stamp = self.get_clock().now().to_msg()
+        now = self.get_clock().now()
+        stamp = now.to_msg()
         self.pub_cmd.publish(make_twist(v, omega, self.stamped, self.base_frame.lstrip("/"), stamp))
+        if getattr(self, "navigator", None) is not None:
+            # its own stops too (stale pose, a failed callback, deactivation): the delay
+            # compensation rolls the robot forward through what the wheels were really sent
+            self.navigator.command_sent(v, omega, now.nanoseconds * 1e-9)
         if self.bag is not None:
             self.bag.twist(self.get_clock().now().nanoseconds * 1e-9, v, omega)
 
