@@ -38,4 +38,4 @@ def pytest_collection_modifyitems(config, items):
         if kind is not None:
             item.add_marker(getattr(pytest.mark, kind))
             if kind in ONE_AT_A_TIME:
-                item.add_marker(pytest.mark.xdist_group("graphs"))
+                item.add_marker(pytest.mark.xdist_group("one-at-a-time"))

@@ -338,3 +338,13 @@ def test_the_robot_is_rolled_forward_through_every_command_still_on_its_way():
     np.testing.assert_allclose(nav._where_it_will_be(np.zeros(3), 0.1, 0.1), [0.05, 0.0, 0.0], atol=1e-12)
     nav.reset()
     np.testing.assert_allclose(nav._where_it_will_be(np.zeros(3), 0.1, 0.1), np.zeros(3), atol=1e-12)
+
+
+def test_the_commands_remembered_are_those_the_longest_delay_can_still_need():
+    nav = Navigator(preset("jackal"), NavConfig(command_delay_s=1.0))
+    for k in range(200):                  # 10 s of 20 Hz ticks, each a new command
+        nav.command_sent(0.01 * k, 0.0, 0.05 * k)
+    assert len(nav._sent) <= 22           # the last second's, and the one acting before them
+    # a second's delay still rolls through all of them: 0.9 m/s ... 1.94 m/s, one 0.05 s each
+    expected = sum(0.05 * 0.01 * k for k in range(180, 200))
+    np.testing.assert_allclose(nav._where_it_will_be(np.zeros(3), 0.05 * 200, 1.0)[0], expected, rtol=1e-9)

@@ -21,7 +21,8 @@ from ddmpc.sim.odometry import LOCALISATIONS
 from ddmpc.sim.plant import PlantConfig
 
 __all__ = ["HACKS", "RESOLUTION_FORMS", "NAV_CONTROLLERS", "HORIZON_BOUNDS", "NavConfig", "parse_hacks",
-           "controller_spec", "for_physics", "sensed_planning", "PHYSICS_MARGIN_M", "footprint_of"]
+           "controller_spec", "for_physics", "sensed_planning", "PHYSICS_MARGIN_M", "MAX_COMMAND_DELAY_S",
+           "footprint_of"]
 
 HACKS = ("resolution", "corrective", "adaptive")
 #: how the 'resolution' hack acts (:attr:`NavConfig.resolution_form`)
@@ -46,6 +47,9 @@ def parse_hacks(text: str, name: str = "navigation.hacks") -> tuple[str, ...]:
             raise ValueError(f"{name}: unknown hack {h!r}; allowed: {', '.join(HACKS)}, all, none")
     return names
 
+
+#: the longest delay the stack plans ahead for (s): a command waiting longer is a fault, not a delay
+MAX_COMMAND_DELAY_S = 1.0
 
 @dataclass(frozen=True)
 class NavConfig:
@@ -169,8 +173,9 @@ class NavConfig:
             raise ValueError(f"navigation.model_wheel_base_m: must be in [0.01, 10] m, got {self.model_wheel_base_m!r}")
         if self.command_delay_s is not None and not (isinstance(self.command_delay_s, (int, float))
                                                      and not isinstance(self.command_delay_s, bool)
-                                                     and 0.0 <= self.command_delay_s <= 1.0):
-            raise ValueError(f"navigation.command_delay_s: must be in [0, 1] s, got {self.command_delay_s!r}")
+                                                     and 0.0 <= self.command_delay_s <= MAX_COMMAND_DELAY_S):
+            raise ValueError(f"navigation.command_delay_s: must be in [0, {MAX_COMMAND_DELAY_S:g}] s, "
+                             f"got {self.command_delay_s!r}")
         if self.model_wheel_accel_mps2 is not None and not (0.01 <= self.model_wheel_accel_mps2 <= 100.0):
             raise ValueError("navigation.model_wheel_accel_mps2: must be in [0.01, 100] m/s^2, "
                              f"got {self.model_wheel_accel_mps2!r}")

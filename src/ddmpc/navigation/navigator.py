@@ -61,8 +61,8 @@ import numpy as np
 from ddmpc.control.base import StepRecord
 from ddmpc.control.registry import build_controller
 from ddmpc.control.weights import MpcWeights
-from ddmpc.model import RobotParams, rollout, wheels_to_twist, wrap_angle
-from ddmpc.navigation.config import NavConfig, controller_spec, footprint_of, sensed_planning
+from ddmpc.model import RobotParams, rollout, twist_to_wheels, wheels_to_twist, wrap_angle
+from ddmpc.navigation.config import MAX_COMMAND_DELAY_S, NavConfig, controller_spec, footprint_of, sensed_planning
 from ddmpc.navigation.route import NavPlan, plan_route
 from ddmpc.navigation.sensing import Perceiver
 from ddmpc.navigation.shaping import AdaptiveWeights, ObstacleSelector
@@ -84,8 +84,8 @@ REFRESH_DISTANCE_M = 0.25
 #: how many recent ticks' computation times estimate a measured delay (their median: one slow
 #: tick, a re-plan's or the collector's, does not swing it)
 TICK_TIMES_KEPT = 21
-#: the commands sent that the delay compensation remembers (with a 1 s delay at 5 ms ticks, 200
-#: may still be on their way)
+#: the most commands the delay compensation remembers: those of the last MAX_COMMAND_DELAY_S are
+#: kept (200 at 5 ms ticks), older ones dropped as they are sent
 COMMANDS_KEPT = 256
 
 
@@ -347,12 +347,15 @@ class Navigator:
         """What a front end sent at ``stamp_s`` when it is not this tick's command (a stop of its
         own: stale odometry, a failed callback, deactivation): the wheels have it from then on,
         and the delay compensation rolls the robot forward through it."""
-        half = 0.5 * float(omega_radps) * self.model.wheel_base_m
-        self._record_sent(float(stamp_s), np.array([v_mps - half, v_mps + half], dtype=float))
+        self._record_sent(float(stamp_s), twist_to_wheels([v_mps, omega_radps], self.model.wheel_base_m))
 
     def _record_sent(self, stamp_s: float, wheels) -> None:
         if self._sent and stamp_s < self._sent[-1][0]:
             self._sent.clear()                   # the clock went back (a new run, a replayed bag)
+        # one sent before the longest delay is superseded once a later one is too: whatever the
+        # delay, that later one acts by now (so the roll-forward walks a second of commands at most)
+        while len(self._sent) >= 2 and self._sent[1][0] <= stamp_s - MAX_COMMAND_DELAY_S:
+            self._sent.popleft()
         if self._sent and np.allclose(self._sent[-1][1], wheels, rtol=0.0, atol=1e-12):
             return                               # the same command again: it already acts
         if self._sent and stamp_s == self._sent[-1][0]:

@@ -191,7 +191,7 @@ def navigate(grid: OccupancyGrid, start_pose, goal_xy, robot: RobotParams, cfg: 
     run = loop.run(seed=seed, on_step=observer.step if observer is not None else None)
     metrics = nav_metrics(run, plan, grid, fp, cfg, optimal_path_m, extra, movers if moving else None)
     metrics["added_obstacles"] = int(len(extra))
-    metrics["command_delay_ms"] = 1e3 * nav.command_delay_s()     # the delay the last tick planned ahead by
+    metrics["command_delay_ms"] = 1e3 * nav.command_delay_s()     # what the next tick would plan ahead by
     if moving:
         metrics["movers"] = _mover_metrics(nav, robot_side, movers)
         metrics["movers"]["contact"] = collided.mover_contact

@@ -227,8 +227,8 @@ _FLAGS = {
     "navigation.command_delay_s": "--command-delay",
     # sweep, tune, study
     "batch.workers": "--workers", "batch.time_limit_s": "--run-time-limit", "batch.retries": "--retries",
-    "batch.out": "--out", "batch.connect_timeout_s": "--scheduler-timeout", "perturb.set_name": "--perturb", "study.vary": "--vary", "study.values": "--values",
-    "study.controller": "--controller",
+    "batch.out": "--out", "batch.connect_timeout_s": "--scheduler-timeout", "perturb.set_name": "--perturb",
+    "study.vary": "--vary", "study.values": "--values", "study.controller": "--controller",
 }
 # a field path as a whole word, or a quoted text (a value echoed back), which is left as it is;
 # compiled by re at the first error, not at start-up

@@ -159,6 +159,7 @@ class ControllerCore:
         where ddmpc's own name is not set."""
         from ddmpc.adapters.ros2.nav2_params import from_nav2
         from ddmpc.navigation import HACKS, HORIZON_BOUNDS, NAV_CONTROLLERS, SENSING_MODES, parse_hacks
+        from ddmpc.navigation.config import MAX_COMMAND_DELAY_S
         from ddmpc.navigation.tasks import TASKS, task_config
         from ddmpc.perception import LASER_PRESETS, LaserConfig
 
@@ -200,7 +201,7 @@ class ControllerCore:
                       lo=0.0, hi=5.0, read_only=True)
         delay = p("command_delay_s", -1.0, "plan from where the robot will be this long after the pose (s): the "
                   "tick's computation plus the drive's own delay; negative: the median of the recent ticks' "
-                  "computation", lo=-1.0, hi=1.0, read_only=True)
+                  "computation", lo=-1.0, hi=MAX_COMMAND_DELAY_S, read_only=True)
         self.odom_timeout_s = p("odom_timeout_s", 0.5, "odometry older than this stops the robot (s)", lo=0.05, hi=10.0)
         self.stamp_tolerance_s = p("stamp_tolerance_s", 1.0, "messages stamped farther than this from the node's "
                                    "clock are refused (s; a zero stamp is taken as now)", lo=0.01, hi=3600.0,
