@@ -423,7 +423,7 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
 
 def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic", latency=None,
               worlds=None, nav_suite: str = "barn", localisation: str = "odometry") -> dict:
-    """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, startup, nav or batch), print its
+    """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, startup, nav, batch or step), print its
     tables, return the results. ``latency`` (a :class:`~ddmpc.sim.LatencyConfig`) and
     ``worlds`` (BARN world indices, default all), ``nav_suite`` ('barn' or 'dynabarn') and
     ``localisation`` (odometry or truth): the nav suite's."""
@@ -461,6 +461,10 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = 
         from ddmpc.bench.nav import bench_batch
 
         results = bench_batch()
+    elif suite == "step":
+        from ddmpc.bench.step import bench_step
+
+        results = bench_step()
     else:
         raise ValueError(f"bench: unknown suite {suite!r}")
     wall = time.perf_counter() - start

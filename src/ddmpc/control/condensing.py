@@ -22,8 +22,8 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["linearise", "condense", "predict", "shift_and_rollout", "max_abs_difference", "obstacle_rows",
-           "Workspace"]
+__all__ = ["linearise", "condense", "condense_into", "condense_scratch", "predict", "shift_and_rollout",
+           "max_abs_difference", "obstacle_rows", "obstacle_rows_into", "Workspace"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -97,12 +97,27 @@ def condense(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
     speeds) and the rate-row bounds ``lba``/``uba`` (rows ``z_k - z_{k-1}``), and keeps
     ``p_mat (f,3,2)``, ``b2 (f,2)``, ``d_vec (f,3)``, ``f_vec (f,3)`` for :func:`predict`.
     """
-    f = ul.shape[0]
-    g_col = np.empty((f, 2))
-    b_mat = np.empty((f, 3, 2))
-    c_vec = np.empty((f, 3))
+    condense_into(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
+                  h, g, lbz, ubz, lba, uba, p_mat, b2, d_vec, f_vec, condense_scratch(ul.shape[0]))
+
+
+@nb.njit(cache=True)
+def condense_scratch(f):
+    """The temporaries of :func:`condense_into` at horizon ``f``: allocated once by a caller
+    that steps many times (the compiled controller step), per call by :func:`condense`."""
+    return (np.empty((f, 2)), np.empty((f, 3, 2)), np.empty((f, 3)), np.empty((f, 3)), np.empty((f, 3)),
+            np.empty((f, 3)), np.empty(f), np.empty((3, 3)))
+
+
+@nb.njit(cache=True)
+def condense_into(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
+                  h, g, lbz, ubz, lba, uba, p_mat, b2, d_vec, f_vec, scratch):
+    """:func:`condense` with its temporaries in ``scratch`` (:func:`condense_scratch`), so that a
+    step allocates nothing; the same arithmetic in the same order."""
+    g_col, b_mat, c_vec, res, sw, swd, sdwd, acc = scratch
     linearise(xl, ul, dt, inv_l, rk4, g_col, b_mat, c_vec)
-    res = np.empty((f, 3))          # r_i: error at stage i+1 for z = 0
+    f = ul.shape[0]
+    # res[i]: error at stage i+1 for z = 0
     dx0 = x0[0] - xl[0, 0]
     dy0 = x0[1] - xl[0, 1]
     dth0 = _wrap(x0[2] - xl[0, 2])
@@ -146,13 +161,11 @@ def condense(xl, ul, xr, ur, x0, u_prev, q, r, rd, dt, inv_l, rk4, umax, rate,
         res[k, 2] = _wrap(xl[k + 1, 2] - xr[k + 1, 2]) + fth
 
     # Backward pass: suffix sums, gradient of the state cost.
-    sw = np.empty((f, 3))
-    swd = np.empty((f, 3))
-    sdwd = np.empty(f)
-    acc_w = np.zeros(3)
-    acc_wd = np.zeros(3)
+    acc[:] = 0.0
+    acc_w = acc[0]
+    acc_wd = acc[1]
     acc_dwd = 0.0
-    acc_wr = np.zeros(3)
+    acc_wr = acc[2]
     acc_dwr = 0.0
     for k in range(f - 1, -1, -1):
         for i in range(3):
@@ -296,6 +309,14 @@ def max_abs_difference(a, b):
 @nb.njit(cache=True)
 def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows, lb, per_circle=1,
                   separation_cos=0.5, dt=0.0):
+    """:func:`obstacle_rows_into` with its temporaries allocated here."""
+    obstacle_rows_into(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows, lb, per_circle,
+                       separation_cos, dt, np.empty(per_circle), np.empty(per_circle))
+
+
+@nb.njit(cache=True)
+def obstacle_rows_into(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows, lb, per_circle,
+                       separation_cos, dt, taken_x, taken_y):
     """Soft obstacle rows ``rows @ z >= lb`` of the condensed QP, linearised at ``xl``
     ``(f+1, 3)``: for each stage ``i`` and footprint circle ``m``, up to ``per_circle`` rows
     (row ``(i c + m) per_circle + j``), each against one obstacle circle: the nearest, then the
@@ -317,8 +338,6 @@ def obstacle_rows(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m, rows
     n_obs = obstacles.shape[0]
     if n_obs == 0:
         return
-    taken_x = np.empty(per_circle)
-    taken_y = np.empty(per_circle)
     for i in range(f):
         cs = math.cos(xl[i + 1, 2])
         sn = math.sin(xl[i + 1, 2])

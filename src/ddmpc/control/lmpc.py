@@ -44,6 +44,8 @@ RICCATI_FROM_HORIZON = 31
 OBSTACLE_REACH_M = 1.5
 #: two rows of one footprint circle must face obstacles more than 60 degrees apart
 OBSTACLE_SEPARATION_COS = 0.5
+#: the compiled step's status codes (those of SolveStatus), looked up without the enum's call
+_STATUSES = tuple(SolveStatus)
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,11 @@ class LmpcConfig:
     obstacles_per_circle : how many rows per stage and footprint circle: the nearest obstacle,
         then the nearest in each other direction (more than 60 degrees apart), 1 to 4.
     footprint_offsets_m : body-frame centres of the circles covering the robot.
+    compiled_step : do each step in one compiled call (:mod:`ddmpc.control.compiled_step`:
+        condensing, obstacle rows and DAQP's C solver in numba) rather than the Python path
+        of compiled pieces; same increments, a fraction of the time. None (default): where it
+        can (DAQP of a mirrored version, the constrained QP over the full horizon); True:
+        required (an error where it cannot); False: the Python path.
     """
 
     horizon: int
@@ -80,8 +87,12 @@ class LmpcConfig:
     obstacle_rows: bool = False
     obstacles_per_circle: int = 2
     footprint_offsets_m: tuple = ((0.0, 0.0),)
+    compiled_step: bool | None = None
 
     def __post_init__(self) -> None:
+        if self.compiled_step not in (None, True, False):
+            raise ValueError(f"controller.compiled_step: must be true, false or null (automatic), got "
+                             f"{self.compiled_step!r}")
         if not (isinstance(self.obstacles_per_circle, int) and 1 <= self.obstacles_per_circle <= 4):
             raise ValueError(f"controller.obstacles_per_circle: must be an integer in [1, 4], got "
                              f"{self.obstacles_per_circle!r}")
@@ -154,6 +165,11 @@ class LinearMpc(Controller):
 
     # Linearised about a reference at rest, the unicycle cannot move sideways: no point goals.
     supports_point_tracking = False
+    #: the compiled step's mode: linearise about the reference (the LMPC), or the real-time
+    #: NMPC's shifted plan with its extra iterations (set by :class:`~ddmpc.control.rti.RealTimeNmpc`)
+    _COMPILED_RTI = False
+    MAX_EXTRA_ITERATIONS = 0
+    EXTRA_ITERATION_STEP_MPS = math.inf
 
     def __init__(self, robot: RobotParams, config: LmpcConfig) -> None:
         super().__init__(robot, config.dt_s, config.horizon, config.time_budget_s)
@@ -195,6 +211,42 @@ class LinearMpc(Controller):
         self._soft_lb = np.zeros(n_soft)
         self._z = np.zeros((f, 2))
         self.ws = Workspace(f)
+        self._compiled = self._make_compiled_step(solver, rows, n_soft)
+
+    def _make_compiled_step(self, solver: str, rows: np.ndarray, n_soft: int):
+        """The one-call step (:class:`~ddmpc.control.compiled_step.CompiledStep`) where the config
+        asks for it and it can run, else None (the Python path)."""
+        cfg = self.config
+        if cfg.compiled_step is False:
+            return None
+        if not cfg.constrained:
+            reason = "the unconstrained LMPC has no QP to compile"
+        elif solver != "daqp":
+            reason = f"it solves with DAQP, not {solver!r}"
+        elif self._v != self._f:
+            reason = "it needs control_horizon = horizon"
+        else:
+            from ddmpc.control.compiled_step import compiled_step_unavailable
+
+            reason = compiled_step_unavailable()
+        if reason:
+            if cfg.compiled_step:
+                raise ValueError(f"controller.compiled_step: {reason}")
+            return None
+        from ddmpc.control.compiled_step import CompiledStep
+
+        robot = self.robot
+        self._step_params = np.array([cfg.dt_s, 1.0 / robot.wheel_base_m, robot.wheel_base_m,
+                                      robot.max_wheel_speed_mps, self._rate_max, OBSTACLE_REACH_M,
+                                      OBSTACLE_SEPARATION_COS, self.EXTRA_ITERATION_STEP_MPS])
+        self._step_iparams = np.array([cfg.integrator == "rk4", cfg.obstacles_per_circle, n_soft,
+                                       self._COMPILED_RTI, self.MAX_EXTRA_ITERATIONS], dtype=np.int64)
+        return CompiledStep(self.ws, rows, len(self._twist_limits), n_soft)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the steps run as one compiled call (``LmpcConfig.compiled_step``)."""
+        return self._compiled is not None
 
     @staticmethod
     def _twist_constraint_rows(robot: RobotParams, v: int) -> tuple[np.ndarray, np.ndarray]:
@@ -247,6 +299,8 @@ class LinearMpc(Controller):
     def _reset(self):
         if self.qp is not None:
             self.qp.reset()
+        if self._compiled is not None:
+            self._compiled.reset()
 
     def condensed_qp(self, state: np.ndarray, ref: RefWindow, lin_states: np.ndarray | None = None,
                      lin_inputs: np.ndarray | None = None):
@@ -272,7 +326,19 @@ class LinearMpc(Controller):
         """``(states, inputs)`` to linearise about, or ``(None, None)`` for the reference."""
         return None, None
 
+    def _solve_compiled(self, state, ref):
+        """The whole step (for the real-time NMPC, its extra iterations too) in one call."""
+        sw = self._stage_weights
+        q = sw.q if ref.state_weight_scale is None else sw.q * ref.state_weight_scale
+        c = self._compiled
+        code, iterations = c.step(state, ref.states, ref.wheels, self._last_u, q, sw.r, sw.r_delta, self._obstacles,
+                                  self._offsets, self._twist_rows, self._twist_limits, self._step_params,
+                                  self._step_iparams)
+        return Solution(c.out_u.copy(), c.out_x.copy(), _STATUSES[code], iterations)
+
     def _solve(self, state, ref):
+        if self._compiled is not None:
+            return self._solve_compiled(state, ref)
         f, v, ws = self._f, self._v, self.ws
         xl, ul = self._linearisation_point(state, ref)
         if self.qp_solver == "riccati":

@@ -12,6 +12,10 @@ iterates further, re-linearising about its own plan while the nonlinear cost fal
 ``MAX_EXTRA_ITERATIONS``. Near the path that is rare (28 of the 300 steps of ``sine``, from its
 0.2 m start), and the median step rose 2 % (0.159 -> 0.163 ms, one A/B run). The cost, the
 bounds and the weights are those of :class:`~ddmpc.control.nmpc.NonlinearMpc`.
+
+Where it can (``LmpcConfig.compiled_step``), the whole step, the extra iterations included, runs
+as one compiled call (:mod:`ddmpc.control.compiled_step`, the same increments); the Python code
+below is the other path, and the reference the compiled one is tested against.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ class RealTimeNmpc(LinearMpc):
     whose control horizon is the full horizon."""
 
     supports_point_tracking = True
+    _COMPILED_RTI = True
 
     def __init__(self, robot: RobotParams, config: LmpcConfig) -> None:
         if config.control_horizon not in (0, config.horizon):
@@ -81,6 +86,8 @@ class RealTimeNmpc(LinearMpc):
         return float(np.sum(q * e * e) + np.sum(sw.r * (inputs - ref.wheels) ** 2) + np.sum(sw.r_delta * du * du))
 
     def _solve(self, state, ref):
+        if self._compiled is not None:
+            return self._solve_compiled(state, ref)
         self._relinearise_at = None
         sol = super()._solve(state, ref)
         iterations = sol.iterations

@@ -11,7 +11,7 @@ from ddmpc.config import ConfigError
 def add_parser(sub) -> None:
     bench = sub.add_parser("bench", help="benchmarks")
     bench.add_argument("suite", choices=["tracking", "lmpc", "nav", "physics", "soak", "ipopt", "loop", "startup",
-                                         "batch"], help="benchmark suite")
+                                         "batch", "step"], help="benchmark suite")
     bench.add_argument("--json", metavar="FILE", help="write the results as JSON")
     bench.add_argument("--sensing", default="none", choices=["none", "lidar"],
                        help="nav: also run BARN with the Jackal's laser and no map, beside the known map")

@@ -1,0 +1,102 @@
+"""``ddmpc bench step``: the real-time NMPC's controller step, the Python path against the one
+compiled call (:mod:`ddmpc.control.compiled_step`), and that call alone.
+
+Both controllers (DAQP, same config otherwise) are stepped in lockstep on the sine task, on the
+same state and window each step (the state moved by the Python path's command), with and without
+moving obstacle rows. Reported per case: the median ``Controller.step`` time of each path (its
+``solve_time_s``), the median of the compiled call alone inside the compiled path's steps (the
+limit of what a controller step can cost), their ratios, and the largest difference between the
+two paths' plans over the run. Medians in one process, the first step (set-up) left out.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from ddmpc.control.lmpc import LmpcConfig
+from ddmpc.control.rti import RealTimeNmpc
+from ddmpc.model import preset, rollout
+from ddmpc.reference import SineReference, TrajectoryTracking
+
+__all__ = ["bench_step", "STEP_HORIZONS"]
+
+STEP_HORIZONS = (20, 40, 80)
+
+
+def _posts(t_s: float) -> np.ndarray:
+    """Posts beside the sine, two moving across it: rows within reach on most steps."""
+    posts = np.array([[1.0, 0.45, 0.15, 0.0, 0.0, 0.0], [2.0, -0.4, 0.2, 0.0, 0.0, 0.0],
+                      [3.0, 1.2, 0.15, 0.0, -0.25, 0.01], [4.5, -1.0, 0.2, -0.05, 0.2, 0.0]])
+    posts[:, :2] += posts[:, 3:5] * t_s
+    return posts
+
+
+def _timed_kernel(compiled, times_s: list) -> None:
+    """Time every call of the compiled step inside the controller's own steps."""
+    call = compiled.step
+
+    def timed(*args):
+        t0 = time.perf_counter()
+        out = call(*args)
+        times_s.append(time.perf_counter() - t0)
+        return out
+
+    compiled.step = timed
+
+
+def _case(horizon: int, obstacles: bool, steps: int) -> dict:
+    robot = preset("burger")
+    kw = dict(obstacle_rows=True, footprint_offsets_m=((0.05, 0.0), (-0.05, 0.0))) if obstacles else {}
+    old, new = (RealTimeNmpc(robot, LmpcConfig(horizon=horizon, dt_s=0.1, qp_solver="daqp", compiled_step=c, **kw))
+                for c in (False, True))
+    kernel_s: list = []
+    _timed_kernel(new._compiled, kernel_s)
+    tracking = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, steps * 0.1 + 10.0), robot.wheel_base_m)
+    x = np.array([0.0, -0.2, 0.0])
+    old_s, new_s, diff, agree = [], [], 0.0, True
+    for k in range(steps):
+        if obstacles:
+            old.set_obstacles(_posts(k * 0.1))
+            new.set_obstacles(_posts(k * 0.1))
+        window = tracking.window(k * 0.1, x, horizon, 0.1)
+        u0, r0 = old.step(x, window)
+        u1, r1 = new.step(x, window)
+        old_s.append(r0.solve_time_s)
+        new_s.append(r1.solve_time_s)
+        agree &= (r0.status, r0.iterations) == (r1.status, r1.iterations)
+        diff = max(diff, float(np.max(np.abs(u0 - u1))),
+                   float(np.max(np.abs(old._plan - new._plan))) if old._plan.shape == new._plan.shape else np.inf)
+        x = rollout(x, u0[None], 0.1, robot.wheel_base_m)[1]
+    old_ms, new_ms, kernel_ms = (float(np.median(np.array(t[1:]))) * 1e3 for t in (old_s, new_s, kernel_s))
+    return {"horizon": horizon, "obstacles": obstacles, "steps": steps, "python_step_ms": old_ms,
+            "compiled_step_ms": new_ms, "kernel_ms": kernel_ms, "speedup": old_ms / new_ms,
+            "step_over_kernel": new_ms / kernel_ms, "max_plan_difference_mps": diff, "statuses_agree": bool(agree)}
+
+
+COLUMNS = [("N", lambda r: str(r["horizon"])), ("obstacle rows", lambda r: "yes" if r["obstacles"] else "no"),
+           ("Python path ms", lambda r: f"{r['python_step_ms']:.4f}"),
+           ("compiled step ms", lambda r: f"{r['compiled_step_ms']:.4f}"),
+           ("compiled call ms", lambda r: f"{r['kernel_ms']:.4f}"),
+           ("x faster", lambda r: f"{r['speedup']:.2f}"),
+           ("step / call", lambda r: f"{r['step_over_kernel']:.2f}"),
+           ("max plan diff (m/s)", lambda r: f"{r['max_plan_difference_mps']:.1e}"),
+           ("statuses agree", lambda r: "yes" if r["statuses_agree"] else "NO")]
+
+
+def bench_step(horizons=STEP_HORIZONS, steps: int = 300) -> dict:
+    """Every horizon with and without obstacle rows, ``steps`` steps of the sine each."""
+    rows = []
+    for horizon in horizons:
+        for obstacles in (False, True):
+            rows.append(_case(horizon, obstacles, steps))
+            print(f"  N={horizon:<3} obstacles={obstacles!s:<5} {rows[-1]['compiled_step_ms']:.4f} ms",
+                  file=sys.stderr, flush=True)
+    print("\n### The real-time NMPC's step: Python path, one compiled call (Controller.step), the call alone\n")
+    print("| " + " | ".join(c[0] for c in COLUMNS) + " |")
+    print("|" + "|".join("---" for _ in COLUMNS) + "|")
+    for r in rows:
+        print("| " + " | ".join(fmt(r) for _, fmt in COLUMNS) + " |")
+    return {"step": rows}
