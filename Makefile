@@ -23,8 +23,10 @@ demo: $(STAMP)
 	$(VENV)/bin/ddmpc navigate --map examples/maps/rooms.txt --plot out/navigate-rooms.png --json out/navigate-rooms.json
 	@echo "figures and metrics written under out/"
 
-# both cores; the ROS 2 graphs and Dask clusters one at a time on one worker (tests/conftest.py)
-PARALLEL := -n 2 --dist loadgroup
+# three workers on the two cores: the ROS 2 graph tests spend most of their time waiting on robots
+# that drive in real time, so a third worker fills the idle CPU (measured: 401 s with -n 2, 361 s
+# with -n 3 on an idle 2-core machine); the Dask clusters one at a time on one worker (tests/conftest.py)
+PARALLEL := -n 3 --dist loadgroup
 
 test: $(STAMP)
 	$(PY) -m pytest -q $(PARALLEL) --durations=15

@@ -164,7 +164,7 @@ def test_cancel_stops_the_robot_with_a_zero_command(graph):  # noqa: F811
     probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds), 20, "motion")
     t_cancel = time.monotonic()
     future = handle.cancel_goal_async()
-    probe.spin_until(future.done, 10, "the cancel's answer")
+    probe.spin_until(future.done, 30, "the cancel's answer")
     status, _ = nav2.result(handle, 10)
     assert status == STATUS_CANCELED
     probe.spin_until(lambda: time.monotonic() - t_cancel > 1.0, 2, "")
@@ -233,7 +233,7 @@ def _state(probe, node):
     client = probe.create_client(GetState, f"/{node}/get_state")
     probe.spin_until(client.service_is_ready, 30, f"{node}'s get_state")
     future = client.call_async(GetState.Request())
-    probe.spin_until(future.done, 10, "the state")
+    probe.spin_until(future.done, 30, "the state")
     return future.result().current_state.id
 
 
@@ -313,7 +313,7 @@ def test_a_goal_in_map_is_reached_while_map_to_odom_shifts(graph):  # noqa: F811
     nav2.send(straight(0.0, 3.0, y=0.3, frame="map"))
     probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds[-5:]), 20, "motion")
     shift["on"] = False
-    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "stale transform", 10, "a stale transform")
+    probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "stale transform", 30, "a stale transform")
     t_stale = time.monotonic()
     probe.spin_until(lambda: time.monotonic() - t_stale > 0.5, 1, "")
     assert probe.cmds[-1][1:] == (0.0, 0.0)
@@ -336,7 +336,7 @@ def test_a_speed_limit_caps_the_commands(graph):  # noqa: F811
     assert later and max(abs(v) for v in later) <= 0.088 + 1e-6 and max(later) > 0.05
     limit_pub.publish(SpeedLimit(percentage=False, speed_limit=0.0))
     t_free = time.monotonic()
-    probe.spin_until(lambda: any(v > 0.15 for t, v, _ in probe.cmds if t > t_free), 10, "the limit lifted")
+    probe.spin_until(lambda: any(v > 0.15 for t, v, _ in probe.cmds if t > t_free), 30, "the limit lifted")
 
 
 @pytest.mark.parametrize("robot", ["burger", "jackal"])

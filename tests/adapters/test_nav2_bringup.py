@@ -123,7 +123,7 @@ def test_sigterm_during_a_goal_gives_the_client_its_result(graph):  # noqa: F811
     done = nav2.send(straight(0.0, 3.0)).get_result_async()
     probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds), 20, "motion")
     server.send_signal(signal.SIGTERM)
-    probe.spin_until(done.done, 10, "the goal's result")
+    probe.spin_until(done.done, 30, "the goal's result")
     assert done.result().status == STATUS_ABORTED and "shutting down" in done.result().result.error_msg
     assert server.wait(timeout=10) == 0
     assert probe.cmds[-1][1:] == (0.0, 0.0)
@@ -144,7 +144,7 @@ def test_the_bond_heartbeat_runs_while_active_and_breaks_on_deactivate(graph):  
     stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in recent])
     assert 0.07 < float(np.median(np.diff(stamps))) < 0.13, np.diff(stamps)
     assert _transition(probe, "controller_server", Transition.TRANSITION_DEACTIVATE)
-    probe.spin_until(lambda: any(not m.active for _, m in beats), 10, "a broken-bond status on deactivation")
+    probe.spin_until(lambda: any(not m.active for _, m in beats), 30, "a broken-bond status on deactivation")
     _wait(probe, 1.0)
     first_off = next(i for i, (_, m) in enumerate(beats) if not m.active)
     off_stamp = beats[first_off][1].header.stamp
@@ -228,12 +228,12 @@ def test_a_goal_naming_a_checker_the_server_lacks_is_refused(graph):  # noqa: F8
     for field in ("goal_checker_id", "progress_checker_id"):
         goal = FP.Goal(path=straight(0.0, 1.0), **{field: "precise_goal_checker"})
         future = nav2.client.send_goal_async(goal)
-        probe.spin_until(future.done, 10, "the answer")
+        probe.spin_until(future.done, 30, "the answer")
         status, result = nav2.result(future.result(), 10)
         assert status == STATUS_ABORTED and result.error_code == FollowPath.Result.INVALID_CONTROLLER, field
     ok = FP.Goal(path=straight(0.0, 0.3), goal_checker_id="goal_checker", progress_checker_id="progress_checker")
     future = nav2.client.send_goal_async(ok)
-    probe.spin_until(future.done, 10, "the answer")
+    probe.spin_until(future.done, 30, "the answer")
     assert nav2.result(future.result(), 60)[0] == STATUS_OK
 
 

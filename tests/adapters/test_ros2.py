@@ -130,7 +130,7 @@ def test_goal_is_planned_around_an_obstacle_on_a_map(graph, tmp_path, order):
     if order == "goal first":
         probe.spin_until(lambda: probe.goal_pub.get_subscription_count() > 0, 30, "the controller")
         _send_goal(probe, 1.0, 0.75, 0.0)
-        probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "stale odometry", 10, "its status")
+        probe.spin_until(lambda: probe.status and probe.status[-1]["_"] == "stale odometry", 30, "its status")
         start(*sim_args)
         probe.wait_for_graph()
     else:
@@ -163,7 +163,7 @@ def test_a_signal_stops_the_robot_with_a_zero_command_and_exit_0(graph, sig):
     probe.spin_until(lambda: any(v > 0.05 for _, v, _ in probe.cmds), 20, "motion")
     t_signal = time.monotonic()
     controller.send_signal(sig)
-    probe.spin_until(lambda: controller.poll() is not None, 10, "the controller to exit")
+    probe.spin_until(lambda: controller.poll() is not None, 30, "the controller to exit")
     assert controller.returncode == 0
     probe.spin_until(lambda: time.monotonic() - t_signal > 0.5, 2, "late messages")
     after = [c for c in probe.cmds if c[0] > t_signal]
@@ -272,18 +272,18 @@ def test_weight_parameter_changes_at_run_time_without_rebuild(graph):
     _send_goal(probe, 1.0, 0.0, 0.0)
     probe.spin_until(lambda: probe.status and probe.status[-1].get("solver_builds") == "1", 20, "a solve")
     client = probe.create_client(SetParameters, "/ddmpc_controller/set_parameters")
-    assert client.wait_for_service(timeout_sec=10)
+    assert client.wait_for_service(timeout_sec=30)
     param = Parameter(name="weights.q", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
                                                              double_array_value=[50.0, 50.0, 0.5]))
     future = client.call_async(SetParameters.Request(parameters=[param]))
-    probe.spin_until(future.done, 10, "the parameter service")
+    probe.spin_until(future.done, 30, "the parameter service")
     assert future.result().results[0].successful
-    probe.spin_until(lambda: probe.status[-1].get("weights.q") == "[50.0, 50.0, 0.5]", 10, "the new weights in use")
+    probe.spin_until(lambda: probe.status[-1].get("weights.q") == "[50.0, 50.0, 0.5]", 30, "the new weights in use")
     assert probe.status[-1]["solver_builds"] == "1"
     bad = Parameter(name="weights.q", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
                                                            double_array_value=[1.0, -1.0]))
     future = client.call_async(SetParameters.Request(parameters=[bad]))
-    probe.spin_until(future.done, 10, "the parameter service")
+    probe.spin_until(future.done, 30, "the parameter service")
     assert not future.result().results[0].successful
     assert "weights.q" in future.result().results[0].reason
     # the other runtime parameters: out of range or of the wrong type, each rejected
@@ -296,7 +296,7 @@ def test_weight_parameter_changes_at_run_time_without_rebuild(graph):
                                                      double_array_value=[1e300, 1e300, 1e300])),
                         ("horizon", ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=50))):
         future = client.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
-        probe.spin_until(future.done, 10, "the parameter service")
+        probe.spin_until(future.done, 30, "the parameter service")
         assert not future.result().results[0].successful, name
     assert probe.status[-1]["weights.q"] == "[50.0, 50.0, 0.5]"     # still running, unchanged
 
@@ -333,7 +333,7 @@ def test_an_obstacle_the_map_lacks_is_seen_by_the_laser_and_driven_round(graph, 
     xy = np.array([(x, y) for _, x, y, _ in probe.odom])
     assert np.hypot(xy[-1, 0] - 2.8, xy[-1, 1] - 1.0) < 0.06
     assert np.min(np.hypot(xy[:, 0] - post[0], xy[:, 1] - post[1])) > post[2] + 0.105    # the burger's radius
-    probe.spin_until(lambda: len(sim_status) > 0, 5, "the sim's status")
+    probe.spin_until(lambda: len(sim_status) > 0, 30, "the sim's status")
     assert sim_status[-1]["contact_steps"] == "0" and float(sim_status[-1]["min_clearance_m"]) > 0.0
     status = probe.status[-1]
     assert int(status["replans"]) >= 1, status

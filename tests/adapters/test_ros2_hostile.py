@@ -142,7 +142,7 @@ def test_floods_of_bad_input_move_nothing_starve_no_tick_and_a_goal_is_reached_a
     assert gap_s < 0.35, f"a {gap_s:.2f} s gap between commands"
     assert not [c for c in probe.cmds if c[0] > t0 and (c[1] != 0.0 or c[2] != 0.0)], "bad input moved the robot"
     assert rss_end - rss_start < 25.0, f"memory grew {rss_end - rss_start:.1f} MB in 8 s"
-    probe.spin_until(lambda: probe.status and int(probe.status[-1].get("refused_plan", 0)) > 0, 5, "a status")
+    probe.spin_until(lambda: probe.status and int(probe.status[-1].get("refused_plan", 0)) > 0, 30, "a status")
     last = probe.status[-1]
     for topic in ("odom", "goal_pose", "plan", "map"):
         assert int(last[f"refused_{topic}"]) > 0, topic

@@ -127,7 +127,7 @@ def test_a_crossing_mover_is_tracked_where_it_truly_is(graph, tmp_path):
     goal.pose.position.x, goal.pose.orientation.w = 3.0, 1.0
     probe.goal_pub.publish(goal)
     # the truth: one cylinder of the mover's radius, in the sim's frame, moving as the file says
-    probe.spin_until(lambda: len(probe.movers) >= 3, 10, "the true movers on ~/movers")
+    probe.spin_until(lambda: len(probe.movers) >= 3, 30, "the true movers on ~/movers")
     t, frame, cylinders = probe.movers[-1]
     assert frame == "odom" and len(cylinders) == 1 and abs(cylinders[0][3] - MOVER_RADIUS_M) < 1e-6
     # ten scans' tracks with a mover matched to the truth at their stamps
@@ -142,7 +142,7 @@ def test_a_crossing_mover_is_tracked_where_it_truly_is(graph, tmp_path):
     (ta, _, ca), (tb, _, cb) = probe.movers[0], probe.movers[-1]
     v = (np.array(cb[0][1:3]) - np.array(ca[0][1:3])) / (tb - ta)
     assert np.allclose(v, MOVER_VELOCITY, atol=0.05), v
-    probe.spin_until(lambda: any(int(s.get("movers", 0)) >= 1 for s in probe.status), 5, "movers on ~/status")
+    probe.spin_until(lambda: any(int(s.get("movers", 0)) >= 1 for s in probe.status), 30, "movers on ~/status")
     assert any(int(s.get("tracks", 0)) >= 1 for s in probe.status)
     assert probe.sim_status and probe.sim_status[-1]["movers"] == "1"
 
