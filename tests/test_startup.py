@@ -124,8 +124,13 @@ def test_the_start_up_benchmark_discards_its_first_run(monkeypatch):
 
     monkeypatch.setattr(loop, "_wall_s", fake_wall_s)
     results = loop.bench_startup(runs=3)
-    assert [runs for _, runs in started] == [4, 4, 4]
+    from ddmpc.navigation.tasks import default_barn_file
+
+    barn = default_barn_file()
+    assert [runs for _, runs in started] == [4] * (4 if barn is not None else 3)
     assert started[0][0][1:] == ["-m", "ddmpc", "run", "sine", "--duration", "1"]
+    if barn is not None:       # one BARN world through the CLI, issue 28's second start-up target
+        assert started[1][0][1:] == ["-m", "ddmpc", "navigate", "--map", str(barn), "--world", "0", "--robot", "jackal"]
     assert results["discarded_warm_up_runs"] == 1
     first = results["cases"][0]
     assert first["times_s"] == [1.0, 2.0, 3.0] and first["median_s"] == 2.0 and first["max_s"] == 3.0

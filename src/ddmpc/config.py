@@ -100,7 +100,8 @@ _ROBOT_KEYS = {"preset", "wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps"
                "max_linear_speed_mps", "max_angular_speed_radps", "footprint_radius_m"}
 _TRACKING_KEYS = {"mode", "speed_mps", "goal", "position_tolerance_m", "heading_tolerance_rad"}
 _CONTROLLER_KEYS = {"type", "horizon", "control_horizon", "weights", "qp_solver", "integrator",
-                    "time_budget_s", "lookahead_m", "max_iter", "warm_start", "delay_compensation_steps"}
+                    "time_budget_s", "lookahead_m", "max_iter", "warm_start", "delay_compensation_steps",
+                    "compiled_step"}
 _WEIGHT_KEYS = {"q", "r", "r_delta", "q_e"}
 _PLANT_KEYS = {"substeps", "measurement_noise_std", "process_noise_std", "delay_steps",
                "wheel_base_scale", "wheel_radius_scale", "accel_limit", "model",
@@ -231,6 +232,10 @@ def _controller(spec: Any) -> dict:
         if not isinstance(spec["warm_start"], bool):
             raise ConfigError(f"controller.warm_start: must be true or false, got {spec['warm_start']!r}")
         out["warm_start"] = spec["warm_start"]
+    if "compiled_step" in spec:       # null: where it can (the default); true: required; false: the Python path
+        if spec["compiled_step"] is not None and not isinstance(spec["compiled_step"], bool):
+            raise ConfigError(f"controller.compiled_step: must be true, false or null, got {spec['compiled_step']!r}")
+        out["compiled_step"] = spec["compiled_step"]
     return out
 
 

@@ -237,3 +237,16 @@ def test_the_kernel_is_cached_on_disk_for_the_next_process(tmp_path):
                                      check=True, timeout=300).stdout) for _ in range(2)]
     assert out[0][1] > 0
     assert out[1][0] > 0 and out[1][1] == 0
+
+
+@pytest.mark.parametrize("value, compiled", [(False, False), (True, True), (None, True)])
+def test_a_scenario_file_chooses_the_path(value, compiled):
+    """``controller.compiled_step`` in a scenario reaches the controller (an A/B from YAML)."""
+    from ddmpc.config import ConfigError, scenario_from_dict
+    from ddmpc.runner import build_loop
+
+    spec = {"robot": "burger", "duration_s": 1.0, "reference": {"type": "sine", "speed_mps": 0.15},
+            "controller": {"type": "nmpc-rti", "compiled_step": value}}
+    assert build_loop(scenario_from_dict(spec)).controller.compiled is compiled
+    with pytest.raises(ConfigError, match=r"^controller\.compiled_step: must be true, false or null, got 1$"):
+        scenario_from_dict({**spec, "controller": {"type": "nmpc-rti", "compiled_step": 1}})

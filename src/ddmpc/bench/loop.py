@@ -75,6 +75,8 @@ def _navigation_task(controller: str):
 #: what ``bench startup`` starts: the command of issue 28's start-up target, as a user types it
 #: (``python -m ddmpc`` is the console script's ``main()``; the table goes to a pipe)
 START_UP_COMMAND = ("run", "sine", "--duration", "1")
+#: and one BARN world through the CLI, start-up, planning and the whole simulated run (after ``--map FILE``)
+BARN_WORLD_COMMAND = ("--world", "0", "--robot", "jackal")
 
 
 def _wall_s(argv: list[str], runs: int) -> list[float]:
@@ -89,14 +91,21 @@ def _wall_s(argv: list[str], runs: int) -> list[float]:
 
 def bench_startup(runs: int = 6) -> dict:
     """Start-up of fresh processes: ``ddmpc run sine --duration 1`` (imports, scenario,
-    controller build and warm-up, 10 steps, the table, the interpreter's exit), importing the
-    CLI alone, and the bare interpreter beside them. Each is started ``runs + 1`` times; the
+    controller build and warm-up, 10 steps, the table, the interpreter's exit), one BARN world
+    through ``ddmpc navigate`` where the BARN file is found (the plan and the whole run),
+    importing the CLI alone, and the bare interpreter beside them. Each is started ``runs + 1`` times; the
     first is discarded: it may fill caches (numba's on-disk kernels, the OS's file cache), so
     the numbers are those of a warm machine, not of the first run after an install."""
+    from ddmpc.navigation.tasks import default_barn_file
+
     python = sys.executable
-    cases = (("ddmpc " + " ".join(START_UP_COMMAND), [python, "-m", "ddmpc", *START_UP_COMMAND]),
-             ("python -c 'import ddmpc.adapters.cli'", [python, "-c", "import ddmpc.adapters.cli"]),
-             ("python -c pass (the interpreter alone)", [python, "-c", "pass"]))
+    cases = [("ddmpc " + " ".join(START_UP_COMMAND), [python, "-m", "ddmpc", *START_UP_COMMAND])]
+    barn = default_barn_file()
+    if barn is not None:      # the issue's second target: one BARN world through the CLI, the whole run
+        world = ["navigate", "--map", str(barn), *BARN_WORLD_COMMAND]
+        cases.append((f"ddmpc navigate --map {barn.name} {' '.join(BARN_WORLD_COMMAND)}", [python, "-m", "ddmpc", *world]))
+    cases += [("python -c 'import ddmpc.adapters.cli'", [python, "-c", "import ddmpc.adapters.cli"]),
+              ("python -c pass (the interpreter alone)", [python, "-c", "pass"])]
     results = {"runs": runs, "discarded_warm_up_runs": 1, "cases": []}
     print(f"\n### Start-up of a fresh process (wall s; {runs} runs each after 1 discarded warm-up run)\n")
     print("| command | median | min | max |")

@@ -146,7 +146,8 @@ class Controller(ABC):
                              f"got {ref.states.shape} and {ref.wheels.shape}")
         t0 = time.perf_counter()
         try:
-            if not np.isfinite(state).all():
+            # scalar checks: numpy's reductions cost microseconds on 3 numbers, at every tick
+            if not (math.isfinite(state[0]) and math.isfinite(state[1]) and math.isfinite(state[2])):
                 raise FloatingPointError("non-finite state")
             sol = self._solve(state, ref)
             status, message = sol.status, sol.message
@@ -173,7 +174,7 @@ class Controller(ABC):
             predicted = sol.predicted
         self._last_u = u
         # a change below the QP solvers' tolerance is round-off, not a clip
-        clipped = bool(np.any(np.abs(u - planned) > CLIP_TOLERANCE_MPS))
+        clipped = bool(abs(u[0] - planned[0]) > CLIP_TOLERANCE_MPS or abs(u[1] - planned[1]) > CLIP_TOLERANCE_MPS)
         return u, StepRecord(status, time.perf_counter() - t0, sol.iterations if sol else 0,
                              predicted, message, planned, clipped)
 

@@ -2,8 +2,8 @@
 
 A spec is a mapping: ``type``, ``horizon``, ``control_horizon``, ``weights`` (``q``, ``r``,
 ``r_delta``, ``q_e``), ``qp_solver``, ``integrator``, ``time_budget_s``, ``max_iter``,
-``warm_start``, ``lookahead_m``; and, composed by navigation rather than written in scenario
-files, ``obstacle_rows`` and ``obstacles_per_circle`` (LMPC / RTI), ``n_obstacles`` (NMPC) and ``footprint_offsets_m``."""
+``warm_start``, ``lookahead_m``, ``compiled_step`` (LMPC / RTI); and, composed by navigation rather
+than written in scenario files, ``obstacle_rows`` and ``obstacles_per_circle`` (LMPC / RTI), ``n_obstacles`` (NMPC) and ``footprint_offsets_m``."""
 
 from __future__ import annotations
 
@@ -32,7 +32,8 @@ def _lmpc_config(spec: dict, dt_s: float, constrained: bool = True) -> LmpcConfi
                       time_budget_s=spec.get("time_budget_s", float("inf")),
                       obstacle_rows=spec.get("obstacle_rows", False),
                       obstacles_per_circle=spec.get("obstacles_per_circle", 2),
-                      footprint_offsets_m=tuple(map(tuple, spec.get("footprint_offsets_m", ((0.0, 0.0),)))))
+                      footprint_offsets_m=tuple(map(tuple, spec.get("footprint_offsets_m", ((0.0, 0.0),)))),
+                      compiled_step=spec.get("compiled_step"))
 
 
 def _nmpc(spec: dict, robot: RobotParams, dt_s: float, shooting: str) -> Controller:
