@@ -250,3 +250,43 @@ def test_a_scenario_file_chooses_the_path(value, compiled):
     assert build_loop(scenario_from_dict(spec)).controller.compiled is compiled
     with pytest.raises(ConfigError, match=r"^controller\.compiled_step: must be true, false or null, got 1$"):
         scenario_from_dict({**spec, "controller": {"type": "nmpc-rti", "compiled_step": 1}})
+
+
+@pytest.mark.slow
+def test_hostile_inputs_neither_crash_nor_part_the_paths():
+    """The compiled step calls C by address: random, huge, infinite and NaN states, references,
+    weights and obstacles (horizons 1-120, both robots, soft rows or not) must never crash the
+    process, and where the numbers are sane (|x| <= 1 km) both paths give the same command and
+    status; beyond that DAQP's iterations on ill-conditioned QPs (gradients of 1e10) may part
+    over a last-bit difference (a BLAS dot with FMA against the kernel's loop in the twist rows)."""
+    rng = np.random.default_rng(5)
+    for trial in range(60):
+        cls = (LinearMpc, RealTimeNmpc)[trial % 2]
+        robot = (BURGER, JACKAL)[(trial // 2) % 2]
+        h = int(rng.integers(1, 30)) if trial % 5 else int(rng.integers(30, 120))
+        kw = dict(obstacle_rows=True, obstacles_per_circle=int(rng.integers(1, 5)),
+                  footprint_offsets_m=((0.0, 0.0), (0.1, 0.0))) if trial % 3 == 0 else {}
+        old, new = pair(cls, robot, h, **kw)
+        scale = 10.0 ** rng.uniform(-3, 6)
+        for _ in range(4):
+            state = rng.normal(size=3) * scale
+            states = np.cumsum(rng.normal(size=(h + 1, 3)) * scale * 0.1, axis=0)
+            if rng.random() < 0.15:
+                states[rng.integers(h + 1), rng.integers(3)] = rng.choice([np.nan, np.inf, 1e308])
+            if rng.random() < 0.05:
+                state[0] = np.nan
+            window = RefWindow(states, rng.normal(size=(h, 2)) * scale * 0.1,
+                               state_weight_scale=np.abs(rng.normal(size=(h, 3))) if rng.random() < 0.3 else None)
+            if kw:
+                obstacles = np.column_stack([state[:2] + rng.normal(size=(5, 2)), np.abs(rng.normal(size=5)) * 0.3,
+                                             rng.normal(size=(5, 2)), np.abs(rng.normal(size=5)) * 0.1])
+                if rng.random() < 0.1:
+                    obstacles[0, 0] = 1e300
+                old.set_obstacles(obstacles)
+                new.set_obstacles(obstacles)
+            u0, r0 = old.step(state, window)
+            u1, r1 = new.step(state, window)
+            assert np.all(np.abs(u1) <= robot.max_wheel_speed_mps + 1e-9)
+            if scale <= 1e3:
+                assert r0.status == r1.status
+                np.testing.assert_allclose(u1, u0, atol=1e-6)
