@@ -118,6 +118,22 @@ def test_wheel_travel_and_heading_change_of_an_arc():
     assert heading_change_rad(poses[0], poses[1:]) == pytest.approx(np.pi / 2)
 
 
+def test_the_compiled_travel_and_turn_is_the_numpy_definition():
+    """The plant's compiled pass (``travel_and_turn``) against the two numpy definitions, on
+    random walks with turns of up to 3 rad a piece (wrapped) and on one piece."""
+    from ddmpc.sim.kernels import travel_and_turn
+
+    rng = np.random.default_rng(3)
+    for k in (1, 2, 7, 40):
+        start = rng.normal(size=3)
+        steps = rng.normal(size=(k, 3)) * [0.1, 0.1, 1.5]
+        poses = start + np.cumsum(steps, axis=0)
+        poses[:, 2] = wrap_angle(poses[:, 2])
+        left, right, turn = travel_and_turn(start, poses, 0.4)
+        np.testing.assert_allclose([left, right], wheel_travel_from_poses(start, poses, 0.4), rtol=0, atol=1e-12)
+        assert turn == pytest.approx(heading_change_rad(start, poses), abs=1e-12)
+
+
 def test_odometry_refuses_an_unknown_heading_source_by_name():
     with pytest.raises(ValueError, match="plant.odometry_heading"):
         PlantConfig(odometry_heading="compass")

@@ -11,7 +11,7 @@ import math
 
 import numba as nb
 
-__all__ = ["advance_unicycle"]
+__all__ = ["advance_unicycle", "travel_and_turn"]
 
 
 @nb.njit(cache=True)
@@ -41,3 +41,28 @@ def advance_unicycle(state, wheels, target, substeps, h_s, max_change_mps, accel
         path_out[i, 2] = th
     state[0], state[1], state[2] = x, y, th
     wheels[0], wheels[1] = wl, wr
+
+
+@nb.njit(cache=True)
+def travel_and_turn(start, poses, wheel_base_m):
+    """``(left_m, right_m, turn_rad)``: :func:`~ddmpc.sim.odometry.wheel_travel_from_poses` and
+    :func:`~ddmpc.sim.odometry.heading_change_rad` in one compiled pass over ``poses`` ``(k, 3)``
+    from ``start`` ``(3,)`` (the plant asks both every control period; in numpy they cost about
+    25 us a period, a fifth of the sine's whole simulated tick). The same formulas, piece by
+    piece (a test checks they agree)."""
+    two_pi = 2.0 * math.pi
+    left = 0.0
+    right = 0.0
+    turned = 0.0
+    px, py, pth = start[0], start[1], start[2]
+    for i in range(poses.shape[0]):
+        x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
+        turn = (th - pth + math.pi) % two_pi - math.pi       # wrap_angle's formula
+        mid = pth + 0.5 * turn
+        ds = (x - px) * math.cos(mid) + (y - py) * math.sin(mid)
+        half = 0.5 * wheel_base_m * turn
+        left += ds - half
+        right += ds + half
+        turned += turn
+        px, py, pth = x, y, th
+    return left, right, turned

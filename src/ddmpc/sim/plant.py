@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ddmpc.model import RobotParams, wrap_angle
-from ddmpc.sim.kernels import advance_unicycle
-from ddmpc.sim.odometry import LOCALISATIONS, ODOMETRY_HEADINGS, Odometry, heading_change_rad, wheel_travel_from_poses
+from ddmpc.sim.kernels import advance_unicycle, travel_and_turn
+from ddmpc.sim.odometry import LOCALISATIONS, ODOMETRY_HEADINGS, Odometry
 
 __all__ = ["PlantConfig", "Plant", "KinematicPlant", "PLANT_MODELS"]
 
@@ -158,7 +158,8 @@ class Plant(ABC):
         ``substep_states``: here the ground each wheel of the true track rolled, divided by the
         radius scale and the step's slip (a slipping wheel turns more than the ground moves). A
         physics plant reads its wheel joints instead."""
-        ground = wheel_travel_from_poses(start, self.substep_states, self.wheel_base_m)
+        left, right, _ = travel_and_turn(start, self.substep_states, self.wheel_base_m)
+        ground = np.array([left, right])
         # a wheel that lost (nearly) all its grip: its ground is its ramp down, read at most 10 x
         return ground / (self.config.wheel_radius_scale * np.maximum(self._slip, 0.1))
 
@@ -247,7 +248,7 @@ class Plant(ABC):
         if any(std):
             self._perturb(self._rng.normal(0.0, std))
             self.substep_states[-1] = self.state
-        self.odometry.update(travel, heading_change_rad(start, self.substep_states), self.dt_s)
+        self.odometry.update(travel, travel_and_turn(start, self.substep_states, self.wheel_base_m)[2], self.dt_s)
         return self.wheels.copy()
 
     @staticmethod
@@ -265,6 +266,7 @@ class KinematicPlant(Plant):
         self._state = np.zeros(3)
         # load the compiled kernel now, not in the first control step
         advance_unicycle(np.zeros(3), np.zeros(2), np.zeros(2), 1, 0.01, 0.0, True, 1.0, np.empty((1, 3)))
+        travel_and_turn(np.zeros(3), np.zeros((1, 3)), 1.0)
 
     @property
     def state(self) -> np.ndarray:
