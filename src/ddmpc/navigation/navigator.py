@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import statistics
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -356,8 +357,10 @@ class Navigator:
         # delay, that later one acts by now (so the roll-forward walks a second of commands at most)
         while len(self._sent) >= 2 and self._sent[1][0] <= stamp_s - MAX_COMMAND_DELAY_S:
             self._sent.popleft()
-        if self._sent and np.allclose(self._sent[-1][1], wheels, rtol=0.0, atol=1e-12):
-            return                               # the same command again: it already acts
+        last = self._sent[-1][1] if self._sent else None
+        if last is not None and abs(last[0] - wheels[0]) <= 1e-12 and abs(last[1] - wheels[1]) <= 1e-12:
+            return                               # the same command again: it already acts (scalar
+                                                 # compares: np.allclose cost 20 us a tick)
         if self._sent and stamp_s == self._sent[-1][0]:
             self._sent.pop()                     # the same instant: the later word counts
         self._sent.append((stamp_s, np.array(wheels, dtype=float)))
@@ -392,7 +395,7 @@ class Navigator:
         if latency.mode == "fixed":
             return float(latency.fixed_s)
         if latency.mode == "measured" and self._tick_times_s:
-            return float(np.median(self._tick_times_s))
+            return float(statistics.median(self._tick_times_s))     # np.median of 21 floats: 20 us a tick
         return 0.0
 
     def _compute(self, pose, stamp_s: float) -> tuple[Command, NavRecord]:
