@@ -177,6 +177,20 @@ def test_config_errors_name_the_field():
         LinearMpc(BURGER, LmpcConfig(horizon=5, dt_s=0.1, qp_solver="gurobi"))
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, -1.0])
+@pytest.mark.parametrize("name", ["q", "r", "r_delta"])
+def test_stage_weights_set_at_run_time_refuse_what_is_not_finite_and_non_negative(name, bad):
+    """The adaptive weights reach the controller every tick through ``set_weights``."""
+    from ddmpc.control.weights import StageWeights
+
+    mpc = LinearMpc(BURGER, LmpcConfig(horizon=4, dt_s=0.1))
+    good = {"q": np.ones((4, 3)), "r": np.ones((4, 2)), "r_delta": np.zeros((4, 2))}
+    mpc.set_weights(StageWeights(**good))
+    good[name][2, 1] = bad
+    with pytest.raises(ValueError, match=f"^controller.weights.{name}: must be"):
+        mpc.set_weights(StageWeights(**good))
+
+
 @pytest.mark.parametrize("integrator", ["rk4", "euler"])
 def test_compiled_condensing_equals_the_lifted_form(integrator):
     """The numba condensing gives exactly the H and g of the tutorial's O, M construction."""

@@ -75,5 +75,7 @@ class StageWeights:
         """Raise a ValueError naming the field if a shape or value is wrong."""
         for name, arr, cols in (("q", self.q, 3), ("r", self.r, 2), ("r_delta", self.r_delta, 2)):
             arr = np.asarray(arr, dtype=float)
-            if arr.shape != (horizon, cols) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+            # two reductions, not four (adaptive weights are checked every tick): a NaN fails
+            # min() >= 0 as -inf does, +inf fails max() < inf
+            if arr.shape != (horizon, cols) or not (arr.min() >= 0.0 and arr.max() < math.inf):
                 raise ValueError(f"controller.weights.{name}: must be ({horizon}, {cols}) finite values >= 0")
