@@ -79,6 +79,24 @@ def test_stage_weights_pin_dense_waypoints_and_free_the_stretch_between_sparse_o
     assert np.all((w >= 0.2 - 1e-12) & (w <= 1.0 + 1e-12))
 
 
+def test_the_compiled_window_scale_is_the_numpy_definition():
+    """``waypoint_scale`` (what each navigation tick runs) against the stages' arc lengths put
+    through ``stage_position_weights``: wheels from rest to past the path's end, where s holds;
+    waypoints closer than their reach too (where two hats overlap, the weight is held at 1)."""
+    from ddmpc.reference.kernels import waypoint_scale
+
+    wp = TrackedWaypoints(np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.8, 0.85, 1.3]), reach_m=0.1, free_weight=0.2)
+    rng = np.random.default_rng(4)
+    for s0 in (0.0, 0.27, 1.0, 1.3):
+        wheels = np.abs(rng.normal(0.3, 0.2, size=(25, 2)))
+        stage_s = np.minimum(s0 + 0.1 * np.cumsum(0.5 * (wheels[:, 0] + wheels[:, 1])), 1.3)
+        out = np.empty((25, 3))
+        waypoint_scale(s0, 0.1, wheels, 1.3, wp.s_m, wp.reach_m, wp.free_weight, out)
+        np.testing.assert_allclose(out[:, 0], wp.stage_position_weights(stage_s), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(out[:, 1], out[:, 0])
+        assert np.all(out[:, 2] == 1.0)
+
+
 def _tracked_plan(form: str, **kw):
     grid, start, goal = _world()
     return plan_route(grid, start[:2], goal, preset("tiago"), _cfg(resolution_form=form, **kw))

@@ -11,7 +11,7 @@ import math
 
 import numba as nb
 
-__all__ = ["path_window", "project_forward", "projected_arc_length"]
+__all__ = ["path_window", "project_forward", "projected_arc_length", "waypoint_scale"]
 
 
 @nb.njit(cache=True, inline="always")
@@ -110,3 +110,33 @@ def projected_arc_length(s_tab, xy, i, px, py):
         if d < best_d:
             best_s, best_d = s_tab[lo] + u * (s_tab[lo + 1] - s_tab[lo]), d
     return best_s
+
+
+@nb.njit(cache=True)
+def waypoint_scale(s0, dt_s, wheels, length_m, knots_s, reach_m, free_weight, out):
+    """The state-weight scale ``out`` ``(f, 3)`` of a path window whose waypoints are tracked:
+    each stage's arc length from the speeds the window advanced by (``s0`` plus ``dt_s`` times
+    the running sum of the wheels' mean, held at ``length_m``), its position weight by
+    :meth:`~ddmpc.reference.trajectories.TrackedWaypoints.stage_position_weights` over the
+    waypoints' arc lengths ``knots_s``, heading weight 1. Compiled: in numpy this cost 45 us a
+    navigation tick; a test checks both give the same numbers."""
+    s = s0
+    run = 0.0
+    last = knots_s.shape[0] - 1
+    for i in range(wheels.shape[0]):
+        run += 0.5 * (wheels[i, 0] + wheels[i, 1])
+        s = min(s0 + dt_s * run, length_m)
+        lo_i, hi_i = 0, last + 1             # numpy's searchsorted (side left): the first knot >= s
+        while lo_i < hi_i:
+            mid = (lo_i + hi_i) // 2
+            if knots_s[mid] < s:
+                lo_i = mid + 1
+            else:
+                hi_i = mid
+        j = min(max(lo_i, 1), last)
+        lo, hi = knots_s[j - 1], knots_s[j]
+        pin = max(0.0, 1.0 - abs(s - lo) / reach_m) + max(0.0, 1.0 - abs(hi - s) / reach_m)
+        w = free_weight + (1.0 - free_weight) * min(pin, 1.0)
+        out[i, 0] = w
+        out[i, 1] = w
+        out[i, 2] = 1.0

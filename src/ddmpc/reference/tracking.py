@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ddmpc.model import align_angles, twist_to_wheels, wrap_angle
-from ddmpc.reference.kernels import path_window, project_forward, projected_arc_length
+from ddmpc.reference.kernels import path_window, project_forward, projected_arc_length, waypoint_scale
 from ddmpc.reference.trajectories import PathTable, Reference
 
 #: an empty speed profile: the kernels then use the constant speed
@@ -195,10 +195,11 @@ class PathTracking(TrackingMode):
         if p.waypoints is None:
             return RefWindow(states, wheels)
         # the stages' arc lengths, from the speeds the kernel advanced by (forward, no
-        # deceleration: the wheels' mean is v(s), 0 past the end, where s stays at the end)
-        stage_s = np.minimum(s0 + dt_s * np.cumsum(0.5 * (wheels[:, 0] + wheels[:, 1])), p.length_m)
-        scale = np.ones((horizon, 3))
-        scale[:, 0] = scale[:, 1] = p.waypoints.stage_position_weights(stage_s)
+        # deceleration: the wheels' mean is v(s), 0 past the end, where s stays at the end), and
+        # their waypoint weights (compiled: waypoint_scale)
+        scale = np.empty((horizon, 3))
+        wp = p.waypoints
+        waypoint_scale(s0, dt_s, wheels, p.length_m, wp.s_m, wp.reach_m, wp.free_weight, scale)
         return RefWindow(states, wheels, state_weight_scale=scale)
 
     def finished(self, t_s, state):
@@ -219,6 +220,9 @@ def _warm_kernels(path: PathTable) -> None:
     for profile in (_NO_PROFILE, np.zeros(len(path.s_m))):
         path_window(path.s_m, path.xy_m[:, 0], path.xy_m[:, 1], path.theta_rad, path.curvature_inv_m, profile,
                     0.0, 0.1, 0.0, 0.1, 0.0, False, 0.2, states, wheels)
+    if path.waypoints is not None:
+        waypoint_scale(0.0, 0.1, wheels, path.length_m, path.waypoints.s_m, path.waypoints.reach_m,
+                       path.waypoints.free_weight, np.empty((1, 3)))
 
 
 def approach_curve(start, goal, reverse: bool, samples: int = 200) -> PathTable:
