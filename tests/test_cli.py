@@ -184,8 +184,9 @@ def test_every_size_a_file_can_set_is_bounded(tmp_path, capsys, text, field):
 @pytest.mark.slow
 def test_warmup_compiles_the_kernels_into_the_cache(tmp_path):
     """``ddmpc warmup`` on an empty numba cache (``NUMBA_CACHE_DIR``): each path's kernels are
-    compiled and written there (48 of them here: the condensing, the reference window, the
-    laser, the map, the planner, the tracker, the localiser, the Riccati solver)."""
+    compiled and written there (57 of them here: the compiled controller step and its condensing,
+    the reference window, the plant, the laser, the map, the planner, the tracker, the localiser,
+    the Riccati solver)."""
     import os
     import subprocess
     import sys
@@ -196,7 +197,8 @@ def test_warmup_compiles_the_kernels_into_the_cache(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "kernels compiled and cached" in proc.stdout
     cached = {p.name.split("-")[0] for p in tmp_path.rglob("*.nbi")}
-    for kernel in ("condensing.condense", "kernels.path_window", "laser._cast", "occupancy._integrate",
+    for kernel in ("compiled_step.rti_step", "condensing.condense_into", "kernels.path_window",
+                   "kernels.waypoint_scale", "kernels.travel_and_turn", "laser._cast", "occupancy._integrate",
                    "search._astar", "tracking._kf_predict", "localisation._search", "riccati.solve_tracking_qp"):
         assert kernel in cached, kernel
     assert len(cached) >= 45

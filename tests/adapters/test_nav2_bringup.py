@@ -239,15 +239,17 @@ def test_a_goal_naming_a_checker_the_server_lacks_is_refused(graph):  # noqa: F8
 
 def test_a_goal_sent_before_the_first_pose_waits_for_it(graph):  # noqa: F811
     """Activated before odometry arrives (a bring-up where the driver starts late): a goal
-    waits for the first pose instead of failing after failure_tolerance_s, then is followed."""
+    waits for the first pose instead of failing after failure_tolerance_s, then is followed; its
+    progress is judged from that first pose (the wait is longer than the progress allowance: a
+    checker counting from the goal's arrival aborts it at once)."""
     start, probe = graph
-    start(SERVER, "goal_position_tolerance_m:=0.05")
+    start(SERVER, "goal_position_tolerance_m:=0.05", "movement_time_allowance_s:=3.0", "required_movement_radius_m:=0.1")
     for t in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
         assert _transition(probe, "controller_server", t)
     nav2 = Nav2Client(probe)
     nav2.wait_for_server()
     done = nav2.send(straight(0.0, 0.4)).get_result_async()
-    _wait(probe, 2.0)                                            # four times failure_tolerance_s
+    _wait(probe, 3.5)                                # seven times failure_tolerance_s, past the allowance
     assert not done.done(), done.result().result.error_msg if done.done() else ""
     start(SIM)
     probe.spin_until(done.done, 60, "the goal's result")

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from ddmpc.control.base import SolveStatus
+from ddmpc.control.base import SolveStatus, as_moving_circles
 from ddmpc.control.lmpc import LinearMpc, LmpcConfig, error_dynamics, lifted_matrices
 from ddmpc.control.weights import MpcWeights
 from ddmpc.metrics import compute_metrics
@@ -308,11 +308,16 @@ def test_obstacle_rows_take_the_nearest_obstacle_in_each_direction(per_circle, e
 
     ws = Workspace(1)
     xl = np.zeros((2, 3))                                         # the circle at the origin, heading +x
-    obstacles = np.array([[0.0, 0.5, 0.1], [0.2, 0.5, 0.1], [0.7, 0.0, 0.1]])
+    obstacles = as_moving_circles([[0.0, 0.5, 0.1], [0.2, 0.5, 0.1], [0.7, 0.0, 0.1]])
     rows, lb = np.zeros((per_circle, 2)), np.zeros(per_circle)
     obstacle_rows(xl, np.zeros((1, 2)), obstacles, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec, 1.5, rows, lb,
                   per_circle, 0.5)
     np.testing.assert_allclose(lb, expected_lb)                   # lb = r - d of the obstacle taken
+    # the kernel reads velocities at columns 3-5: (k, 3) circles were read past their end (a
+    # result that depended on the memory beside the array, flaky in CI), now refused
+    with pytest.raises(ValueError, match=r"obstacles: must be \(k, 6\)"):
+        obstacle_rows(xl, np.zeros((1, 2)), obstacles[:, :3].copy(), ws.p_mat, ws.b2, ws.d_vec, ws.f_vec, 1.5,
+                      rows, lb, per_circle, 0.5)
 
 
 def test_a_post_ahead_beside_a_wall_is_kept_clear_with_two_rows_per_circle():

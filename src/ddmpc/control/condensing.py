@@ -338,6 +338,9 @@ def obstacle_rows_into(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach_m,
     n_obs = obstacles.shape[0]
     if n_obs == 0:
         return
+    if obstacles.shape[1] != 6:
+        # numba does not check bounds: a (k, 3) array would be read past its end for velocities
+        raise ValueError("obstacles: must be (k, 6) [x, y, r, vx, vy, growth] (as_moving_circles)")
     for i in range(f):
         cs = math.cos(xl[i + 1, 2])
         sn = math.sin(xl[i + 1, 2])

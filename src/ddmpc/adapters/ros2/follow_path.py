@@ -73,6 +73,7 @@ class _Goal:
         self.done = Future()
         self.started = False
         self.failing_since_s: float | None = None
+        self.waited = False                 # it waited for the node's first pose (a driver started late)
 
 
 class FollowPathServer:
@@ -223,7 +224,13 @@ class FollowPathServer:
             self.finish("cancel", codes.NONE, "canceled")
             return
         if waiting:
+            goal.waited = True
             return
+        if goal.waited and pose is not None:
+            # progress is judged from the first pose: while there was none the robot could not move
+            # (under load a late driver took the whole 10 s allowance of a 0.4 m path)
+            goal.waited = False
+            self.progress.reset(pose[:2], t)
         # Nav2 waits for a current costmap before it computes a command, so this comes first
         if self.scan_period_s > 0 and map_age_s > self.scan_period_s + self.map_timeout_s:
             self._abort(codes.CONTROLLER_TIMED_OUT, f"the map has had no scan for {map_age_s:.2f} s (expected "
