@@ -187,6 +187,7 @@ def test_warmup_compiles_the_kernels_into_the_cache(tmp_path):
     compiled and written there (57 of them here: the compiled controller step and its condensing,
     the reference window, the plant, the laser, the map, the planner, the tracker, the localiser,
     the Riccati solver)."""
+    import json
     import os
     import subprocess
     import sys
@@ -202,3 +203,12 @@ def test_warmup_compiles_the_kernels_into_the_cache(tmp_path):
                    "search._astar", "tracking._kf_predict", "localisation._search", "riccati.solve_tracking_qp"):
         assert kernel in cached, kernel
     assert len(cached) >= 45
+    # and the next process loads them: the compiled step calls C through addresses passed as
+    # integers, so its cached code holds none of the first process's (that one would crash here)
+    code = ("import json; from ddmpc.control import compiled_step as cs; from ddmpc.control.rti import RealTimeNmpc; "
+            "from ddmpc.control.lmpc import LmpcConfig; from ddmpc.model import preset; "
+            "c = RealTimeNmpc(preset('burger'), LmpcConfig(horizon=10, dt_s=0.1, compiled_step=True)); c.warm_up(); "
+            "print(json.dumps([sum(cs.rti_step.stats.cache_hits.values()), sum(cs.rti_step.stats.cache_misses.values())]))")
+    hits, misses = json.loads(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                             check=True, timeout=120).stdout)
+    assert hits > 0 and misses == 0

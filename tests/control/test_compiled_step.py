@@ -217,28 +217,6 @@ def test_struct_mirrors_have_the_header_layout():
     assert (w.sense.offset, w.x.offset, w.iterations.offset, w.settings.offset, w.state.offset) == (64, 88, 188, 224, 320)
 
 
-@pytest.mark.slow
-def test_the_kernel_is_cached_on_disk_for_the_next_process(tmp_path):
-    """The C calls go through addresses passed as integers, so the kernel caches: the first
-    process compiles it, the second loads it (hits, no misses)."""
-    import json
-    import os
-    import subprocess
-    import sys
-
-    code = ("import json; import numpy as np; from ddmpc.control import compiled_step as cs; "
-            "from ddmpc.control.rti import RealTimeNmpc; from ddmpc.control.lmpc import LmpcConfig; "
-            "from ddmpc.model import preset; "
-            "c = RealTimeNmpc(preset('burger'), LmpcConfig(horizon=10, dt_s=0.1, compiled_step=True)); c.warm_up(); "
-            "print(json.dumps([sum(cs.rti_step.stats.cache_hits.values()), "
-            "sum(cs.rti_step.stats.cache_misses.values())]))")
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
-    out = [json.loads(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                                     check=True, timeout=300).stdout) for _ in range(2)]
-    assert out[0][1] > 0
-    assert out[1][0] > 0 and out[1][1] == 0
-
-
 @pytest.mark.parametrize("value, compiled", [(False, False), (True, True), (None, True)])
 def test_a_scenario_file_chooses_the_path(value, compiled):
     """``controller.compiled_step`` in a scenario reaches the controller (an A/B from YAML)."""
