@@ -62,7 +62,7 @@ import numpy as np
 from ddmpc.control.base import StepRecord
 from ddmpc.control.registry import build_controller
 from ddmpc.control.weights import MpcWeights
-from ddmpc.model import RobotParams, rollout, twist_to_wheels, wheels_to_twist, wrap_angle
+from ddmpc.model import RobotParams, twist_to_wheels, wheels_to_twist
 from ddmpc.navigation.config import MAX_COMMAND_DELAY_S, NavConfig, controller_spec, footprint_of, sensed_planning
 from ddmpc.navigation.route import NavPlan, plan_route
 from ddmpc.navigation.sensing import Perceiver
@@ -376,14 +376,22 @@ class Navigator:
             elif sent_s < stamp_s:
                 pending.append((sent_s + delay_s, wheels))
         t = stamp_s
+        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+        inv_l = 1.0 / self.model.wheel_base_m
         for starts_s, wheels in pending + [(stamp_s + delay_s, None)]:
             if starts_s > t:
-                pose = rollout(pose, acting[None, :], starts_s - t, self.model.wheel_base_m)[-1]
+                # one RK4 step of the unicycle (ddmpc.model.rollout's formula) on scalars: numpy's
+                # per-call cost was 15 us a segment, every tick
+                h, v, w = starts_s - t, 0.5 * (acting[0] + acting[1]), (acting[1] - acting[0]) * inv_l
+                th_mid, th_end = th + 0.5 * h * w, th + h * w
+                k = h / 6.0 * v
+                x += k * (math.cos(th) + 4.0 * math.cos(th_mid) + math.cos(th_end))
+                y += k * (math.sin(th) + 4.0 * math.sin(th_mid) + math.sin(th_end))
+                th = th_end
                 t = starts_s
             if wheels is not None:
                 acting = wheels
-        pose[2] = wrap_angle(pose[2])
-        return pose
+        return np.array([x, y, (th + math.pi) % (2.0 * math.pi) - math.pi])     # wrap_angle's formula
 
     def command_delay_s(self) -> float:
         """How long (s) this tick's command is expected to wait before it acts: the configured
