@@ -163,8 +163,10 @@ def test_the_burger_in_the_corridor_with_people_never_drives_into_one(tmp_path):
     five times the burger's top speed, two walking its length, two crossing it; they do not
     give way. Through the CLI, as a user runs it (the computation free, so deterministic), the
     laser's noise seeded 2 and 0: the people are tracked within 10 cm; seed 2 reaches the goal
-    without contact, and in seed 0 a person walks into the burger, which was backing away (its
-    speed towards the person negative): it is never the one that drives into a person. (Over
+    without contact; in seed 0 a person walked into the burger, which was backing away (its
+    speed towards the person negative), until the reference slowed for crossing movers
+    (``mover_lookahead_s``): it now reaches the goal (123.4 s, 0.21 m closest). Either way it is
+    never the one that drives into a person. (Over
     seeds 0-5, docs/results/dynabarn.md: 3 of 6 reached the goal with tracking, 3 of 6 with every
     return static; every contact, either way, a person walking into the robot: at a fifth of
     their speed the burger cannot get out of their way, and prediction does not change that.)"""
@@ -181,9 +183,9 @@ def test_the_burger_in_the_corridor_with_people_never_drives_into_one(tmp_path):
     ok = drive(2)
     assert ok["success"] and ok["min_clearance_m"] > 0.02 and ok["movers"]["count"] == 4, ok
     assert ok["movers"]["position_error_m"]["median"] < 0.1 and ok["movers"]["contact"] is None
-    hit = drive(0)
-    assert hit["collided"] and hit["movers"]["contact"]["robot_at_fault"] is False, hit["movers"]
-    assert hit["movers"]["contact"]["robot_towards_mps"] < 0.0
+    other = drive(0)
+    contact = other["movers"]["contact"]
+    assert contact is None or (contact["robot_at_fault"] is False and contact["robot_towards_mps"] < 0.0), contact
 
 
 @pytest.mark.parametrize("delay_s", [0.0, 0.2])
@@ -201,3 +203,55 @@ def test_with_a_delay_to_compensate_the_movers_are_handed_over_where_they_will_b
     movers = nav.controller._obstacles[nav.controller._obstacles[:, 4] != 0.0]
     assert len(movers) == 1
     np.testing.assert_allclose(movers[0, :2], [4.0, 1.0 + 2.0 * delay_s], atol=1e-9)
+
+
+def test_the_reference_slows_for_a_mover_that_will_cross_the_route_and_not_for_one_that_will_not():
+    """A cylinder coming up at 1.6 m/s to cross the route 4 m ahead just when the robot at its
+    top speed would be there: the reference speed is capped (the robot arrives after it has
+    crossed), and at the cap the route stays clear of it over the look-ahead; one crossing
+    far behind the robot, or none, leaves the route's speed as it is."""
+    from ddmpc.navigation import NavConfig, Navigator
+    from ddmpc.navigation.shaping import mover_speed_cap
+
+    s = np.linspace(0.0, 10.0, 101)
+    route = np.c_[s, np.zeros_like(s)]
+    crossing = np.array([[4.0, -3.2, 0.5, 0.0, 1.6, 0.1]])      # at y = 0 at t = 2 s, the robot at 2 m/s too
+    cap = mover_speed_cap(s, route, 0.0, 2.0, 2.0, 4.0, crossing, 0.45, 3.0)
+    assert cap is not None and cap < 2.0
+    t = np.arange(1, 31) * 0.1
+    x = np.minimum(2.0 * t, cap * t + (2.0 - cap) ** 2 / 8.0)          # braking at 4 m/s^2, then at the cap
+    gap = np.hypot(x - 4.0, -3.2 + 1.6 * t) - (0.5 + 0.1 * t + 0.45)
+    assert gap.min() > -0.05, gap.min()
+    behind = crossing.copy()
+    behind[0, 0] = -3.0
+    assert mover_speed_cap(s, route, 0.0, 2.0, 2.0, 4.0, behind, 0.45, 3.0) is None
+    assert mover_speed_cap(s, route, 0.0, 2.0, 2.0, 4.0, np.zeros((0, 6)), 0.45, 3.0) is None
+
+    # in the navigator: the window handed to the MPC is capped with the mover, not without
+    grid = OccupancyGrid(np.zeros((120, 80), dtype=bool), 0.1)
+    top = {}
+    for with_mover in (False, True):
+        nav = Navigator(JACKAL, NavConfig(dt_s=0.05, horizon=30, latency=LatencyConfig("none")), prior=grid)
+        start = np.array([1.0, 4.0, 0.0])
+        nav.set_goal([11.0, 4.0, 0.0], start)
+        if with_mover:         # at y = 4 at t = 2 s, 4 m ahead: where the robot would be at its top speed
+            nav.selector.set_movers(np.array([[5.0, 0.8, 0.5, 0.0, 1.6, 0.1]]), time_s=0.0)
+        _, rec = nav.compute_velocity_commands(start, stamp_s=0.0)
+        top[with_mover] = float(np.max(rec.window.wheels.mean(axis=1)))
+    cap = nav.mover_speed_cap_mps
+    assert cap is not None and top[True] <= cap + 1e-9 and top[False] > cap + 0.2, (cap, top)
+
+
+def test_the_jackal_lets_a_crossing_cylinder_pass_rather_than_race_it():
+    """Closed loop, the laser and the tracker: a 0.5 m cylinder at 1.6 m/s crosses the route 5 m
+    ahead just as the Jackal at speed would reach it. It slows and passes behind with room
+    (without the speed cap it raced it and cleared it by 0.26 m, 0.74 m with it; fixed 10 ms
+    latency, deterministic)."""
+    from ddmpc.navigation.tasks import dynabarn_config
+
+    grid = OccupancyGrid(np.zeros((140, 140), dtype=bool), 0.1, np.array([-2.0, -7.0]))
+    cfg = dynabarn_config(latency=LatencyConfig("fixed", 0.01), time_limit_s=30.0)
+    m = navigate(grid, [0, 0, 0], [10, 0], JACKAL, cfg,
+                 movers=Movers.constant_velocity([[5.0, -4.9, 0.0, 1.6, 0.5]])).metrics
+    assert m["success"] and m["movers"]["contact"] is None
+    assert m["min_clearance_m"] > 0.5, m["min_clearance_m"]

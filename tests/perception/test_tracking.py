@@ -100,3 +100,26 @@ def test_the_mpc_gets_a_mover_with_its_velocity_and_a_margin():
 def test_tracker_settings_are_bounded_and_named(field, value):
     with pytest.raises(ValueError, match=f"sensing.tracking.{field}"):
         TrackerConfig(**{field: value})
+
+
+def test_a_cylinder_that_turns_at_a_keyframe_is_followed_within_a_few_scans():
+    """A DynaBARN cylinder (0.5 m, 1.7 m/s) crossing 4 m ahead turns by 90 degrees at a
+    keyframe, towards the robot, in an instant: the filter's velocity follows the turn within
+    a few scans (with 4 m/s^2 of white acceleration it lagged), and before the turn it is as
+    steady as on a straight."""
+    movers = Movers.from_keyframes([(0.5, math.inf, [[0.0, 3.0, -3.4], [2.0, 3.0, 0.0], [4.0, -0.4, 0.0]])])
+    world = LaserWorld(np.zeros((0, 3)), movers=movers)
+    tracker = MoverTracker()
+    before, after = [], []
+    for k in range(int(2.5 / RATE_S) + 1):
+        t = k * RATE_S
+        tracker.update(cast_scan(world, [-1.0, 0.0, 0.0], LASER, t))
+        truth = movers.state_at(t)[0]
+        tracks = tracker.movers()
+        assert tracks or t < 0.3, f"no mover track at {t:.2f} s"
+        if tracks:
+            tr = min(tracks, key=lambda m: math.hypot(*(m.x[:2] - truth[:2])))
+            err = math.hypot(*(tr.x[2:] - truth[3:5]))
+            (before if 1.0 <= t < 2.0 else after if t >= 2.2 else []).append(err)
+    assert np.median(before) < 0.15, np.median(before)
+    assert max(after) < 0.45, max(after)          # 0.2-0.5 s after the turn: 0.82 m/s at 4 m/s^2, 0.27 at 8

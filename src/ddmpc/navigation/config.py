@@ -132,6 +132,13 @@ class NavConfig:
     #: the delay the stack can know, ``latency``'s stated one or the median of its recent ticks'
     #: computation (a real robot's drive may add its own: state it)
     command_delay_s: float | None = None
+    #: how far ahead (s) the reference speed is checked against the tracked movers' predicted
+    #: paths: it is capped to the fastest speed whose route stays clear of them that long
+    #: (:func:`~ddmpc.navigation.shaping.mover_speed_cap`); 0: off. Only movers (tracking on)
+    #: count, so a static world is unchanged. 3 s: twice the Jackal's DynaBARN horizon, the time
+    #: a 1.7 m/s cylinder takes to cross its 5 m of route; DynaBARN hard (fixed 10 ms latency)
+    #: 1/10 without, 3, 2, 4, 4 at 1.5, 2, 3, 4 s
+    mover_lookahead_s: float = 3.0
 
     def __post_init__(self) -> None:
         if self.localisation not in LOCALISATIONS:
@@ -176,6 +183,9 @@ class NavConfig:
                                                      and 0.0 <= self.command_delay_s <= MAX_COMMAND_DELAY_S):
             raise ValueError(f"navigation.command_delay_s: must be in [0, {MAX_COMMAND_DELAY_S:g}] s, "
                              f"got {self.command_delay_s!r}")
+        if not (isinstance(self.mover_lookahead_s, (int, float)) and not isinstance(self.mover_lookahead_s, bool)
+                and 0.0 <= self.mover_lookahead_s <= 10.0):
+            raise ValueError(f"navigation.mover_lookahead_s: must be in [0, 10] s, got {self.mover_lookahead_s!r}")
         if self.model_wheel_accel_mps2 is not None and not (0.01 <= self.model_wheel_accel_mps2 <= 100.0):
             raise ValueError("navigation.model_wheel_accel_mps2: must be in [0.01, 100] m/s^2, "
                              f"got {self.model_wheel_accel_mps2!r}")

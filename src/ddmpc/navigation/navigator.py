@@ -66,7 +66,7 @@ from ddmpc.model import RobotParams, twist_to_wheels, wheels_to_twist
 from ddmpc.navigation.config import MAX_COMMAND_DELAY_S, NavConfig, controller_spec, footprint_of, sensed_planning
 from ddmpc.navigation.route import NavPlan, plan_route
 from ddmpc.navigation.sensing import Perceiver
-from ddmpc.navigation.shaping import AdaptiveWeights, ObstacleSelector
+from ddmpc.navigation.shaping import AdaptiveWeights, ObstacleSelector, mover_speed_cap
 from ddmpc.perception import LogOddsMap
 from ddmpc.perception.localisation import MapLocaliser
 from ddmpc.planning import MAX_MAP_CELLS, OccupancyGrid, PlanningError, polyline_path
@@ -168,6 +168,8 @@ class Navigator:
         self.localiser: MapLocaliser | None = None
         self.plans: deque[NavPlan] = deque(maxlen=MAX_KEPT_PLANS)   # a node runs for days
         self.speed_limit_mps: float | None = None
+        #: the last reference speed cap for predicted movers (m/s; None: none)
+        self.mover_speed_cap_mps: float | None = None
         self._clear_goal()
         self.pose: np.ndarray | None = None
         self._refreshed_xy: np.ndarray | None = None
@@ -463,6 +465,7 @@ class Navigator:
             pose = self._where_it_will_be(pose, stamp_s, delay_s)
             stamp_s += delay_s
         window = self.tracking.window(stamp_s, pose, self.controller.horizon, self.controller.dt_s)
+        window = self._slowed_for_movers(stamp_s, pose, window)
         t2 = time.perf_counter()
         if self.adaptive is not None and self.goal is not None:
             # our own route only: its sparse straights are what the heading weight is raised for; on
@@ -481,6 +484,39 @@ class Navigator:
             v, omega, u = v * scale, omega * scale, u * scale
         return Command(v, omega, u), NavRecord("following", step, window, replanned, event,
                                                t1 - t0, t2 - t1, t3 - t2, t4 - t3)
+
+    def _slowed_for_movers(self, stamp_s: float, pose, window: RefWindow) -> RefWindow:
+        """``window`` again at a lower reference speed where a tracked mover is predicted to cross
+        the route within ``cfg.mover_lookahead_s`` (:func:`~ddmpc.navigation.shaping.mover_speed_cap`);
+        unchanged without movers (a static world: tracking off) or on a plan from outside."""
+        sel = self.selector
+        tracking = self.tracking
+        if (self.cfg.mover_lookahead_s <= 0.0 or sel is None or not len(sel.movers)
+                or not isinstance(tracking, PathTracking) or self.goal is None):
+            return window
+        movers = sel.movers[np.hypot(sel.movers[:, 3], sel.movers[:, 4]) > 0.0]     # tracks not yet judged stand
+        if not len(movers):
+            return window
+        movers = movers.copy()
+        ahead = max(0.0, stamp_s - sel.movers_time_s)          # from the scan's time to the tick's
+        movers[:, :2] += movers[:, 3:5] * ahead
+        movers[:, 2] += movers[:, 5] * ahead
+        path = tracking.path
+        profile = tracking.speed_profile_mps
+        v_top = float(np.max(profile)) if profile is not None else tracking.speed_mps
+        v_now = float(np.mean(self._sent[-1][1])) if self._sent else 0.0
+        cap = mover_speed_cap(path.s_m, path.xy_m, tracking.progress_m, v_now, v_top, self.model.max_wheel_accel_mps2,
+                              movers, self.footprint.bounding_radius_m + self.cfg.safety_margin_m,
+                              self.cfg.mover_lookahead_s)
+        self.mover_speed_cap_mps = cap
+        if cap is None:
+            return window
+        # the same window along the same route, its speed profile capped (the route itself is kept)
+        tracking.speed_profile_mps = np.full(len(path.s_m), cap) if profile is None else np.minimum(profile, cap)
+        try:
+            return tracking.window(stamp_s, pose, self.controller.horizon, self.controller.dt_s)
+        finally:
+            tracking.speed_profile_mps = profile
 
     # --- inside --------------------------------------------------------------------------
     def _clear_goal(self) -> None:

@@ -8,7 +8,7 @@ import numpy as np
 from ddmpc.control.weights import MpcWeights, StageWeights
 from ddmpc.navigation.footprint import Footprint
 
-__all__ = ["AdaptiveWeights", "ObstacleSelector"]
+__all__ = ["AdaptiveWeights", "ObstacleSelector", "mover_speed_cap", "SPEED_CAP_FRACTIONS"]
 
 
 class AdaptiveWeights:
@@ -109,3 +109,49 @@ def along_the_horizon(rows: np.ndarray, xy, reference_xy: np.ndarray, limit: int
         taken[i] = True
     picked = np.flatnonzero(taken)
     return order[picked[np.argsort(dist[picked], kind="stable")]]
+
+
+#: the speeds tried by :func:`mover_speed_cap`, as fractions of the route's top speed (0: wait)
+SPEED_CAP_FRACTIONS = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1, 0.0])
+#: the time step of its look-ahead (s)
+SPEED_CAP_STEP_S = 0.1
+
+
+def mover_speed_cap(path_s_m: np.ndarray, path_xy_m: np.ndarray, s0_m: float, v_now_mps: float, v_top_mps: float,
+                    accel_mps2: float, movers: np.ndarray, clearance_m: float, lookahead_s: float) -> float | None:
+    """The reference speed (m/s) at which the route ahead stays clear of the predicted movers
+    (path-velocity decomposition, Kant and Zucker 1986): along the route (arc lengths ``path_s_m``
+    ``(n,)``, points ``path_xy_m`` ``(n, 2)``) from ``s0_m``, for each speed of
+    :data:`SPEED_CAP_FRACTIONS` x ``v_top_mps`` reached from ``v_now_mps`` at ``accel_mps2``, the
+    first time within ``lookahead_s`` that the robot comes within a mover's grown radius plus
+    ``clearance_m`` of it (``movers`` ``(k, 6)`` ``[x, y, r, vx, vy, growth]`` at the time of the
+    route's start). The fastest speed with no such time; if every speed meets one, the one that
+    meets it latest (of as late, the faster): more time for the MPC to steer round it, and waiting
+    where a mover will cross is no safer than going on. None when the top speed is clear: no cap.
+
+    Why: the MPC's obstacle rows are linearised at its last plan, and against a mover crossing
+    the route their gradient is sideways: braking, the field robot's first answer, has no first-
+    order effect on them, and the robot drove on at top speed into the crossing (DynaBARN hard)."""
+    if not len(movers) or lookahead_s <= 0.0 or v_top_mps <= 0.0:
+        return None
+    t = np.arange(1, int(round(lookahead_s / SPEED_CAP_STEP_S)) + 1) * SPEED_CAP_STEP_S     # (m,)
+    v_goal = SPEED_CAP_FRACTIONS * v_top_mps                                                   # (c,)
+    v_now = float(np.clip(v_now_mps, 0.0, v_top_mps))
+    # the speed ramps from now to the candidate at the acceleration bound, then holds it
+    ramp_s = np.abs(v_goal - v_now) / max(accel_mps2, 1e-6)                                     # (c,)
+    sign = np.sign(v_goal - v_now)
+    tr = np.minimum(t[None, :], ramp_s[:, None])                                                # (c, m)
+    s = s0_m + v_now * tr + 0.5 * sign[:, None] * accel_mps2 * tr ** 2 + v_goal[:, None] * (t[None, :] - tr)
+    s = np.clip(s, path_s_m[0], path_s_m[-1])
+    x = np.interp(s, path_s_m, path_xy_m[:, 0])
+    y = np.interp(s, path_s_m, path_xy_m[:, 1])
+    mx = movers[:, 0, None] + movers[:, 3, None] * t[None, :]                                 # (k, m)
+    my = movers[:, 1, None] + movers[:, 4, None] * t[None, :]
+    reach = movers[:, 2, None] + movers[:, 5, None] * t[None, :] + clearance_m
+    d = np.hypot(x[:, None, :] - mx[None], y[:, None, :] - my[None]) - reach[None]            # (c, k, m)
+    hit = np.any(d < 0.0, axis=1)                                                               # (c, m)
+    first = np.where(hit.any(axis=1), np.argmax(hit, axis=1), len(t))                          # (c,)
+    if first[0] == len(t):
+        return None
+    # the latest first conflict wins; argmax takes the first of equals: the faster
+    return float(v_goal[int(np.argmax(first))])

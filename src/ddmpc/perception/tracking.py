@@ -65,7 +65,10 @@ class TrackerConfig:
     confirm_hits: int = 3
     max_unseen_s: float = 0.6
     moving_speed_mps: float = 0.25
-    accel_std_mps2: float = 4.0
+    #: 8 m/s^2: DynaBARN's cylinders follow straight keyframe segments and change velocity by
+    #: 1-3 m/s at a keyframe, in an instant; at 4 the filter took several scans to follow a
+    #: turn. DynaBARN hard (fixed 10 ms latency): 1/10 at 4, 2, 4, 3, 3 at 6, 8, 12, 16
+    accel_std_mps2: float = 8.0
     measurement_std_m: float = 0.06
     max_tracks: int = 64
     max_range_m: float = 12.0
