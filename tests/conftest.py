@@ -39,11 +39,3 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(getattr(pytest.mark, kind))
             if kind in ONE_AT_A_TIME:
                 item.add_marker(pytest.mark.xdist_group("one-at-a-time"))
-    # The long tests first: pytest-xdist hands tests out in this order, and a 40 s test that starts
-    # last keeps one worker busy while the others have nothing left (the order within each part,
-    # and so each file's own, is kept: the sort is stable)
-    items.sort(key=lambda item: 0 if any(item.get_closest_marker(m) for m in _LONG_KINDS) else 1)
-
-
-#: the markers of tests that take seconds: handed out first
-_LONG_KINDS = ("slow", "ros2", "dask", "physics")

@@ -923,6 +923,7 @@ class LifecycleControllerNode(ControllerCore, LifecycleNode):
         self._declare()
         self._configured = False
         self._bond = None
+        self._bond_pub = None
 
     def _start_bond(self) -> None:
         """Heartbeats on ``bond`` (bond/msg/Status, id: the node's name), as each Nav2 server
@@ -935,7 +936,11 @@ class LifecycleControllerNode(ControllerCore, LifecycleNode):
             return
         import uuid
 
-        pub = self.create_publisher(Status, "bond", 10)
+        # one publisher for the node's life: destroyed right after the breaking beats, a loaded
+        # machine's DDS dropped them undelivered and the lifecycle manager never saw the bond break
+        if self._bond_pub is None:
+            self._bond_pub = self.create_publisher(Status, "bond", 10)
+        pub = self._bond_pub
         instance = str(uuid.uuid4())
 
         def beat(active: bool = True) -> None:
@@ -951,11 +956,10 @@ class LifecycleControllerNode(ControllerCore, LifecycleNode):
         """Break the bond (``active: false``), as a Nav2 server does when it deactivates."""
         if self._bond is None:
             return
-        pub, timer, beat = self._bond
+        _, timer, beat = self._bond
         self.destroy_timer(timer)
         for _ in range(3):
             beat(False)
-        self.destroy_publisher(pub)
         self._bond = None
 
     def on_configure(self, state) -> TransitionCallbackReturn:
