@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from ddmpc.bench.tables import print_table
 from ddmpc.config import load_scenario
 from ddmpc.control.registry import build_controller
 from ddmpc.control.weights import MpcWeights
@@ -89,14 +90,6 @@ def _ratio_rows(rows: list[dict]) -> None:
         r["speedup_vs_nmpc_ms"] = base / r["median_ms"] if base else float("nan")
 
 
-def _print_table(title: str, rows: list[dict], columns) -> None:
-    print(f"\n### {title}\n")
-    print("| " + " | ".join(c[0] for c in columns) + " |")
-    print("|" + "|".join("---" for _ in columns) + "|")
-    for r in rows:
-        print("| " + " | ".join(fmt(r) for _, fmt in columns) + " |")
-    sys.stdout.flush()
-
 
 TRACKING_COLUMNS = [
     ("task", lambda r: r["task"]),
@@ -129,7 +122,7 @@ def bench_tracking(horizons=HORIZONS, tasks=TASKS, scaling_duration_s: float = 1
                 rows.append(row)
                 print(f"  {task:<10} {name:<20} {row['median_ms']:8.3f} ms", file=sys.stderr, flush=True)
     _ratio_rows(rows)
-    _print_table("Tracking, N = 20 (full controller step per control step)", rows, TRACKING_COLUMNS)
+    print_table("Tracking, N = 20 (full controller step per control step)", rows, TRACKING_COLUMNS)
     scaling = []
     for n in horizons:
         for name in names:
@@ -138,7 +131,7 @@ def bench_tracking(horizons=HORIZONS, tasks=TASKS, scaling_duration_s: float = 1
                 scaling.append(row)
                 print(f"  N={n:<4} {name:<20} {row['median_ms']:8.3f} ms", file=sys.stderr, flush=True)
     _ratio_rows(scaling)
-    _print_table(f"Horizon scaling, sine task ({scaling_duration_s:g} s)", scaling, SCALING_COLUMNS)
+    print_table(f"Horizon scaling, sine task ({scaling_duration_s:g} s)", scaling, SCALING_COLUMNS)
     skipped = [n for n in ("cvxpy-ltv", "do-mpc") if not any(r["controller"] == n for r in rows + scaling)]
     if skipped:
         print(f"\n(not installed, skipped: {', '.join(skipped)}; `make bench` installs them)")
@@ -159,7 +152,7 @@ def bench_lmpc(horizons=HORIZONS, duration_s: float = 30.0) -> dict:
         cvx = by.get((r["horizon"], "cvxpy-ltv"))
         r["speedup_vs_cvxpy"] = cvx["median_ms"] / r["median_ms"] if cvx else float("nan")
     cols = SCALING_COLUMNS[:4] + [("x faster than CVXPY", lambda r: f"{r['speedup_vs_cvxpy']:.1f}")] + SCALING_COLUMNS[4:]
-    _print_table("LMPC step, sine task", rows, cols)
+    print_table("LMPC step, sine task", rows, cols)
     condensing = _bench_condensing(horizons)
     return {"machine": machine_info(), "lmpc": rows, "condensing": condensing}
 

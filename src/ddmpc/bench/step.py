@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from ddmpc.bench.tables import print_table
 from ddmpc.control.lmpc import LmpcConfig
 from ddmpc.control.rti import RealTimeNmpc
 from ddmpc.model import preset, rollout
@@ -94,9 +95,6 @@ def bench_step(horizons=STEP_HORIZONS, steps: int = 300) -> dict:
             rows.append(_case(horizon, obstacles, steps))
             print(f"  N={horizon:<3} obstacles={obstacles!s:<5} {rows[-1]['compiled_step_ms']:.4f} ms",
                   file=sys.stderr, flush=True)
-    print("\n### The real-time NMPC's step: Python path, one compiled call (Controller.step), the call alone\n")
-    print("| " + " | ".join(c[0] for c in COLUMNS) + " |")
-    print("|" + "|".join("---" for _ in COLUMNS) + "|")
-    for r in rows:
-        print("| " + " | ".join(fmt(r) for _, fmt in COLUMNS) + " |")
+    print_table("The real-time NMPC's step: Python path, one compiled call (Controller.step), the call alone",
+                rows, COLUMNS)
     return {"step": rows}
