@@ -48,7 +48,7 @@ def scenario_like():
                                 optional={k: weird for k in REF_KEYS[1:]})
     ctrl = st.fixed_dictionaries({}, optional={"type": st.sampled_from(["lmpc", "nmpc-rti", "magic", None]),
                                                "horizon": weird, "weights": weird, "qp_solver": weird,
-                                               "control_horizon": weird})
+                                               "control_horizon": weird, "compiled_step": weird})
     return st.fixed_dictionaries({}, optional={"robot": st.one_of(st.sampled_from(["burger", "roomba"]), weird),
                                                "dt_s": weird, "duration_s": weird, "initial_state": weird,
                                                "reference": st.one_of(ref, weird), "tracking": weird,
