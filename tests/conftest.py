@@ -1,5 +1,6 @@
 from pathlib import Path
 
+import pytest
 from hypothesis import settings
 
 # Deterministic fuzzing: the same cases on every run and every machine (no example database).
@@ -30,8 +31,6 @@ _TESTS = Path(__file__).resolve().parent
 
 
 def pytest_collection_modifyitems(config, items):
-    import pytest
-
     kind_of = {file: kind for kind, files in KINDS.items() for file in files}
     for item in items:
         kind = kind_of.get(Path(item.fspath).resolve().relative_to(_TESTS).as_posix())
@@ -39,3 +38,48 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(getattr(pytest.mark, kind))
             if kind in ONE_AT_A_TIME:
                 item.add_marker(pytest.mark.xdist_group("one-at-a-time"))
+
+
+# --- a last limit that no hang escapes -------------------------------------------------------
+# pytest-timeout's limit (pyproject.toml, or a test's own mark) raises in the test's main thread
+# from a signal handler, which runs only when that thread runs Python again: a test frozen inside
+# C code that holds the GIL (a DDS participant's teardown, a compiled loop) never sees it, and CI
+# once ran out of its 90 minutes that way with no word of which test. faulthandler's watchdog is a
+# C thread that needs no GIL: past the limit and a grace it writes every thread's stack to the
+# terminal and ends the worker process, which pytest-xdist reports as a crashed test, and the run
+# goes on.
+_GRACE_S = 60.0
+_TERMINAL_FD = pytest.StashKey[int]()
+
+
+def pytest_configure(config):
+    import os
+
+    capture = config.pluginmanager.getplugin("capturemanager")
+    if capture is None:
+        config.stash[_TERMINAL_FD] = os.dup(2)
+        return
+    with capture.global_and_fixture_disabled():
+        config.stash[_TERMINAL_FD] = os.dup(2)      # the real stderr, not the capture of the test's output
+
+
+def _limit_s(item) -> float:
+    marker = item.get_closest_marker("timeout")
+    if marker is not None and marker.args:
+        return float(marker.args[0])
+    return float(item.config.getini("timeout") or 300)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    import faulthandler
+
+    fd = item.config.stash.get(_TERMINAL_FD, None)
+    if fd is None:
+        return (yield)
+    limit = _limit_s(item) + _GRACE_S
+    faulthandler.dump_traceback_later(limit, exit=True, file=fd)
+    try:
+        return (yield)
+    finally:
+        faulthandler.cancel_dump_traceback_later()
