@@ -1,3 +1,4 @@
+import os
 from pathlib import Path
 
 import pytest
@@ -6,6 +7,10 @@ from hypothesis import settings
 # Deterministic fuzzing: the same cases on every run and every machine (no example database).
 settings.register_profile("ddmpc", derandomize=True, database=None)
 settings.load_profile("ddmpc")
+
+# Every ROS 2 participant a test makes, in this process or in one it starts, discovers on loopback
+# only (the graph tests set it again for their own processes; the in-process nodes had not).
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 _CANDIDATE = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "barn" / "barn_0-149.json"
 #: the BARN worlds beside the project, or None where ../shared is absent (tests then skip)
@@ -53,8 +58,6 @@ _TERMINAL_FD = pytest.StashKey[int]()
 
 
 def pytest_configure(config):
-    import os
-
     capture = config.pluginmanager.getplugin("capturemanager")
     if capture is None:
         config.stash[_TERMINAL_FD] = os.dup(2)

@@ -10,8 +10,26 @@ import sys
 import time
 
 
-#: the domains the graph tests draw from; the in-process tests use fixed ones above (77-79, 98, 99)
+#: the domains the graph tests draw from; the in-process tests take theirs from
+#: :func:`in_process_domain` (70-99)
 DOMAINS = range(10, 70)
+#: the in-process tests' domains: one per test file, per pytest-xdist worker
+IN_PROCESS = {"test_one_stack": 0, "test_one_stack_task": 1, "test_hostile": 2, "test_nav2_bringup": 3, "test_nav2": 4}
+
+
+def _worker() -> tuple[int, int]:
+    """This pytest-xdist worker's index and the number of workers (0 and 1 outside xdist)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:]
+    workers = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    return (int(worker) % workers if worker.isdigit() else 0), workers
+
+
+def in_process_domain(name: str) -> int:
+    """The domain of an in-process test's node (``name``: a key of :data:`IN_PROCESS`): its own
+    on each worker, so that the same test file's nodes on two workers at once (same names,
+    same topics) never meet."""
+    index, _ = _worker()
+    return 70 + (index % 6) * len(IN_PROCESS) + IN_PROCESS[name]
 
 
 def private_domain(salt: int = 7) -> int:
@@ -19,10 +37,8 @@ def private_domain(salt: int = 7) -> int:
     share of them, so that two graphs running at once on two workers never share one; within
     the share the draw varies with the process and the time (another test session on the
     machine is unlikely to meet it)."""
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:]
-    workers = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    index, workers = _worker()
     share = len(DOMAINS) // workers
-    index = int(worker) % workers if worker.isdigit() else 0
     return DOMAINS.start + index * share + (os.getpid() * salt + int(time.time() * 1000)) % share
 
 

@@ -21,6 +21,7 @@ from sensor_msgs.msg import LaserScan  # noqa: E402
 from ddmpc.adapters.ros2.controller_node import MAX_PLAN_POSES, ControllerNode  # noqa: E402
 from ddmpc.adapters.ros2.messages import array_to_path, grid_msg, odometry_msg  # noqa: E402
 from ddmpc.planning import from_array  # noqa: E402
+from tests.adapters.rosgraph import in_process_domain  # noqa: E402
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -77,7 +78,7 @@ class Harness:
 @pytest.fixture
 def harness():
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=79)
+    rclpy.init(context=context, domain_id=in_process_domain("test_hostile"))
     node = ControllerNode(context=context, parameter_overrides=[Parameter("robot", value="burger")])
     h = Harness(node)
     try:

@@ -27,6 +27,7 @@ from tf2_msgs.msg import TFMessage  # noqa: E402
 
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
 from tests.adapters.test_ros2 import graph  # noqa: E402,F401 - the fixture
+from tests.adapters.rosgraph import in_process_domain  # noqa: E402
 
 pytestmark = pytest.mark.timeout(150)
 
@@ -353,7 +354,7 @@ def test_the_nav2_parameter_file_configures_the_server(robot):
     path = Path(__file__).parents[2] / f"src/ddmpc/adapters/ros2/params/nav2_{robot}.yaml"
     params = _flat(yaml.safe_load(path.read_text())["controller_server"]["ros__parameters"])
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=99)
+    rclpy.init(context=context, domain_id=in_process_domain("test_nav2"))
     try:
         node = LifecycleControllerNode(context=context, parameter_overrides=[Parameter(k, value=v)
                                                                              for k, v in params.items()])

@@ -35,6 +35,7 @@ from tests.adapters.test_nav2 import (  # noqa: E402
     straight,
 )
 from tests.adapters.test_ros2 import _send_goal, graph  # noqa: E402,F401 - the fixture
+from tests.adapters.rosgraph import in_process_domain  # noqa: E402
 
 pytestmark = pytest.mark.timeout(150)
 
@@ -188,7 +189,7 @@ def test_nav2_parameter_names_configure_the_server():
               "general_goal_checker.yaw_goal_tolerance": 0.4, "general_goal_checker.stateful": True,
               "min_x_velocity_threshold": 0.001, "robot_base_frame": "base_link", "a_typo": 1}
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=98)
+    rclpy.init(context=context, domain_id=in_process_domain("test_nav2_bringup"))
     try:
         node = LifecycleControllerNode(context=context, parameter_overrides=[Parameter(k, value=v)
                                                                              for k, v in params.items()])

@@ -28,6 +28,7 @@ from ddmpc.navigation.tasks import barn_run, task_config  # noqa: E402
 from ddmpc.perception import LASER_PRESETS  # noqa: E402
 from ddmpc.planning import load_barn, load_map  # noqa: E402
 from ddmpc.sim.latency import LatencyConfig  # noqa: E402
+from tests.adapters.rosgraph import in_process_domain  # noqa: E402
 from tests.conftest import BARN_FILE, EXAMPLES  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
@@ -113,7 +114,7 @@ def test_the_ros_node_and_the_simulator_drive_the_same_stack(world):
             expected.append((c.v_mps, c.omega_radps))
 
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=77)
+    rclpy.init(context=context, domain_id=in_process_domain("test_one_stack"))
     overrides = [Parameter(k, value=v) for k, v in params] + [
         Parameter("scan_mount_m", value=list(map(float, mount))), Parameter("odom_timeout_s", value=10.0),
         Parameter("dt_s", value=float(cfg.dt_s))]
@@ -158,7 +159,7 @@ def test_the_node_takes_the_task_presets_defaults():
     """With ``task:=barn`` the node's NavConfig is the BARN bench's (hacks, margins, sensed
     planning), field for field; its parameters name their own errors."""
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=78)
+    rclpy.init(context=context, domain_id=in_process_domain("test_one_stack_task"))
     try:
         node = ControllerNode(context=context, parameter_overrides=[
             Parameter("robot", value="jackal"), Parameter("task", value="barn")])
