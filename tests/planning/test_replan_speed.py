@@ -286,3 +286,20 @@ def reference_corner_radii(grid, vertices, angles, keep_clear_m, max_radius_m, m
             r *= 0.5
         radii[i] = r if r > 0.02 else 0.0
     return radii
+
+
+def test_the_ring_search_reaches_a_far_point_at_once_with_the_square_distances():
+    """A point far off the map (1e5 to 1e300 m) is measured as square_distances measures it,
+    and at once: the search starts at the first ring of blocks that reaches the map (it walked
+    every empty ring before: hours of a compiled loop, which no signal stops, for 1e11 m; the
+    test's watchdog, tests/conftest.py, ends that)."""
+    from ddmpc.planning.grid import square_distances
+
+    occ = np.zeros((40, 30), bool)
+    occ[[0, 39, 17], [0, 29, 5]] = True
+    grid = OccupancyGrid(occ, 0.05, np.array([-0.7, 1.3]))
+    far = [1e5, -3e7, 1e11, 1e13, -1e17, 1e300]
+    pts = np.array([[x, 2.0] for x in far] + [[0.1, y] for y in far] + [[x, x] for x in far])
+    got = grid.clearance_at(pts)
+    want = square_distances(pts, np.argwhere(occ), grid.origin_m, grid.cell_size_m)
+    assert np.array_equal(got[:6], want[:6]) and np.allclose(got, want, rtol=1e-12), (got, want)

@@ -244,10 +244,14 @@ def _nearest_square(occupied, xy, ox, oy, cell):
     out = np.empty(xy.shape[0])
     for n in range(xy.shape[0]):
         px, py = xy[n, 0], xy[n, 1]
-        bp = int(math.floor((px - ox) / cell)) // b
-        bq = int(math.floor((py - oy) / cell)) // b
+        # the cell index as a float held within +-1e15 before it becomes an integer (past 2**63
+        # the conversion is undefined); and the search starts at the first ring that reaches
+        # the map's blocks: the rings inside it are empty, and walking them one by one took
+        # hours for a point 1e11 m away, in compiled code that no signal interrupts
+        bp = int(min(max(math.floor((px - ox) / cell), -1e15), 1e15)) // b
+        bq = int(min(max(math.floor((py - oy) / cell), -1e15), 1e15)) // b
         best = math.inf
-        m = 0
+        m = max(0, bp - (n_p - 1), -bp, bq - (n_q - 1), -bq)
         while ((m - 1) * b - 1) * cell < best:
             for p in range(max(bp - m, 0), min(bp + m, n_p - 1) + 1):
                 edge_row = p == bp - m or p == bp + m
