@@ -4,7 +4,8 @@ For each tracking mode and a navigation world: the median, p95 and max of the wh
 tick and of each part (reference window, supervisors, controller, plant, checks), the robot's
 tick (window + supervisors + controller, what a real robot computes) beside the controller's
 step and their ratio, the max tick over the median, the first tick (beside the first tick of
-the same run again, and its QP iterations beside the median's), the wall time of the whole
+the same run again, and its QP iterations beside the median's), the controller's preparation
+before the first tick (:meth:`~ddmpc.control.base.Controller.prepare`), the wall time of the whole
 run, and the start-up of fresh processes (:func:`bench_startup`, also ``ddmpc bench startup``
 alone). All ratios come from one run.
 """
@@ -133,11 +134,12 @@ def bench_loop(controller: str = "nmpc-rti") -> dict:
     print(f"\n### Whole tick against the controller step ({controller}; ms: median / p95 / max)\n")
     print("| task | steps | controller step | robot tick (window + supervisors + controller) | ratio of medians "
           "| window | supervisors | plant | checks | whole simulated tick | max / median tick | first tick "
-          "| first tick, run again | QP iterations first / median | run wall time (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| first tick, run again | QP iterations first / median | preparation | run wall time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for label, run, wall, again_s in rows:
         entry = {"task": label, "steps": run.steps, "run_wall_s": wall, "first_tick_ms": float(run.tick_time_s[0] * 1e3),
-                 "first_tick_again_ms": None if again_s is None else again_s * 1e3}
+                 "first_tick_again_ms": None if again_s is None else again_s * 1e3,
+                 "prepare_ms": float(run.prepare_time_s * 1e3)}
         for key, name in PARTS + (("step_time_s", "robot_tick"), ("tick_time_s", "whole_tick")):
             entry[name + "_ms"] = dict(zip(("median", "p95", "max"), _stats_ms(getattr(run, key))))
         entry["ratio_robot_tick_to_controller"] = entry["robot_tick_ms"]["median"] / entry["controller_ms"]["median"]
@@ -154,6 +156,7 @@ def bench_loop(controller: str = "nmpc-rti") -> dict:
               f"{entry['checks_ms']['median']:.3f} | {f(entry['whole_tick_ms'])} | "
               f"{entry['ratio_max_to_median_tick']:.1f} | {entry['first_tick_ms']:.2f} | "
               f"{'-' if again_s is None else format(again_s * 1e3, '.2f')} | "
-              f"{entry['first_tick_iterations']} / {entry['median_iterations']:g} | {wall:.2f} |")
+              f"{entry['first_tick_iterations']} / {entry['median_iterations']:g} | {entry['prepare_ms']:.2f} | "
+              f"{wall:.2f} |")
     results["start_up"] = bench_startup()
     return results

@@ -132,6 +132,29 @@ class Controller(ABC):
         self._last_u = np.zeros(2)
         self._reset()
 
+    def prepare(self, state: np.ndarray, ref: RefWindow) -> float:
+        """The preparation phase, before the first :meth:`step` of a run (acados' real-time
+        iteration has one): a loop calls it once it knows where the robot starts (``state``) and
+        what it follows (``ref``), so that the first tick costs what the others do. The
+        controllers that start a solver warm (the LMPC, the real-time NMPC) solve once there
+        (:meth:`_solve_ahead`); the others have nothing to do. No command is sent. Returns the
+        time it took (s)."""
+        return 0.0
+
+    def _solve_ahead(self, state: np.ndarray, ref: RefWindow) -> float:
+        """:meth:`prepare` for a warm-started solver: one step at the first pose, keeping what
+        it leaves the solver to start from (the QP's working set; a shifted plan held back a
+        period, :meth:`_hold_warm_start`), the previous plan and command as they were. From
+        rest off a moving reference the first QP from an empty working set took 49 of DAQP's
+        iterations (the next ones 1)."""
+        t0 = time.perf_counter()
+        plan, last_u = self._plan, self._last_u.copy()
+        _, record = self.step(state, ref)
+        self._plan, self._last_u = plan, last_u
+        if not record.status.is_fallback:
+            self._hold_warm_start()
+        return time.perf_counter() - t0
+
     def step(self, state: np.ndarray, ref: RefWindow) -> tuple[np.ndarray, StepRecord]:
         """Compute the wheel-speed command ``(2,)`` [v_left_mps, v_right_mps] for ``state``.
 
@@ -201,6 +224,10 @@ class Controller(ABC):
 
     def _reset(self) -> None:
         """Clear subclass warm starts."""
+
+    def _hold_warm_start(self) -> None:
+        """After :meth:`prepare`'s solve: make the warm start one for a step at the same time
+        (a controller that shifts its previous plan by a period holds it back by one)."""
 
     def _fallback_command(self) -> np.ndarray:
         """Next input of the previous plan, or a stop ramped within the acceleration limit."""

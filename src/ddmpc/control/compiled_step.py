@@ -468,6 +468,12 @@ class CompiledStep:
         """Forget the DAQP warm start and the RTI's plan (the next step sets DAQP up anew)."""
         self.flags[:] = 0
 
+    def hold_guess(self) -> None:
+        """The RTI's plan held back a period (its first input repeated): the next step, which
+        shifts it, is at the same time as the last (:meth:`ddmpc.control.base.Controller.prepare`)."""
+        if self.flags[_HAS_GUESS]:
+            self.guess[1:] = self.guess[:-1].copy()
+
     def __getstate__(self):
         # DAQP's memory and the functions' addresses belong to this process and this object: a copy
         # (pickled to a worker, deep-copied) starts with no model and looks the addresses up again

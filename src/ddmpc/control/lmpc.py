@@ -296,6 +296,10 @@ class LinearMpc(Controller):
                       OBSTACLE_SEPARATION_COS, self.config.dt_s)
         return self._soft_rows, self._soft_lb
 
+    def prepare(self, state, ref):
+        # the QP solver's working set (and the real-time NMPC's plan) ready for the first tick
+        return self._solve_ahead(state, ref)
+
     def _reset(self):
         if self.qp is not None:
             self.qp.reset()

@@ -53,6 +53,14 @@ class RealTimeNmpc(LinearMpc):
         super()._reset()
         self._guess = None
 
+    def _hold_warm_start(self):
+        # the next step shifts the plan by one period: its first input repeated, the shift keeps
+        # all of it (as the feed-forward guess of a first step)
+        if self._compiled is not None:
+            self._compiled.hold_guess()
+        elif self._guess is not None:
+            self._guess = np.vstack([self._guess[:1], self._guess[:-1]])
+
     #: extra Gauss-Newton iterations in a step whose first iteration moved the plan by more
     #: than ``EXTRA_ITERATION_STEP_MPS`` (far off the path, or a new reference): there one
     #: linearisation is far from the solution and the closed loop lags the converged NMPC.

@@ -57,7 +57,8 @@ class RunResult:
     check_time_s (the simulated robot, the collision and goal checks); tick_time_s the whole
     simulated tick, recording included (all s);
     iterations ``(n,)``; plant_fault ``(n,)`` True where an injected plant fault acted;
-    messages: non-empty fallback reasons by step.
+    messages: non-empty fallback reasons by step; prepare_time_s: the controller's preparation
+    before the first tick (s; :meth:`~ddmpc.control.base.Controller.prepare`, 0 where none ran).
     """
 
     robot: RobotParams
@@ -91,6 +92,7 @@ class RunResult:
     finished_step: int | None = None
     collided: bool = False
     messages: dict[int, str] = field(default_factory=dict)
+    prepare_time_s: float = 0.0
 
     @property
     def steps(self) -> int:
@@ -148,6 +150,7 @@ class ClosedLoop:
         self.latency = latency or LatencyConfig()
         self._schedule = CommandSchedule(self.dt_s)
         self._k = -1
+        self._prepare_time_s = 0.0
 
     @property
     def steps_done(self) -> int:
@@ -187,6 +190,13 @@ class ClosedLoop:
         self._in_flight = np.zeros((self.delay_compensation_steps, 2))
         self._velocity = np.zeros(2)
         self._schedule.reset()
+        self._prepare_time_s = 0.0
+        if self.policy is None:
+            # the preparation phase: the first pose and window are known now, so the first
+            # solve is done here, before the clock starts, and the first tick starts warm
+            window = self.tracking.window(self.delay_compensation_steps * self.dt_s, self._obs,
+                                          self.controller.horizon, self.dt_s)
+            self._prepare_time_s = self.controller.prepare(self._obs, window)
         return self._obs.copy(), {"state": self.plant.state.copy()}
 
     def replace_tracking(self, tracking: TrackingMode) -> None:
@@ -285,7 +295,7 @@ class ClosedLoop:
                          reference_time=ref_time, path=tracking.path if tracking is not None else None,
                          goal=getattr(tracking, "goal", None), finished=self._finished,
                          finished_step=self._finished_step,
-                         collided=self._collided,
+                         collided=self._collided, prepare_time_s=self._prepare_time_s,
                          messages=dict(self._messages), **rec)
 
     def run(self, seed: int | None = 0, progress=None, on_step=None) -> RunResult:
