@@ -36,6 +36,10 @@ class ActionController:
     def reset(self) -> None:
         self.command_mps = np.zeros(2)
 
+    def prepare(self, state, ref: RefWindow | None = None) -> float:
+        """Nothing to prepare: the agent computes the command (the loop's preparation phase)."""
+        return 0.0
+
     def step(self, state, ref: RefWindow | None = None) -> tuple[np.ndarray, StepRecord]:
         limit = self.robot.max_wheel_speed_mps
         u = np.clip(np.asarray(self.command_mps, dtype=float), -limit, limit)
