@@ -67,10 +67,16 @@ def pytest_configure(config):
 
 
 def _limit_s(item) -> float:
+    """The test's pytest-timeout limit as pytest-timeout reads it: its mark (``timeout(120)`` or
+    ``timeout(timeout=120)``), else ``--timeout`` / ``PYTEST_TIMEOUT``, else the ini's; 0 is none."""
     marker = item.get_closest_marker("timeout")
-    if marker is not None and marker.args:
-        return float(marker.args[0])
-    return float(item.config.getini("timeout") or 300)
+    if marker is not None and (marker.args or "timeout" in marker.kwargs):
+        value = marker.args[0] if marker.args else marker.kwargs["timeout"]
+    else:
+        value = item.config.getoption("timeout", None)
+        if value is None:
+            value = os.environ.get("PYTEST_TIMEOUT") or item.config.getini("timeout")
+    return float(value or 0.0)
 
 
 @pytest.hookimpl(wrapper=True)
@@ -78,9 +84,10 @@ def pytest_runtest_protocol(item, nextitem):
     import faulthandler
 
     fd = item.config.stash.get(_TERMINAL_FD, None)
-    if fd is None:
+    limit = _limit_s(item)
+    if fd is None or limit <= 0.0:           # no limit asked for: none here either
         return (yield)
-    limit = _limit_s(item) + _GRACE_S
+    limit += _GRACE_S
     faulthandler.dump_traceback_later(limit, exit=True, file=fd)
     try:
         return (yield)

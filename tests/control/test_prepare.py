@@ -35,6 +35,22 @@ def test_a_prepared_first_step_starts_warm_and_computes_the_cold_command(kind, c
     np.testing.assert_allclose(warm.predicted, cold.predicted, rtol=0, atol=1e-2 if kind == "nmpc-rti" else 1e-9)
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled step", "python path"])
+def test_the_preparation_is_not_cut_by_the_time_budget(compiled):
+    """The cold solve is the one that overruns a time budget; the preparation, before the clock
+    starts, has none (the budget cut it, and the real-time NMPC's plan went unheld: 16 QP
+    iterations at the first tick), and the step's budget is the user's again afterwards."""
+    loop = build_loop(load_scenario("sine", {"controller": {"type": "nmpc-rti", "compiled_step": compiled}}))
+    c, x0, window = _first_window(loop)
+    c.reset()
+    c.time_budget_s = 1e-9
+    c.prepare(x0, window)
+    assert c.time_budget_s == 1e-9
+    c.time_budget_s = float("inf")
+    _, warm = c.step(x0, window)
+    assert warm.iterations <= 2, warm.iterations
+
+
 def test_the_tracking_loop_prepares_before_its_first_tick_and_drives_as_before():
     """ClosedLoop.reset prepares the controller on the first pose and window: the first tick's
     QP iterations are the median's, the time is reported, and the run is the unprepared run's."""

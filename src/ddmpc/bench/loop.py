@@ -139,7 +139,7 @@ def bench_loop(controller: str = "nmpc-rti") -> dict:
     for label, run, wall, again_s in rows:
         entry = {"task": label, "steps": run.steps, "run_wall_s": wall, "first_tick_ms": float(run.tick_time_s[0] * 1e3),
                  "first_tick_again_ms": None if again_s is None else again_s * 1e3,
-                 "prepare_ms": float(run.prepare_time_s * 1e3)}
+                 "prepare_ms": float(run.prepare_time_s * 1e3) if run.prepare_time_s else None}
         for key, name in PARTS + (("step_time_s", "robot_tick"), ("tick_time_s", "whole_tick")):
             entry[name + "_ms"] = dict(zip(("median", "p95", "max"), _stats_ms(getattr(run, key))))
         entry["ratio_robot_tick_to_controller"] = entry["robot_tick_ms"]["median"] / entry["controller_ms"]["median"]
@@ -156,7 +156,7 @@ def bench_loop(controller: str = "nmpc-rti") -> dict:
               f"{entry['checks_ms']['median']:.3f} | {f(entry['whole_tick_ms'])} | "
               f"{entry['ratio_max_to_median_tick']:.1f} | {entry['first_tick_ms']:.2f} | "
               f"{'-' if again_s is None else format(again_s * 1e3, '.2f')} | "
-              f"{entry['first_tick_iterations']} / {entry['median_iterations']:g} | {entry['prepare_ms']:.2f} | "
+              f"{entry['first_tick_iterations']} / {entry['median_iterations']:g} | {'-' if entry['prepare_ms'] is None else format(entry['prepare_ms'], '.2f')} | "
               f"{wall:.2f} |")
     results["start_up"] = bench_startup()
     return results

@@ -149,7 +149,13 @@ class Controller(ABC):
         iterations (the next ones 1)."""
         t0 = time.perf_counter()
         plan, last_u = self._plan, self._last_u.copy()
-        _, record = self.step(state, ref)
+        # no time budget: the cold solve is the one that overruns it, and this is before the clock
+        # starts (a step marked TIMEOUT here kept its plan unheld: the first tick then iterated 16 times)
+        budget, self.time_budget_s = self.time_budget_s, math.inf
+        try:
+            _, record = self.step(state, ref)
+        finally:
+            self.time_budget_s = budget
         self._plan, self._last_u = plan, last_u
         if not record.status.is_fallback:
             self._hold_warm_start()
