@@ -21,7 +21,7 @@ from ddmpc.adapters.ros2.messages import (  # noqa: E402
     scan_msg,
 )
 from ddmpc.model import preset  # noqa: E402
-from ddmpc.navigation import Navigator, navigate  # noqa: E402
+from ddmpc.navigation import NavConfig, Navigator, navigate  # noqa: E402
 from ddmpc.navigation.config import parse_hacks  # noqa: E402
 from ddmpc.navigation.sensing import SensingConfig  # noqa: E402
 from ddmpc.navigation.tasks import barn_run, task_config  # noqa: E402
@@ -172,8 +172,12 @@ def test_the_node_takes_the_task_presets_defaults():
         assert math.isclose(node.nav_cfg.dt_s, 0.05)
         assert node.nav_cfg.command_delay_s is None          # the default: the delay the stack measures
         node.destroy_node()
-        node = ControllerNode(context=context, parameter_overrides=[Parameter("command_delay_s", value=0.04)])
+        assert node.nav_cfg.mover_lookahead_s == NavConfig().mover_lookahead_s
+        node.destroy_node()
+        node = ControllerNode(context=context, parameter_overrides=[Parameter("command_delay_s", value=0.04),
+                                                                    Parameter("mover_lookahead_s", value=1.5)])
         assert node.navigator.command_delay_s() == 0.04      # a drive's delay, stated
+        assert node.navigator.cfg.mover_lookahead_s == 1.5   # the stack's speed cap for movers, set
         node._publish(0.5, 0.0)                              # a command the node sends is what the wheels have
         np.testing.assert_allclose(node.navigator._sent[-1][1], [0.5, 0.5])
         node.destroy_node()

@@ -142,6 +142,7 @@ def test_navigate_cli_writes_the_metrics(tmp_path):
     (["--map", "BLOCKED"], "cannot be reached"),
     (["--map", "MAP", "--start", "1,2"], "--start: must be 3 comma-separated"),
     (["--map", "MAP", "--command-delay", "2"], "--command-delay: must be in [0, 1]"),
+    (["--map", "MAP", "--mover-lookahead", "11"], "--mover-lookahead: must be in [0, 10]"),
 ])
 def test_navigate_cli_bad_input_exits_2(argv, expected, tmp_path, capsys):
     (tmp_path / "m.txt").write_text("#####\n#S.G#\n#####\n")

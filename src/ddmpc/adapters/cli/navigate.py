@@ -71,6 +71,9 @@ def add_parser(sub) -> None:
                      help="plan each command from where the robot will be S s after its pose (the computation plus "
                           "a drive's own delay; 0: from the pose itself); default: the latency the stack can know "
                           "(--latency-s, or the median of its ticks' measured computation)")
+    nav.add_argument("--mover-lookahead", type=_seconds_in(0.0, 10.0), metavar="S",
+                     help="with --tracking: cap the reference speed so that the route stays clear of the tracked "
+                          "movers' predicted paths S s ahead (0: no cap; default 3)")
     nav.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
                      help="the pose the robot navigates on: odometry (wheel encoders and a gyro, drifting, as a real "
                           "robot's; default) or truth (the simulator's pose, which no robot has)")
@@ -138,6 +141,8 @@ def run(args) -> int:
         fields.update(moving_world_fields(robot))
     if args.command_delay is not None:
         fields["command_delay_s"] = args.command_delay
+    if args.mover_lookahead is not None:
+        fields["mover_lookahead_s"] = args.mover_lookahead
     if args.dt:
         fields["dt_s"] = args.dt
     if args.horizon is not None:        # else the task's (NavConfig's) default, not a second copy of it

@@ -202,6 +202,9 @@ class ControllerCore:
         delay = p("command_delay_s", -1.0, "plan from where the robot will be this long after the pose (s): the "
                   "tick's computation plus the drive's own delay; negative: the median of the recent ticks' "
                   "computation", lo=-1.0, hi=MAX_COMMAND_DELAY_S, read_only=True)
+        lookahead = p("mover_lookahead_s", base.mover_lookahead_s, "with tracking: the reference speed is capped "
+                      "so that the route stays clear of the tracked movers' predicted paths this far ahead (s); 0: "
+                      "no cap", lo=0.0, hi=10.0, read_only=True)
         self.odom_timeout_s = p("odom_timeout_s", 0.5, "odometry older than this stops the robot (s)", lo=0.05, hi=10.0)
         self.stamp_tolerance_s = p("stamp_tolerance_s", 1.0, "messages stamped farther than this from the node's "
                                    "clock are refused (s; a zero stamp is taken as now)", lo=0.01, hi=3600.0,
@@ -281,7 +284,7 @@ class ControllerCore:
             hacks=parse_hacks(hacks, "hacks"), plan_speed_mps=speed or None, goal_tolerance_m=pos_tol,
             goal_heading_tolerance_rad=yaw_tol, safety_margin_m=safety, inflation_margin_m=inflation,
             obstacle_avoidance=avoid, map_localisation=bool(map_localisation),
-            command_delay_s=None if delay < 0 else delay,
+            command_delay_s=None if delay < 0 else delay, mover_lookahead_s=lookahead,
             sensing=dataclasses.replace(base.sensing, mode=sensing, replan_interval_s=replan_interval,
                                         map_margin_m=map_margin, tracking=bool(tracking),
                                         laser=own_laser or base.sensing.laser or LaserConfig()))
