@@ -18,6 +18,8 @@ import time
 
 import numpy as np
 
+from ddmpc.bench.tables import print_table
+
 __all__ = ["bench_loop", "bench_startup"]
 
 PARTS = (("window_time_s", "window"), ("supervise_time_s", "supervisors"), ("solve_time_s", "controller"),
@@ -120,6 +122,31 @@ def bench_startup(runs: int = 6) -> dict:
     return results
 
 
+def _spread(d: dict) -> str:
+    return f"{d['median']:.3f} / {d['p95']:.3f} / {d['max']:.3f}"
+
+
+def _ms_or_dash(ms: float | None) -> str:
+    return "-" if ms is None else f"{ms:.2f}"
+
+
+#: ``bench loop``'s table: (header, format(entry))
+LOOP_COLUMNS = [
+    ("task", lambda e: e["task"]), ("steps", lambda e: str(e["steps"])),
+    ("controller step", lambda e: _spread(e["controller_ms"])),
+    ("robot tick (window + supervisors + controller)", lambda e: _spread(e["robot_tick_ms"])),
+    ("ratio of medians", lambda e: f"{e['ratio_robot_tick_to_controller']:.2f}"),
+    *[(name, lambda e, name=name: f"{e[name + '_ms']['median']:.3f}") for _, name in PARTS if name != "controller"],
+    ("whole simulated tick", lambda e: _spread(e["whole_tick_ms"])),
+    ("max / median tick", lambda e: f"{e['ratio_max_to_median_tick']:.1f}"),
+    ("first tick", lambda e: f"{e['first_tick_ms']:.2f}"),
+    ("first tick, run again", lambda e: _ms_or_dash(e["first_tick_again_ms"])),
+    ("QP iterations first / median", lambda e: f"{e['first_tick_iterations']} / {e['median_iterations']:g}"),
+    ("preparation", lambda e: _ms_or_dash(e["prepare_ms"])),
+    ("run wall time (s)", lambda e: f"{e['run_wall_s']:.2f}"),
+]
+
+
 def bench_loop(controller: str = "nmpc-rti") -> dict:
     rows = []
     tasks = [("trajectory (sine)", lambda: _tracking_task("sine", {"type": controller})),
@@ -131,11 +158,6 @@ def bench_loop(controller: str = "nmpc-rti") -> dict:
     label, run, wall = _navigation_task(controller)
     rows.append((f"navigation, {label}", run, wall, None))
     results = {"controller": controller, "tasks": []}
-    print(f"\n### Whole tick against the controller step ({controller}; ms: median / p95 / max)\n")
-    print("| task | steps | controller step | robot tick (window + supervisors + controller) | ratio of medians "
-          "| window | supervisors | plant | checks | whole simulated tick | max / median tick | first tick "
-          "| first tick, run again | QP iterations first / median | preparation | run wall time (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for label, run, wall, again_s in rows:
         entry = {"task": label, "steps": run.steps, "run_wall_s": wall, "first_tick_ms": float(run.tick_time_s[0] * 1e3),
                  "first_tick_again_ms": None if again_s is None else again_s * 1e3,
@@ -149,14 +171,7 @@ def bench_loop(controller: str = "nmpc-rti") -> dict:
         entry["first_tick_iterations"] = int(run.iterations[0])
         entry["median_iterations"] = float(np.median(run.iterations))
         results["tasks"].append(entry)
-        f = lambda d: f"{d['median']:.3f} / {d['p95']:.3f} / {d['max']:.3f}"  # noqa: E731
-        print(f"| {label} | {run.steps} | {f(entry['controller_ms'])} | {f(entry['robot_tick_ms'])} | "
-              f"{entry['ratio_robot_tick_to_controller']:.2f} | {entry['window_ms']['median']:.3f} | "
-              f"{entry['supervisors_ms']['median']:.3f} | {entry['plant_ms']['median']:.3f} | "
-              f"{entry['checks_ms']['median']:.3f} | {f(entry['whole_tick_ms'])} | "
-              f"{entry['ratio_max_to_median_tick']:.1f} | {entry['first_tick_ms']:.2f} | "
-              f"{'-' if again_s is None else format(again_s * 1e3, '.2f')} | "
-              f"{entry['first_tick_iterations']} / {entry['median_iterations']:g} | {'-' if entry['prepare_ms'] is None else format(entry['prepare_ms'], '.2f')} | "
-              f"{wall:.2f} |")
+    print_table(f"Whole tick against the controller step ({controller}; ms: median / p95 / max)", results["tasks"],
+                LOOP_COLUMNS)
     results["start_up"] = bench_startup()
     return results
