@@ -9,7 +9,6 @@ import subprocess
 import sys
 import time
 
-
 #: the domains the graph tests draw from; the in-process tests take theirs from
 #: :func:`in_process_domain` (70-99)
 DOMAINS = range(10, 70)

@@ -26,8 +26,8 @@ from rclpy.action import ActionClient  # noqa: E402
 from tf2_msgs.msg import TFMessage  # noqa: E402
 
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
-from tests.adapters.test_ros2 import graph  # noqa: E402,F401 - the fixture
 from tests.adapters.rosgraph import in_process_domain  # noqa: E402
+from tests.adapters.test_ros2 import graph  # noqa: E402,F401 - the fixture
 
 pytestmark = pytest.mark.timeout(150)
 

@@ -25,6 +25,7 @@ from lifecycle_msgs.msg import Transition  # noqa: E402
 from nav2_msgs.action import FollowPath  # noqa: E402
 from nav2_msgs.msg import Costmap  # noqa: E402
 
+from tests.adapters.rosgraph import in_process_domain  # noqa: E402
 from tests.adapters.test_nav2 import (  # noqa: E402
     SERVER,
     SIM,
@@ -35,7 +36,6 @@ from tests.adapters.test_nav2 import (  # noqa: E402
     straight,
 )
 from tests.adapters.test_ros2 import _send_goal, graph  # noqa: E402,F401 - the fixture
-from tests.adapters.rosgraph import in_process_domain  # noqa: E402
 
 pytestmark = pytest.mark.timeout(150)
 

@@ -24,6 +24,7 @@ from rclpy.node import Node  # noqa: E402
 
 from ddmpc.adapters.ros2.messages import array_to_path  # noqa: E402
 from ddmpc.metrics import cross_track_errors_m  # noqa: E402
+from ddmpc.navigation import NavConfig  # noqa: E402
 from tests.adapters.rosgraph import private_domain, ros_graph, spin_until  # noqa: E402
 
 # a hung graph fails in two minutes, not at CI's limit
@@ -97,7 +98,7 @@ def test_goal_is_reached_and_the_robot_stops(graph, tmp_path):
     # and on two loaded cores once ended 5.3 degrees off where a flat 4 was asked (a goal check
     # that knew the turn rate would stop it sooner)
     last_turn = next((abs(w) for t, v, w in reversed(probe.cmds) if t <= t_reached and (v or w)), 0.0)
-    coast = last_turn * 1.5 * 0.1
+    coast = last_turn * 1.5 * NavConfig().dt_s         # the node's control period (its default)
     assert abs(math.remainder(th - goal[2], 2 * math.pi)) < math.radians(3) + coast, (th, last_turn)
     # odom is the robot's odometry (a gyro's noise and bias: not the truth, close to it after
     # 0.7 m); the truth is beside it on ~/ground_truth

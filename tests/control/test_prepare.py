@@ -29,18 +29,25 @@ def test_a_prepared_first_step_starts_warm_and_computes_the_cold_command(kind, c
     spent_s = c.prepare(x0, window)
     assert spent_s > 0.0
     np.testing.assert_array_equal(c.last_command, 0.0)        # nothing was sent
-    solve = c._solve
-    c._solve = lambda state, ref: 1 / 0                       # a first step that fails falls back...
-    u_fallback, failed = c.step(x0, window)
-    assert failed.status.is_fallback
-    np.testing.assert_array_equal(u_fallback, 0.0)            # ...to a stop: no prepared plan to follow
-    c._solve = solve
-    c.reset()
-    c.prepare(x0, window)
     u_warm, warm = c.step(x0, window)
     assert cold.iterations >= 20 and warm.iterations <= 2, (cold.iterations, warm.iterations)
     np.testing.assert_allclose(u_warm, u_cold, rtol=0, atol=1e-9)
     np.testing.assert_allclose(warm.predicted, cold.predicted, rtol=0, atol=1e-2 if kind == "nmpc-rti" else 1e-9)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled step", "python path"])
+@pytest.mark.parametrize("kind", ["lmpc", "nmpc-rti"])
+def test_a_failing_first_step_after_the_preparation_stops(kind, compiled):
+    """The preparation leaves no plan behind: a first step whose solver fails ramps to a stop
+    (from rest: zero), not along the prepared plan."""
+    loop = build_loop(load_scenario("sine", {"controller": {"type": kind, "compiled_step": compiled}}))
+    c, x0, window = _first_window(loop)
+    c.reset()
+    c.prepare(x0, window)
+    c._solve = lambda state, ref: 1 / 0                       # a first step that fails falls back...
+    u_fallback, failed = c.step(x0, window)
+    assert failed.status.is_fallback
+    np.testing.assert_array_equal(u_fallback, 0.0)            # ...to a stop: no prepared plan to follow
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled step", "python path"])

@@ -203,8 +203,8 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                                                 "--nav", "--resume", "--out", "--run-time-limit", "--retries",
                                                 "--holdout", "--foxglove", "--realtime", "--bag", "--vary",
                                                 "--localisation", "--latency", "--latency-s", "--tracking",
-                                                "--add-mover", "--suite", "--command-delay", "--mover-lookahead", "--scheduler-timeout",
-                                                "--values", "--seeds", "--plant", "--render"]),
+                                                "--add-mover", "--suite", "--command-delay", "--mover-lookahead",
+                                                "--scheduler-timeout", "--values", "--seeds", "--plant", "--render"]),
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
        command=st.sampled_from(["sweep", "tune", "bench", "navigate", "study"]))
 def test_batch_and_navigate_options(tmp_path_factory, argv, command):
