@@ -47,6 +47,25 @@ def test_a_goal_with_a_heading_is_docked_onto_at_the_route_s_end():
     assert abs(math.remainder(pose[2] - math.pi / 2, 2 * math.pi)) < 0.06
 
 
+def test_a_heading_goal_is_reached_only_once_the_turn_cannot_carry_the_robot_past_it():
+    """Nav2's stopped-goal check: at the goal's position, 1 degree off its heading (within the
+    docking's own half tolerance), a robot still turning at 0.7 rad/s would be 5 degrees on by
+    the time a stop acts (a control period on): not reached; once the turn has slowed, reached.
+    The tick says the same as ``finished``."""
+    nav = Navigator(BURGER, task_config("default", BURGER, goal_tolerance_m=0.02), prior=WORLD)
+    goal = np.array([1.0, 0.3, 1.2])
+    nav.set_goal(goal, pose=[1.0, 0.3, 0.0])
+    at = goal - [0.0, 0.0, math.radians(1.0)]
+    nav.command_sent(0.0, 0.7, 0.0)
+    assert not nav.finished(0.1, at)
+    _, rec = nav.compute_velocity_commands(at, None, 0.1)
+    assert rec.state == "following"
+    nav.command_sent(0.0, 0.05, 0.2)
+    assert nav.finished(0.3, at)
+    _, rec = nav.compute_velocity_commands(at, None, 0.3)
+    assert rec.state == "arrived" and rec.event == "goal reached"
+
+
 def test_a_refused_plan_keeps_the_route_being_followed():
     nav = Navigator(BURGER, task_config("default", BURGER), prior=WORLD)
     nav.set_goal([3.5, 1.0], pose=[0.5, 0.5, 0.0])
