@@ -3,6 +3,9 @@ circles within reach of the horizon, and the 'adaptive' hack's weights."""
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 from ddmpc.control.weights import MpcWeights, StageWeights
@@ -34,11 +37,39 @@ class AdaptiveWeights:
 
     def weights_for(self, turn_rad: float) -> StageWeights:
         a = min(1.0, turn_rad / self.full_turn_rad)
-        return StageWeights(*(s + a * (t - s) for s, t in zip(self._straight, self._turn)))
+        return StageWeights(*_blend(*self._straight, *self._turn, a))
 
     def __call__(self, t_s, obs, window, controller) -> None:
-        controller.set_weights(self.weights_for(float(np.ptp(window.states[:, 2]))))
+        controller.set_weights(self.weights_for(_heading_spread(window.states)))
         self.changes += 1
+
+
+# (compiled: the weights are blended every tick, and numpy's calls on (N, 3) arrays cost more
+# than the arithmetic: 14 us a tick for the spread and the three blends)
+@nb.njit(cache=True)
+def _blend_one(s: np.ndarray, t: np.ndarray, a: float) -> np.ndarray:
+    out = np.empty_like(s)
+    for i in range(s.shape[0]):
+        for j in range(s.shape[1]):
+            out[i, j] = s[i, j] + a * (t[i, j] - s[i, j])
+    return out
+
+
+@nb.njit(cache=True)
+def _blend(sq, sr, srd, tq, tr, trd, a):
+    """``s + a (t - s)`` for the three weight arrays of two sets (one call: a compiled call's
+    dispatch costs more than its arithmetic), new arrays."""
+    return _blend_one(sq, tq, a), _blend_one(sr, tr, a), _blend_one(srd, trd, a)
+
+
+@nb.njit(cache=True)
+def _heading_spread(states: np.ndarray) -> float:
+    """The spread (max - min, rad) of the headings ``states[:, 2]`` of a window ``(N + 1, 3)``."""
+    lo = hi = states[0, 2]
+    for i in range(1, states.shape[0]):
+        lo = min(lo, states[i, 2])
+        hi = max(hi, states[i, 2])
+    return hi - lo
 
 
 class ObstacleSelector:
@@ -66,19 +97,9 @@ class ObstacleSelector:
         if not len(self.circles) and not len(self.movers):
             controller.set_obstacles(np.zeros((0, 6)))
             return
-        rows = np.zeros((len(self.circles) + len(self.movers), 6))
-        rows[: len(self.circles), :3] = self.circles
-        if len(self.movers):
-            m = self.movers.copy()
-            ahead = max(0.0, t_s - self.movers_time_s)     # from the scan's time to the tick's
-            m[:, :2] += m[:, 3:5] * ahead
-            m[:, 2] += m[:, 5] * ahead
-            rows[len(self.circles):] = m
-        d = np.hypot(rows[:, 0] - obs[0], rows[:, 1] - obs[1]) - rows[:, 2]
-        # a mover within reach at some time of the horizon counts now
-        d_soon = d - np.hypot(rows[:, 3], rows[:, 4]) * self.horizon_s
-        near = np.flatnonzero(d_soon < self.reach)     # sort only what is within reach
-        order = near[np.argsort(d_soon[near], kind="stable")]
+        ahead = max(0.0, t_s - self.movers_time_s)         # from the scan's time to the tick's
+        rows, order = _within_reach(self.circles, self.movers, ahead, float(obs[0]), float(obs[1]), self.reach,
+                                    self.horizon_s)
         if self.limit is not None and len(order) > self.limit:
             along = window.states[:, :2] if window is not None else np.zeros((0, 2))
             order = along_the_horizon(rows[order], np.asarray(obs[:2], dtype=float), along, self.limit, order)
@@ -86,6 +107,32 @@ class ObstacleSelector:
         chosen[:, 2] += self.grow
         controller.set_obstacles(chosen)
 
+
+
+@nb.njit(cache=True)
+def _within_reach(circles, movers, ahead_s, x, y, reach_m, horizon_s):
+    """:class:`ObstacleSelector`'s candidates: ``rows`` ``(k + j, 6)``, the static ``circles``
+    ``(k, 3)`` at rest and the ``movers`` ``(j, 6)`` moved on by ``ahead_s``, and ``order``, the
+    indexes of those within ``reach_m`` of ``(x, y)`` at some time of the horizon (a mover's
+    distance less what it covers in ``horizon_s``), nearest first (stable). Compiled: a dozen
+    numpy calls on a BARN map's 200 circles cost 30 us a tick."""
+    k, j = circles.shape[0], movers.shape[0]
+    rows = np.zeros((k + j, 6))
+    rows[:k, :3] = circles
+    for i in range(j):
+        rows[k + i] = movers[i]
+        rows[k + i, 0] += movers[i, 3] * ahead_s
+        rows[k + i, 1] += movers[i, 4] * ahead_s
+        rows[k + i, 2] += movers[i, 5] * ahead_s
+    near = np.empty(k + j, np.int64)
+    d_soon = np.empty(k + j)
+    n = 0
+    for i in range(k + j):
+        d = math.hypot(rows[i, 0] - x, rows[i, 1] - y) - rows[i, 2] - math.hypot(rows[i, 3], rows[i, 4]) * horizon_s
+        if d < reach_m:             # sort only what is within reach
+            near[n], d_soon[n] = i, d
+            n += 1
+    return rows, near[:n][np.argsort(d_soon[:n], kind="mergesort")]
 
 
 def along_the_horizon(rows: np.ndarray, xy, reference_xy: np.ndarray, limit: int, order: np.ndarray) -> np.ndarray:
