@@ -121,11 +121,9 @@ class LogOddsMap:
     def firmly_occupied(self, xy: np.ndarray) -> np.ndarray:
         """``(m,)`` bool: do the points ``(m, 2)`` lie in cells held as obstacles for several
         scans (within one hit of the clamp)? Outside the map: no."""
-        ij = np.floor((np.asarray(xy, dtype=float) - self.origin_m) / self.cell_size_m).astype(np.int64)
-        inside = (ij[:, 0] >= 0) & (ij[:, 1] >= 0) & (ij[:, 0] < self.log_odds.shape[0]) & (ij[:, 1] < self.log_odds.shape[1])
-        out = np.zeros(len(ij), dtype=bool)
-        out[inside] = self.log_odds[ij[inside, 0], ij[inside, 1]] >= self.cfg.max_log_odds - self.cfg.hit
-        return out
+        xy = np.ascontiguousarray(xy, dtype=float).reshape(-1, 2)
+        return _firmly_occupied(self.log_odds, xy, float(self.origin_m[0]), float(self.origin_m[1]), self.cell_size_m,
+                                self.cfg.max_log_odds - self.cfg.hit)
 
     def planning_grid(self) -> OccupancyGrid:
         """The map as the planner sees it: believed obstacles, unknown as free."""
@@ -162,6 +160,20 @@ class LogOddsMap:
         pts = np.ascontiguousarray(xy, dtype=float).reshape(-1, 2)
         return bool(_blocks(self.log_odds, self._threshold, pts, float(clearance_m), self.origin_m[0],
                             self.origin_m[1], self.cell_size_m))
+
+
+@nb.njit(cache=True)
+def _firmly_occupied(lo, xy, gx, gy, cell, threshold):
+    """:meth:`LogOddsMap.firmly_occupied`: ``lo[i, j] >= threshold`` at each point's cell, False
+    outside. Compiled: the tracker asks it of every scan's returns, and the dozen numpy calls
+    cost 95 us a scan on DynaBARN (a third of the tracker's time)."""
+    out = np.zeros(xy.shape[0], np.bool_)
+    for k in range(xy.shape[0]):
+        fi = math.floor((xy[k, 0] - gx) / cell)
+        fj = math.floor((xy[k, 1] - gy) / cell)
+        if 0 <= fi < lo.shape[0] and 0 <= fj < lo.shape[1]:
+            out[k] = lo[int(fi), int(fj)] >= threshold
+    return out
 
 
 @nb.njit(cache=True)
