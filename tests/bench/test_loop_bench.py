@@ -21,7 +21,10 @@ def test_the_loop_bench_reports_each_tasks_first_tick_and_its_preparation(monkey
     navigation = next(t for name, t in tasks.items() if name.startswith("navigation"))
     assert navigation["prepare_ms"] is None and navigation["first_tick_again_ms"] is None
     for t in tasks.values():
-        assert t["ratio_max_to_median_tick"] >= 1.0
-        assert t["robot_tick_ms"]["median"] >= t["controller_ms"]["median"]
+        assert t["window_ms"]["median"] > 0.0 and t["controller_ms"]["median"] > 0.0
+    # the navigator's supervisors (the obstacle selection, the adaptive weights) are counted as its
+    # own part of the robot's tick, not lumped into the window; the tracking tasks have none
+    assert navigation["supervisors_ms"]["median"] > 0.0
+    assert all(t["supervisors_ms"]["median"] < 0.01 for t in tracking), [t["supervisors_ms"] for t in tracking]
     table = capsys.readouterr().out
     assert "| preparation |" in table and table.count("\n| ") >= 5
