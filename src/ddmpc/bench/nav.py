@@ -248,7 +248,8 @@ def compare_plants(kinematic: list[dict], physics: list[dict], top: int = 10) ->
         k = by_world.get(p["world"])
         if k is None:
             continue
-        cause = "collision" if p["collided"] else "timeout" if p["timed_out"] else "slower" if p["barn_score"] < k["barn_score"] else "-"
+        cause = ("collision" if p["collided"] else "timeout" if p["timed_out"]
+                 else "slower" if p["barn_score"] < k["barn_score"] else "-")
         drops.append({"world": p["world"], "kinematic": k["barn_score"], "physics": p["barn_score"],
                       "drop": k["barn_score"] - p["barn_score"], "cause": cause,
                       "contact_time_s": p.get("contact_time_s"), "contact_obstacle": p.get("contact_obstacle")})

@@ -30,8 +30,14 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from ddmpc.control.condensing import (condense_into, condense_scratch, max_abs_difference, obstacle_rows_into, predict,
-                                      shift_and_rollout)
+from ddmpc.control.condensing import (
+    condense_into,
+    condense_scratch,
+    max_abs_difference,
+    obstacle_rows_into,
+    predict,
+    shift_and_rollout,
+)
 
 __all__ = ["DAQP_LAYOUT_VERSIONS", "CompiledStep", "compiled_step_unavailable", "rti_step"]
 
@@ -498,5 +504,5 @@ class CompiledStep:
         self.calls += 1
         return rti_step(x0, xr, ur, last_u, q, r, rd, obstacles, offsets, twist_rows, twist_limits, params, iparams,
                         ws.h, ws.g, ws.lbz, ws.ubz, ws.lba, ws.uba, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec,
-                        self.scratch, self.taken, self.qp_f, self.qp_i, self.structs, self.fns, self.flags, self.lin_u, self.lin_x,
-                        self.guess, self.trial_u, self.trial_x, self.cost_x, self.out_u, self.out_x)
+                        self.scratch, self.taken, self.qp_f, self.qp_i, self.structs, self.fns, self.flags, self.lin_u,
+                        self.lin_x, self.guess, self.trial_u, self.trial_x, self.cost_x, self.out_u, self.out_x)

@@ -3,7 +3,8 @@
 A spec is a mapping: ``type``, ``horizon``, ``control_horizon``, ``weights`` (``q``, ``r``,
 ``r_delta``, ``q_e``), ``qp_solver``, ``integrator``, ``time_budget_s``, ``max_iter``,
 ``warm_start``, ``lookahead_m``, ``compiled_step`` (LMPC / RTI); and, composed by navigation rather
-than written in scenario files, ``obstacle_rows`` and ``obstacles_per_circle`` (LMPC / RTI), ``n_obstacles`` (NMPC) and ``footprint_offsets_m``."""
+than written in scenario files, ``obstacle_rows`` and ``obstacles_per_circle`` (LMPC / RTI), ``n_obstacles``
+(NMPC) and ``footprint_offsets_m``."""
 
 from __future__ import annotations
 

@@ -19,8 +19,9 @@ from ddmpc.planning import BarnWorld, load_barn, random_grid
 from ddmpc.sim.latency import LatencyConfig
 from ddmpc.sim.plant import PlantConfig
 
-__all__ = ["TASKS", "BARN_DT_S", "barn_config", "dynabarn_config", "moving_world_fields", "dynabarn_world_row", "default_dynabarn_file", "barn_world_row", "default_barn_file", "flat_metrics",
-           "task_config", "sood_config", "sood_worlds", "SOOD_START", "SOOD_GOAL", "BarnRun", "barn_run"]
+__all__ = ["TASKS", "BARN_DT_S", "barn_config", "dynabarn_config", "moving_world_fields", "dynabarn_world_row",
+           "default_dynabarn_file", "barn_world_row", "default_barn_file", "flat_metrics", "task_config", "sood_config",
+           "sood_worlds", "SOOD_START", "SOOD_GOAL", "BarnRun", "barn_run"]
 
 TASKS = ("default", "barn", "dynabarn", "sood")
 #: BARN's control period (s): the Jackal at 2 m/s moves 10 cm per tick

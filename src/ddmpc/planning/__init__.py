@@ -26,6 +26,7 @@ from ddmpc.planning.waypoints import (
                                  variable_resolution,
 )
 
-__all__ = ["MAX_MAP_CELLS", "OccupancyGrid", "cell_circles", "square_distances", "BarnWorld", "MapError", "from_array", "from_ascii", "from_png", "load_barn",
-           "load_map", "random_grid", "Movers", "dynabarn_level", "load_dynabarn", "parse_mover", "PlanningError", "astar", "line_of_sight", "shortcut", "corners",
+__all__ = ["MAX_MAP_CELLS", "OccupancyGrid", "cell_circles", "square_distances", "BarnWorld", "MapError", "from_array",
+           "from_ascii", "from_png", "load_barn", "load_map", "random_grid", "Movers", "dynabarn_level", "load_dynabarn",
+           "parse_mover", "PlanningError", "astar", "line_of_sight", "shortcut", "corners",
            "polyline_path", "rounded_path", "speed_profile", "turn_angles", "uniform_resolution", "variable_resolution"]

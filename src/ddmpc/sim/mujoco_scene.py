@@ -240,7 +240,8 @@ def scene_mjcf(spec: BodySpec, world=None, timestep_s: float = 0.002,
   </asset>
   <worldbody>
     <light pos="0 0 6" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="{floor_half_m} {floor_half_m} 0.1" material="grid" contype="{_FLOOR}" conaffinity="{_FLOOR}"/>
+    <geom name="floor" type="plane" size="{floor_half_m} {floor_half_m} 0.1" material="grid"
+          contype="{_FLOOR}" conaffinity="{_FLOOR}"/>
 {body}{"".join(obstacles)}  </worldbody>
   <actuator>
 {actuators}  </actuator>
