@@ -33,6 +33,7 @@ from numba.extending import intrinsic
 from ddmpc.control.condensing import (
     condense_into,
     condense_scratch,
+    held_back,
     max_abs_difference,
     obstacle_rows_into,
     predict,
@@ -478,7 +479,7 @@ class CompiledStep:
         """The RTI's plan held back a period (its first input repeated): the next step, which
         shifts it, is at the same time as the last (:meth:`ddmpc.control.base.Controller.prepare`)."""
         if self.flags[_HAS_GUESS]:
-            self.guess[1:] = self.guess[:-1].copy()
+            self.guess[:] = held_back(self.guess)
 
     def __getstate__(self):
         # DAQP's memory and the functions' addresses belong to this process and this object: a copy

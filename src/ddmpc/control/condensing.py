@@ -22,7 +22,7 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["linearise", "condense", "condense_into", "condense_scratch", "predict", "shift_and_rollout",
+__all__ = ["linearise", "condense", "condense_into", "condense_scratch", "predict", "held_back", "shift_and_rollout",
            "max_abs_difference", "obstacle_rows", "obstacle_rows_into", "Workspace"]
 
 _TWO_PI = 2.0 * math.pi
@@ -258,6 +258,13 @@ class Workspace:
         self.d_vec = np.zeros((f, 3))
         self.f_vec = np.zeros((f, 3))
         self.pred = np.zeros((f + 1, 3))
+
+
+def held_back(plan: np.ndarray) -> np.ndarray:
+    """``plan`` ``(f, 2)`` one step later, its first input repeated: what :func:`shift_and_rollout`
+    shifts back into the whole plan (a first step's feed-forward guess, or a plan held for a step
+    at the same time: the preparation). A new array."""
+    return np.concatenate((plan[:1], plan[:-1]))
 
 
 @nb.njit(cache=True)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ddmpc.control.condensing import max_abs_difference, shift_and_rollout
+from ddmpc.control.condensing import held_back, max_abs_difference, shift_and_rollout
 from ddmpc.control.lmpc import LinearMpc, LmpcConfig
 from ddmpc.model import RobotParams, rollout
 from ddmpc.reference import RefWindow
@@ -59,7 +59,7 @@ class RealTimeNmpc(LinearMpc):
         if self._compiled is not None:
             self._compiled.hold_guess()
         elif self._guess is not None:
-            self._guess = np.vstack([self._guess[:1], self._guess[:-1]])
+            self._guess = held_back(self._guess)
 
     #: extra Gauss-Newton iterations in a step whose first iteration moved the plan by more
     #: than ``EXTRA_ITERATION_STEP_MPS`` (far off the path, or a new reference): there one
@@ -79,7 +79,7 @@ class RealTimeNmpc(LinearMpc):
             # First step: the feed-forward (within the wheel bound) is the best guess there is;
             # prepend it so that the shift below keeps all of it.
             ff = np.clip(ref.wheels, -self.robot.max_wheel_speed_mps, self.robot.max_wheel_speed_mps)
-            self._guess = np.vstack([ff[:1], ff[:-1]])
+            self._guess = held_back(ff)
         shift_and_rollout(self._guess, state, self.dt_s, 1.0 / self.robot.wheel_base_m,
                           self.config.integrator == "rk4", self._lin_u, self._lin_x)
         return self._lin_x, self._lin_u
