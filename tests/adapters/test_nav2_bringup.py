@@ -244,7 +244,10 @@ def test_a_goal_sent_before_the_first_pose_waits_for_it(graph):  # noqa: F811
     progress is judged from that first pose (the wait is longer than the progress allowance: a
     checker counting from the goal's arrival aborts it at once)."""
     start, probe = graph
-    start(SERVER, "goal_position_tolerance_m:=0.05", "movement_time_allowance_s:=3.0", "required_movement_radius_m:=0.1")
+    # odometry may pause for 3 s once it flows (a sim starting on a loaded machine loads its kernels
+    # between its first messages: a fresh clone's CI beside other work aborted at the 0.5 s default)
+    start(SERVER, "goal_position_tolerance_m:=0.05", "movement_time_allowance_s:=3.0", "required_movement_radius_m:=0.1",
+          "odom_timeout_s:=3.0")
     for t in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
         assert _transition(probe, "controller_server", t)
     nav2 = Nav2Client(probe)

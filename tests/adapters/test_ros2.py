@@ -92,11 +92,11 @@ def test_goal_is_reached_and_the_robot_stops(graph, tmp_path):
     _, x, y, th = probe.odom[-1]
     assert math.hypot(x - goal[0], y - goal[1]) < 0.03
     # the goal's heading within its tolerance (3 degrees), and what the robot can still turn after
-    # "goal reached" (judged at half the tolerance): its last turning command for one control
-    # period and a half, the stop's tick and its ramp to rest. The robot passes through the
-    # heading still turning (its last command 0.48-0.70 rad/s here, ending 0.7-1.0 degrees off),
-    # and on two loaded cores once ended 5.3 degrees off where a flat 4 was asked (a goal check
-    # that knew the turn rate would stop it sooner)
+    # "goal reached": its last turning command for one control period and a half, the stop's tick
+    # and its ramp to rest. Before the navigator's stopped-goal check (Navigator._settled) the robot
+    # passed through the heading still turning (0.48-0.70 rad/s) and on two loaded cores once
+    # ended 5.3 degrees off where a flat 4 was asked; with it the last turn seen was 0.02-0.28
+    # rad/s (0.2-0.4 degrees off). The allowance stays for a tick that comes late.
     last_turn = next((abs(w) for t, v, w in reversed(probe.cmds) if t <= t_reached and (v or w)), 0.0)
     coast = last_turn * 1.5 * NavConfig().dt_s         # the node's control period (its default)
     assert abs(math.remainder(th - goal[2], 2 * math.pi)) < math.radians(3) + coast, (th, last_turn)

@@ -147,14 +147,21 @@ def test_the_selector_hands_the_controller_each_mover_where_it_is_at_the_tick():
 
     mpc = build_controller({"type": "nmpc-rti", "horizon": 20, "obstacle_rows": True, "qp_solver": "daqp"}, JACKAL, 0.05)
     fp = Footprint.for_robot(JACKAL)
-    sel = ObstacleSelector(np.array([[1.0, 1.0, 0.1]]), fp, 0.02, reach_m=2.0, limit=None, horizon_s=1.0)
-    sel.set_movers(np.array([[0.0, -3.5, 0.3, 0.0, 2.0, 0.1]]), time_s=1.0)   # 3.2 m off, closing at 2 m/s
+    # a post 1.3 m off; a wide disc whose edge is within reach (2 m), its centre not; one far off
+    sel = ObstacleSelector(np.array([[1.0, 1.0, 0.1], [0.0, 2.6, 1.0], [10.0, 10.0, 0.1]]), fp, 0.02, reach_m=2.0,
+                           limit=None, horizon_s=1.0)
+    # 3.2 m off closing at 2 m/s; and one coming along x at 1 m/s
+    sel.set_movers(np.array([[0.0, -3.5, 0.3, 0.0, 2.0, 0.1], [3.0, 0.0, 0.2, -1.0, 0.0, 0.0]]), time_s=1.0)
     sel(1.5, np.zeros(3), None, mpc)
     got = mpc._obstacles
     grow = fp.radius_m + 0.02
-    # the mover first: within the horizon it comes nearer than the static circle ever is
+    # nearest at some time of the horizon first: the first mover (0.15 m soon), the second (at
+    # x = 2.5 now, 1.3 m soon), the post (1.31 m), the disc's edge (1.6 m); the far one left out
+    assert got.shape == (4, 6), got
     np.testing.assert_allclose(got[0], [0.0, -2.5, 0.3 + 0.05 + grow, 0.0, 2.0, 0.1])
-    np.testing.assert_allclose(got[1], [1.0, 1.0, 0.1 + grow, 0, 0, 0])
+    np.testing.assert_allclose(got[1], [2.5, 0.0, 0.2 + grow, -1.0, 0.0, 0.0])
+    np.testing.assert_allclose(got[2], [1.0, 1.0, 0.1 + grow, 0, 0, 0])
+    np.testing.assert_allclose(got[3], [0.0, 2.6, 1.0 + grow, 0, 0, 0])
 
 
 @pytest.mark.slow

@@ -107,6 +107,15 @@ def test_adaptive_weights_policy_changes_the_weights():
     qp = c.qp
     c.set_weights(turn)
     assert c.qp is qp and np.allclose(c._stage_weights.q, turn.q)
+    # each tick: the window's spread of headings (here 1.0 to 1.5 rad: half a full turn) blends
+    # the two sets half way
+    from types import SimpleNamespace
+
+    window = SimpleNamespace(states=np.c_[np.zeros((21, 2)), np.linspace(1.0, 1.5, 21)])
+    policy(0.0, np.zeros(3), window, c)
+    half = policy.weights_for(0.5)
+    assert c._stage_weights.q[0, 0] == pytest.approx(20.0) and c._stage_weights.q[0, 2] == pytest.approx(4.5)
+    np.testing.assert_allclose(c._stage_weights.r_delta, half.r_delta)
 
 
 def test_parse_hacks():

@@ -49,9 +49,11 @@ def test_a_goal_with_a_heading_is_docked_onto_at_the_route_s_end():
 
 def test_a_heading_goal_is_reached_only_once_the_turn_cannot_carry_the_robot_past_it():
     """Nav2's stopped-goal check: at the goal's position, 1 degree off its heading (within the
-    docking's own half tolerance), a robot still turning at 0.7 rad/s would be 5 degrees on by
-    the time a stop acts (a control period on): not reached; once the turn has slowed, reached.
-    The tick says the same as ``finished``."""
+    docking's own half tolerance), a robot still turning at 0.7 rad/s: the check's bound, 1
+    degree and a control period of that turn, is 5 degrees, past the 3 of the tolerance: not
+    reached; once the turn has slowed, reached. The tick says the same as ``finished``. Across
+    the wrap at +-pi the error is the short way round; with a command delay the turns still on
+    their way count."""
     nav = Navigator(BURGER, task_config("default", BURGER, goal_tolerance_m=0.02), prior=WORLD)
     goal = np.array([1.0, 0.3, 1.2])
     nav.set_goal(goal, pose=[1.0, 0.3, 0.0])
@@ -64,6 +66,22 @@ def test_a_heading_goal_is_reached_only_once_the_turn_cannot_carry_the_robot_pas
     assert nav.finished(0.3, at)
     _, rec = nav.compute_velocity_commands(at, None, 0.3)
     assert rec.state == "arrived" and rec.event == "goal reached"
+
+    # a goal heading of pi, the robot 0.6 degrees across the wrap and at rest: reached
+    nav = Navigator(BURGER, task_config("default", BURGER, goal_tolerance_m=0.02), prior=WORLD)
+    nav.set_goal([1.0, 0.3, math.pi], pose=[1.0, 0.3, 0.0])
+    nav.command_sent(0.0, 0.0, 0.0)
+    assert nav.finished(0.1, [1.0, 0.3, -math.pi + 0.01])
+
+    # 0.7 rad/s sent until t = 0, a stop at 0.1, 0.3 s of command delay: at 0.15 the wheels turn on
+    # until 0.4 (10 degrees past a robot 1 degree short): not reached; once the stop acts, reached
+    nav = Navigator(BURGER, task_config("default", BURGER, goal_tolerance_m=0.02, command_delay_s=0.3), prior=WORLD)
+    nav.set_goal(goal, pose=[1.0, 0.3, 0.0])
+    for k in range(-5, 1):
+        nav.command_sent(0.0, 0.7, 0.1 * k)
+    nav.command_sent(0.0, 0.0, 0.1)
+    assert not nav.finished(0.15, at)
+    assert nav.finished(0.45, at)
 
 
 def test_a_refused_plan_keeps_the_route_being_followed():

@@ -151,3 +151,19 @@ def test_a_prior_obstacle_that_is_gone_is_cleared_after_a_few_scans():
     for _ in range(200):
         seen.update(_beam_scan(post=True))
     assert from_prior <= _scans_to_change(seen, post=False) <= 8, from_prior
+
+
+def test_firm_structure_is_a_cell_held_within_a_hit_of_the_clamp_and_nothing_outside():
+    """What the tracker never tracks (a return on long-held structure): a cell at the clamp, or a
+    hit below it, is firm; a cell less than that is not; a point outside the map or not a number
+    is not; each point is judged at its own cell (x rows, y columns)."""
+    m = LogOddsMap((10, 10), 0.1, [0.0, 0.0])
+    top, hit = m.cfg.max_log_odds, m.cfg.hit
+    m.log_odds[3, 4] = top
+    m.log_odds[6, 6] = top - hit
+    m.log_odds[5, 5] = top - hit - 0.01
+    pts = np.array([[0.35, 0.45], [0.45, 0.35], [0.65, 0.65], [0.55, 0.55], [-0.05, 0.45], [1.05, 0.45],
+                    [0.35, 1.05], [np.nan, 0.45], [np.inf, 0.45], [0.301, 0.401]])
+    assert m.firmly_occupied(pts).tolist() == [True, False, True, False, False, False, False, False, False, True]
+    with pytest.raises(ValueError, match=r"^xy: must be \(m, 2\)"):
+        m.firmly_occupied(np.zeros((2, 3)))

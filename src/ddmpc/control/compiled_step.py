@@ -343,7 +343,7 @@ def rti_step(x0, xr, ur, last_u, q, r, rd, obstacles, offsets, twist_rows, twist
     else:
         if flags[_HAS_GUESS] == 0:
             # first step: the feed-forward within the wheel bound, its first input repeated so
-            # that the shift keeps all of it
+            # that the shift starts it at its first input (condensing.held_back, here in the kernel)
             for k in range(f):
                 src = 0 if k == 0 else k - 1
                 for a in range(2):

@@ -261,9 +261,10 @@ class Workspace:
 
 
 def held_back(plan: np.ndarray) -> np.ndarray:
-    """``plan`` ``(f, 2)`` one step later, its first input repeated: what :func:`shift_and_rollout`
-    shifts back into the whole plan (a first step's feed-forward guess, or a plan held for a step
-    at the same time: the preparation). A new array."""
+    """``plan`` ``(f, 2)`` one step later, its first input repeated, a new array: the shift of
+    :func:`shift_and_rollout` then gives back the plan's first ``f - 1`` inputs where they were
+    (its last repeated, the held one's last dropped): a first step's feed-forward guess, or a
+    plan held for a step at the same time (the preparation)."""
     return np.concatenate((plan[:1], plan[:-1]))
 
 

@@ -54,8 +54,8 @@ class RealTimeNmpc(LinearMpc):
         self._guess = None
 
     def _hold_warm_start(self):
-        # the next step shifts the plan by one period: its first input repeated, the shift keeps
-        # all of it (as the feed-forward guess of a first step)
+        # the next step shifts the plan by one period: held back (its first input repeated), the
+        # shift gives it back where it was (as the feed-forward guess of a first step)
         if self._compiled is not None:
             self._compiled.hold_guess()
         elif self._guess is not None:
@@ -77,7 +77,7 @@ class RealTimeNmpc(LinearMpc):
             return self._lin_x, self._lin_u
         if self._guess is None:
             # First step: the feed-forward (within the wheel bound) is the best guess there is;
-            # prepend it so that the shift below keeps all of it.
+            # held back (its first input repeated) so that the shift below starts it at its first input.
             ff = np.clip(ref.wheels, -self.robot.max_wheel_speed_mps, self.robot.max_wheel_speed_mps)
             self._guess = held_back(ff)
         shift_and_rollout(self._guess, state, self.dt_s, 1.0 / self.robot.wheel_base_m,

@@ -293,7 +293,7 @@ class Navigator:
         pose = self.pose_on_map(pose)
         if self.tracking is None or not self.tracking.finished(stamp_s, pose):
             return False
-        return not self._docking_due() and self._settled(pose)
+        return not self._docking_due() and self._settled(pose, stamp_s)
 
     def pose_on_map(self, pose) -> np.ndarray:
         """A fed pose ``(3,)`` in the map's frame: corrected by the localiser, if there is one."""
@@ -422,7 +422,7 @@ class Navigator:
                 event = f"goal rejected: {exc}"
         if self.tracking is None:
             return Command.zero(), NavRecord("idle", event=event)
-        if self._arrived or (self.tracking.finished(stamp_s, pose) and self._settled(pose)):
+        if self._arrived or (self.tracking.finished(stamp_s, pose) and self._settled(pose, stamp_s)):
             if self._arrived or not self._docking_due():
                 news = "" if self._arrived else "goal reached"
                 self._arrived = True
@@ -529,21 +529,25 @@ class Navigator:
         self.tracking: TrackingMode | None = None
         self._arrived = False
 
-    def _settled(self, pose) -> bool:
+    def _settled(self, pose, stamp_s: float) -> bool:
         """Nav2's stopped-goal check, in the form a goal's heading needs: at a heading goal the
-        turn the wheels are still making (the last command sent) must not carry the heading out
-        of the goal's tolerance before a zero command acts, a control period and the command
-        delay from now. The docking's own check (half the tolerance, for the coasting) knows no
-        turn rate: a robot passing through the heading at 0.5-0.7 rad/s was judged there on a
-        late tick and came to rest 5.3 degrees off a 3-degree goal (a ROS test, a loaded machine).
-        Without a heading, or before any command, there is nothing to carry it off."""
+        turn the wheels are still making must not carry the heading out of the goal's tolerance
+        before a zero command acts. Where the robot will be when it acts (the commands still on
+        their way rolled forward over the command delay), plus the last command's turn for a
+        control period more (a late tick), must be within the tolerance. The docking's own check
+        (half the tolerance, for the coasting) knows no turn rate: a robot passing through the
+        heading at 0.5-0.7 rad/s was judged there on a late tick and came to rest 5.3 degrees off
+        a 3-degree goal (a ROS test, a loaded machine). Without a heading, or before any
+        command, there is nothing to carry it off."""
         tracking = self.tracking
         if self.goal is None or len(self.goal) != 3 or not self._sent or not isinstance(tracking, PointTracking):
             return True
+        delay_s = self.command_delay_s()
+        heading = self._where_it_will_be(pose, stamp_s, delay_s)[2] if delay_s > 0.0 else pose[2]
         left, right = self._sent[-1][1]
         omega = (right - left) / self.model.wheel_base_m
-        error = abs((pose[2] - self.goal[2] + math.pi) % (2.0 * math.pi) - math.pi)
-        return error + abs(omega) * (self.cfg.dt_s + self.command_delay_s()) <= tracking.heading_tolerance_rad
+        error = abs((heading - self.goal[2] + math.pi) % (2.0 * math.pi) - math.pi)
+        return error + abs(omega) * self.cfg.dt_s <= tracking.heading_tolerance_rad
 
     def _docking_due(self) -> bool:
         """A goal with a heading is docked onto at the route's end, unless an arrival radius

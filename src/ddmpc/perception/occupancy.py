@@ -121,7 +121,9 @@ class LogOddsMap:
     def firmly_occupied(self, xy: np.ndarray) -> np.ndarray:
         """``(m,)`` bool: do the points ``(m, 2)`` lie in cells held as obstacles for several
         scans (within one hit of the clamp)? Outside the map: no."""
-        xy = np.ascontiguousarray(xy, dtype=float).reshape(-1, 2)
+        xy = np.ascontiguousarray(xy, dtype=float)
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise ValueError(f"xy: must be (m, 2) points, got shape {xy.shape}")
         return _firmly_occupied(self.log_odds, xy, float(self.origin_m[0]), float(self.origin_m[1]), self.cell_size_m,
                                 self.cfg.max_log_odds - self.cfg.hit)
 
