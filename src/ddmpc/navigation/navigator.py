@@ -62,7 +62,7 @@ import numpy as np
 from ddmpc.control.base import StepRecord
 from ddmpc.control.registry import build_controller
 from ddmpc.control.weights import MpcWeights
-from ddmpc.model import RobotParams, twist_to_wheels, wheels_to_twist
+from ddmpc.model import RobotParams, twist_to_wheels, wheels_to_twist, wrap_angle
 from ddmpc.navigation.config import MAX_COMMAND_DELAY_S, NavConfig, controller_spec, footprint_of, sensed_planning
 from ddmpc.navigation.route import NavPlan, plan_route
 from ddmpc.navigation.sensing import Perceiver
@@ -544,10 +544,9 @@ class Navigator:
             return True
         delay_s = self.command_delay_s()
         heading = self._where_it_will_be(pose, stamp_s, delay_s)[2] if delay_s > 0.0 else pose[2]
-        left, right = self._sent[-1][1]
-        omega = (right - left) / self.model.wheel_base_m
-        error = abs((heading - self.goal[2] + math.pi) % (2.0 * math.pi) - math.pi)
-        return error + abs(omega) * self.cfg.dt_s <= tracking.heading_tolerance_rad
+        _, omega = wheels_to_twist(self._sent[-1][1], self.model.wheel_base_m)
+        error = abs(float(wrap_angle(heading - self.goal[2])))
+        return error + abs(float(omega)) * self.cfg.dt_s <= tracking.heading_tolerance_rad
 
     def _docking_due(self) -> bool:
         """A goal with a heading is docked onto at the route's end, unless an arrival radius
