@@ -244,10 +244,12 @@ def test_a_goal_sent_before_the_first_pose_waits_for_it(graph):  # noqa: F811
     progress is judged from that first pose (the wait is longer than the progress allowance: a
     checker counting from the goal's arrival aborts it at once)."""
     start, probe = graph
-    # odometry may pause for 3 s once it flows (a sim starting on a loaded machine loads its kernels
-    # between its first messages: a fresh clone's CI beside other work aborted at the 0.5 s default)
+    # the sim is started 3.5 s after activation and, on a loaded 2-core machine (CI with both test
+    # workers busy), took more than the 10 s default's remaining 6.5 s to publish: the wait is what
+    # is tested, not its length, so it is long here; odometry may pause once it flows (the sim loads
+    # its kernels between its first messages)
     start(SERVER, "goal_position_tolerance_m:=0.05", "movement_time_allowance_s:=3.0", "required_movement_radius_m:=0.1",
-          "odom_timeout_s:=3.0")
+          "odom_timeout_s:=3.0", "initial_pose_timeout_s:=120.0")
     for t in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
         assert _transition(probe, "controller_server", t)
     nav2 = Nav2Client(probe)

@@ -101,8 +101,6 @@ COSTMAP_RATE_HZ = 2.0
 #: timeout it announces (Nav2's default bond_timeout)
 BOND_PERIOD_S = 0.1
 BOND_TIMEOUT_S = 4.0
-#: after activation, how long a goal waits for the first pose (odometry or transform)
-POSE_WAIT_S = 10.0
 #: the sensors' queue: the latest scan only (an older one would be folded at a pose it was not taken at)
 _LATEST_SCAN = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 
@@ -241,6 +239,10 @@ class ControllerCore:
                                    lo=0.0, hi=100.0, read_only=True)
         self.progress_time_s = p("movement_time_allowance_s", 10.0, "... within this time, or the goal is aborted "
                                  "(s)", lo=0.1, hi=3600.0, read_only=True)
+        self.pose_wait_s = p("initial_pose_timeout_s", 10.0, "FollowPath: after activation, a goal waits this long "
+                             "for the first pose (odometry or transform) before a missing pose counts against it (s; "
+                             "Nav2's costmap waits for its first transform, initial_transform_timeout)", lo=0.0,
+                             hi=600.0, read_only=True)
         self.failure_tolerance_s = p("failure_tolerance_s", 0.5, "FollowPath: a stale pose or a failing solver "
                                      "for this long aborts the goal (s)", lo=0.0, hi=60.0, read_only=True)
         self.scan_period_s = p("scan_expected_period_s", 0.0, "FollowPath: scans expected this often, or the map is "
@@ -420,7 +422,7 @@ class ControllerCore:
             self.timer = self.create_timer(self.dt_s, self._tick)
         # until the first pose after activation, a goal waits for it (Nav2 waits for the
         # transform on activation) rather than failing after failure_tolerance_s
-        self._waiting_until_ns = self.get_clock().now().nanoseconds + int(POSE_WAIT_S * 1e9)
+        self._waiting_until_ns = self.get_clock().now().nanoseconds + int(self.pose_wait_s * 1e9)
         if self.follow_path is not None:
             self.follow_path.enabled = True
 
@@ -831,7 +833,7 @@ class ControllerCore:
                 waiting = self._waiting_until_ns is not None and now_ns < self._waiting_until_ns
                 if waiting:
                     self._warn_throttled("pose wait", f"{problem}: waiting for the robot's pose (up to "
-                                                      f"{POSE_WAIT_S:g} s after activation)")
+                                                      f"{self.pose_wait_s:g} s after activation)")
                 self.follow_path.tick(None, 0.0, pose_problem=problem, waiting=waiting)
             return
         # the costmap is in the map's frame: draw it round the pose as the navigator corrects it
