@@ -41,6 +41,17 @@ def private_domain(salt: int = 7) -> int:
     return DOMAINS.start + index * share + (os.getpid() * salt + int(time.time() * 1000)) % share
 
 
+def destroy_node(node) -> None:
+    """``node.destroy_node()`` and, first, its waitables (action clients and servers), which
+    rclpy's leaves to the garbage collector: freed after the node and its context, they can crash
+    the process in a later test's collection."""
+    for waitable in list(node.waitables):
+        destroy = getattr(waitable, "destroy", None)
+        if destroy is not None:
+            destroy()
+    node.destroy_node()
+
+
 @contextlib.contextmanager
 def ros_graph(tmp_path, monkeypatch, probe_factory, salt: int = 7):
     """Yields ``(start, probe)``: ``start(module, *"name:=value")`` runs ``python -m module`` with
@@ -71,7 +82,7 @@ def ros_graph(tmp_path, monkeypatch, probe_factory, salt: int = 7):
     try:
         yield start, probe
     finally:
-        probe.destroy_node()
+        destroy_node(probe)
         rclpy.shutdown(context=context)
         for proc, log in procs:
             end_process(proc)

@@ -363,8 +363,12 @@ def test_the_nav2_parameter_file_configures_the_server(robot):
             assert node.dt_s == pytest.approx(0.05) and node.stamped and node.robot.name == robot
             assert node.trigger_configure().name == "SUCCESS"
             assert node.pose_source == "tf" and node.frame_id == "map" and node.follow_path is not None
+            assert list(node.waitables)                   # the FollowPath action server
         finally:
             node.destroy_node()
+        # rclpy's destroy_node leaves waitables to the collector (a crash in a later test's
+        # collection): the node destroys its action server itself
+        assert list(node.waitables) == [] and node.follow_path is None
     finally:
         rclpy.shutdown(context=context)
 

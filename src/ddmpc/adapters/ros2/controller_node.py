@@ -884,6 +884,16 @@ class ControllerCore:
             self._publish(0.0, 0.0)
             time.sleep(0.05)
 
+    def destroy_node(self) -> None:
+        """rclpy's ``destroy_node`` frees publishers, subscriptions, timers, clients and services,
+        not waitables: the FollowPath action server was left to the garbage collector, which may
+        free it after the node and its context are gone (a test process crashed there, in the
+        collector, after its node's test had ended). It is destroyed here, before the node."""
+        if getattr(self, "follow_path", None) is not None:
+            self.follow_path.destroy()
+            self.follow_path = None
+        super().destroy_node()
+
     def stop(self) -> None:
         """Publish a zero command and close the bag (called on shutdown, SIGINT and SIGTERM
         included; a lifecycle node that was never configured has nothing to stop)."""
