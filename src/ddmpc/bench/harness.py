@@ -415,11 +415,12 @@ def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
 
 
 def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic", latency=None,
-              worlds=None, nav_suite: str = "barn", localisation: str = "odometry") -> dict:
+              worlds=None, nav_suite: str = "barn", localisation: str = "odometry", barn_file=None) -> dict:
     """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, startup, nav, batch or step), print its
     tables, return the results. ``latency`` (a :class:`~ddmpc.sim.LatencyConfig`) and
     ``worlds`` (BARN world indices, default all), ``nav_suite`` ('barn' or 'dynabarn') and
-    ``localisation`` (odometry or truth): the nav suite's."""
+    ``localisation`` (odometry or truth), ``barn_file`` (a BARN-format file in place of the
+    development worlds): the nav suite's."""
     start = time.perf_counter()
     info = machine_info()
     print(f"machine: {info['cpu']}, Python {info['python']}, numpy {info['numpy']}, CasADi {info['casadi']}")
@@ -449,7 +450,7 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = 
         from ddmpc.bench.nav import run_nav_bench
 
         results = run_nav_bench(sensing=sensing, workers=workers, plant=plant, latency=latency, worlds=worlds,
-                                localisation=localisation)
+                                localisation=localisation, barn_file=barn_file)
     elif suite == "batch":
         from ddmpc.bench.nav import bench_batch
 

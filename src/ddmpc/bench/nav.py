@@ -17,6 +17,7 @@ from ddmpc.model import preset
 from ddmpc.navigation import HACKS, navigate
 from ddmpc.navigation.config import RESOLUTION_FORMS
 from ddmpc.navigation.tasks import SOOD_GOAL, SOOD_START, barn_world_row, default_barn_file, sood_config, sood_worlds
+from ddmpc.planning.grid import barn_world_indices
 from ddmpc.sim import LatencyConfig
 
 __all__ = ["bench_sood", "bench_resolution_forms", "bench_barn", "bench_dynabarn", "run_nav_bench", "bench_batch"]
@@ -167,7 +168,7 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
     if path is None:
         print("\n(BARN skipped: ../shared/datasets/barn/barn_0-149.json not found)")
         return {"barn": None}
-    indices = list(range(150)) if worlds is None else list(worlds)
+    indices = barn_world_indices(path) if worlds is None else list(worlds)
     start = time.perf_counter()
     if workers > 1:
         from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
@@ -215,7 +216,8 @@ def bench_barn(controller: str = "nmpc-rti", worlds=None, barn_file: Path | None
         summary["replan_time_ms_p95_max"] = float(np.max(p95s)) if p95s else 0.0
     what = "known map" if sensing == "none" else "Jackal laser (270 deg, 720 beams, 10 m, 20 Hz), no map"
     body = "kinematic plant" if plant == "kinematic" else "MuJoCo skid-steer plant, solid cylinders"
-    print(f"\n### BARN: {n} worlds, Jackal (0.508 x 0.430 m, 2 m/s), {what}, {body}, {controller}, dt {dt_s} s\n")
+    print(f"\n### BARN: {n} worlds of {Path(path).name}, Jackal (0.508 x 0.430 m, 2 m/s), {what}, {body}, "
+          f"{controller}, dt {dt_s} s\n")
     print("| worlds | success | collisions | timeouts | mean BARN score (max 0.5) | mean time (s) | min clearance (m) "
           "| step median (ms) | re-plans per run | wall time (s) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -267,15 +269,18 @@ def compare_plants(kinematic: list[dict], physics: list[dict], top: int = 10) ->
 
 def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: int = 1,
                   plant: str = "kinematic", latency: LatencyConfig | None = None, worlds=None,
-                  localisation: str = "odometry") -> dict:
+                  localisation: str = "odometry", barn_file: Path | None = None) -> dict:
     """The Sood ablation and BARN with the known map; with ``sensing='lidar'`` BARN with the
     laser and no map too, in the same run, and the ratio of their mean scores. ``workers`` > 1:
     the BARN worlds on the batch engine. ``plant='mujoco'``: BARN (with ``sensing``) on the
     kinematic plant and on the MuJoCo Jackal in the same run, compared world by world.
     ``latency``: the simulator's (default: the measured computation time); ``worlds``: only
-    these BARN worlds (default all), and then no Sood ablation (a subset is a BARN question)."""
+    these BARN worlds (default all), and then no Sood ablation (a subset is a BARN question);
+    ``barn_file``: a BARN-format file in place of the development worlds (``ddmpc worlds`` writes
+    BARN-like ones), and no Sood ablation either."""
     start = time.perf_counter()
-    kw = {"workers": workers, "latency": latency, "worlds": worlds, "localisation": localisation}
+    kw = {"workers": workers, "latency": latency, "worlds": worlds, "localisation": localisation,
+          "barn_file": barn_file}
     if plant == "mujoco":
         out = bench_barn(controller, sensing=sensing, **kw)
         if out.get("barn"):
@@ -284,7 +289,8 @@ def run_nav_bench(controller: str = "nmpc-rti", sensing: str = "none", workers: 
             out["physics_drops"] = compare_plants(out["barn_runs"], phys["barn_runs"])
         print(f"\n({time.perf_counter() - start:.0f} s)")
         return out
-    out = bench_sood(controller, latency=latency, localisation=localisation) if sensing == "none" and worlds is None else {}
+    sood = sensing == "none" and worlds is None and barn_file is None
+    out = bench_sood(controller, latency=latency, localisation=localisation) if sood else {}
     out.update(bench_barn(controller, **kw))
     if sensing != "none" and out.get("barn"):
         lidar = bench_barn(controller, sensing=sensing, **kw)

@@ -471,6 +471,27 @@ def _barn_number(data: dict, key: str, default=None, lo: float = 0.0, hi: float 
     return float(value)
 
 
+def _barn_data(path) -> dict:
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
+        raise MapError(f"map: {str(path)!r} is not a BARN-format JSON file ({type(exc).__name__})") from None
+    if not isinstance(data, dict):
+        raise MapError(f"map: a BARN-format file holds a JSON object, got {type(data).__name__}")
+    return data
+
+
+def barn_world_indices(path) -> list[int]:
+    """The world indices a BARN-format file holds, in order."""
+    worlds = _barn_data(path).get("worlds")
+    if not isinstance(worlds, dict) or not worlds:
+        raise MapError("map.worlds: must be a non-empty mapping of world index to world")
+    try:
+        return sorted(int(k) for k in worlds)
+    except ValueError:
+        raise MapError("map.worlds: the world indices must be integers") from None
+
+
 def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
     """World ``world`` of a BARN-format JSON file, rasterised at ``resolution_m``.
 
@@ -478,12 +499,7 @@ def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
     ``[x, y, theta]``, ``goal`` ``[x, y]``, ``worlds`` (a mapping of index to a world with
     ``obstacles`` and ``path``, lists of ``[x, y]``), optional ``goal_tolerance`` and ``time_limit_s``.
     """
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
-        raise MapError(f"map: {str(path)!r} is not a BARN-format JSON file ({type(exc).__name__})") from None
-    if not isinstance(data, dict):
-        raise MapError(f"map: a BARN-format file holds a JSON object, got {type(data).__name__}")
+    data = _barn_data(path)
     radius = _barn_number(data, "cylinder_radius", hi=100.0)
     worlds = data.get("worlds")
     if not isinstance(worlds, dict) or not worlds:

@@ -12,7 +12,7 @@ import argparse
 import gc
 import sys
 
-from ddmpc.adapters.cli import bench, navigate, study, sweep, tune, warmup
+from ddmpc.adapters.cli import bench, navigate, study, sweep, tune, warmup, worlds
 from ddmpc.adapters.cli import run as run_cmd
 from ddmpc.adapters.cli.options import _begin_startup, _end_startup, _flag_error, _Parser
 from ddmpc.adapters.cli.study import check_study_options
@@ -22,9 +22,9 @@ from ddmpc.config import ConfigError
 __all__ = ["main", "check_batch_options", "check_study_options"]
 
 #: the subcommands' modules, in the order of ``ddmpc --help``; ``run`` has ``list`` too
-_MODULES = (run_cmd, navigate, sweep, tune, study, bench, warmup)
+_MODULES = (run_cmd, navigate, sweep, tune, study, bench, worlds, warmup)
 _COMMANDS = {"run": run_cmd, "list": run_cmd, "navigate": navigate, "sweep": sweep, "tune": tune, "study": study,
-             "bench": bench, "warmup": warmup}
+             "bench": bench, "worlds": worlds, "warmup": warmup}
 #: the commands that end the start-up window themselves, once set up (``run``: after the loop's build
 #: and warm-up); for the others it ends when they are dispatched
 _END_OWN_STARTUP = {"run"}

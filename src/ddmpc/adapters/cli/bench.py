@@ -27,6 +27,9 @@ def add_parser(sub) -> None:
     bench.add_argument("--suite", dest="nav_suite", default="barn", choices=["barn", "dynabarn"],
                        help="nav: barn (the Sood ablation and the static BARN worlds, default) or dynabarn (the "
                             "DynaBARN worlds with moving cylinders, tracking and prediction on and off)")
+    bench.add_argument("--map", metavar="FILE",
+                       help="nav: a BARN-format file in place of the development worlds (ddmpc worlds writes "
+                            "BARN-like ones); no Sood ablation")
     _latency_options(bench, "measured")
     bench.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
                        help="nav: the pose the robot navigates on, its odometry (default) or the simulator's truth "
@@ -60,8 +63,21 @@ def run(args) -> int:
     if args.plant != "kinematic" and args.suite != "nav":
         raise ConfigError("--plant: only the nav suite has a physics variant")
     if args.suite != "nav" and (args.worlds is not None or args.latency != "measured" or args.latency_s is not None
-                                or args.nav_suite != "barn" or args.localisation != "odometry"):
-        raise ConfigError("--worlds, --latency, --suite, --localisation: only the nav suite has them")
+                                or args.nav_suite != "barn" or args.localisation != "odometry" or args.map):
+        raise ConfigError("--worlds, --latency, --suite, --localisation, --map: only the nav suite has them")
+    if args.map and args.nav_suite != "barn":
+        raise ConfigError("--map: only the barn suite takes a file of worlds")
+    if args.map:
+        from ddmpc.planning.grid import MapError, barn_world_indices, load_barn
+
+        try:
+            held = barn_world_indices(args.map)
+            missing = sorted(set(args.worlds or ()) - set(held))
+            if missing:
+                raise ConfigError(f"--worlds: {args.map} has no world {missing[0]}")
+            load_barn(args.map, (args.worlds or held)[0])      # the first world read: the file's fields checked
+        except MapError as exc:
+            raise ConfigError(f"--map: {exc}") from None
     if args.nav_suite == "dynabarn" and (args.sensing != "none" or args.plant != "kinematic"):
         raise ConfigError("--suite: dynabarn always runs the laser on the kinematic plant (no --sensing, --plant)")
     latency = _latency_config(args)
@@ -71,7 +87,8 @@ def run(args) -> int:
         if importlib.util.find_spec("mujoco") is None:
             raise ConfigError("--plant: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
     results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant,
-                        latency=latency, worlds=args.worlds, nav_suite=args.nav_suite, localisation=args.localisation)
+                        latency=latency, worlds=args.worlds, nav_suite=args.nav_suite, localisation=args.localisation,
+                        barn_file=args.map)
     if args.json:
         import sys
 
