@@ -18,6 +18,8 @@ REFUSED = [
     ("model_wheel_accel_mps2", 0.0), ("model_wheel_accel_mps2", math.nan), ("model_wheel_accel_mps2", 1e3),
     ("command_delay_s", -0.01), ("command_delay_s", 2.0), ("command_delay_s", math.nan), ("command_delay_s", True),
     ("mover_lookahead_s", -1.0), ("mover_lookahead_s", 11.0), ("mover_lookahead_s", math.nan), ("mover_lookahead_s", True),
+    ("model_max_turn_rate_radps", 0.0), ("model_max_turn_rate_radps", math.nan), ("model_max_turn_rate_radps", 1e3),
+    ("model_max_turn_rate_radps", True),
 ]
 
 

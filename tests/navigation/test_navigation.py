@@ -1,3 +1,4 @@
+import importlib.util
 import json
 
 import numpy as np
@@ -290,6 +291,33 @@ def test_the_controllers_acceleration_bound_is_the_configured_one():
         largest[accel] = float(np.abs(np.diff(r.run.commands, axis=0)).max()) / cfg.dt_s
     assert largest[1.0] <= 1.0 + 1e-6, largest
     assert largest[None] > 2.0, largest
+
+
+def test_the_controllers_turn_rate_bound_is_the_configured_one():
+    """``model_max_turn_rate_radps`` bounds the turn rate the MPC commands (what it computed,
+    before any plant clips it) and the route's corners are slowed for it; without it the
+    Jackal turns faster in the same L corridor. On the physics plant a skid-steer is held to
+    SKID_STEER_TURN_RATE_RADPS, a two-wheeler keeps its own bound."""
+    from ddmpc.navigation.config import SKID_STEER_TURN_RATE_RADPS, for_physics
+    from ddmpc.sim.plant import PlantConfig
+
+    robot = preset("jackal")
+    grid = from_ascii(L_CORRIDOR, cell_size_m=0.8)
+    start = [*grid.cell_center(grid.start_cell), 0.0]
+    goal = grid.cell_center(grid.goal_cell)
+    fastest = {}
+    for turn in (None, 0.8):
+        cfg = NavConfig(hacks=("corrective",), obstacle_avoidance=False, cruise_fraction=0.9, inflation_margin_m=0.0,
+                        dt_s=0.05, footprint=Footprint.circle(0.3), model_max_turn_rate_radps=turn)
+        r = navigate(grid, start, goal, robot, cfg)
+        assert r.metrics["success"], r.metrics
+        fastest[turn] = float(np.abs(r.run.commands[:, 1] - r.run.commands[:, 0]).max()) / robot.wheel_base_m
+    assert fastest[0.8] <= 0.8 + 1e-6, fastest
+    assert fastest[None] > 1.2, fastest
+    if importlib.util.find_spec("mujoco") is not None:
+        physics = NavConfig(plant=PlantConfig(model="mujoco"))
+        assert for_physics(physics, robot).model_max_turn_rate_radps == SKID_STEER_TURN_RATE_RADPS
+        assert for_physics(physics, preset("burger")).model_max_turn_rate_radps is None
 
 
 def test_a_known_delay_is_compensated_by_planning_from_where_the_robot_will_be():

@@ -126,6 +126,10 @@ class NavConfig:
     #: the motors' limit where traction is what bounds it (a skid-steer braking in a turn
     #: slides, and its encoders count what the wheels turned, not what the body did)
     model_wheel_accel_mps2: float | None = None
+    #: the turn-rate bound of the controller's model (rad/s), at most the robot's; None: the
+    #: robot's. A skid-steer's wheels scrub sideways in every turn and slip more the faster it
+    #: turns, and its odometry counts what they turned (:data:`SKID_STEER_TURN_RATE_RADPS`)
+    model_max_turn_rate_radps: float | None = None
     #: delay compensation (s): a command acts only after the tick's computation (and the drive's
     #: own delay), so the controller plans from where the robot will be then, driven meanwhile by
     #: the command it already has (as Autoware's MPC does); 0: plan from the measured pose; None:
@@ -189,6 +193,10 @@ class NavConfig:
         if self.model_wheel_accel_mps2 is not None and not (0.01 <= self.model_wheel_accel_mps2 <= 100.0):
             raise ValueError("navigation.model_wheel_accel_mps2: must be in [0.01, 100] m/s^2, "
                              f"got {self.model_wheel_accel_mps2!r}")
+        turn = self.model_max_turn_rate_radps
+        if turn is not None and (isinstance(turn, bool) or not isinstance(turn, (int, float))
+                                 or not 0.01 <= turn <= 100.0):
+            raise ValueError(f"navigation.model_max_turn_rate_radps: must be in [0.01, 100] rad/s, got {turn!r}")
 
 
 def footprint_of(robot: RobotParams, cfg: NavConfig) -> Footprint:
@@ -214,13 +222,22 @@ def controller_spec(cfg: NavConfig, fp: Footprint) -> dict:
 #: the MPC's safety margin on the physics plant, at least (m): the skid-steer lags its unicycle
 #: model in turns; with BARN's 2 cm it brushed 15 of the 150 worlds, with 4 cm 3
 PHYSICS_MARGIN_M = 0.04
+#: the turn rate a skid-steer's controller is held to on the physics plant (rad/s; the Jackal's own
+#: limit is 4). Its wheels scrub in every turn, the faster the more they slip, and the odometry
+#: counts the wheels: turning at up to 4 rad/s the position drifted 6 cm in 0.2 s of a hard turn,
+#: up to 43 cm in a run, and the chassis brushed a cylinder in 9 of 800 runs (BARN-like worlds of
+#: three seeds and the development worlds, the laser, 10 ms latency); at 2 rad/s, 2 of 800, drift
+#: at most 24 cm, a few more slow turns (5 timeouts against 2). Nav2's MPPI bounds the turn rate
+#: at 1.9 rad/s by default (wz_max).
+SKID_STEER_TURN_RATE_RADPS = 2.0
 
 
 def for_physics(cfg: NavConfig, robot: RobotParams) -> NavConfig:
     """``cfg`` as a robot's driver sets it up on the physics plant: the controller's unicycle gets
     the effective track measured on the physics robot (a skid-steer turns less than its track
-    says; a two-wheeler gets its own track back) and the safety margin is at least
-    :data:`PHYSICS_MARGIN_M`. Unchanged for the kinematic plant."""
+    says; a two-wheeler gets its own track back), the safety margin is at least
+    :data:`PHYSICS_MARGIN_M`, and a skid-steer turns at most :data:`SKID_STEER_TURN_RATE_RADPS`.
+    Unchanged for the kinematic plant."""
     if cfg.plant.model != "mujoco":
         return cfg
     import importlib.util
@@ -228,9 +245,14 @@ def for_physics(cfg: NavConfig, robot: RobotParams) -> NavConfig:
     if importlib.util.find_spec("mujoco") is None:
         raise ValueError("plant.model: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
     from ddmpc.sim.mujoco_plant import effective_track_m
+    from ddmpc.sim.mujoco_scene import body_spec
 
+    turn = cfg.model_max_turn_rate_radps
+    if body_spec(robot).drive == "skid_steer":
+        turn = min(turn or math.inf, SKID_STEER_TURN_RATE_RADPS)
     return dataclasses.replace(cfg, model_wheel_base_m=effective_track_m(robot, cfg.plant),
-                               safety_margin_m=max(cfg.safety_margin_m, PHYSICS_MARGIN_M))
+                               safety_margin_m=max(cfg.safety_margin_m, PHYSICS_MARGIN_M),
+                               model_max_turn_rate_radps=turn)
 
 
 def sensed_planning(cfg: NavConfig) -> NavConfig:

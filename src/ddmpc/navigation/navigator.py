@@ -143,7 +143,8 @@ class Navigator:
         self.footprint = footprint_of(robot, cfg)
         self.model = dataclasses.replace(
             robot, wheel_base_m=cfg.model_wheel_base_m or robot.wheel_base_m,
-            max_wheel_accel_mps2=cfg.model_wheel_accel_mps2 or robot.max_wheel_accel_mps2)
+            max_wheel_accel_mps2=cfg.model_wheel_accel_mps2 or robot.max_wheel_accel_mps2,
+            max_angular_speed_radps=min(robot.max_angular_speed_radps, cfg.model_max_turn_rate_radps or math.inf))
         self.controller = build_controller(controller_spec(cfg, self.footprint), self.model, cfg.dt_s)
         #: the commands sent, ``(stamp_s, wheels_mps)`` in order: each acts from its stamp + the delay
         self._sent: deque = deque(maxlen=COMMANDS_KEPT)
@@ -583,10 +584,10 @@ class Navigator:
         if self.sensing:
             self._cover(pose[:2], goal[:2])
             # the robot may stand within the inflation of what it sees (a wall beside it): it may leave
-            plan = plan_route(self.perceiver.live.planning_grid(), pose[:2], goal[:2], self.robot, self.plan_cfg,
+            plan = plan_route(self.perceiver.live.planning_grid(), pose[:2], goal[:2], self.model, self.plan_cfg,
                               free_start_m=self._free_start_m)
         elif self.known is not None:
-            plan = plan_route(self.known, pose[:2], goal[:2], self.robot, self.cfg)
+            plan = plan_route(self.known, pose[:2], goal[:2], self.model, self.cfg)
         else:       # no map, no laser: straight to the goal
             heading = goal[2] if len(goal) == 3 else math.atan2(goal[1] - pose[1], goal[0] - pose[0])
             self._follow(self._point_tracking(np.array([goal[0], goal[1], heading])))
@@ -601,7 +602,7 @@ class Navigator:
     def _replan(self, pose) -> NavPlan | None:
         """A route from ``pose`` to the goal on the live map, or None (the perceiver counts it)."""
         try:
-            plan = plan_route(self.perceiver.live.planning_grid(), pose[:2], self.goal[:2], self.robot, self.plan_cfg,
+            plan = plan_route(self.perceiver.live.planning_grid(), pose[:2], self.goal[:2], self.model, self.plan_cfg,
                               free_start_m=self._free_start_m)
         except PlanningError:
             return None
