@@ -122,6 +122,8 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["worlds", "--out", "w.json", "--count", "10001"], "--count: must be in [1, 10000]"),
     (["worlds", "--out", "w.json", "--seed", "-1"], "--seed: must be >= 0"),
     (["worlds", "--count", "3"], "--out"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--max-turn-rate", "0"], "--max-turn-rate: must be"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--max-turn-rate", "1e9"], "--max-turn-rate: must be in"),
 ])
 def test_bad_options_exit_2(argv, expected, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -74,6 +74,9 @@ def add_parser(sub) -> None:
     nav.add_argument("--mover-lookahead", type=_seconds_in(0.0, 10.0), metavar="S",
                      help="with --tracking: cap the reference speed so that the route stays clear of the tracked "
                           "movers' predicted paths S s ahead (0: no cap; default 3)")
+    nav.add_argument("--max-turn-rate", type=_float_in(0.01, 100.0), metavar="RAD_S",
+                     help="hold the controller's turn rate to this (rad/s), below the robot's own; --plant mujoco "
+                          "holds a skid-steer to 2 (its wheels slip more the faster it turns)")
     nav.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
                      help="the pose the robot navigates on: odometry (wheel encoders and a gyro, drifting, as a real "
                           "robot's; default) or truth (the simulator's pose, which no robot has)")
@@ -143,6 +146,8 @@ def run(args) -> int:
         fields["command_delay_s"] = args.command_delay
     if args.mover_lookahead is not None:
         fields["mover_lookahead_s"] = args.mover_lookahead
+    if args.max_turn_rate is not None:
+        fields["model_max_turn_rate_radps"] = args.max_turn_rate
     if args.dt:
         fields["dt_s"] = args.dt
     if args.horizon is not None:        # else the task's (NavConfig's) default, not a second copy of it

@@ -200,6 +200,9 @@ class ControllerCore:
         delay = p("command_delay_s", -1.0, "plan from where the robot will be this long after the pose (s): the "
                   "tick's computation plus the drive's own delay; negative: the median of the recent ticks' "
                   "computation", lo=-1.0, hi=MAX_COMMAND_DELAY_S, read_only=True)
+        turn = p("max_turn_rate_radps", 0.0, "the controller's turn-rate bound, below the robot's own (rad/s; 0: "
+                 "the robot's). A skid-steer scrubs and slips more the faster it turns, and its odometry counts "
+                 "the wheels: the physics plant holds the Jackal to 2", lo=0.0, hi=100.0, read_only=True)
         lookahead = p("mover_lookahead_s", base.mover_lookahead_s, "with tracking: the reference speed is capped "
                       "so that the route stays clear of the tracked movers' predicted paths this far ahead (s); 0: "
                       "no cap", lo=0.0, hi=10.0, read_only=True)
@@ -287,6 +290,7 @@ class ControllerCore:
             goal_heading_tolerance_rad=yaw_tol, safety_margin_m=safety, inflation_margin_m=inflation,
             obstacle_avoidance=avoid, map_localisation=bool(map_localisation),
             command_delay_s=None if delay < 0 else delay, mover_lookahead_s=lookahead,
+            model_max_turn_rate_radps=turn or base.model_max_turn_rate_radps,
             sensing=dataclasses.replace(base.sensing, mode=sensing, replan_interval_s=replan_interval,
                                         map_margin_m=map_margin, tracking=bool(tracking),
                                         laser=own_laser or base.sensing.laser or LaserConfig()))
