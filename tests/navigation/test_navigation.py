@@ -274,21 +274,27 @@ def test_a_solver_that_takes_few_obstacles_gets_the_post_ahead_beside_a_wall():
     assert len(sink.rows) == 27
 
 
+def _jackal_through_the_l_corridor(**fields):
+    """The Jackal along the L corridor with corrective turns, no obstacle constraints (the
+    tracking itself), every 0.05 s, ``fields`` of NavConfig changed; it must arrive."""
+    robot = preset("jackal")
+    grid = from_ascii(L_CORRIDOR, cell_size_m=0.8)
+    start = [*grid.cell_center(grid.start_cell), 0.0]
+    cfg = NavConfig(hacks=("corrective",), obstacle_avoidance=False, cruise_fraction=0.9, inflation_margin_m=0.0,
+                    dt_s=0.05, footprint=Footprint.circle(0.3), **fields)
+    r = navigate(grid, start, grid.cell_center(grid.goal_cell), robot, cfg)
+    assert r.metrics["success"], r.metrics
+    return r
+
+
 def test_the_controllers_acceleration_bound_is_the_configured_one():
     """``model_wheel_accel_mps2`` bounds what the MPC commands from one tick to the next (the
     commands it computed, before any plant clips them); without it the robot's own bound
     (the Jackal's 4 m/s^2) is reached in the same L corridor."""
-    robot = preset("jackal")
-    grid = from_ascii(L_CORRIDOR, cell_size_m=0.8)
-    start = [*grid.cell_center(grid.start_cell), 0.0]
-    goal = grid.cell_center(grid.goal_cell)
     largest = {}
     for accel in (None, 1.0):
-        cfg = NavConfig(hacks=("corrective",), obstacle_avoidance=False, cruise_fraction=0.9, inflation_margin_m=0.0,
-                        dt_s=0.05, footprint=Footprint.circle(0.3), model_wheel_accel_mps2=accel)
-        r = navigate(grid, start, goal, robot, cfg)
-        assert r.metrics["success"], r.metrics
-        largest[accel] = float(np.abs(np.diff(r.run.commands, axis=0)).max()) / cfg.dt_s
+        r = _jackal_through_the_l_corridor(model_wheel_accel_mps2=accel)
+        largest[accel] = float(np.abs(np.diff(r.run.commands, axis=0)).max()) / 0.05
     assert largest[1.0] <= 1.0 + 1e-6, largest
     assert largest[None] > 2.0, largest
 
@@ -302,15 +308,9 @@ def test_the_controllers_turn_rate_bound_is_the_configured_one():
     from ddmpc.sim.plant import PlantConfig
 
     robot = preset("jackal")
-    grid = from_ascii(L_CORRIDOR, cell_size_m=0.8)
-    start = [*grid.cell_center(grid.start_cell), 0.0]
-    goal = grid.cell_center(grid.goal_cell)
     fastest = {}
     for turn in (None, 0.8):
-        cfg = NavConfig(hacks=("corrective",), obstacle_avoidance=False, cruise_fraction=0.9, inflation_margin_m=0.0,
-                        dt_s=0.05, footprint=Footprint.circle(0.3), model_max_turn_rate_radps=turn)
-        r = navigate(grid, start, goal, robot, cfg)
-        assert r.metrics["success"], r.metrics
+        r = _jackal_through_the_l_corridor(model_max_turn_rate_radps=turn)
         fastest[turn] = float(np.abs(r.run.commands[:, 1] - r.run.commands[:, 0]).max()) / robot.wheel_base_m
     assert fastest[0.8] <= 0.8 + 1e-6, fastest
     assert fastest[None] > 1.2, fastest
