@@ -120,7 +120,8 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["bench", "nav", "--map", "examples/maps/rooms.txt"], "--map: map: 'examples/maps/rooms.txt' is not a BARN"),
     (["worlds", "--out", "w.json", "--count", "0"], "--count: must be in [1, 10000]"),
     (["worlds", "--out", "w.json", "--count", "10001"], "--count: must be in [1, 10000]"),
-    (["worlds", "--out", "w.json", "--seed", "-1"], "--seed: must be >= 0"),
+    (["worlds", "--out", "w.json", "--seed", "-1"], "--seed: must be in [0, 9223372036854775807]"),
+    (["worlds", "--out", "w.json", "--seed", str(2 ** 63)], "--seed: must be in [0, 9223372036854775807]"),
     (["worlds", "--count", "3"], "--out"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--max-turn-rate", "0"], "--max-turn-rate: must be"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--max-turn-rate", "1e9"], "--max-turn-rate: must be in"),
@@ -131,6 +132,20 @@ def test_bad_options_exit_2(argv, expected, capsys):
         raise SystemExit(rc)
     assert exc.value.code == 2
     assert expected in capsys.readouterr().err
+
+
+def test_navigate_takes_the_turn_rate_bound(tmp_path):
+    """``--max-turn-rate``: the controller turns no faster (the burger's own bound is 2.84 rad/s),
+    so the corner takes longer; an out-of-range value is refused above."""
+    base = ["navigate", "--map", "examples/maps/corner.txt", "--latency", "fixed", "--latency-s", "0.01", "--quiet"]
+    times = {}
+    for extra in ((), ("--max-turn-rate", "0.3")):
+        out = tmp_path / f"m{len(extra)}.json"
+        assert main([*base, *extra, "--json", str(out)]) == 0
+        m = json.loads(out.read_text())
+        assert m["success"], m
+        times[extra] = m["time_to_goal_s"]
+    assert times[("--max-turn-rate", "0.3")] > times[()] + 1.0, times
 
 
 def test_navigate_reports_the_latency_it_applied(tmp_path):

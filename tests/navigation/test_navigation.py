@@ -308,12 +308,14 @@ def test_the_controllers_turn_rate_bound_is_the_configured_one():
     from ddmpc.sim.plant import PlantConfig
 
     robot = preset("jackal")
-    fastest = {}
+    fastest, corner_speed = {}, {}
     for turn in (None, 0.8):
         r = _jackal_through_the_l_corridor(model_max_turn_rate_radps=turn)
         fastest[turn] = float(np.abs(r.run.commands[:, 1] - r.run.commands[:, 0]).max()) / robot.wheel_base_m
+        corner_speed[turn] = float(np.percentile(r.plan.speed_mps, 5))     # the route's corner (0.6 m/s unbound)
     assert fastest[0.8] <= 0.8 + 1e-6, fastest
     assert fastest[None] > 1.2, fastest
+    assert corner_speed[0.8] < 0.5 * corner_speed[None], corner_speed
     if importlib.util.find_spec("mujoco") is not None:
         physics = NavConfig(plant=PlantConfig(model="mujoco"))
         assert for_physics(physics, robot).model_max_turn_rate_radps == SKID_STEER_TURN_RATE_RADPS

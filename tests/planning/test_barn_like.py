@@ -110,7 +110,29 @@ def test_the_command_writes_the_file_and_bench_takes_it(tmp_path, capsys):
 
 def test_the_cli_bound_is_the_library_bound():
     from ddmpc.adapters.cli import worlds
+    from ddmpc.planning.barn_like import MAX_SEED
 
-    assert worlds._MAX_WORLDS == MAX_WORLDS
+    assert worlds._MAX_WORLDS == MAX_WORLDS and worlds._MAX_SEED == MAX_SEED
     with pytest.raises(ValueError, match="worlds.count"):
         barn_like_file("unused.json", MAX_WORLDS + 1)
+
+
+@pytest.mark.parametrize("worlds, expected", [
+    ({"0": "A", "1": {"path": []}}, "map.worlds.1.obstacles: required"),     # a later world is checked too
+    ({"00": {}, "0": {}}, "map.worlds: the world indices must be integers"),
+    ({"1_0": {}}, "map.worlds: the world indices must be integers"),
+    ({" 3": {}}, "map.worlds: the world indices must be integers"),
+    ({"-1": {}}, "map.worlds: the world indices must be integers"),
+    ({"1" + "0" * 30: {}}, "map.worlds: the world indices must be integers"),
+])
+def test_a_bad_world_anywhere_in_a_bench_file_is_one_line_and_exit_2(tmp_path, drawn, capsys, worlds, expected):
+    path, data = drawn
+    data = json.loads(json.dumps(data))
+    good = data["worlds"]["0"]
+    data["worlds"] = {k: (good if v == "A" else v) for k, v in worlds.items()}
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["bench", "nav", "--map", str(bad)]))
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and expected in err and err.count("\n") == 1, err

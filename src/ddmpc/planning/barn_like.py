@@ -16,8 +16,9 @@ bottleneck (the largest clearance a path across can keep, in cells between centr
 
 The file written is BARN's own format (``load_barn`` reads it; ``navigate --map``, ``bench nav
 --map`` and the sweeps take it): the same start, goal, radius and layout as the development
-file, the field's cylinders, the walls as cylinders, and a reference path (A* across the field
-on the cells at least the bottleneck's 3 cells from every cylinder) for the score.
+file, the field's cylinders, the walls as cylinders, and a reference path (4-connected A* across the
+field, as BARN's cell paths are, on the cells at least the bottleneck's 3 cells from every
+cylinder) for the score.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 
 from ddmpc.planning.grid import MapError
 
-__all__ = ["CELL_M", "MAX_WORLDS", "barn_like_world", "barn_like_file", "crossing_bottleneck"]
+__all__ = ["CELL_M", "MAX_SEED", "MAX_WORLDS", "barn_like_world", "barn_like_file", "crossing_bottleneck"]
 
 #: BARN's cell and cylinder (m), and where its grid's first cell centre lies
 CELL_M = 0.15
@@ -50,6 +51,8 @@ MIN_BOTTLENECK_CELLS = 3.0
 #: the most worlds one file holds, and the most draws for one world before giving up
 MAX_WORLDS = 10_000
 MAX_DRAWS = 1000
+#: the largest seed (numpy's SeedSequence takes any; a bound keeps the file's name of it exact)
+MAX_SEED = 2 ** 63 - 1
 
 
 def _field(rng: np.random.Generator) -> np.ndarray:
@@ -118,7 +121,9 @@ def _reference_path(world: np.ndarray) -> np.ndarray:
 
     # astar's cells are (i, j) of a (nx, ny) array: columns across, rows along
     blocked = ~clear.T
-    cells = astar(blocked, (nearest(clear[0]), 0), (nearest(clear[-1]), clear.shape[0] - 1))
+    # 4-connected, as BARN's own reference paths are (steps of one cell along x or y): the score's
+    # optimal time is then measured as the benchmark's is (8-connected paths were 7 % shorter)
+    cells = astar(blocked, (nearest(clear[0]), 0), (nearest(clear[-1]), clear.shape[0] - 1), connectivity=4)
     ij = np.array(cells, dtype=float)
     return np.column_stack([ORIGIN_XY[0] + ij[:, 0] * CELL_M, ORIGIN_XY[1] + (ij[:, 1] + FIELD_FROM - 1) * CELL_M])
 
@@ -141,8 +146,8 @@ def barn_like_file(path, count: int, seed: int = 0) -> Path:
     i)``, so a world does not change with the count) to ``path`` in BARN's format."""
     if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_WORLDS:
         raise MapError(f"worlds.count: must be an integer in [1, {MAX_WORLDS}], got {count!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2 ** 63:
-        raise MapError(f"worlds.seed: must be a non-negative integer, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise MapError(f"worlds.seed: must be an integer in [0, {MAX_SEED}], got {seed!r}")
     data = {"source": f"ddmpc BARN-like worlds, seed {seed} (ddmpc.planning.barn_like)",
             "cylinder_radius": RADIUS_M, "start_pose": list(START_POSE), "goal": list(GOAL_XY),
             "goal_tolerance": 1.0, "time_limit_s": 100.0,

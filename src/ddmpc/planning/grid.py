@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -481,15 +482,21 @@ def _barn_data(path) -> dict:
     return data
 
 
+#: the largest world index a BARN-format file may hold
+MAX_BARN_WORLD = 9999
+
+
 def barn_world_indices(path) -> list[int]:
-    """The world indices a BARN-format file holds, in order."""
+    """The world indices a BARN-format file holds, in order: each a plain decimal integer in
+    [0, MAX_BARN_WORLD] ("7", not "07", " 7" or "1_0", which ``int`` would also read)."""
     worlds = _barn_data(path).get("worlds")
     if not isinstance(worlds, dict) or not worlds:
         raise MapError("map.worlds: must be a non-empty mapping of world index to world")
-    try:
-        return sorted(int(k) for k in worlds)
-    except ValueError:
-        raise MapError("map.worlds: the world indices must be integers") from None
+    bad = [k for k in worlds if not re.fullmatch(r"0|[1-9][0-9]{0,3}", k)]
+    if bad:
+        raise MapError(f"map.worlds: the world indices must be integers in [0, {MAX_BARN_WORLD}] written plainly, "
+                       f"got {bad[0][:20]!r}")
+    return sorted(int(k) for k in worlds)
 
 
 def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:

@@ -75,7 +75,8 @@ def run(args) -> int:
             missing = sorted(set(args.worlds or ()) - set(held))
             if missing:
                 raise ConfigError(f"--worlds: {args.map} has no world {missing[0]}")
-            load_barn(args.map, (args.worlds or held)[0])      # the first world read: the file's fields checked
+            for w in args.worlds or held:          # every world read now: a bad one is this line, not a failed run
+                load_barn(args.map, w)
         except MapError as exc:
             raise ConfigError(f"--map: {exc}") from None
     if args.nav_suite == "dynabarn" and (args.sensing != "none" or args.plant != "kinematic"):

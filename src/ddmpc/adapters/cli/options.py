@@ -227,6 +227,8 @@ _FLAGS = {
     "navigation.command_delay_s": "--command-delay",
     "navigation.mover_lookahead_s": "--mover-lookahead",
     "navigation.model_max_turn_rate_radps": "--max-turn-rate",
+    # worlds
+    "worlds.count": "--count", "worlds.seed": "--seed",
     # sweep, tune, study
     "batch.workers": "--workers", "batch.time_limit_s": "--run-time-limit", "batch.retries": "--retries",
     "batch.out": "--out", "batch.connect_timeout_s": "--scheduler-timeout", "perturb.set_name": "--perturb",

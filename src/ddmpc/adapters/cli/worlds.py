@@ -7,17 +7,20 @@ and ``sweep --nav FILE:0-99`` take it."""
 
 from __future__ import annotations
 
-from ddmpc.adapters.cli.options import _ensure_parent, _int_in, _seed
+from ddmpc.adapters.cli.options import _ensure_parent, _int_in
 
-#: the most worlds one command writes (ddmpc.planning.barn_like.MAX_WORLDS)
+#: the most worlds one command writes and the largest seed (ddmpc.planning.barn_like's MAX_WORLDS,
+#: MAX_SEED: not imported here, so that building the parser imports no numpy)
 _MAX_WORLDS = 10_000
+_MAX_SEED = 2 ** 63 - 1
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("worlds", help="write BARN-like worlds drawn from a seed (held-out worlds of BARN's kind)",
                        description=__doc__.split("\n\n")[1])
     p.add_argument("--count", type=_int_in(1, _MAX_WORLDS), default=100, help="how many worlds (default 100)")
-    p.add_argument("--seed", type=_seed, default=0, help="the draw; world i of a seed is the same whatever the count")
+    p.add_argument("--seed", type=_int_in(0, _MAX_SEED), default=0,
+                   help="the draw; world i of a seed is the same whatever the count")
     p.add_argument("--out", required=True, metavar="FILE", help="the BARN-format JSON file to write")
 
 

@@ -203,6 +203,8 @@ class ControllerCore:
         turn = p("max_turn_rate_radps", 0.0, "the controller's turn-rate bound, below the robot's own (rad/s; 0: "
                  "the robot's). A skid-steer scrubs and slips more the faster it turns, and its odometry counts "
                  "the wheels: the physics plant holds the Jackal to 2", lo=0.0, hi=100.0, read_only=True)
+        if 0.0 < turn < 0.01:
+            raise ValueError(f"max_turn_rate_radps: must be 0 (the robot's) or in [0.01, 100] rad/s, got {turn!r}")
         lookahead = p("mover_lookahead_s", base.mover_lookahead_s, "with tracking: the reference speed is capped "
                       "so that the route stays clear of the tracked movers' predicted paths this far ahead (s); 0: "
                       "no cap", lo=0.0, hi=10.0, read_only=True)
