@@ -122,7 +122,8 @@ class NavConfig:
     #: skid-steer turns less than its track says: its drivers calibrate an effective one
     #: (Clearpath's Jackal: 1.5 x the track), see :func:`~ddmpc.sim.mujoco_plant.effective_track_m`
     model_wheel_base_m: float | None = None
-    #: the wheel acceleration bound of the controller's model (m/s^2); None: the robot's. Below
+    #: the wheel acceleration bound of the controller's model, and of the route's speed profile
+    #: (m/s^2); None: the robot's. Below
     #: the motors' limit where traction is what bounds it (a skid-steer braking in a turn
     #: slides, and its encoders count what the wheels turned, not what the body did)
     model_wheel_accel_mps2: float | None = None

@@ -75,8 +75,9 @@ def add_parser(sub) -> None:
                      help="with --tracking: cap the reference speed so that the route stays clear of the tracked "
                           "movers' predicted paths S s ahead (0: no cap; default 3)")
     nav.add_argument("--max-turn-rate", type=_float_in(0.01, 100.0), metavar="RAD_S",
-                     help="hold the controller's turn rate to this (rad/s), below the robot's own; --plant mujoco "
-                          "holds a skid-steer to 2 (its wheels slip more the faster it turns)")
+                     help="hold the controller's turn rate to this (rad/s), below the robot's own; with --plant "
+                          "mujoco a skid-steer turns at most 2 whatever this says (its wheels slip more the faster "
+                          "it turns)")
     nav.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
                      help="the pose the robot navigates on: odometry (wheel encoders and a gyro, drifting, as a real "
                           "robot's; default) or truth (the simulator's pose, which no robot has)")
