@@ -22,7 +22,8 @@ from tests.fuzz.cli import run_main
 #: every case runs ddmpc navigate or a batch command: minutes in all; `make test-fast` leaves them out
 pytestmark = pytest.mark.slow
 
-COUNTS = {"ascii": 0, "binary": 0, "png": 0, "npy": 0, "barn": 0, "yaml": 0, "options": 0, "drove": 0, "tracebacks": 0}
+COUNTS = {"ascii": 0, "binary": 0, "png": 0, "npy": 0, "barn": 0, "yaml": 0, "options": 0, "drove": 0, "wrote": 0,
+          "tracebacks": 0}
 
 
 # The field a message may name: a map key, a command-line option, or the file itself.
@@ -146,6 +147,14 @@ def test_barn_json_with_missing_wrong_typed_or_huge_fields(tmp_path_factory, top
     path = tmp_path_factory.mktemp("m") / "world.json"
     path.write_text(json.dumps(data))
     navigate(path, "--world", index) if index.isdigit() else navigate(path)
+    # the same file as `bench nav --map`: its check before the bench starts, one line naming the option
+    from ddmpc.adapters.cli.bench import check_barn_file
+    from ddmpc.config import ConfigError
+
+    try:
+        check_barn_file(str(path), [int(index)] if index.isdigit() else None)
+    except ConfigError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(("--map: map", "--worlds: ")), str(exc)
 
 
 YAML_OK = {"image": "m.pgm", "resolution": 0.5, "origin": [0.0, 0.0, 0.0], "negate": 0, "occupied_thresh": 0.65,
@@ -194,6 +203,8 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                  "dynabarn", "1,1,0.5,0,0.3"]
 
 
+# some fuzzed `worlds` command lines are valid, and write their worlds
+@pytest.mark.fuzz_cases(COUNTS, "wrote", 1 if fuzz_scale() >= 1 else 0)
 @fuzz_cases(COUNTS, "options", 120)
 @given(argv=st.lists(st.one_of(st.sampled_from(["--runs", "--workers", "--controllers", "--perturb", "--seed",
                                                 "--scheduler", "--compensate-delay", "--evaluations", "--controller",
@@ -204,19 +215,21 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                                                 "--holdout", "--foxglove", "--realtime", "--bag", "--vary",
                                                 "--localisation", "--latency", "--latency-s", "--tracking",
                                                 "--add-mover", "--suite", "--command-delay", "--mover-lookahead",
-                                                "--scheduler-timeout", "--values", "--seeds", "--plant", "--render"]),
+                                                "--scheduler-timeout", "--values", "--seeds", "--plant", "--render",
+                                                "--max-turn-rate", "--map", "--count"]),
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
-       command=st.sampled_from(["sweep", "tune", "bench", "navigate", "study"]))
+       command=st.sampled_from(["sweep", "tune", "bench", "navigate", "study", "worlds"]))
 def test_batch_and_navigate_options(tmp_path_factory, argv, command):
-    """The options of sweep, tune, bench and navigate: parsing, then the checks sweep and tune run
-    before a job starts (a valid combination stops there, so the fuzz never runs a sweep), and
-    navigate on a small map."""
+    """The options of sweep, tune, bench, navigate, study and worlds: parsing, then the checks
+    sweep and tune run before a job starts (a valid combination stops there, so the fuzz never
+    runs a sweep), navigate on a small map, and worlds writing a few worlds."""
     COUNTS["options"] += 1
     from ddmpc.adapters.cli import _build_parser
 
     head = {"sweep": ["sweep", "sine"], "tune": ["tune", "sine"], "bench": ["bench"],
             "navigate": ["navigate", "--map", "examples/maps/rooms.txt"],
-            "study": ["study", "sine", "--vary", "w4", "--values", "1"]}[command]
+            "study": ["study", "sine", "--vary", "w4", "--values", "1"],
+            "worlds": ["worlds", "--out", "w.json", "--count", "2"]}[command]
     full = head + argv
     parser = _build_parser()
     err = io.StringIO()
@@ -231,13 +244,16 @@ def test_batch_and_navigate_options(tmp_path_factory, argv, command):
         line = err.getvalue().strip()
         assert "\n" not in line and line.startswith(("ddmpc: error: argument ", "ddmpc: error: unrecognized arguments",
                                                       "ddmpc: error: the following arguments are required")), line
-    elif command == "navigate":
+    elif command in ("navigate", "worlds"):
         # in a scratch folder: a valid --bag or --out writes its file there
         rooms = os.path.abspath("examples/maps/rooms.txt")
         here = os.getcwd()
         os.chdir(tmp_path_factory.mktemp("nav"))
         try:
-            navigate(rooms, *argv)
+            if command == "navigate":
+                navigate(rooms, *argv)
+            elif int(parser.parse_args(full).count) <= 5:      # a few worlds: 6 ms each
+                COUNTS["wrote"] += run_cli(full)[0] == 0
         finally:
             os.chdir(here)
     elif command == "study":

@@ -486,12 +486,17 @@ def _barn_data(path) -> dict:
 MAX_BARN_WORLD = 9999
 
 
+def _barn_worlds(data: dict) -> dict:
+    worlds = data.get("worlds")
+    if not isinstance(worlds, dict) or not worlds:
+        raise MapError("map.worlds: must be a non-empty mapping of world index to world")
+    return worlds
+
+
 def barn_world_indices(path) -> list[int]:
     """The world indices a BARN-format file holds, in order: each a plain decimal integer in
     [0, MAX_BARN_WORLD] ("7", not "07", " 7" or "1_0", which ``int`` would also read)."""
-    worlds = _barn_data(path).get("worlds")
-    if not isinstance(worlds, dict) or not worlds:
-        raise MapError("map.worlds: must be a non-empty mapping of world index to world")
+    worlds = _barn_worlds(_barn_data(path))
     bad = [k for k in worlds if not re.fullmatch(r"0|[1-9][0-9]{0,3}", k)]
     if bad:
         raise MapError(f"map.worlds: the world indices must be integers in [0, {MAX_BARN_WORLD}] written plainly, "
@@ -508,9 +513,7 @@ def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
     """
     data = _barn_data(path)
     radius = _barn_number(data, "cylinder_radius", hi=100.0)
-    worlds = data.get("worlds")
-    if not isinstance(worlds, dict) or not worlds:
-        raise MapError("map.worlds: must be a non-empty mapping of world index to world")
+    worlds = _barn_worlds(data)
     if str(world) not in worlds:
         try:
             span = f"{min(map(int, worlds))}..{max(map(int, worlds))}"

@@ -53,6 +53,22 @@ def _worlds(text: str) -> list[int]:
     return sorted(set(out))
 
 
+def check_barn_file(path: str, worlds: list[int] | None) -> None:
+    """``--map`` and ``--worlds`` before the bench starts: every selected world of the file read
+    (a bad one is this one line, not a failed run later). Raises ConfigError naming the option."""
+    from ddmpc.planning.grid import MapError, barn_world_indices, load_barn
+
+    try:
+        held = barn_world_indices(path)
+        missing = sorted(set(worlds or ()) - set(held))
+        if missing:
+            raise ConfigError(f"--worlds: {path} has no world {missing[0]}")
+        for w in worlds or held:
+            load_barn(path, w)
+    except MapError as exc:
+        raise ConfigError(f"--map: {exc}") from None
+
+
 def run(args) -> int:
     from ddmpc.bench import run_bench
 
@@ -68,17 +84,7 @@ def run(args) -> int:
     if args.map and args.nav_suite != "barn":
         raise ConfigError("--map: only the barn suite takes a file of worlds")
     if args.map:
-        from ddmpc.planning.grid import MapError, barn_world_indices, load_barn
-
-        try:
-            held = barn_world_indices(args.map)
-            missing = sorted(set(args.worlds or ()) - set(held))
-            if missing:
-                raise ConfigError(f"--worlds: {args.map} has no world {missing[0]}")
-            for w in args.worlds or held:          # every world read now: a bad one is this line, not a failed run
-                load_barn(args.map, w)
-        except MapError as exc:
-            raise ConfigError(f"--map: {exc}") from None
+        check_barn_file(args.map, args.worlds)
     if args.nav_suite == "dynabarn" and (args.sensing != "none" or args.plant != "kinematic"):
         raise ConfigError("--suite: dynabarn always runs the laser on the kinematic plant (no --sensing, --plant)")
     latency = _latency_config(args)
