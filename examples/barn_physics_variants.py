@@ -4,7 +4,8 @@ summary per (margin, seed, controller's wheel acceleration bound, delay, turn-ra
 quotes it.
 
     python examples/barn_physics_variants.py ../shared/datasets/barn/barn_0-149.json 0.04,0.06 0,1 out/variants.jsonl
-    python examples/barn_physics_variants.py BARN.json 0.04 0,1 out/accel.jsonl 4,2.5   # the MPC's wheel acceleration bound (m/s^2)
+    # the MPC's wheel acceleration bound (m/s^2)
+    python examples/barn_physics_variants.py BARN.json 0.04 0,1 out/accel.jsonl 4,2.5
     python examples/barn_physics_variants.py BARN.json 0.04 0,1 out/delay.jsonl "" 0,0.01   # delay compensation (s)
     python examples/barn_physics_variants.py BARN.json 0.04 0 out/turn.jsonl "" "" 4,2   # the MPC's turn-rate bound (rad/s)
 
@@ -34,8 +35,9 @@ def one(job):
                               command_delay_s=delay if delay is not None else run.cfg.command_delay_s,
                               model_max_turn_rate_radps=turn if turn is not None else run.cfg.model_max_turn_rate_radps)
     m = navigate(b.grid, b.start_pose, b.goal_xy, run.robot, cfg, optimal_path_m=run.optimal_path_m, seed=seed).metrics
-    return {"margin": margin, "seed": seed, "accel": accel, "delay": delay, "turn": turn, "world": world, "success": m["success"], "collided": m["collided"],
-            "timed_out": m["timed_out"], "score": m["barn_score"], "contact": m["contact"]}
+    return {"margin": margin, "seed": seed, "accel": accel, "delay": delay, "turn": turn, "world": world,
+            "success": m["success"], "collided": m["collided"], "timed_out": m["timed_out"], "score": m["barn_score"],
+            "contact": m["contact"]}
 
 
 def main(barn: str, margins: str, seeds: str, out: str, accels: str = "", delays: str = "", turns: str = "") -> None:
@@ -50,7 +52,8 @@ def main(barn: str, margins: str, seeds: str, out: str, accels: str = "", delays
             f.write(json.dumps(row) + "\n")
             rows[(row["margin"], row["seed"], row["accel"] or 0.0, row["delay"] or 0.0, row["turn"] or 0.0)].append(row)
     for (margin, seed, accel, delay, turn), rs in sorted(rows.items()):
-        print(f"margin {margin} seed {seed} accel {accel or 'robot'} delay {delay} turn {turn or 'default'}: {len(rs)} worlds, collisions {sorted(r['world'] for r in rs if r['collided'])}, "
+        print(f"margin {margin} seed {seed} accel {accel or 'robot'} delay {delay} turn {turn or 'default'}: "
+              f"{len(rs)} worlds, collisions {sorted(r['world'] for r in rs if r['collided'])}, "
               f"timeouts {sorted(r['world'] for r in rs if r['timed_out'])}, "
               f"mean score {sum(r['score'] for r in rs) / len(rs):.3f}")
 

@@ -54,7 +54,7 @@ def test_soak_reports_every_block():
 
 
 def test_ipopt_settings_each_run_both_shootings():
-    out = harness.bench_ipopt(horizon=6)
+    out = harness.bench_ipopt(horizon=6, duration_s=6.0)
     rows = out["ipopt"]
     assert len(rows) == 8 and {r["shooting"] for r in rows} == {"multiple", "single"}
     cold = [r for r in rows if r["setting"].startswith("cold")]

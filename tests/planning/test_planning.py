@@ -267,3 +267,18 @@ def test_clears_answers_as_the_exact_clearance_does(seed):
             assert grid.clears(pts, keep) == bool(np.min(exact) >= keep)
             settled += bool(np.min(exact) >= keep)
     assert settled > 50          # the cases where the bound does the work are among them
+
+
+def test_a_cylinder_listed_many_times_is_one_cylinder_in_the_files_order(tmp_path):
+    """Repeats in a BARN file's obstacles are dropped at load (each later stage would pay for
+    every copy), the first of each kept where the file has it."""
+    import json
+
+    from ddmpc.planning import load_barn
+
+    obstacles = [[1.0, 2.0], [-1.0, 3.0], [1.0, 2.0], [0.5, 4.0]] + [[-1.0, 3.0]] * 50_000
+    path = tmp_path / "w.json"
+    path.write_text(json.dumps({"cylinder_radius": 0.075, "start_pose": [0.0, -0.5, 1.57], "goal": [0.0, 6.0],
+                                "worlds": {"0": {"obstacles": obstacles, "path": []}}}))
+    circles = load_barn(path, 0).grid.circles
+    np.testing.assert_array_equal(circles[:, :2], [[1.0, 2.0], [-1.0, 3.0], [0.5, 4.0]])

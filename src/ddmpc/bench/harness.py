@@ -382,12 +382,13 @@ def bench_soak(steps: int = 100_000, controller: str = "nmpc-rti", block: int = 
     return {"soak": rows, "worst_error_m": worst_error}
 
 
-def bench_ipopt(task: str = "sine", horizon: int = 20) -> dict:
+def bench_ipopt(task: str = "sine", horizon: int = 20, duration_s: float | None = None) -> dict:
     """What each IPOPT setting of ``nmpc-ms`` buys on one task: cold start, warm primal only,
-    warm primal and dual (the default), and a looser tolerance."""
+    warm primal and dual (the default), and a looser tolerance; ``duration_s`` shortens the
+    task (its file's duration by default)."""
     from ddmpc.control.nmpc import NmpcConfig, NonlinearMpc
 
-    scenario = load_scenario(task)
+    scenario = load_scenario(task, {"duration_s": duration_s} if duration_s is not None else None)
     weights = MpcWeights(**scenario.controller.get("weights", {}))
     variants = {
         "cold start (tol 1e-8)": dict(warm_start=False),

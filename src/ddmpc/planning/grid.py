@@ -528,6 +528,11 @@ def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
         if key not in w:
             raise MapError(f"{where}.{key}: required")
     obstacles = _points(w["obstacles"], f"{where}.obstacles")
+    # a cylinder listed twice is one cylinder: every later stage (the raster, the clearance, the MPC's
+    # obstacle rows) would otherwise pay for each copy (100 000 copies of one cylinder took 10 s);
+    # the first of each in the file's order, so a file without repeats is read as before
+    _, first = np.unique(obstacles, axis=0, return_index=True)
+    obstacles = obstacles[np.sort(first)]
     start = _points(data.get("start_pose"), "map.start_pose", 1, 1, size=3)[0]
     goal = _points(data.get("goal"), "map.goal", 1, 1)[0]
     route = _points(w["path"], f"{where}.path")
