@@ -3,6 +3,9 @@ controllers are stepped in lockstep on the same state and reference window, ever
 must agree on the plan, the prediction, the status and the QP iterations."""
 
 import ctypes
+import ctypes.util
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -268,3 +271,62 @@ def test_hostile_inputs_neither_crash_nor_part_the_paths():
             if scale <= 1e3:
                 assert r0.status == r1.status
                 np.testing.assert_allclose(u1, u0, atol=1e-6)
+
+
+def test_a_daqp_library_from_a_path_is_what_later_compiled_steps_call(tmp_path):
+    """``use_daqp_library``: a second copy of the installed DAQP (a file of its own, so loaded
+    at other addresses) drives the compiled steps built after it, which still agree with the
+    Python path; a library without DAQP's functions is refused and changes nothing."""
+    import shutil
+
+    import daqp
+
+    before = cs._ADDRESSES.copy()
+    copy = tmp_path / "libdaqp-copy.so"
+    shutil.copy(daqp.__file__, copy)
+    try:
+        with pytest.raises(AttributeError):
+            cs.use_daqp_library(ctypes.util.find_library("m") or "libm.so.6")
+        np.testing.assert_array_equal(cs._ADDRESSES, before)
+        cs.use_daqp_library(str(copy))
+        assert not np.any(np.isin(cs._ADDRESSES, before))
+        old, new = pair(RealTimeNmpc)
+        assert np.array_equal(new._compiled.fns, cs._ADDRESSES)
+        tracking = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, 20.0), BURGER.wheel_base_m)
+        x = np.array([0.0, -0.2, 0.0])
+        for k in range(20):
+            u, _ = assert_same_step(old, new, x, tracking.window(k * 0.1, x, 20, 0.1), k)
+            x = rollout(x, u[None], 0.1, BURGER.wheel_base_m)[1]
+    finally:
+        cs.use_daqp_library(daqp.__file__)
+
+
+def test_the_daqp_build_is_named_from_its_wheel_tag():
+    """``daqp_build`` (printed by the benchmarks) says whether DAQP's C was compiled on this
+    machine (make's set-up with a C compiler) or is PyPI's generic wheel."""
+    import re
+    import shutil
+
+    from ddmpc.control.qp import daqp_build
+
+    build = daqp_build()
+    assert re.fullmatch(r"(built here|PyPI wheel) \(cp3\d+-.+\)", build), build
+    if shutil.which("cc") and (Path(sys.prefix) / ".daqp-1").exists():
+        assert build.startswith("built here"), build       # the set-up's build is the one installed
+
+
+def test_the_compiled_finite_check_is_numpys():
+    """``Controller.step``'s check of a plan and a prediction (compiled for C-contiguous float64
+    matrices, numpy's otherwise) says what ``np.isfinite(a).all()`` says."""
+    from ddmpc.control.base import _all_finite
+
+    rng = np.random.default_rng(3)
+    for shape in [(20, 2), (21, 3), (1, 2), (0, 2)]:
+        a = rng.normal(size=shape)
+        assert _all_finite(a) and _all_finite(np.asfortranarray(a)) and _all_finite(a.astype(np.float32))
+        for bad in (np.nan, np.inf, -np.inf):
+            for idx in ([(0, 0), (shape[0] - 1, shape[1] - 1)] if shape[0] else []):
+                b = a.copy()
+                b[idx] = bad
+                assert not _all_finite(b) and not _all_finite(np.asfortranarray(b)) and not _all_finite(b[:, ::-1])
+    assert not _all_finite(np.array([1.0, np.nan])) and _all_finite([1.0, 2.0])

@@ -131,3 +131,25 @@ def test_compiled_wrap_agrees_with_wrap_angle(a):
     from ddmpc.control.condensing import _wrap
 
     assert _wrap(a) == pytest.approx(float(wrap_angle(a)), abs=1e-9) or abs(abs(_wrap(a)) - math.pi) < 1e-9
+
+
+def test_clip_wheels_of_one_command_is_the_array_form_bit_for_bit():
+    """The per-tick path (a (2,) command, in floats) gives exactly what the array form does:
+    the wheel bound, then v and omega where their bounds are tighter, NaN kept."""
+    from ddmpc.model import PRESETS, clip_wheels, twist_to_wheels, wheels_to_twist
+
+    rng = np.random.default_rng(4)
+    for name in PRESETS:
+        robot = preset(name)
+        for u in [*rng.uniform(-3, 3, size=(300, 2)), np.array([np.nan, 0.1]), np.array([-0.0, 0.0])]:
+            w = robot.max_wheel_speed_mps
+            expect = np.asarray(u, dtype=float).clip(-w, w)
+            if robot.twist_limits_tighter:
+                v, omega = wheels_to_twist(expect, robot.wheel_base_m)
+                expect = twist_to_wheels([float(np.clip(v, -robot.max_linear_speed_mps, robot.max_linear_speed_mps)),
+                                          float(np.clip(omega, -robot.max_angular_speed_radps,
+                                                        robot.max_angular_speed_radps))], robot.wheel_base_m)
+            got = clip_wheels(u, robot)
+            assert got.shape == (2,)
+            np.testing.assert_array_equal(got, expect)
+        assert any(preset(n).twist_limits_tighter for n in PRESETS)   # both branches are reached

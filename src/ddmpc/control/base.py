@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ddmpc.control.condensing import all_finite
 from ddmpc.model import RobotParams, clip_wheels
 from ddmpc.reference import RefWindow
 
@@ -82,6 +83,14 @@ class StepRecord:
     message: str = ""
     planned: np.ndarray | None = None
     clipped: bool = False
+
+
+def _all_finite(a) -> bool:
+    """``np.isfinite(a).all()``; for the C-contiguous float64 matrices a plan and a prediction
+    are, one compiled pass (0.3 us; numpy's check costs 2.3 us, twice a step)."""
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2 and a.flags.c_contiguous:
+        return all_finite(a)
+    return bool(np.isfinite(a).all())
 
 
 @dataclass
@@ -180,8 +189,7 @@ class Controller(ABC):
                 raise FloatingPointError("non-finite state")
             sol = self._solve(state, ref)
             status, message = sol.status, sol.message
-            if not np.isfinite(sol.inputs).all() or (
-                    sol.predicted is not None and not np.isfinite(sol.predicted).all()):
+            if not _all_finite(sol.inputs) or (sol.predicted is not None and not _all_finite(sol.predicted)):
                 status, message = SolveStatus.NAN, "solver returned non-finite values"
         except Exception as exc:  # a failing solver must not stop the control loop
             sol, status, message = None, SolveStatus.FAILED, f"{type(exc).__name__}: {exc}"

@@ -40,7 +40,7 @@ from ddmpc.control.condensing import (
     shift_and_rollout,
 )
 
-__all__ = ["DAQP_LAYOUT_VERSIONS", "CompiledStep", "compiled_step_unavailable", "rti_step"]
+__all__ = ["DAQP_LAYOUT_VERSIONS", "CompiledStep", "compiled_step_unavailable", "rti_step", "use_daqp_library"]
 
 #: DAQP versions whose struct layout is mirrored here (checked against their headers)
 DAQP_LAYOUT_VERSIONS = ("0.11.0",)
@@ -402,7 +402,6 @@ _ADDRESSES: np.ndarray | None = None
 def compiled_step_unavailable() -> str:
     """Why the compiled step cannot run here ('' when it can): DAQP missing, another version than
     those mirrored, or a symbol missing from its extension."""
-    global _ADDRESSES
     if _ADDRESSES is not None:
         return ""
     version = _daqp_version()
@@ -413,12 +412,21 @@ def compiled_step_unavailable() -> str:
     try:
         import daqp
 
-        lib = ctypes.CDLL(daqp.__file__)
-        _ADDRESSES = np.array([ctypes.cast(getattr(lib, name), ctypes.c_void_p).value for name in _FUNCTIONS],
-                              dtype=np.int64)
+        use_daqp_library(daqp.__file__)
     except (ImportError, OSError, AttributeError) as exc:
         return f"DAQP's C functions cannot be loaded: {exc}"
     return ""
+
+
+def use_daqp_library(path: str) -> None:
+    """Take DAQP's C functions for the compiled steps built from now on from the shared library
+    at ``path`` (by default the installed ``daqp`` extension's): another build of the same DAQP
+    version, e.g. its C sources compiled with other flags, to compare builds in one process
+    (``examples/daqp_builds.py``). Raises OSError or AttributeError if it is not a DAQP library."""
+    global _ADDRESSES
+    lib = ctypes.CDLL(path)
+    _ADDRESSES = np.array([ctypes.cast(getattr(lib, name), ctypes.c_void_p).value for name in _FUNCTIONS],
+                          dtype=np.int64)
 
 
 def _struct_words(struct) -> np.ndarray:
@@ -469,7 +477,17 @@ class CompiledStep:
         self.taken = np.zeros((2, 4))
         self.out_u, self.out_x = np.zeros((f, 2)), np.zeros((f + 1, 3))
         self.calls = 0                          # steps taken here: tests check the path really runs
+        self._bind()
         weakref.finalize(self, _free_daqp, self.structs[1])
+
+    def _bind(self) -> None:
+        # the kernel's buffer arguments in one tuple, gathered once: two dozen attribute loads a
+        # step otherwise
+        ws = self.ws
+        self._buffers = (ws.h, ws.g, ws.lbz, ws.ubz, ws.lba, ws.uba, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec,
+                         self.scratch, self.taken, self.qp_f, self.qp_i, self.structs, self.fns, self.flags,
+                         self.lin_u, self.lin_x, self.guess, self.trial_u, self.trial_x, self.cost_x, self.out_u,
+                         self.out_x)
 
     def reset(self) -> None:
         """Forget the DAQP warm start and the RTI's plan (the next step sets DAQP up anew)."""
@@ -487,7 +505,7 @@ class CompiledStep:
         state = self.__dict__.copy()
         state["structs"] = tuple(np.zeros_like(s) for s in self.structs)
         state["flags"] = np.zeros_like(self.flags)
-        del state["fns"]
+        del state["fns"], state["_buffers"]
         return state
 
     def __setstate__(self, state) -> None:
@@ -496,14 +514,12 @@ class CompiledStep:
             raise RuntimeError(f"controller.compiled_step: {reason}")
         self.__dict__.update(state)
         self.fns = _ADDRESSES
+        self._bind()
         weakref.finalize(self, _free_daqp, self.structs[1])
 
     def step(self, x0, xr, ur, last_u, q, r, rd, obstacles, offsets, twist_rows, twist_limits, params, iparams):
         """:func:`rti_step` on these buffers; returns ``(status code, iterations)``, the plan in
         ``out_u`` and the prediction in ``out_x``."""
-        ws = self.ws
         self.calls += 1
         return rti_step(x0, xr, ur, last_u, q, r, rd, obstacles, offsets, twist_rows, twist_limits, params, iparams,
-                        ws.h, ws.g, ws.lbz, ws.ubz, ws.lba, ws.uba, ws.p_mat, ws.b2, ws.d_vec, ws.f_vec,
-                        self.scratch, self.taken, self.qp_f, self.qp_i, self.structs, self.fns, self.flags, self.lin_u,
-                        self.lin_x, self.guess, self.trial_u, self.trial_x, self.cost_x, self.out_u, self.out_x)
+                        *self._buffers)

@@ -23,7 +23,7 @@ import numba as nb
 import numpy as np
 
 __all__ = ["linearise", "condense", "condense_into", "condense_scratch", "predict", "held_back", "shift_and_rollout",
-           "max_abs_difference", "obstacle_rows", "obstacle_rows_into", "Workspace"]
+           "max_abs_difference", "all_finite", "obstacle_rows", "obstacle_rows_into", "Workspace"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -312,6 +312,17 @@ def max_abs_difference(a, b):
             if d > best:
                 best = d
     return best
+
+
+@nb.njit(cache=True)
+def all_finite(a):
+    """``np.isfinite(a).all()`` for a matrix (a step's plan or prediction), without numpy's
+    per-call overhead."""
+    for k in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not np.isfinite(a[k, j]):
+                return False
+    return True
 
 
 @nb.njit(cache=True)

@@ -20,7 +20,25 @@ import numpy as np
 
 from ddmpc.control.base import SolveStatus
 
-__all__ = ["QpResult", "QpSolver", "DaqpSolver", "OsqpSolver", "make_qp_solver", "QP_SOLVERS"]
+__all__ = ["QpResult", "QpSolver", "DaqpSolver", "OsqpSolver", "make_qp_solver", "QP_SOLVERS", "daqp_build"]
+
+
+def daqp_build() -> str:
+    """Where the installed DAQP's C was compiled, from its wheel's tag: ``"built here"`` (a
+    wheel built on this machine, as ``make``'s set-up does with ``-march=native``), ``"PyPI
+    wheel"`` (a generic build: manylinux, macOS, Windows), or ``"not installed"``. The benchmarks
+    print it beside their timings: the QP's factor update is most of a controller step."""
+    import importlib.metadata
+
+    try:
+        wheel = importlib.metadata.distribution("daqp").read_text("WHEEL") or ""
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+    tags = [line.split(":", 1)[1].strip() for line in wheel.splitlines() if line.startswith("Tag:")]
+    if not tags:
+        return "unknown"
+    generic = any(part in tags[0] for part in ("manylinux", "musllinux", "macosx", "win"))
+    return f"{'PyPI wheel' if generic else 'built here'} ({tags[0]})"
 
 
 @dataclass

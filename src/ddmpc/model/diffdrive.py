@@ -154,8 +154,22 @@ def wheel_rates_to_speeds(rates, wheel_radius_m: float) -> np.ndarray:
 
 
 def clip_wheels(u, robot: RobotParams) -> np.ndarray:
-    """Clip wheel speeds to the wheel bound, then clip v and omega to their optional bounds."""
-    u = np.asarray(u, dtype=float).clip(-robot.max_wheel_speed_mps, robot.max_wheel_speed_mps)
+    """Clip wheel speeds ``(2,)`` or ``(..., 2)`` (m/s) to the wheel bound, then v and omega to
+    their optional bounds."""
+    w = robot.max_wheel_speed_mps
+    if np.shape(u) == (2,):
+        # one command, every control tick: in floats (numpy's clips of two numbers cost 2.4 us),
+        # the same operations as below in the same order
+        left, right = min(max(float(u[0]), -w), w), min(max(float(u[1]), -w), w)
+        if not robot.twist_limits_tighter:
+            return np.array([left, right])
+        v = 0.5 * (left + right)
+        omega = (right - left) / robot.wheel_base_m
+        v = min(max(v, -robot.max_linear_speed_mps), robot.max_linear_speed_mps)
+        omega = min(max(omega, -robot.max_angular_speed_radps), robot.max_angular_speed_radps)
+        half = 0.5 * robot.wheel_base_m * omega
+        return np.array([v - half, v + half])
+    u = np.asarray(u, dtype=float).clip(-w, w)
     if not robot.twist_limits_tighter:
         return u
     v, omega = wheels_to_twist(u, robot.wheel_base_m)
