@@ -1,6 +1,8 @@
 """``ddmpc bench step`` on tiny inputs: its rows are what its table says, its ratios its rows'
 (no speed is asserted: timings live in the benchmark, not in tests)."""
 
+import shutil
+
 import pytest
 
 
@@ -18,3 +20,6 @@ def test_step_suite_compares_the_two_paths_on_both_cases():
         assert r["speedup"] == pytest.approx(r["python_step_ms"] / r["compiled_step_ms"])
         assert r["step_over_kernel"] == pytest.approx(r["compiled_step_ms"] / r["kernel_ms"])
         assert r["kernel_ms"] > 0 and r["statuses_agree"] and r["max_plan_difference_mps"] < 1e-9
+        if shutil.which("cc"):        # the C replay ran, and replayed the same plans
+            assert r["step_over_replay"] == pytest.approx(r["compiled_step_ms"] / r["replay_ms"])
+            assert r["replay_statuses_agree"] and r["replay_max_plan_difference_mps"] < 1e-9

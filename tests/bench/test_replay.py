@@ -1,0 +1,46 @@
+"""The C replay of the compiled step (``ddmpc.bench.replay``): the same steps in C give the same
+plans, statuses and QP iterations, through what changes a controller's warm starts between
+steps (a reset, the preparation phase holding the plan back, obstacles coming and going)."""
+
+import numpy as np
+import pytest
+
+from ddmpc.bench.replay import Recorder, replay_in_scratch, replay_unavailable
+from ddmpc.control.lmpc import LinearMpc, LmpcConfig
+from ddmpc.control.rti import RealTimeNmpc
+from ddmpc.model import preset, rollout
+from ddmpc.reference import SineReference, TrajectoryTracking
+
+pytestmark = pytest.mark.skipif(bool(replay_unavailable()), reason=replay_unavailable() or "")
+JACKAL = preset("jackal")
+
+
+@pytest.mark.parametrize("cls", [RealTimeNmpc, LinearMpc])
+def test_the_replay_gives_the_compiled_steps_plans_through_resets_and_preparation(cls):
+    horizon = 12
+    c = cls(JACKAL, LmpcConfig(horizon=horizon, dt_s=0.1, qp_solver="daqp", compiled_step=True, obstacle_rows=True,
+                               footprint_offsets_m=((0.1, 0.0), (-0.1, 0.0)), obstacles_per_circle=2))
+    recorder = Recorder(c._compiled)
+    # faster than the Jackal can follow: its wheel bounds active over the horizon, a working set
+    # that a cold start must rebuild
+    tracking = TrajectoryTracking(SineReference(2.4, 0.8, 1.0, 20.0), JACKAL.wheel_base_m)
+    x = np.array([0.0, -0.3, 0.2])
+    active = 0
+    for k in range(60):
+        if k == 30:
+            c.reset()                                  # DAQP set up anew, the RTI's plan forgotten
+        if k == 45:
+            c.prepare(x, tracking.window(k * 0.1, x, horizon, 0.1))   # the plan held back a period
+        # a post crossing just ahead of the robot (its velocity matters), one beside the path
+        ahead = x[:2] + 0.9 * np.array([np.cos(x[2]), np.sin(x[2])])
+        posts = np.array([[ahead[0], ahead[1] - 0.3, 0.25, 0.0, 1.5, 0.0], [x[0] + 0.5, x[1] + 0.6, 0.2, 0.0, 0.0, 0.02]])
+        c.set_obstacles(posts if k % 15 < 10 else np.zeros((0, 6)))
+        u, rec = c.step(x, tracking.window(k * 0.1, x, horizon, 0.1))
+        active += rec.iterations > 1
+        x = rollout(x, u[None], 0.1, JACKAL.wheel_base_m)[1]
+    assert active >= 10                                # the working sets are not empty
+    out = replay_in_scratch(recorder)
+    assert len(out["times_s"]) == len(recorder.calls) >= 61 and np.all(out["times_s"] > 0)
+    assert out["statuses_agree"], (out["statuses"], recorder.results)
+    assert out["max_plan_difference_mps"] < 1e-9
+    assert np.any(np.abs(np.diff(np.stack(recorder.plans), axis=0)) > 1e-3)     # the plans do change
