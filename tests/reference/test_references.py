@@ -186,3 +186,20 @@ def test_compiled_docking_windows_equal_the_numpy_form(goal):
         np.testing.assert_allclose(w.states, states, atol=1e-9)
         np.testing.assert_allclose(w.wheels, wheels, atol=1e-9)
         state = w.states[2] + [0.003, -0.002, 0.01]          # move along, a little off the curve
+
+
+def test_the_trajectory_windows_heading_shift_is_wrap_angles_bit_for_bit():
+    """The window's heading alignment wraps in floats; it gives what ``wrap_angle`` (numpy)
+    gives, at random headings and at the wrap's edges."""
+    import math
+
+    from ddmpc.model import wrap_angle
+
+    rng = np.random.default_rng(9)
+    values = [*rng.uniform(-50, 50, 20_000), math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0, -0.0, 1e-17, 2 * math.pi]
+    for d in values:
+        assert (d + math.pi) % (2.0 * math.pi) - math.pi == float(wrap_angle(d)), d
+    tr = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, 20.0), 0.16)
+    for heading in rng.uniform(-20, 20, 50):
+        w = tr.window(1.0, np.array([0.0, 0.0, heading]), 10, 0.1)
+        assert abs(w.states[0, 2] - heading) <= math.pi

@@ -88,8 +88,10 @@ class TrajectoryTracking(TrackingMode):
             return self.direct_window(t_s, state, horizon, dt_s)
         states, wheels = self._grid_table(dt_s, k0 + horizon + 1)
         out = states[k0:k0 + horizon + 1].copy()
-        first = out[0, 2]
-        out[:, 2] += float(state[2]) + wrap_angle(first - float(state[2])) - first
+        first, heading = float(out[0, 2]), float(state[2])
+        # wrap_angle's arithmetic on floats (Python's % is numpy's remainder: the same numbers);
+        # numpy's call on one number cost 0.9 us of a 4 us window
+        out[:, 2] += heading + ((first - heading + math.pi) % (2.0 * math.pi) - math.pi) - first
         return RefWindow(out, wheels[k0:k0 + horizon])
 
     def prepare(self, dt_s, steps):
