@@ -138,9 +138,11 @@ def test_clip_wheels_of_one_command_is_the_array_form_bit_for_bit():
     the wheel bound, then v and omega where their bounds are tighter, NaN kept."""
     from ddmpc.model import PRESETS, clip_wheels, twist_to_wheels, wheels_to_twist
 
+    import dataclasses
+
     rng = np.random.default_rng(4)
-    for name in PRESETS:
-        robot = preset(name)
+    slow = dataclasses.replace(preset("jackal"), max_linear_speed_mps=0.5)     # v's bound binds first
+    for robot in [*(preset(name) for name in PRESETS), slow]:
         for u in [*rng.uniform(-3, 3, size=(300, 2)), np.array([np.nan, 0.1]), np.array([-0.0, 0.0])]:
             w = robot.max_wheel_speed_mps
             expect = np.asarray(u, dtype=float).clip(-w, w)
@@ -152,4 +154,4 @@ def test_clip_wheels_of_one_command_is_the_array_form_bit_for_bit():
             got = clip_wheels(u, robot)
             assert got.shape == (2,)
             np.testing.assert_array_equal(got, expect)
-        assert any(preset(n).twist_limits_tighter for n in PRESETS)   # both branches are reached
+        assert any(not preset(n).twist_limits_tighter for n in PRESETS)   # both branches are reached
