@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 # DAQP's C compiled for this machine's CPU (AVX2 and FMA where it has them) in place of PyPI's generic
-# wheel: the QP's factor update is most of a controller step, and the real-time NMPC's step is 1.3x
+# wheel: the QP's factor update is most of a controller step, and the real-time NMPC's step is 1.4x
 # faster at N = 20 and 1.9x at N = 40 with it (docs/how-to/benchmarks.md, "DAQP built here"). The
 # venv is then for this CPU. DAQP_NATIVE=0, or a machine without a C compiler, keeps the wheel.
 DAQP_NATIVE ?= 1
