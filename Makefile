@@ -31,9 +31,10 @@ $(NATIVE): $(STAMP)
 	    "daqp==$$version" || echo "DAQP: the build from source failed; PyPI's wheel kept"; \
 	else \
 	  $(PY) -m pip install --quiet --force-reinstall --no-deps --only-binary daqp "daqp==$$version"; fi
-	$(PY) -c "from ddmpc.control.qp import daqp_build; print('DAQP:', daqp_build())"
 	rm -f $(VENV)/.daqp-*
-	touch $(NATIVE)
+	$(PY) -c "from ddmpc.control.qp import daqp_build; print(daqp_build())" > $(NATIVE).tmp
+	@echo "DAQP: $$(cat $(NATIVE).tmp)"
+	mv $(NATIVE).tmp $(NATIVE)    # what was installed (a test checks that nothing replaced it)
 
 demo: $(NATIVE)
 	mkdir -p out

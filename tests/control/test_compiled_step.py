@@ -305,14 +305,23 @@ def test_the_daqp_build_is_named_from_its_wheel_tag():
     """``daqp_build`` (printed by the benchmarks) says whether DAQP's C was compiled on this
     machine (make's set-up with a C compiler) or is PyPI's generic wheel."""
     import re
-    import shutil
 
-    from ddmpc.control.qp import daqp_build
+    from ddmpc.control.qp import build_from_wheel_metadata, daqp_build
 
     build = daqp_build()
-    assert re.fullmatch(r"(built here|PyPI wheel) \(cp3\d+-.+\)", build), build
-    if shutil.which("cc") and (Path(sys.prefix) / ".daqp-1").exists():
-        assert build.startswith("built here"), build       # the set-up's build is the one installed
+    assert re.fullmatch(r"(built here|PyPI wheel) \(cp3\d+-.+\)|unknown", build), build
+    # the WHEEL files of PyPI's DAQP 0.11.0 wheel and of one built by pip here
+    pypi = ("Wheel-Version: 1.0\nGenerator: setuptools (84.2.1)\nRoot-Is-Purelib: false\n"
+            "Tag: cp311-cp311-manylinux_2_17_x86_64\nTag: cp311-cp311-manylinux2014_x86_64\n")
+    here = "Wheel-Version: 1.0\nGenerator: setuptools (84.2.1)\nRoot-Is-Purelib: false\nTag: cp311-cp311-linux_x86_64\n"
+    assert build_from_wheel_metadata(pypi) == "PyPI wheel (cp311-cp311-manylinux_2_17_x86_64)"
+    assert build_from_wheel_metadata(here) == "built here (cp311-cp311-linux_x86_64)"
+    assert build_from_wheel_metadata("Tag: cp311-cp311-win_amd64").startswith("PyPI wheel")
+    assert build_from_wheel_metadata("Wheel-Version: 1.0\n") == "unknown"
+    for stamp in Path(sys.prefix).glob(".daqp-[01]"):
+        # make's set-up wrote what it installed (.daqp-1: built here where it could; .daqp-0: the
+        # wheel): nothing has replaced it since
+        assert build == stamp.read_text().strip(), (stamp.name, build, stamp.read_text())
 
 
 def test_the_compiled_finite_check_is_numpys():
@@ -325,7 +334,7 @@ def test_the_compiled_finite_check_is_numpys():
         a = rng.normal(size=shape)
         assert _all_finite(a) and _all_finite(np.asfortranarray(a)) and _all_finite(a.astype(np.float32))
         for bad in (np.nan, np.inf, -np.inf):
-            for idx in ([(0, 0), (shape[0] - 1, shape[1] - 1)] if shape[0] else []):
+            for idx in ([(0, 0), (shape[0] // 2, shape[1] - 1), (shape[0] - 1, shape[1] - 1)] if shape[0] else []):
                 b = a.copy()
                 b[idx] = bad
                 assert not _all_finite(b) and not _all_finite(np.asfortranarray(b)) and not _all_finite(b[:, ::-1])

@@ -100,6 +100,23 @@ def test_nan_solution_gives_fallback(controller, monkeypatch):
     assert np.all(np.isfinite(u))
 
 
+def test_a_finite_plan_with_a_non_finite_prediction_gives_fallback(controller, monkeypatch):
+    real = controller._solve
+
+    def nan_prediction(state, ref):
+        sol = real(state, ref)
+        if sol.predicted is None:
+            pytest.skip(f"{controller.name} predicts no states")
+        sol.predicted = sol.predicted.copy()
+        sol.predicted[len(sol.predicted) // 2, 1] = np.inf
+        return sol
+
+    monkeypatch.setattr(controller, "_solve", nan_prediction)
+    u, rec = controller.step(np.array([0.0, -0.1, 0.0]), window(10))
+    assert rec.status == SolveStatus.NAN
+    assert np.all(np.isfinite(u))
+
+
 def test_non_finite_state_gives_fallback(controller):
     u, rec = controller.step(np.array([np.nan, 0.0, 0.0]), window(10))
     assert rec.status.is_fallback and np.all(np.isfinite(u))

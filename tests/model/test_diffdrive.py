@@ -136,14 +136,14 @@ def test_compiled_wrap_agrees_with_wrap_angle(a):
 def test_clip_wheels_of_one_command_is_the_array_form_bit_for_bit():
     """The per-tick path (a (2,) command, in floats) gives exactly what the array form does:
     the wheel bound, then v and omega where their bounds are tighter, NaN kept."""
-    from ddmpc.model import PRESETS, clip_wheels, twist_to_wheels, wheels_to_twist
-
     import dataclasses
+
+    from ddmpc.model import PRESETS, clip_wheels, twist_to_wheels, wheels_to_twist
 
     rng = np.random.default_rng(4)
     slow = dataclasses.replace(preset("jackal"), max_linear_speed_mps=0.5)     # v's bound binds first
     for robot in [*(preset(name) for name in PRESETS), slow]:
-        for u in [*rng.uniform(-3, 3, size=(300, 2)), np.array([np.nan, 0.1]), np.array([-0.0, 0.0])]:
+        for u in [*rng.uniform(-3, 3, size=(300, 2)), np.array([np.nan, 0.1]), np.array([0.1, np.nan]), np.array([-0.0, 0.0])]:
             w = robot.max_wheel_speed_mps
             expect = np.asarray(u, dtype=float).clip(-w, w)
             if robot.twist_limits_tighter:

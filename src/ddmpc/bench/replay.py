@@ -82,6 +82,11 @@ def replay(lib: ctypes.CDLL, recorder: Recorder) -> dict:
     compiled = recorder.compiled
     calls = recorder.calls
     steps = len(calls)
+    if not steps:
+        raise ValueError("replay: no steps were recorded")
+    for call in calls[1:]:       # the replay takes these once, from the first step
+        if any(not np.array_equal(call[0][i], calls[0][0][i]) for i in (8, 9, 10, 11, 12)):
+            raise ValueError("replay: the footprint, twist rows or parameters changed between the recorded steps")
     f = compiled.lin_u.shape[0]
     n = 2 * f
     (x0, xr, ur, last_u, q, r, rd, obstacles, offsets, twist_rows, twist_limits, params, iparams), _ = calls[0]

@@ -422,7 +422,10 @@ def use_daqp_library(path: str) -> None:
     """Take DAQP's C functions for the compiled steps built from now on from the shared library
     at ``path`` (by default the installed ``daqp`` extension's): another build of the same DAQP
     version, e.g. its C sources compiled with other flags, to compare builds in one process
-    (``examples/daqp_builds.py``). Raises OSError or AttributeError if it is not a DAQP library."""
+    (``examples/daqp_builds.py``). Raises OSError or AttributeError if it is not a DAQP library.
+    The library must be the installed DAQP's version: its structs are those mirrored here, and a
+    shared library does not say its version, so that is the caller's to know. (Workspaces are
+    freed through the installed extension's functions: both free with the same libc.)"""
     global _ADDRESSES
     lib = ctypes.CDLL(path)
     _ADDRESSES = np.array([ctypes.cast(getattr(lib, name), ctypes.c_void_p).value for name in _FUNCTIONS],

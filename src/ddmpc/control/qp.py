@@ -20,20 +20,28 @@ import numpy as np
 
 from ddmpc.control.base import SolveStatus
 
-__all__ = ["QpResult", "QpSolver", "DaqpSolver", "OsqpSolver", "make_qp_solver", "QP_SOLVERS", "daqp_build"]
+__all__ = ["QpResult", "QpSolver", "DaqpSolver", "OsqpSolver", "make_qp_solver", "QP_SOLVERS", "daqp_build",
+           "build_from_wheel_metadata"]
 
 
 def daqp_build() -> str:
     """Where the installed DAQP's C was compiled, from its wheel's tag: ``"built here"`` (a
     wheel built on this machine, as ``make``'s set-up does with ``-march=native``), ``"PyPI
-    wheel"`` (a generic build: manylinux, macOS, Windows), or ``"not installed"``. The benchmarks
-    print it beside their timings: the QP's factor update is most of a controller step."""
+    wheel"`` (a generic build: manylinux, macOS, Windows), ``"unknown"`` (no wheel metadata) or
+    ``"not installed"``. The benchmarks print it beside their timings: the QP's factor update is
+    most of a controller step."""
     import importlib.metadata
 
     try:
         wheel = importlib.metadata.distribution("daqp").read_text("WHEEL") or ""
     except importlib.metadata.PackageNotFoundError:
         return "not installed"
+    return build_from_wheel_metadata(wheel)
+
+
+def build_from_wheel_metadata(wheel: str) -> str:
+    """:func:`daqp_build` from the text of a wheel's ``WHEEL`` file: its first ``Tag``, a
+    platform tag of PyPI's portable kinds (manylinux, musllinux, macOS, Windows) read as PyPI's."""
     tags = [line.split(":", 1)[1].strip() for line in wheel.splitlines() if line.startswith("Tag:")]
     if not tags:
         return "unknown"
