@@ -377,3 +377,33 @@ def test_a_crossing_obstacle_is_kept_clear_of_where_it_will_be(name):
         where = mover[:2] + np.outer(t, mover[3:5])              # the cylinder at each stage's time
         gaps[moving] = float(np.min(np.hypot(*(pred - where).T) - mover[2]))
     assert gaps[True] > -0.02 and gaps[False] < -0.1, gaps
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("kind", ["lmpc", "nmpc-rti"])
+def test_the_qp_itself_keeps_a_turn_rate_bound_tighter_than_the_wheels(kind, compiled):
+    """A reference turning at 1.5 rad/s and a model bounded at 0.5 rad/s (the navigator's
+    ``model_max_turn_rate_radps``): the plan the QP returns (``planned``, before the command's
+    clip) keeps the bound at every stage; with the robot's own bound it turns faster."""
+    import dataclasses
+
+    from ddmpc.control.rti import RealTimeNmpc
+    from ddmpc.model import wheels_to_twist
+
+    jackal = preset("jackal")
+    cls = RealTimeNmpc if kind == "nmpc-rti" else LinearMpc
+    n, dt, v, omega = 20, 0.05, 0.4, 1.5
+    t = dt * np.arange(n + 1)
+    states = np.column_stack([v / omega * np.sin(omega * t), v / omega * (1 - np.cos(omega * t)), omega * t])
+    half = 0.5 * jackal.wheel_base_m * omega
+    window = RefWindow(states, np.tile([v - half, v + half], (n, 1)))
+    fastest = {}
+    for bound in (None, 0.5):
+        robot = jackal if bound is None else dataclasses.replace(jackal, max_angular_speed_radps=bound)
+        c = cls(robot, LmpcConfig(horizon=n, dt_s=dt, qp_solver="daqp", compiled_step=compiled))
+        _, record = c.step(np.array([0.0, 0.0, 0.0]), window)
+        assert record.status == SolveStatus.OK, record
+        plan = np.vstack([record.planned, c._plan])
+        fastest[bound] = float(np.abs(wheels_to_twist(plan, robot.wheel_base_m)[:, 1]).max())
+    assert fastest[0.5] <= 0.5 + 1e-6, fastest
+    assert fastest[None] > 1.0, fastest

@@ -311,7 +311,8 @@ def test_the_controllers_turn_rate_bound_is_the_configured_one():
     fastest, corner_speed = {}, {}
     for turn in (None, 0.8):
         r = _jackal_through_the_l_corridor(model_max_turn_rate_radps=turn)
-        fastest[turn] = float(np.abs(r.run.commands[:, 1] - r.run.commands[:, 0]).max()) / robot.wheel_base_m
+        # the MPC's own plans' first inputs: the commands are clipped to the model's bounds after it
+        fastest[turn] = float(np.abs(r.run.planned[:, 1] - r.run.planned[:, 0]).max()) / robot.wheel_base_m
         corner_speed[turn] = float(np.percentile(r.plan.speed_mps, 5))     # the route's corner (0.6 m/s unbound)
     assert fastest[0.8] <= 0.8 + 1e-6, fastest
     assert fastest[None] > 1.2, fastest
