@@ -189,8 +189,8 @@ def test_compiled_docking_windows_equal_the_numpy_form(goal):
 
 
 def test_the_trajectory_windows_heading_shift_is_wrap_angles_bit_for_bit():
-    """The window's heading alignment wraps in floats; it gives what ``wrap_angle`` (numpy)
-    gives, at random headings and at the wrap's edges."""
+    """``wrap_angle`` of a float (the window's heading alignment, the plants') wraps in floats;
+    it gives what its numpy form gives, at random headings and at the wrap's edges."""
     import math
 
     from ddmpc.model import wrap_angle
@@ -198,7 +198,8 @@ def test_the_trajectory_windows_heading_shift_is_wrap_angles_bit_for_bit():
     rng = np.random.default_rng(9)
     values = [*rng.uniform(-50, 50, 20_000), math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0, -0.0, 1e-17, 2 * math.pi]
     for d in values:
-        assert (d + math.pi) % (2.0 * math.pi) - math.pi == float(wrap_angle(d)), d
+        assert type(wrap_angle(float(d))) is float
+        assert wrap_angle(float(d)) == float(wrap_angle(np.array(d))), d      # a 0-d array: numpy's form
     tr = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, 20.0), 0.16)
     for heading in rng.uniform(-20, 20, 50):
         w = tr.window(1.0, np.array([0.0, 0.0, heading]), 10, 0.1)

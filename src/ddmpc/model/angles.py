@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["wrap_angle", "align_angles"]
 
 
 def wrap_angle(angle_rad):
-    """Wrap an angle (scalar or array, rad) to the half-open interval [-pi, pi)."""
+    """Wrap an angle (scalar or array, rad) to the half-open interval [-pi, pi); a float for a
+    float (numpy's float64 included), an array otherwise."""
+    if isinstance(angle_rad, float):
+        # one heading, many times a tick (the plant, the odometry, the windows): Python's % is
+        # numpy's remainder, so the same number, without numpy's 0.9 us per call
+        return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
     return (np.asarray(angle_rad) + np.pi) % (2.0 * np.pi) - np.pi
 
 

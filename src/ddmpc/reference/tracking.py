@@ -89,9 +89,7 @@ class TrajectoryTracking(TrackingMode):
         states, wheels = self._grid_table(dt_s, k0 + horizon + 1)
         out = states[k0:k0 + horizon + 1].copy()
         first, heading = float(out[0, 2]), float(state[2])
-        # wrap_angle's arithmetic on floats (Python's % is numpy's remainder: the same numbers);
-        # numpy's call on one number cost 0.9 us of a 4 us window
-        out[:, 2] += heading + ((first - heading + math.pi) % (2.0 * math.pi) - math.pi) - first
+        out[:, 2] += heading + wrap_angle(first - heading) - first
         return RefWindow(out, wheels[k0:k0 + horizon])
 
     def prepare(self, dt_s, steps):
