@@ -155,3 +155,8 @@ def test_clip_wheels_of_one_command_is_the_array_form_bit_for_bit():
             assert got.shape == (2,)
             np.testing.assert_array_equal(got, expect)
         assert any(not preset(n).twist_limits_tighter for n in PRESETS)   # both branches are reached
+        # many commands at once: each as alone (the array form clipped a batch's v and omega only
+        # where it could call float() on them, so a batch with tighter twist limits raised)
+        batch = rng.uniform(-3, 3, size=(4, 5, 2))
+        np.testing.assert_array_equal(clip_wheels(batch, robot),
+                                      np.array([[clip_wheels(c, robot) for c in row] for row in batch]))

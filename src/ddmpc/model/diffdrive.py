@@ -172,10 +172,10 @@ def clip_wheels(u, robot: RobotParams) -> np.ndarray:
     u = np.asarray(u, dtype=float).clip(-w, w)
     if not robot.twist_limits_tighter:
         return u
-    v, omega = wheels_to_twist(u, robot.wheel_base_m)
-    v = float(np.clip(v, -robot.max_linear_speed_mps, robot.max_linear_speed_mps))
-    omega = float(np.clip(omega, -robot.max_angular_speed_radps, robot.max_angular_speed_radps))
-    return twist_to_wheels([v, omega], robot.wheel_base_m)
+    twist = wheels_to_twist(u, robot.wheel_base_m)
+    twist[..., 0] = twist[..., 0].clip(-robot.max_linear_speed_mps, robot.max_linear_speed_mps)
+    twist[..., 1] = twist[..., 1].clip(-robot.max_angular_speed_radps, robot.max_angular_speed_radps)
+    return twist_to_wheels(twist, robot.wheel_base_m)
 
 
 # --- dynamics ---------------------------------------------------------------------------
