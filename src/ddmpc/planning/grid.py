@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 
 __all__ = ["OccupancyGrid", "MapError", "from_ascii", "from_array", "from_png",
-           "load_barn", "random_grid", "BarnWorld"]
+           "load_barn", "barn_world_indices", "check_barn_worlds", "random_grid", "BarnWorld"]
 
 
 class MapError(ValueError):
@@ -496,7 +496,22 @@ def _barn_worlds(data: dict) -> dict:
 def barn_world_indices(path) -> list[int]:
     """The world indices a BARN-format file holds, in order: each a plain decimal integer in
     [0, MAX_BARN_WORLD] ("7", not "07", " 7" or "1_0", which ``int`` would also read)."""
-    worlds = _barn_worlds(_barn_data(path))
+    return _barn_indices(_barn_data(path))
+
+
+def check_barn_worlds(path, worlds=None) -> list[int]:
+    """Read every world of ``worlds`` (default all) of a BARN-format file as :func:`load_barn`
+    does, the file parsed once (a file of 10 000 worlds is tens of MB); returns its indices.
+    Raises MapError naming the first bad field."""
+    data = _barn_data(path)
+    held = _barn_indices(data)
+    for w in held if worlds is None else worlds:
+        _barn_world(data, w)
+    return held
+
+
+def _barn_indices(data: dict) -> list[int]:
+    worlds = _barn_worlds(data)
     bad = [k for k in worlds if not re.fullmatch(r"0|[1-9][0-9]{0,3}", k)]
     if bad:
         raise MapError(f"map.worlds: the world indices must be integers in [0, {MAX_BARN_WORLD}] written plainly, "
@@ -511,7 +526,10 @@ def load_barn(path, world: int, resolution_m: float = 0.05) -> BarnWorld:
     ``[x, y, theta]``, ``goal`` ``[x, y]``, ``worlds`` (a mapping of index to a world with
     ``obstacles`` and ``path``, lists of ``[x, y]``), optional ``goal_tolerance`` and ``time_limit_s``.
     """
-    data = _barn_data(path)
+    return _barn_world(_barn_data(path), world, resolution_m)
+
+
+def _barn_world(data: dict, world: int, resolution_m: float = 0.05) -> BarnWorld:
     radius = _barn_number(data, "cylinder_radius", hi=100.0)
     worlds = _barn_worlds(data)
     if str(world) not in worlds:

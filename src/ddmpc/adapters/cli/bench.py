@@ -56,15 +56,13 @@ def _worlds(text: str) -> list[int]:
 def check_barn_file(path: str, worlds: list[int] | None) -> None:
     """``--map`` and ``--worlds`` before the bench starts: every selected world of the file read
     (a bad one is this one line, not a failed run later). Raises ConfigError naming the option."""
-    from ddmpc.planning.grid import MapError, barn_world_indices, load_barn
+    from ddmpc.planning.grid import MapError, barn_world_indices, check_barn_worlds
 
     try:
-        held = barn_world_indices(path)
-        missing = sorted(set(worlds or ()) - set(held))
+        missing = sorted(set(worlds or ()) - set(barn_world_indices(path)))
         if missing:
             raise ConfigError(f"--worlds: {path} has no world {missing[0]}")
-        for w in worlds or held:
-            load_barn(path, w)
+        check_barn_worlds(path, worlds or None)
     except MapError as exc:
         raise ConfigError(f"--map: {exc}") from None
 
