@@ -55,24 +55,27 @@ def _timed_kernel(compiled, times_s: list) -> None:
 def _case(horizon: int, obstacles: bool, steps: int, with_replay: bool) -> dict:
     robot = preset("burger")
     kw = dict(obstacle_rows=True, footprint_offsets_m=((0.05, 0.0), (-0.05, 0.0))) if obstacles else {}
-    old, new, recorded = (RealTimeNmpc(robot, LmpcConfig(horizon=horizon, dt_s=0.1, qp_solver="daqp",
-                                                         compiled_step=c, **kw)) for c in (False, True, True))
+    paths = (False, True, True) if with_replay else (False, True)
+    # with the replay, a third controller, the same as the timed compiled one, records its steps
+    # for it (recording in the timed one would time the copies)
+    controllers = [RealTimeNmpc(robot, LmpcConfig(horizon=horizon, dt_s=0.1, qp_solver="daqp", compiled_step=c, **kw))
+                   for c in paths]
+    old, new = controllers[:2]
     kernel_s: list = []
     _timed_kernel(new._compiled, kernel_s)
-    # a third controller, the same as the timed compiled one, records its steps for the C replay
-    # (recording in the timed one would time the copies)
-    recorder = Recorder(recorded._compiled)
+    recorder = Recorder(controllers[2]._compiled) if with_replay else None
     tracking = TrajectoryTracking(SineReference(0.15, 0.5, 1.0, steps * 0.1 + 10.0), robot.wheel_base_m)
     x = np.array([0.0, -0.2, 0.0])
     old_s, new_s, diff, agree = [], [], 0.0, True
     for k in range(steps):
         if obstacles:
-            for c in (old, new, recorded):
+            for c in controllers:
                 c.set_obstacles(_posts(k * 0.1))
         window = tracking.window(k * 0.1, x, horizon, 0.1)
         u0, r0 = old.step(x, window)
         u1, r1 = new.step(x, window)
-        recorded.step(x, window)
+        if recorder is not None:
+            controllers[2].step(x, window)
         old_s.append(r0.solve_time_s)
         new_s.append(r1.solve_time_s)
         agree &= (r0.status, r0.iterations) == (r1.status, r1.iterations)
