@@ -87,7 +87,7 @@ class StepRecord:
 
 def _all_finite(a) -> bool:
     """``np.isfinite(a).all()``; for the C-contiguous float64 matrices a plan and a prediction
-    are, one compiled pass (0.3 us; numpy's check costs 2.3 us, twice a step)."""
+    are, one compiled pass (0.4 us; numpy's check costs 2.3 us, twice a step)."""
     if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2 and a.flags.c_contiguous:
         return all_finite(a)
     return bool(np.isfinite(a).all())
