@@ -56,4 +56,10 @@ def test_dynabarn_suite_on_one_world_runs_both_arms(tmp_path, capsys):
     assert out["tracked"]["runs"][0]["movers_tracking"] and not out["static"]["runs"][0]["movers_tracking"]
     tr = out["tracker"]
     assert tr["sensing_tick_ratio"] == pytest.approx(tr["map_update_ms_tracked"] / tr["map_update_ms_static"])
+    # on the same scans: the whole update over the fold alone, which the tracker's time is out of
+    row = out["tracked"]["runs"][0]
+    assert 0.0 < row["map_fold_time_ms_median"] < row["map_update_time_ms_median"]
+    assert tr["sensing_tick_ratio_same_scans"] == pytest.approx(row["map_update_time_ms_median"] / row["map_fold_time_ms_median"])
+    static_row = out["static"]["runs"][0]
+    assert static_row["map_fold_time_ms_median"] <= static_row["map_update_time_ms_median"]
     assert "tracked, predicted | easy | 1 | 100%" in capsys.readouterr().out

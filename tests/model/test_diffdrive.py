@@ -160,3 +160,17 @@ def test_clip_wheels_of_one_command_is_the_array_form_bit_for_bit():
         batch = rng.uniform(-3, 3, size=(4, 5, 2))
         np.testing.assert_array_equal(clip_wheels(batch, robot),
                                       np.array([[clip_wheels(c, robot) for c in row] for row in batch]))
+
+
+def test_wheels_to_twist_of_one_command_is_the_array_form_bit_for_bit():
+    """The per-tick path (one float64 (2,) command, in floats) gives exactly the batch form's
+    numbers, NaN and infinities and signed zeros included."""
+    rng = np.random.default_rng(5)
+    special = [np.array(c) for c in ([np.nan, 0.1], [np.inf, -np.inf], [-0.0, 0.0], [1e300, 1e300], [5e-324, 0.0])]
+    for u in [*rng.normal(size=(500, 2)) * rng.choice([1e-8, 1.0, 1e8], size=(500, 1)), *special]:
+        for wheel_base_m in (0.16, 0.43, 1.0 / 3.0):
+            got = wheels_to_twist(u, wheel_base_m)
+            expect = wheels_to_twist(u[None], wheel_base_m)[0]
+            assert got.shape == (2,) and got.dtype == np.float64
+            np.testing.assert_array_equal(got, expect)
+            assert np.signbit(got).tolist() == np.signbit(expect).tolist()

@@ -356,19 +356,28 @@ def bench_dynabarn(controller: str = "nmpc-rti", worlds=None, dynabarn_file: Pat
     vel95 = [r["movers_velocity_error_mps_p95"] for r in t if r.get("movers_velocity_error_mps_p95") is not None]
     tick_t = float(np.median([r["map_update_time_ms_median"] for r in t]))
     tick_s = float(np.median([r["map_update_time_ms_median"] for r in out["static"]["runs"]]))
+    # the tracker's cost on the same scans (each tracked run's whole map update over its fold
+    # alone): the ablation's runs are other drives (most end in a collision near the start, where
+    # the rays are short), so their ratio measures the drives as much as the tracker
+    same_scans = [r["map_update_time_ms_median"] / r["map_fold_time_ms_median"] for r in t
+                  if r.get("map_fold_time_ms_median")]
     summary = {"position_error_m_median": float(np.median(pos)) if pos else None,
                "position_error_m_p95": float(np.median(pos95)) if pos95 else None,
                "velocity_error_mps_median": float(np.median(vel)) if vel else None,
                "velocity_error_mps_p95": float(np.median(vel95)) if vel95 else None,
                "map_update_ms_tracked": tick_t, "map_update_ms_static": tick_s,
-               "sensing_tick_ratio": tick_t / tick_s if tick_s > 0 else None}
+               "sensing_tick_ratio": tick_t / tick_s if tick_s > 0 else None,
+               "sensing_tick_ratio_same_scans": float(np.median(same_scans)) if same_scans else None}
     out["tracker"] = summary
     if pos:
         print(f"\ntracker against the true movers (medians over the worlds): position error median "
               f"{summary['position_error_m_median']:.3f} m, p95 {summary['position_error_m_p95']:.3f} m; velocity error "
               f"median {summary['velocity_error_mps_median']:.3f} m/s, p95 {summary['velocity_error_mps_p95']:.3f} m/s")
-    print(f"\nsensing tick (map update, median of the runs' medians): tracked {tick_t:.2f} ms, static {tick_s:.2f} ms "
-          f"({summary['sensing_tick_ratio']:.2f}x)")
+    if same_scans:
+        print(f"\nsensing tick with the tracker against the map's fold alone, on the same scans (median over the "
+              f"tracked runs): {summary['sensing_tick_ratio_same_scans']:.2f}x")
+    print(f"sensing tick (map update, median of the runs' medians): tracked {tick_t:.2f} ms, static returns' runs "
+          f"{tick_s:.2f} ms ({summary['sensing_tick_ratio']:.2f}x; other drives)")
     failed = [r["world"] for r in t if not r["success"]]
     if failed:
         print(f"\nfailed worlds (tracked): {failed}")

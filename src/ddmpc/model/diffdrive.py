@@ -130,6 +130,11 @@ def preset(name: str) -> RobotParams:
 
 def wheels_to_twist(u, wheel_base_m: float) -> np.ndarray:
     """Wheel speeds ``(..., 2)`` [v_l, v_r] (m/s) -> twist ``(..., 2)`` [v_mps, omega_radps]."""
+    if isinstance(u, np.ndarray) and u.shape == (2,) and u.dtype == np.float64:
+        # one command, every tick (the navigator's and the simulator's): in floats, the same two
+        # operations (numpy's indexing and stack of two numbers cost 4 us)
+        left, right = float(u[0]), float(u[1])
+        return np.array([0.5 * (left + right), (right - left) / wheel_base_m])
     u = np.asarray(u, dtype=float)
     v = 0.5 * (u[..., 0] + u[..., 1])
     omega = (u[..., 1] - u[..., 0]) / wheel_base_m

@@ -163,6 +163,7 @@ class Perceiver:
         self.track_snapshots: list = []   # the tracker's moving circles (k, 6) then, as the scans
         self.scan_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
         self.map_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
+        self.fold_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
         self.replan_times_s: deque[float] = deque(maxlen=self.KEEP_TIMINGS)
         self.scan_count = 0
         self.replans = 0
@@ -186,8 +187,13 @@ class Perceiver:
         t0 = time.perf_counter()
         # the movers' returns stay out of the static map (their free space still counts)
         keep_out = self.tracker.update(scan, self.live) if self.tracker is not None else None
+        t1 = time.perf_counter()
         flipped = self.live.update(scan, keep_out)
-        self.map_times_s.append(time.perf_counter() - t0)
+        t2 = time.perf_counter()
+        self.map_times_s.append(t2 - t0)
+        # the fold alone, on the same scan: the sensing tick without the tracker (another run's
+        # map updates are those of another drive: a run that ends at the start has short rays)
+        self.fold_times_s.append(t2 - t1)
         self.scan_times_s.append(cast_time_s)
         self.scan_count += 1
         self.closest_m = min(self.closest_m, scan.closest_m())

@@ -344,6 +344,7 @@ def _stack_metrics(nav: Navigator, cfg: NavConfig, prior_map: bool) -> dict:
     m["closest_scan_m"] = pc.closest_m if math.isfinite(pc.closest_m) else None
     m["scan_time_ms"] = summary_stats_ms(np.array(pc.scan_times_s))
     m["map_update_time_ms"] = summary_stats_ms(np.array(pc.map_times_s))
+    m["map_fold_time_ms"] = summary_stats_ms(np.array(pc.fold_times_s))    # the same scans, the tracker's time out
     m["replan_time_ms"] = summary_stats_ms(np.array(list(pc.replan_times_s) or [0.0]))
     return m
 
