@@ -35,6 +35,9 @@ def as_moving_circles(circles) -> np.ndarray:
     """Obstacle circles as the controllers take them, ``(k, 6)``
     ``[x_m, y_m, radius_m, vx_mps, vy_mps, growth_mps]``, from ``(k, 3)`` static circles (at
     rest, no growth) or ``(k, 6)`` moving ones. Raises ValueError naming ``obstacles``."""
+    if (isinstance(circles, np.ndarray) and circles.dtype == np.float64 and circles.ndim == 2 and circles.shape[1] == 6
+            and circles.shape[0] and circles.flags.c_contiguous):
+        return circles              # as the obstacle selector hands them, every tick
     arr = np.asarray(circles, dtype=float)
     if arr.size == 0:
         return np.zeros((0, 6))

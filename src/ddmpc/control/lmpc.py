@@ -269,7 +269,8 @@ class LinearMpc(Controller):
         condensing as numbers, so nothing is rebuilt."""
         sw = weights if isinstance(weights, StageWeights) else StageWeights.from_weights(weights, self._f)
         sw.check(self._f)
-        self._stage_weights = StageWeights(*(np.ascontiguousarray(x, dtype=float) for x in (sw.q, sw.r, sw.r_delta)))
+        self._stage_weights = sw if sw.is_contiguous(self._f) else StageWeights(
+            *(np.ascontiguousarray(x, dtype=float) for x in (sw.q, sw.r, sw.r_delta)))
 
     @property
     def stage_weights(self) -> StageWeights:

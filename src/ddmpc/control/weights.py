@@ -74,12 +74,26 @@ class StageWeights:
 
     def check(self, horizon: int) -> None:
         """Raise a ValueError naming the field if a shape or value is wrong."""
+        if self.is_contiguous(horizon) and _all_nonnegative_and_finite(self.q, self.r, self.r_delta):
+            return          # adaptive weights, every tick: one compiled call for the three
         for name, arr, cols in (("q", self.q, 3), ("r", self.r, 2), ("r_delta", self.r_delta, 2)):
             arr = np.asarray(arr, dtype=float)
             # one compiled pass (adaptive weights are checked every tick: numpy's min and max
             # cost 12 us a tick for the three)
             if arr.shape != (horizon, cols) or not _nonnegative_and_finite(np.ascontiguousarray(arr)):
                 raise ValueError(f"controller.weights.{name}: must be ({horizon}, {cols}) finite values >= 0")
+
+
+    def is_contiguous(self, horizon: int) -> bool:
+        """Are the three C-contiguous float64 arrays of the shapes for ``horizon`` (what a
+        controller keeps as they are)?"""
+        return all(isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous and a.shape == (horizon, cols)
+                   for a, cols in ((self.q, 3), (self.r, 2), (self.r_delta, 2)))
+
+
+@nb.njit(cache=True)
+def _all_nonnegative_and_finite(q, r, r_delta) -> bool:
+    return _nonnegative_and_finite(q) and _nonnegative_and_finite(r) and _nonnegative_and_finite(r_delta)
 
 
 @nb.njit(cache=True)

@@ -92,7 +92,7 @@ class ObstacleSelector:
         self.horizon_s = horizon_s
         self.movers = np.zeros((0, 6))
         self.movers_time_s = 0.0
-        _within_reach(self.circles, self.movers, 0.0, 0.0, 0.0, 0.0, 0.0)    # compiled now, not in the first tick
+        _within_reach(self.circles, self.movers, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)    # compiled now, not in the first tick
 
     def set_movers(self, rows: np.ndarray, time_s: float) -> None:
         """Moving circles ``(k, 6)`` ``[x, y, r, vx, vy, growth_mps]`` as estimated at ``time_s``."""
@@ -104,24 +104,25 @@ class ObstacleSelector:
             controller.set_obstacles(np.zeros((0, 6)))
             return
         ahead = max(0.0, t_s - self.movers_time_s)         # from the scan's time to the tick's
-        rows, order = _within_reach(self.circles, self.movers, ahead, float(obs[0]), float(obs[1]), self.reach,
-                                    self.horizon_s)
+        rows, order, chosen = _within_reach(self.circles, self.movers, ahead, float(obs[0]), float(obs[1]), self.reach,
+                                            self.horizon_s, self.grow)
         if self.limit is not None and len(order) > self.limit:
             along = window.states[:, :2] if window is not None else np.zeros((0, 2))
             order = along_the_horizon(rows[order], np.asarray(obs[:2], dtype=float), along, self.limit, order)
-        chosen = rows[order]
-        chosen[:, 2] += self.grow
+            chosen = rows[order]
+            chosen[:, 2] += self.grow
         controller.set_obstacles(chosen)
 
 
 
 @nb.njit(cache=True)
-def _within_reach(circles, movers, ahead_s, x, y, reach_m, horizon_s):
+def _within_reach(circles, movers, ahead_s, x, y, reach_m, horizon_s, grow_m):
     """:class:`ObstacleSelector`'s candidates: ``rows`` ``(k + j, 6)``, the static ``circles``
-    ``(k, 3)`` at rest and the ``movers`` ``(j, 6)`` moved on by ``ahead_s``, and ``order``, the
+    ``(k, 3)`` at rest and the ``movers`` ``(j, 6)`` moved on by ``ahead_s``; ``order``, the
     indexes of those within ``reach_m`` of ``(x, y)`` at some time of the horizon (a mover's
-    distance less what it covers in ``horizon_s``), nearest first (stable). Compiled: a dozen
-    numpy calls on a BARN map's 200 circles cost 16 us a tick."""
+    distance less what it covers in ``horizon_s``), nearest first (stable); and ``chosen``,
+    ``rows[order]`` with radii grown by ``grow_m`` (what the controller gets when it takes them
+    all). Compiled: a dozen numpy calls on a BARN map's 200 circles cost 16 us a tick."""
     k, j = circles.shape[0], movers.shape[0]
     rows = np.zeros((k + j, 6))
     rows[:k, :3] = circles
@@ -138,7 +139,12 @@ def _within_reach(circles, movers, ahead_s, x, y, reach_m, horizon_s):
         if d < reach_m:             # sort only what is within reach
             near[n], d_soon[n] = i, d
             n += 1
-    return rows, near[:n][np.argsort(d_soon[:n], kind="mergesort")]
+    order = near[:n][np.argsort(d_soon[:n], kind="mergesort")]
+    chosen = np.empty((n, 6))
+    for i in range(n):
+        chosen[i] = rows[order[i]]
+        chosen[i, 2] += grow_m
+    return rows, order, chosen
 
 
 def along_the_horizon(rows: np.ndarray, xy, reference_xy: np.ndarray, limit: int, order: np.ndarray) -> np.ndarray:
