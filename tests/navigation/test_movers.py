@@ -68,6 +68,26 @@ def test_a_malformed_dynabarn_world_is_refused_naming_the_field(tmp_path, mutate
         load_dynabarn(path, 301)
 
 
+def test_a_world_of_walls_is_open_ground_beyond_them_for_the_laser_and_the_judge(tmp_path):
+    """DynaBARN's arena is open on the side the robot starts on: the grid reaches past the
+    laser's range beyond the start, so a beam out of the arena meets nothing, and a robot
+    backing 3 m out of it is clear (the grid's border, 1 m behind the start, was a wall there)."""
+    world = {"index": 300, "start": [11, 0, 3.14], "goal": [-9, 0],
+             "walls": [{"center": [-10, 0], "size": [0.5, 20]}, {"center": [0, 10], "size": [20, 0.5]}],
+             "movers": [{"radius_m": 0.5, "period_s": 10.0, "keyframes": [[0, 0, 5], [5, 1, 5]]}]}
+    path = tmp_path / "d.json"
+    path.write_text(json.dumps({"worlds": [world]}))
+    w = load_dynabarn(path, 300)
+    laser = LASER_PRESETS["jackal"]
+    x0, x1, y0, y1 = w.grid.extent_m
+    assert x1 >= 11.0 + laser.range_max_m and y0 <= -laser.range_max_m and x0 <= -10.25 - laser.range_max_m
+    assert w.grid.clearance_at(np.array([[14.0, 0.0]]))[0] > 5.0                 # 3 m behind the start
+    scan = cast_scan(LaserWorld.from_grid(w.grid), np.array([11.0, 0.0, 0.0]), laser)   # facing out of the arena
+    ahead = np.abs(np.asarray(scan.angles_rad)) < 0.5
+    assert np.all(np.isinf(np.asarray(scan.ranges_m)[ahead]))
+    assert w.grid.clearance_at(np.array([[-10.0, 0.0]]))[0] == 0.0               # the walls are still walls
+
+
 @needs_dynabarn
 def test_the_dynabarn_worlds_load_with_their_walls_and_movers():
     data = json.loads(DYNABARN.read_text())

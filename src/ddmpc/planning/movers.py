@@ -31,6 +31,13 @@ MAX_KEYFRAMES = 10_000
 DYNABARN_LEVELS = (("easy", 300, 319), ("medium", 320, 339), ("hard", 340, 359))
 #: the challenge's rules: the optimal path is 20 m (start to goal), a 100 s limit, arrival within 1 m
 DYNABARN_PATH_M = 20.0
+#: how far (m) the grid of a world of walls reaches beyond its start, goal and walls. Such a
+#: world is open ground beyond its walls (DynaBARN's arena is open on the side the robot enters
+#: from, and Gazebo's ground plane has no edge), but the grid's border is a wall to the laser
+#: and to the judge: 1 m behind the start it was one the real world does not have (a Jackal
+#: backing out of the arena from a cylinder "collided" with it). Past the laser's 10 m, neither
+#: meets it where a robot drives.
+OPEN_GROUND_M = 11.0
 
 
 def dynabarn_level(index: int) -> str:
@@ -271,8 +278,8 @@ def load_dynabarn(path, world: int | None, resolution_m: float = 0.05) -> BarnWo
     except (ValueError, TypeError) as exc:
         raise MapError(f"{where}.{exc}" if isinstance(exc, ValueError) else f"{where}.movers: malformed") from None
     pts = np.vstack([start[None, :2], goal[None, :]] + [np.vstack(b) for b in boxes])
-    lo = np.floor(pts.min(axis=0) - 1.0)
-    hi = np.ceil(pts.max(axis=0) + 1.0)
+    lo = np.floor(pts.min(axis=0) - OPEN_GROUND_M)
+    hi = np.ceil(pts.max(axis=0) + OPEN_GROUND_M)
     n = np.ceil((hi - lo) / resolution_m).astype(int)
     if int(n[0]) * int(n[1]) > MAX_MAP_CELLS:
         raise MapError(f"map: the world spans {hi[0] - lo[0]:g} x {hi[1] - lo[1]:g} m, more than {MAX_MAP_CELLS} cells")
