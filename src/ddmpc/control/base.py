@@ -179,13 +179,13 @@ class Controller(ABC):
         state : ``(3,)`` measured ``[x_m, y_m, theta_rad]``.
         ref : reference window with ``states`` ``(N+1, 3)`` and ``wheels`` ``(N, 2)``.
         """
+        t0 = time.perf_counter()        # the whole call, its checks too: what a caller waits for
         state = np.asarray(state, dtype=float)
         if state.shape != (3,):
             raise ValueError(f"state: must have shape (3,), got {state.shape}")
         if ref.states.shape != (self.horizon + 1, 3) or ref.wheels.shape != (self.horizon, 2):
             raise ValueError(f"ref: must have states ({self.horizon + 1}, 3) and wheels ({self.horizon}, 2), "
                              f"got {ref.states.shape} and {ref.wheels.shape}")
-        t0 = time.perf_counter()
         try:
             # scalar checks: numpy's reductions cost microseconds on 3 numbers, at every tick
             if not (math.isfinite(state[0]) and math.isfinite(state[1]) and math.isfinite(state[2])):

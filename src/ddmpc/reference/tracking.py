@@ -166,6 +166,9 @@ class PathTracking(TrackingMode):
         self.speed_profile_mps = (None if speed_profile_mps is None
                                   else np.ascontiguousarray(speed_profile_mps, dtype=float))
         self._index = 0
+        # the projection's search reach in samples, once: the path is this tracking's for good
+        ds = self.path.s_m[1] - self.path.s_m[0] if len(self.path.s_m) > 1 else 1.0
+        self._search_samples = int(search_ahead_m / ds) + 2
         _warm_kernels(self.path)
 
     def reset(self):
@@ -179,17 +182,16 @@ class PathTracking(TrackingMode):
     def project(self, xy: np.ndarray) -> float:
         """Arc length (m) of the robot's projection on the path, monotone over a run."""
         p = self.path
-        ds = p.s_m[1] - p.s_m[0] if len(p.s_m) > 1 else 1.0
-        hi = min(len(p.s_m), self._index + int(self.search_ahead_m / ds) + 2)
+        hi = min(len(p.s_m), self._index + self._search_samples)
         self._index = int(project_forward(p.xy_m, self._index, hi, float(xy[0]), float(xy[1])))
         return float(p.s_m[self._index])
 
     def window(self, t_s, state, horizon, dt_s):
-        s0 = self.project(np.asarray(state[:2], dtype=float))
+        s0 = self.project(state)
         p = self.path
         states, wheels = np.empty((horizon + 1, 3)), np.empty((horizon, 2))
         # Past the end the reference stands still at the final pose (speed 0 there).
-        path_window(p.s_m, p.xy_m[:, 0], p.xy_m[:, 1], p.theta_rad, p.curvature_inv_m,
+        path_window(p.s_m, p.x_m, p.y_m, p.theta_rad, p.curvature_inv_m,
                     _NO_PROFILE if self.speed_profile_mps is None else self.speed_profile_mps,
                     s0, self.speed_mps, 0.0, dt_s, float(state[2]), False, self.wheel_base_m, states, wheels)
         if p.waypoints is None:
@@ -218,7 +220,7 @@ def _warm_kernels(path: PathTable) -> None:
     project_forward(path.xy_m, 0, 1, 0.0, 0.0)
     projected_arc_length(path.s_m, path.xy_m, 0, 0.0, 0.0)
     for profile in (_NO_PROFILE, np.zeros(len(path.s_m))):
-        path_window(path.s_m, path.xy_m[:, 0], path.xy_m[:, 1], path.theta_rad, path.curvature_inv_m, profile,
+        path_window(path.s_m, path.x_m, path.y_m, path.theta_rad, path.curvature_inv_m, profile,
                     0.0, 0.1, 0.0, 0.1, 0.0, False, 0.2, states, wheels)
     if path.waypoints is not None:
         waypoint_scale(0.0, 0.1, wheels, path.length_m, path.waypoints.s_m, path.waypoints.reach_m,
@@ -330,7 +332,7 @@ class PointTracking(TrackingMode):
             i = int(project_forward(c.xy_m, 0, len(c.s_m), float(state[0]), float(state[1])))
         self._index = i
         states, wheels = np.empty((horizon + 1, 3)), np.empty((horizon, 2))
-        path_window(c.s_m, c.xy_m[:, 0], c.xy_m[:, 1], c.theta_rad, c.curvature_inv_m, _NO_PROFILE,
+        path_window(c.s_m, c.x_m, c.y_m, c.theta_rad, c.curvature_inv_m, _NO_PROFILE,
                     self._projected_s(state), self.approach_speed_mps, self.approach_decel_mps2, dt_s,
                     float(state[2]), self._reverse, self.wheel_base_m or 0.0, states, wheels)
         if self.wheel_base_m is None:

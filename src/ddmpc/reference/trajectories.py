@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +85,15 @@ class PathTable:
     theta_rad: np.ndarray
     curvature_inv_m: np.ndarray
     waypoints: TrackedWaypoints | None = None
+    #: ``xy_m``'s columns, C-contiguous: what the window kernels take every tick (two column
+    #: views cost more than the arithmetic they feed)
+    x_m: np.ndarray = field(init=False, repr=False, compare=False)
+    y_m: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        xy = np.asarray(self.xy_m, dtype=float)
+        object.__setattr__(self, "x_m", np.ascontiguousarray(xy[:, 0]) if xy.ndim == 2 and xy.shape[1:] == (2,) else xy)
+        object.__setattr__(self, "y_m", np.ascontiguousarray(xy[:, 1]) if xy.ndim == 2 and xy.shape[1:] == (2,) else xy)
 
     @property
     def length_m(self) -> float:
