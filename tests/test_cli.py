@@ -116,7 +116,7 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["bench", "nav", "--worlds", "5-2"], "--worlds: a range must run upwards"),
     (["bench", "loop", "--map", "w.json"], "--map: only the nav suite has them"),
     (["bench", "nav", "--suite", "dynabarn", "--map", "w.json"], "--map: only the barn suite takes a file"),
-    (["bench", "nav", "--map", "/no/such/worlds.json"], "--map: map: '/no/such/worlds.json' is not a BARN-format"),
+    (["bench", "nav", "--map", "/no/such/worlds.json"], "--map: map: cannot read '/no/such/worlds.json' (no such file)"),
     (["bench", "nav", "--map", "examples/maps/rooms.txt"], "--map: map: 'examples/maps/rooms.txt' is not a BARN"),
     (["worlds", "--out", "w.json", "--count", "0"], "--count: must be in [1, 10000]"),
     (["worlds", "--out", "w.json", "--count", "10001"], "--count: must be in [1, 10000]"),

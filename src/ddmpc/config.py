@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ddmpc.inputs import check_document, read_input
+
 # The model, the simulator (numpy, numba), yaml and importlib.resources are imported where they are
 # used, not here: every ``ddmpc`` command imports this module for ConfigError, and most never load a
 # scenario.
@@ -76,6 +78,12 @@ def _choice(value: Any, where: str, allowed) -> str:
 
 #: the most control steps a scenario may ask for (the predicted poses have their own bound)
 MAX_STEPS = 1e6
+#: a scenario file's size (the built-ins are under 2 kB) and its name's and description's length
+MAX_SCENARIO_BYTES = 1_000_000
+MAX_TEXT_CHARS = 10_000
+#: the controllers built with CasADi (their NLP built once per run) and their longest horizon
+CASADI_CONTROLLERS = ("nmpc-ms", "nmpc-ss")
+MAX_CASADI_HORIZON = 200
 
 
 # --- schema -----------------------------------------------------------------------------
@@ -207,7 +215,11 @@ def _controller(spec: Any) -> dict:
 
     spec = _mapping(spec if spec is not None else {}, "controller", _CONTROLLER_KEYS)
     out: dict[str, Any] = {"type": _choice(spec.get("type", "lmpc"), "controller.type", list(CONTROLLERS))}
-    out["horizon"] = _number(spec.get("horizon", 20), "controller.horizon", lo=1, hi=1000, integer=True)
+    # the CasADi controllers build their NLP symbolically: at N = 200 that takes 11 s, at 1000 it
+    # did not end (the condensed QPs of the others take N = 1000 in a second or two a step)
+    casadi = out["type"] in CASADI_CONTROLLERS
+    out["horizon"] = _number(spec.get("horizon", 20), "controller.horizon", lo=1, hi=MAX_CASADI_HORIZON if casadi else 1000,
+                             integer=True)
     if "control_horizon" in spec:
         out["control_horizon"] = _number(spec["control_horizon"], "controller.control_horizon", lo=1,
                                          hi=out["horizon"], integer=True)
@@ -292,6 +304,11 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
     mode = tracking_spec.get("mode", "trajectory") if isinstance(tracking_spec, dict) else "trajectory"
     reference = _reference(data.get("reference"), needed=mode != "point")
     name = data.get("name", Path(source).stem if source else "scenario")
+    description = data.get("description", "")
+    for key, value in (("name", name), ("description", description)):
+        if not isinstance(value, str) or len(value) > MAX_TEXT_CHARS:
+            # a str() of a YAML alias bomb is gigabytes
+            raise ConfigError(f"{key}: must be text of at most {MAX_TEXT_CHARS} characters")
     seed = _number(data.get("seed", 0), "seed", lo=0, hi=2**63 - 1, integer=True)
     controller = _controller(data.get("controller"))
     if duration / dt * (controller["horizon"] + 1) > MAX_PREDICTED_POSES:
@@ -303,7 +320,7 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
         initial_state=tuple(_vector(data.get("initial_state", [0.0, 0.0, 0.0]), "initial_state", 3)),
         reference=reference, tracking=_tracking(tracking_spec, reference),
         controller=controller, plant=_plant(data.get("plant")),
-        seed=seed, description=str(data.get("description", "")), source=source)
+        seed=seed, description=description, source=source)
 
 
 def builtin_scenarios() -> dict[str, Path]:
@@ -325,10 +342,7 @@ def load_scenario(name_or_path: str, overrides: dict | None = None) -> Scenario:
     if not path.exists():
         raise ConfigError(f"scenario: {name_or_path!r} is neither a built-in ({', '.join(sorted(builtins))}) "
                           "nor an existing file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (UnicodeDecodeError, OSError) as exc:
-        raise ConfigError(f"scenario: cannot read {str(path)!r} as UTF-8 text ({type(exc).__name__})") from None
+    text = read_input(path, "scenario", MAX_SCENARIO_BYTES, ConfigError)
     import yaml
 
     try:
@@ -337,8 +351,11 @@ def load_scenario(name_or_path: str, overrides: dict | None = None) -> Scenario:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
         raise ConfigError(f"scenario: not valid YAML{where}") from None
+    except RecursionError:
+        raise ConfigError("scenario: nested too deeply to be a scenario") from None
     if data is None:
         raise ConfigError(f"scenario: {str(path)!r} is empty")
+    check_document(data, "scenario", ConfigError, prefix=False)
     if isinstance(data, dict) and "reference" in data and isinstance(data["reference"], dict):
         ref = data["reference"]
         if ref.get("type") == "csv" and isinstance(ref.get("file"), str) and not Path(ref["file"]).is_absolute():

@@ -12,10 +12,11 @@ import json
 import math
 import re
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numba as nb
 import numpy as np
+
+from ddmpc.inputs import check_document, read_input
 
 __all__ = ["OccupancyGrid", "MapError", "from_ascii", "from_array", "from_png",
            "load_barn", "barn_world_indices", "check_barn_worlds", "random_grid", "BarnWorld"]
@@ -438,6 +439,11 @@ class BarnWorld:
 
 #: the most cells a map may have (a 4000 x 4000 grid; BARN worlds at 5 cm have about 14 000)
 MAX_MAP_CELLS = 16_000_000
+#: a BARN or DynaBARN file's size (the development files: 0.6 MB for 150 worlds, 0.13 MB for 30)
+MAX_WORLD_FILE_BYTES = 64_000_000
+#: the cells the cylinders of a BARN world may raster, box by box (a BARN world: about 3000;
+#: 2000 cylinders of 100 m would be 3e10, minutes)
+MAX_RASTER_CELLS = 100_000_000
 #: BARN-format coordinates must lie within this of the origin (m)
 MAX_BARN_COORD_M = 1000.0
 
@@ -472,11 +478,19 @@ def _barn_number(data: dict, key: str, default=None, lo: float = 0.0, hi: float 
     return float(value)
 
 
-def _barn_data(path) -> dict:
+def load_world_file(path, kind: str = "BARN-format") -> object:
+    """The parsed JSON of a BARN or DynaBARN file, read bounded (:func:`~ddmpc.inputs.read_input`)
+    and checked (:func:`~ddmpc.inputs.check_document`); MapError naming ``map`` otherwise."""
+    text = read_input(path, "map", MAX_WORLD_FILE_BYTES, MapError)
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
-        raise MapError(f"map: {str(path)!r} is not a BARN-format JSON file ({type(exc).__name__})") from None
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError, ValueError) as exc:
+        raise MapError(f"map: {str(path)!r} is not a {kind} JSON file ({type(exc).__name__})") from None
+    return check_document(data, "map", MapError)
+
+
+def _barn_data(path) -> dict:
+    data = load_world_file(path)
     if not isinstance(data, dict):
         raise MapError(f"map: a BARN-format file holds a JSON object, got {type(data).__name__}")
     return data
@@ -563,9 +577,14 @@ def _barn_world(data: dict, world: int, resolution_m: float = 0.05) -> BarnWorld
                        f"{MAX_MAP_CELLS} cells of {resolution_m} m")
     if np.hypot(*(goal - start[:2])) < resolution_m:
         raise MapError("map.goal: must differ from the start position")
+    reach = radius + 0.5 * resolution_m
+    # the raster's work, bounded before it is done: each cylinder's box of cells (within the map)
+    box_cells = min(int(n[0]) * int(n[1]), int(np.ceil(2 * reach / resolution_m) + 1) ** 2)
+    if box_cells * len(obstacles) > MAX_RASTER_CELLS:
+        raise MapError(f"map.obstacles: {len(obstacles)} cylinders of radius {radius:g} m would raster "
+                       f"{box_cells * len(obstacles):.3g} cells of {resolution_m} m; at most {MAX_RASTER_CELLS:g}")
     centers = lo + (np.stack(np.meshgrid(np.arange(n[0]), np.arange(n[1]), indexing="ij"), axis=-1) + 0.5) * resolution_m
     occ = np.zeros(tuple(n), dtype=bool)
-    reach = radius + 0.5 * resolution_m
     for cx, cy in obstacles:     # only the cells of each cylinder's bounding box can change
         i0, j0 = np.floor((np.array([cx, cy]) - reach - lo) / resolution_m).astype(int).clip(0, n - 1)
         i1, j1 = np.ceil((np.array([cx, cy]) + reach - lo) / resolution_m).astype(int).clip(0, n - 1) + 1

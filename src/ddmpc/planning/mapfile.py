@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from tokenize import TokenError
 
 import numpy as np
 
+from ddmpc.inputs import check_document, read_input
 from ddmpc.planning.grid import MAX_MAP_CELLS, MapError, OccupancyGrid, from_array, from_ascii, from_png, load_barn
 from ddmpc.planning.movers import is_dynabarn_file, load_dynabarn
 
@@ -44,13 +46,10 @@ def load_map_yaml(path, unknown_occupied: bool = True) -> OccupancyGrid:
     from PIL import Image
 
     p = Path(path)
+    text = read_input(p, "map", MAX_YAML_BYTES, MapError)
     try:
-        if p.stat().st_size > MAX_YAML_BYTES:
-            raise MapError(f"map: {str(p)!r} is larger than a map YAML file ({MAX_YAML_BYTES} bytes)")
-        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except MapError:
-        raise
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
+        doc = check_document(yaml.safe_load(text), "map", MapError)
+    except (yaml.YAMLError, RecursionError) as exc:
         raise MapError(f"map: {str(p)!r} is not a readable map YAML file ({type(exc).__name__})") from None
     if not isinstance(doc, dict):
         raise MapError("map: a map YAML file holds a mapping with image, resolution and origin")
@@ -129,6 +128,8 @@ def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_o
     p = Path(path)
     if not p.exists():
         raise MapError(f"{option}: no such file {str(p)!r}")
+    if not p.is_file():        # a FIFO blocks for ever; /dev/zero says it is empty and never ends
+        raise MapError(f"{option}: {str(p)!r} is not a regular file")
     suffix = p.suffix.lower()
     try:
         if suffix == ".json":
@@ -142,13 +143,13 @@ def load_map(path, cell_size_m: float = 1.0, world: int | None = None, unknown_o
         if suffix == ".npy":
             # memory-mapped: a header claiming a huge shape is refused before anything is read
             return from_array(np.load(p, allow_pickle=False, mmap_mode="r"), cell_size_m)
-        if p.stat().st_size > MAX_MAP_CELLS:
-            raise MapError(f"{option}: {str(p)!r} is larger than an ASCII map of {MAX_MAP_CELLS} cells")
-        return from_ascii(p.read_text(encoding="utf-8"), cell_size_m)
+        # a cell a character, and its line's end (CRLF): at most 3 bytes a cell
+        return from_ascii(read_input(p, option, 3 * MAX_MAP_CELLS, MapError), cell_size_m)
     except MapError as exc:
         msg = str(exc)
         if msg.startswith("map"):      # a field of the file: named under the option's name
             raise MapError(option.lstrip("-") + msg[len("map"):]) from None
         raise
-    except (UnicodeDecodeError, ValueError, OSError, EOFError, SyntaxError) as exc:
+    except (UnicodeDecodeError, ValueError, OSError, EOFError, SyntaxError, OverflowError, TokenError) as exc:
+        # (a .npy header numpy cannot tokenise, or whose shape overflows the memory map)
         raise MapError(f"{option}: cannot read {str(p)!r} as a {suffix or 'text'} map ({type(exc).__name__})") from None

@@ -11,7 +11,6 @@ not loop goes on along its last segment (a constant-velocity mover is two keyfra
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +18,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from ddmpc.planning.grid import MAX_BARN_COORD_M, MAX_MAP_CELLS, BarnWorld, MapError, OccupancyGrid
+from ddmpc.planning.grid import MAX_BARN_COORD_M, MAX_MAP_CELLS, BarnWorld, MapError, OccupancyGrid, load_world_file
 
 __all__ = ["Movers", "MAX_MOVERS", "MAX_KEYFRAMES", "load_dynabarn", "is_dynabarn_file", "parse_mover",
            "DYNABARN_LEVELS", "dynabarn_level"]
@@ -27,6 +26,8 @@ __all__ = ["Movers", "MAX_MOVERS", "MAX_KEYFRAMES", "load_dynabarn", "is_dynabar
 #: a world may hold at most this many movers (DynaBARN's hardest have 24), and each this many keyframes
 MAX_MOVERS = 1000
 MAX_KEYFRAMES = 10_000
+#: movers x the most keyframes of one (the tables are dense: 2e6 is 48 MB)
+MAX_KEYFRAME_CELLS = 2_000_000
 #: DynaBARN's difficulty levels by world index (the challenge's 300-359)
 DYNABARN_LEVELS = (("easy", 300, 319), ("medium", 320, 339), ("hard", 340, 359))
 #: the challenge's rules: the optimal path is 20 m (start to goal), a 100 s limit, arrival within 1 m
@@ -74,7 +75,13 @@ class Movers:
         loop). Raises ValueError naming the mover and field."""
         if len(movers) > MAX_MOVERS:
             raise ValueError(f"movers: at most {MAX_MOVERS}, got {len(movers)}")
+        for i, (_, _, kf) in enumerate(movers):     # sized before the tables are
+            if not isinstance(kf, (list, tuple, np.ndarray)) or not 1 <= len(kf) <= MAX_KEYFRAMES:
+                raise ValueError(f"movers[{i}].keyframes: must be 1 to {MAX_KEYFRAMES} triples [t_s, x_m, y_m]")
         k_max = max([2] + [len(kf) for _, _, kf in movers])
+        if len(movers) * k_max > MAX_KEYFRAME_CELLS:
+            raise ValueError(f"movers: {len(movers)} movers of up to {k_max} keyframes; at most "
+                             f"{MAX_KEYFRAME_CELLS} in all (movers x the most keyframes of one)")
         n = len(movers)
         times = np.zeros((n, k_max))
         xy = np.zeros((n, k_max, 2))
@@ -83,7 +90,10 @@ class Movers:
         period = np.zeros(n)
         for i, (r, p, kf) in enumerate(movers):
             where = f"movers[{i}]"
-            kf = np.asarray(kf, dtype=float)
+            try:
+                kf = np.asarray(kf, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{where}.keyframes: must be triples of numbers [t_s, x_m, y_m]") from None
             if kf.ndim != 2 or kf.shape[1] != 3 or not 1 <= len(kf) <= MAX_KEYFRAMES:
                 raise ValueError(f"{where}.keyframes: must be 1 to {MAX_KEYFRAMES} triples [t_s, x_m, y_m]")
             if not np.all(np.isfinite(kf)) or np.any(np.abs(kf[:, 1:]) > MAX_BARN_COORD_M):
@@ -221,8 +231,12 @@ def parse_mover(text: str, option: str = "mover") -> np.ndarray:
 def is_dynabarn_file(path) -> bool:
     """Does ``path`` look like a DynaBARN world file (a JSON object whose ``worlds`` is a list)?"""
     try:
-        head = Path(path).read_text(encoding="utf-8")[:100_000]
-    except (OSError, UnicodeDecodeError):
+        p = Path(path)
+        if not p.is_file():
+            return False
+        with open(p, "rb") as f:
+            head = f.read(100_000).decode("utf-8", errors="replace")
+    except OSError:
         return False
     return '"movers"' in head and '"walls"' in head
 
@@ -233,14 +247,15 @@ def load_dynabarn(path, world: int | None, resolution_m: float = 0.05) -> BarnWo
     :class:`~ddmpc.planning.BarnWorld` with ``movers``, the straight 20 m reference path, the
     challenge's 1 m arrival and 100 s limit (a world's own ``goal_tolerance`` and
     ``time_limit_s`` when it has them) and its ``robot`` preset, if named. Errors name the field."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
-        raise MapError(f"map: {str(path)!r} is not a DynaBARN JSON file ({type(exc).__name__})") from None
+    data = load_world_file(path, "DynaBARN")
     worlds = data.get("worlds") if isinstance(data, dict) else None
     if not isinstance(worlds, list) or not worlds:
         raise MapError("map.worlds: must be a non-empty list of worlds")
-    by_index = {w.get("index"): w for w in worlds if isinstance(w, dict)}
+    for i, w in enumerate(worlds):
+        index = w.get("index") if isinstance(w, dict) else None
+        if not isinstance(w, dict) or isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= 10**9:
+            raise MapError(f"map.worlds[{i}].index: each world must be a mapping with an integer index in [0, 1e9]")
+    by_index = {w["index"]: w for w in worlds}
     if world is None:           # the file's first world
         world = worlds[0].get("index") if isinstance(worlds[0], dict) else None
     if world not in by_index:

@@ -10,12 +10,15 @@ base (:func:`ddmpc.model.twist_to_wheels`).
 from __future__ import annotations
 
 import csv
+import io
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ddmpc.inputs import read_input
 
 __all__ = [
     "Reference",
@@ -157,6 +160,8 @@ class Reference(ABC):
 
 #: the most samples a reference's path table may hold (10 km at the default 5 mm spacing)
 MAX_PATH_SAMPLES = 2_000_000
+#: a CSV reference's size (100 000 rows of t, x, y, theta)
+MAX_CSV_BYTES = 10_000_000
 
 
 def _positive(name: str, value: float) -> float:
@@ -289,6 +294,11 @@ class WaypointReference(_SplineReference):
             raise ValueError("reference.points: consecutive points must differ")
         self.speed_mps = _positive("speed_mps", speed_mps)
         u = np.concatenate([[0.0], np.cumsum(chord)])
+        if u[-1] > MAX_PATH_SAMPLES * 0.005:
+            # the path is at least as long as its chords: refused before its 1 cm samples are made
+            # (points 2800 km apart asked for 4.5 GB)
+            raise ValueError(f"reference.points: the path is at least {u[-1]:.3g} m long; at most "
+                             f"{MAX_PATH_SAMPLES * 0.005:g} m")
         from scipy.interpolate import CubicSpline  # here: scipy.interpolate takes 0.4 s to import
 
         sx = CubicSpline(u, pts[:, 0], bc_type="natural")
@@ -313,19 +323,23 @@ class CsvTrajectory(_SplineReference):
 
     def __init__(self, path: str | Path) -> None:
         rows: list[list[float]] = []
-        with open(path, newline="") as fh:
-            for lineno, row in enumerate(csv.reader(fh), start=1):
-                if not row or all(not c.strip() for c in row):
-                    continue
-                try:
-                    values = [float(c) for c in row]
-                except ValueError:
-                    if lineno == 1:
-                        continue  # header
-                    raise ValueError(f"reference.file: line {lineno}: expected numbers t, x, y[, theta]") from None
-                if len(values) not in (3, 4) or not all(math.isfinite(v) for v in values):
-                    raise ValueError(f"reference.file: line {lineno}: expected 3 or 4 finite numbers")
-                rows.append(values)
+        text = read_input(path, "reference.file", MAX_CSV_BYTES)
+        try:
+            parsed = list(csv.reader(io.StringIO(text, newline="")))
+        except csv.Error as exc:
+            raise ValueError(f"reference.file: not a CSV file of numbers ({exc})") from None
+        for lineno, row in enumerate(parsed, start=1):
+            if not row or all(not c.strip() for c in row):
+                continue
+            try:
+                values = [float(c) for c in row]
+            except ValueError:
+                if lineno == 1:
+                    continue  # header
+                raise ValueError(f"reference.file: line {lineno}: expected numbers t, x, y[, theta]") from None
+            if len(values) not in (3, 4) or not all(math.isfinite(v) for v in values):
+                raise ValueError(f"reference.file: line {lineno}: expected 3 or 4 finite numbers")
+            rows.append(values)
         if len(rows) < 2:
             raise ValueError("reference.file: needs at least two rows of t, x, y")
         data = np.array([r[:3] for r in rows])

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import sys
 
 from ddmpc.adapters.cli import bench, navigate, study, sweep, tune, warmup, worlds
 from ddmpc.adapters.cli import run as run_cmd
-from ddmpc.adapters.cli.options import _begin_startup, _end_startup, _flag_error, _Parser
+from ddmpc.adapters.cli.options import _begin_startup, _check_outputs, _end_startup, _flag_error, _Parser
 from ddmpc.adapters.cli.study import check_study_options
 from ddmpc.adapters.cli.sweep import check_batch_options
 from ddmpc.config import ConfigError
@@ -47,12 +48,18 @@ def main(argv: list[str] | None = None) -> int:
         if args.command not in _END_OWN_STARTUP:
             _end_startup()
         try:
+            _check_outputs(args)
             return _COMMANDS[args.command].run(args)
         except ConfigError as exc:     # the core's field paths named as the options that set them
             sys.stderr.write(f"ddmpc: error: {_flag_error(exc)}\n")
             return 2
+        except BrokenPipeError:
+            # the reader went away (``ddmpc list | head -1``): nothing more to say, and nothing to flush
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
         except OSError as exc:
-            sys.stderr.write(f"ddmpc: error: {getattr(exc, 'filename', '') or ''}: {exc.strerror or exc}\n")
+            where = getattr(exc, "filename", None) or "writing the output"
+            sys.stderr.write(f"ddmpc: error: {where}: {exc.strerror or exc}\n")
             return 2
     finally:
         _end_startup()                  # whatever happened, the collector is back on

@@ -201,6 +201,36 @@ def _json_ready(obj):
     return obj
 
 
+#: the figure formats ``--plot`` writes (matplotlib's, by the file's suffix) and what the others take
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".webp", ".tif", ".tiff")
+OUTPUT_SUFFIXES = {"plot": PLOT_SUFFIXES, "animate": (".gif",), "render": (".gif",), "bag": (".mcap",)}
+
+
+def _check_outputs(args) -> None:
+    """Every output option of ``args`` (``--plot``, ``--animate``, ``--render``, ``--bag``,
+    ``--json``, ``--out``) checked before the command runs, not after a long run: a suffix of its
+    kind, not a directory, and a folder that is (or can be made) writable. ConfigError naming the option."""
+    import os
+
+    for name in ("plot", "animate", "render", "bag", "json", "out"):
+        value = getattr(args, name, None)
+        if not isinstance(value, str) or value == "-":
+            continue
+        flag, p = f"--{name}", Path(value)
+        suffixes = OUTPUT_SUFFIXES.get(name)
+        if suffixes is not None and p.suffix.lower() not in suffixes:
+            raise ConfigError(f"{flag}: must end in {', '.join(suffixes)}, got {value!r}")
+        if p.is_dir():
+            raise ConfigError(f"{flag}: {value!r} is a directory")
+        parent = p.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent          # made when the file is written
+        if not parent.is_dir():
+            raise ConfigError(f"{flag}: {str(parent)!r} is not a directory")
+        if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+            raise ConfigError(f"{flag}: cannot write {value!r} (permission denied)")
+
+
 def _ensure_parent(path: str) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
 

@@ -89,28 +89,29 @@ def _nav_sweep_jobs(args, controllers):
     file, _, worlds = spec.rpartition(":") if ":" in Path(spec).name else (spec, "", "")
     if not Path(file).is_file() or Path(file).suffix.lower() != ".json":
         raise ConfigError(f"--nav: must be a BARN file (.json), optionally with :WORLDS, got {spec!r}")
-    import json
-
     from ddmpc.planning import load_map
+    from ddmpc.planning.grid import load_world_file
     from ddmpc.planning.movers import is_dynabarn_file
 
     dynabarn = is_dynabarn_file(file)
     if dynabarn and args.sensing != "lidar":
         raise ConfigError("--sensing: a DynaBARN file is driven as the challenge does, with the laser (--sensing lidar)")
     try:
-        listed = json.loads(Path(file).read_text(encoding="utf-8"))["worlds"]
+        # read as the loaders read (a regular file, bounded, not nested too deep)
+        listed = load_world_file(file)["worlds"]
         # a DynaBARN file lists its worlds by index (300-359, some held out), a BARN file maps 0..n-1
         all_worlds = [int(w["index"]) for w in listed] if dynabarn else list(range(len(listed)))
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ValueError, KeyError, TypeError, OverflowError):
         raise ConfigError(f"--nav: {file!r} is not a readable BARN file") from None
     if worlds:
         try:
             lo, _, hi = worlds.partition("-")
-            indices = list(range(int(lo), int(hi or lo) + 1))
+            lo, hi = int(lo), int(hi or lo)
         except ValueError:
             raise ConfigError(f"--nav: WORLDS must be N or N-M, got {worlds!r}") from None
-        if not indices or len(indices) > 100_000 or indices[0] < 0:
-            raise ConfigError(f"--nav: WORLDS must be an increasing range of world numbers, got {worlds!r}")
+        if not 0 <= lo <= hi or hi - lo >= 100_000:        # checked before the list is made
+            raise ConfigError(f"--nav: WORLDS must be an increasing range of at most 100000 world numbers, got {worlds!r}")
+        indices = list(range(lo, hi + 1))
         if dynabarn:          # the range's worlds the file holds (DynaBARN's development set has gaps)
             indices = [i for i in indices if i in set(all_worlds)] or indices
     else:
