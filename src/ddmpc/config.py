@@ -56,6 +56,14 @@ def _vector(value: Any, where: str, size: int | None = None, *, nonneg: bool = F
     return [_number(v, f"{where}[{i}]", lo=0.0 if nonneg else None) for i, v in enumerate(value)]
 
 
+def _initial_state(value: Any) -> list[float]:
+    state = _vector(value, "initial_state", 3)
+    _within(state[:2], "initial_state", 1e6)        # as a reference's points
+    if abs(state[2]) > 1e4:
+        raise ConfigError(f"initial_state[2]: the heading must be within +-1e4 rad, got {state[2]!r}")
+    return state
+
+
 def _within(values: list[float], where: str, bound: float) -> None:
     if any(abs(v) > bound for v in values):
         raise ConfigError(f"{where}: coordinates must be within +-{bound:g} m, got {values!r}")
@@ -106,6 +114,11 @@ _TOP_KEYS = {"name", "description", "robot", "dt_s", "duration_s", "initial_stat
              "tracking", "controller", "plant", "seed"}
 _ROBOT_KEYS = {"preset", "wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps", "max_wheel_accel_mps2",
                "max_linear_speed_mps", "max_angular_speed_radps", "footprint_radius_m"}
+#: each robot field's range: from a toy's to a truck's (1e-300 m wheels broke the physics scene,
+#: 1e300 m ones every metric)
+ROBOT_BOUNDS = {"wheel_base_m": (0.01, 10.0), "wheel_radius_m": (0.005, 2.0), "max_wheel_speed_mps": (0.001, 50.0),
+                "max_wheel_accel_mps2": (0.001, 100.0), "max_linear_speed_mps": (0.001, 50.0),
+                "max_angular_speed_radps": (0.001, 100.0), "footprint_radius_m": (0.005, 10.0)}
 _TRACKING_KEYS = {"mode", "speed_mps", "goal", "position_tolerance_m", "heading_tolerance_rad"}
 _CONTROLLER_KEYS = {"type", "horizon", "control_horizon", "weights", "qp_solver", "integrator",
                     "time_budget_s", "lookahead_m", "max_iter", "warm_start", "delay_compensation_steps",
@@ -144,7 +157,8 @@ def _robot(spec: Any) -> RobotParams:
             raise ConfigError(str(exc)) from None
     spec = _mapping(spec, "robot", _ROBOT_KEYS)
     base = preset(_choice(spec.get("preset", "burger"), "robot.preset", list(PRESETS)))
-    values = {k: _number(v, f"robot.{k}", lo=0.0, lo_open=True) for k, v in spec.items() if k != "preset"}
+    values = {k: _number(v, f"robot.{k}", lo=ROBOT_BOUNDS[k][0], hi=ROBOT_BOUNDS[k][1]) for k, v in spec.items()
+              if k != "preset"}
     try:
         return RobotParams(**{**base.__dict__, **values, "name": spec.get("preset", "custom")})
     except ValueError as exc:
@@ -317,7 +331,7 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
                           f"{MAX_PREDICTED_POSES:g} (shorten the run or the horizon)")
     return Scenario(
         name=str(name), robot=_robot(data.get("robot", "burger")), dt_s=dt, duration_s=duration,
-        initial_state=tuple(_vector(data.get("initial_state", [0.0, 0.0, 0.0]), "initial_state", 3)),
+        initial_state=tuple(_initial_state(data.get("initial_state", [0.0, 0.0, 0.0]))),
         reference=reference, tracking=_tracking(tracking_spec, reference),
         controller=controller, plant=_plant(data.get("plant")),
         seed=seed, description=description, source=source)

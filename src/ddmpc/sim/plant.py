@@ -30,8 +30,8 @@ PLANT_MODELS = ("kinematic", "mujoco")
 
 def _triple(name: str, values) -> tuple[float, float, float]:
     arr = np.asarray(values, dtype=float).reshape(-1)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ValueError(f"plant.{name}: must be three finite numbers >= 0 [x_m, y_m, theta_rad], got {values!r}")
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr > 10.0):
+        raise ValueError(f"plant.{name}: must be three numbers in [0, 10] [x_m, y_m, theta_rad], got {values!r}")
     return tuple(float(v) for v in arr)
 
 
@@ -86,6 +86,13 @@ class PlantConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value <= 0.1):
                 raise ValueError(f"plant.{name}: must be in [0, 0.1], got {value!r}")
+        for name in ("stuck_from_s", "stuck_until_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1e6:
+                raise ValueError(f"plant.{name}: must be a time in [0, 1e6] s, got {value!r}")
+        if self.stuck_until_s < self.stuck_from_s:
+            raise ValueError(f"plant.stuck_until_s: must not be before stuck_from_s ({self.stuck_from_s:g} s), "
+                             f"got {self.stuck_until_s!r}")
         if self.stuck_wheel not in ("none", "left", "right"):
             raise ValueError(f"plant.stuck_wheel: must be none, left or right, got {self.stuck_wheel!r}")
         if not (isinstance(self.wheel_slip_std, (int, float)) and 0 <= self.wheel_slip_std <= 1):
