@@ -42,8 +42,11 @@ def dynabarn_tables(data: dict) -> str:
               f"position {_num(t['position_error_m_median'], '.3f')} m (p95 {_num(t['position_error_m_p95'], '.3f')} m), "
               f"velocity {_num(t['velocity_error_mps_median'], '.3f')} m/s "
               f"(p95 {_num(t['velocity_error_mps_p95'], '.3f')} m/s). Sensing tick (the map update, the tracker in "
-              f"it; medians of the runs' medians): tracked {t['map_update_ms_tracked']:.2f} ms, static "
-              f"{t['map_update_ms_static']:.2f} ms ({_num(t['sensing_tick_ratio'], '.2f')}x)."]
+              f"it; medians of the runs' medians): tracked {t['map_update_ms_tracked']:.2f} ms, the ablation's runs "
+              f"{t['map_update_ms_static']:.2f} ms ({_num(t['sensing_tick_ratio'], '.2f')}x; other drives)"
+              + (f"; on the same scans, with the tracker against the map's fold alone, "
+                 f"{_num(t['sensing_tick_ratio_same_scans'], '.2f')}x" if t.get("sensing_tick_ratio_same_scans") else "")
+              + "."]
     failed = [r["world"] for r in d["tracked"]["runs"] if not r["success"]]
     if failed:
         lines += ["", f"Worlds failed with tracking: {', '.join(map(str, failed))}."]
