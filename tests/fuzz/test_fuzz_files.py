@@ -140,3 +140,28 @@ def test_a_reader_that_stops_reading_is_no_error():
     finally:
         proc.kill()
     assert proc.returncode == 0 and b"Broken pipe" not in err, err
+
+
+@pytest.mark.parametrize("name, content", [("bad.csv", b"\xff\xea,\n1,2\n"), ("bad.jsonl", b"{x}\n"),
+                                           ("deep.jsonl", b"[" * 100_000 + b"]" * 100_000 + b"\n")])
+def test_resuming_from_an_output_this_engine_did_not_write_is_refused_naming_it(tmp_path, name, content):
+    out = tmp_path / name
+    out.write_bytes(content)
+    _fails_naming(["sweep", "line", "--controllers", "lmpc", "--runs", "1", "--quiet", "--out", str(out), "--resume"],
+                  f"--out: '{out}' is not an output of this engine to resume from")
+
+
+def test_a_parquet_output_is_a_folder_and_resumes(tmp_path):
+    """The output check refuses a directory for every option but a parquet --out, which is one."""
+    out = str(tmp_path / "rows.parquet")
+    argv = ["sweep", "line", "--controllers", "lmpc", "--runs", "2", "--quiet", "--out", out]
+    assert run_main(argv, COUNTS, "crashes")[0] == 0
+    assert run_main([*argv, "--resume"], COUNTS, "crashes")[0] == 0
+
+
+def test_a_path_that_doubles_back_is_a_reference_and_a_huge_csv_value_is_refused(tmp_path):
+    back = _scenario(tmp_path, "reference: {type: waypoints, points: [[0, 0], [1, 0], [0, 0]], speed_mps: 0.1}\n")
+    assert run_main(["run", back, "--duration", "2", "--quiet"], COUNTS, "crashes")[0] == 0
+    (tmp_path / "ref.csv").write_text("0,0,0\n1,1e300,0\n2,2,0\n")
+    csv_big = _scenario(tmp_path, "reference: {type: csv, file: ref.csv}\n", "c.yaml")
+    _fails_naming(["run", csv_big, "--quiet"], "reference.file: line 2: t within")

@@ -143,7 +143,16 @@ class ResultStore:
 
     # --- reading --------------------------------------------------------------------------
     def rows(self) -> list[dict]:
-        """Every complete row in the output (a line cut short by a kill is not one)."""
+        """Every complete row in the output (a line cut short by a kill is not one). ValueError
+        naming ``batch.out`` when the output is not one this engine wrote (resumed from)."""
+        try:
+            return self._rows()
+        except (ValueError, RecursionError, OSError, csv.Error, KeyError, TypeError) as exc:
+            # (a UnicodeDecodeError and json's errors are ValueErrors; pyarrow's are too)
+            raise ValueError(f"batch.out: {str(self.path)!r} is not an output of this engine to resume from "
+                             f"({type(exc).__name__})") from None
+
+    def _rows(self) -> list[dict]:
         if self.kind == ".parquet":
             if not self.path.is_dir():
                 return []

@@ -309,6 +309,9 @@ class WaypointReference(_SplineReference):
         # Resample so that spline time is proportional to arc length: constant speed.
         step = max(1, len(s) // 400)
         idx = np.unique(np.concatenate([np.arange(0, len(s), step), [len(s) - 1]]))
+        # a path that doubles back ([0, 0], [1, 0], [0, 0]) stands still at its cusp: the samples
+        # there share an arc length, which a spline in arc length cannot take; one of each is kept
+        idx = idx[np.concatenate([[True], np.diff(s[idx]) > 1e-12])]
         super().__init__(s[idx] / self.speed_mps, dense[idx])
         self.points_m = pts
 
@@ -339,6 +342,8 @@ class CsvTrajectory(_SplineReference):
                 raise ValueError(f"reference.file: line {lineno}: expected numbers t, x, y[, theta]") from None
             if len(values) not in (3, 4) or not all(math.isfinite(v) for v in values):
                 raise ValueError(f"reference.file: line {lineno}: expected 3 or 4 finite numbers")
+            if abs(values[0]) > 1e7 or abs(values[1]) > 1e6 or abs(values[2]) > 1e6:
+                raise ValueError(f"reference.file: line {lineno}: t within +-1e7 s, x and y within +-1e6 m")
             rows.append(values)
         if len(rows) < 2:
             raise ValueError("reference.file: needs at least two rows of t, x, y")

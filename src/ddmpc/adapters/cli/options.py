@@ -220,7 +220,7 @@ def _check_outputs(args) -> None:
         suffixes = OUTPUT_SUFFIXES.get(name)
         if suffixes is not None and p.suffix.lower() not in suffixes:
             raise ConfigError(f"{flag}: must end in {', '.join(suffixes)}, got {value!r}")
-        if p.is_dir():
+        if p.is_dir() and not (name == "out" and p.suffix.lower() == ".parquet"):     # parquet: a folder of parts
             raise ConfigError(f"{flag}: {value!r} is a directory")
         parent = p.parent
         while not parent.exists() and parent != parent.parent:
