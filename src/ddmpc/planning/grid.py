@@ -67,7 +67,9 @@ class OccupancyGrid:
 
     def cell_of(self, xy) -> tuple[int, int]:
         """The cell containing world point ``xy`` (m)."""
-        ij = np.floor((np.asarray(xy, dtype=float) - self.origin_m) / self.cell_size_m).astype(int)
+        f = np.floor((np.asarray(xy, dtype=float) - self.origin_m) / self.cell_size_m)
+        # far outside (1e300 m) is a cell far outside, not an integer overflow with a warning
+        ij = np.clip(f, -2.0**62, 2.0**62).astype(int)
         return int(ij[0]), int(ij[1])
 
     def inside(self, cell) -> bool:
