@@ -41,7 +41,7 @@ def read_input(path, what: str, max_bytes: int, error: type[Exception] = ValueEr
     if not text:
         return data
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")        # a byte-order mark some editors write is not text
     except UnicodeDecodeError:
         raise error(f"{what}: {str(p)!r} is not UTF-8 text") from None
 

@@ -165,3 +165,17 @@ def test_a_path_that_doubles_back_is_a_reference_and_a_huge_csv_value_is_refused
     (tmp_path / "ref.csv").write_text("0,0,0\n1,1e300,0\n2,2,0\n")
     csv_big = _scenario(tmp_path, "reference: {type: csv, file: ref.csv}\n", "c.yaml")
     _fails_naming(["run", csv_big, "--quiet"], "reference.file: line 2: t within")
+
+
+def test_a_byte_order_mark_is_not_part_of_a_file_and_the_longest_line_is_a_line(tmp_path):
+    """A UTF-8 BOM (some editors write one) before a JSON map, as before a YAML scenario; and a
+    line of the schema's longest length_m (10 km) is within the path bound, not 1e-9 over it."""
+    path = tmp_path / "bom.json"
+    path.write_bytes(b"\xef\xbb\xbf" + open(_barn(tmp_path), "rb").read())
+    from ddmpc.planning import load_map
+
+    assert load_map(path, world=0).start_pose.shape == (3,)
+    # (slow and turned: the fuzzer's case, whose sampled length came out 10 km plus round-off)
+    line = _scenario(tmp_path, "reference: {type: line, speed_mps: 0.0001, length_m: 10000, heading_rad: 1000}\n",
+                     "line.yaml")
+    assert run_main(["run", line, "--duration", "1", "--quiet"], COUNTS, "crashes")[0] == 0

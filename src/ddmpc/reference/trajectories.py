@@ -148,7 +148,8 @@ class Reference(ABC):
         s = np.concatenate([[0.0], np.cumsum(seg)])
         keep = np.concatenate([[True], seg > 1e-12])
         s, states, twist = s[keep], states[keep], twist[keep]
-        if not math.isfinite(s[-1]) or s[-1] / spacing_m > MAX_PATH_SAMPLES:
+        # (a relative slack: a 10 km line, the schema's longest, measures 10 km plus round-off)
+        if not math.isfinite(s[-1]) or s[-1] / spacing_m > MAX_PATH_SAMPLES * (1.0 + 1e-9):
             raise ValueError(f"reference: the path is {s[-1]:.3g} m long; at most "
                              f"{MAX_PATH_SAMPLES * spacing_m:g} m ({MAX_PATH_SAMPLES} samples of {spacing_m} m)")
         n = max(2, int(math.ceil(s[-1] / spacing_m)) + 1)
