@@ -2,24 +2,28 @@
 
 Every loader (scenarios, maps, BARN and DynaBARN worlds, CSV references) reads through
 :func:`read_input`, which takes regular files only (a FIFO would block for ever, ``/dev/zero``
-reports a size of 0 and never ends) and at most a stated number of bytes, and checks the parsed
-document with :func:`check_document`: no deeper than :data:`MAX_DEPTH`, and no integer beyond
-what a float holds (YAML and JSON parse ``10**400`` exactly; every check that calls
-``float()`` or ``math.isfinite`` on it then raises ``OverflowError``). Errors are
-``error(message)``, the message naming ``what`` and the place in the document.
+reports a size of 0 and never ends) and at most a stated number of bytes. A parsed YAML
+document is checked with :func:`check_document` (no deeper than :data:`MAX_DEPTH`); a JSON
+file is parsed with :func:`load_json`, its integers checked as they are read (walking a
+150-world file afterwards cost 54 ms a load). Either way no integer beyond what a float holds
+gets through (YAML and JSON parse ``10**400`` exactly; every check that calls ``float()`` or
+``math.isfinite`` on it then raises ``OverflowError``). Errors are ``error(message)``, the
+message naming ``what`` and the place in the document.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
-__all__ = ["read_input", "check_document", "MAX_DEPTH"]
+__all__ = ["read_input", "check_document", "load_json", "MAX_DEPTH"]
 
 #: how deep a parsed document may nest (a scenario is 3 levels deep, a DynaBARN world 5)
 MAX_DEPTH = 32
 #: the largest integer a document may hold: beyond a float's range every number check fails
 MAX_INT = int(sys.float_info.max)
+MAX_INT_DIGITS = len(str(MAX_INT))
 
 
 def read_input(path, what: str, max_bytes: int, error: type[Exception] = ValueError, text: bool = True):
@@ -78,3 +82,27 @@ def check_document(doc, what: str, error: type[Exception] = ValueError, max_dept
                     child = f"{where}[{key}]"
                 stack.append((value, child, depth + 1))
     return doc
+
+
+def load_json(path, what: str, max_bytes: int, error: type[Exception] = ValueError, kind: str = "JSON"):
+    """The parsed JSON file ``path``, read by :func:`read_input`, no integer in it beyond a
+    float's range (checked as it is parsed); else ``error`` naming ``what`` (``kind``: what the
+    file should be, for the message)."""
+    text = read_input(path, what, max_bytes, error)
+
+    def bounded_int(digits: str) -> int:
+        value = int(digits) if len(digits) <= MAX_INT_DIGITS + 1 else None      # no 4000-digit conversions
+        if value is None or abs(value) > MAX_INT:
+            raise _HugeInteger(len(digits))
+        return value
+
+    try:
+        return json.loads(text, parse_int=bounded_int)
+    except _HugeInteger as exc:
+        raise error(f"{what}: {str(path)!r} holds an integer of {exc.args[0]} digits, too large a number") from None
+    except (json.JSONDecodeError, RecursionError, ValueError) as exc:
+        raise error(f"{what}: {str(path)!r} is not a {kind} file ({type(exc).__name__})") from None
+
+
+class _HugeInteger(Exception):
+    """Raised out of the JSON parser: an integer literal of ``args[0]`` digits beyond a float."""

@@ -8,7 +8,6 @@ In an ASCII map the first line is the top row.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -16,7 +15,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from ddmpc.inputs import read_input
+from ddmpc.inputs import load_json
 
 __all__ = ["OccupancyGrid", "MapError", "from_ascii", "from_array", "from_png",
            "load_barn", "barn_world_indices", "check_barn_worlds", "random_grid", "BarnWorld"]
@@ -443,8 +442,6 @@ class BarnWorld:
 MAX_MAP_CELLS = 16_000_000
 #: a BARN or DynaBARN file's size (the development files: 0.6 MB for 150 worlds, 0.13 MB for 30)
 MAX_WORLD_FILE_BYTES = 64_000_000
-#: the longest integer literal a world file may hold (a float reaches 1.8e308)
-MAX_INT_DIGITS = 308
 #: the cells the cylinders of a BARN world may raster, box by box (a BARN world: about 3000;
 #: 2000 cylinders of 100 m would be 3e10, minutes)
 MAX_RASTER_CELLS = 100_000_000
@@ -483,22 +480,9 @@ def _barn_number(data: dict, key: str, default=None, lo: float = 0.0, hi: float 
 
 
 def load_world_file(path, kind: str = "BARN-format") -> object:
-    """The parsed JSON of a BARN or DynaBARN file, read bounded (:func:`~ddmpc.inputs.read_input`),
-    no integer in it beyond a float's range (checked as it is parsed: walking a 150-world file's
-    100 000 numbers after the parse cost 54 ms a load); MapError naming ``map`` otherwise."""
-    text = read_input(path, "map", MAX_WORLD_FILE_BYTES, MapError)
-
-    def bounded_int(digits: str) -> int:
-        if len(digits) > MAX_INT_DIGITS:
-            raise MapError(f"map: {str(path)!r} holds an integer of {len(digits)} digits, too large a number")
-        return int(digits)
-
-    try:
-        return json.loads(text, parse_int=bounded_int)
-    except (json.JSONDecodeError, RecursionError, ValueError) as exc:
-        if isinstance(exc, MapError):
-            raise
-        raise MapError(f"map: {str(path)!r} is not a {kind} JSON file ({type(exc).__name__})") from None
+    """The parsed JSON of a BARN or DynaBARN file, read and bounded as every input is
+    (:func:`~ddmpc.inputs.load_json`); MapError naming ``map`` otherwise."""
+    return load_json(path, "map", MAX_WORLD_FILE_BYTES, MapError, f"{kind} JSON")
 
 
 def _barn_data(path) -> dict:
