@@ -89,9 +89,6 @@ MAX_STEPS = 1e6
 #: a scenario file's size (the built-ins are under 2 kB) and its name's and description's length
 MAX_SCENARIO_BYTES = 1_000_000
 MAX_TEXT_CHARS = 10_000
-#: the controllers built with CasADi (their NLP built once per run) and their longest horizon
-CASADI_CONTROLLERS = ("nmpc-ms", "nmpc-ss")
-MAX_CASADI_HORIZON = 200
 
 
 # --- schema -----------------------------------------------------------------------------
@@ -225,13 +222,11 @@ def _tracking(spec: Any, reference: dict) -> dict:
 
 
 def _controller(spec: Any) -> dict:
-    from ddmpc.control.registry import CONTROLLERS
+    from ddmpc.control.registry import CASADI_CONTROLLERS, CONTROLLERS, MAX_CASADI_HORIZON
 
     spec = _mapping(spec if spec is not None else {}, "controller", _CONTROLLER_KEYS)
     out: dict[str, Any] = {"type": _choice(spec.get("type", "lmpc"), "controller.type", list(CONTROLLERS))}
-    # the CasADi controllers build their NLP symbolically: at N = 200 that takes 11 s, at 1000 it
-    # did not end (the condensed QPs of the others take N = 1000 in a second or two a step)
-    casadi = out["type"] in CASADI_CONTROLLERS
+    casadi = out["type"] in CASADI_CONTROLLERS          # their NLP's symbolic build bounds the horizon
     out["horizon"] = _number(spec.get("horizon", 20), "controller.horizon", lo=1, hi=MAX_CASADI_HORIZON if casadi else 1000,
                              integer=True)
     if "control_horizon" in spec:

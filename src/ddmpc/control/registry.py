@@ -18,7 +18,7 @@ from ddmpc.control.rti import RealTimeNmpc
 from ddmpc.control.weights import MpcWeights
 from ddmpc.model import RobotParams
 
-__all__ = ["CONTROLLERS", "build_controller", "controller_descriptions"]
+__all__ = ["CONTROLLERS", "CASADI_CONTROLLERS", "MAX_CASADI_HORIZON", "build_controller", "controller_descriptions"]
 
 
 def _weights(spec: dict) -> MpcWeights:
@@ -67,6 +67,12 @@ CONTROLLERS: dict[str, tuple[str, Callable[[dict, RobotParams, float], Controlle
                          **({"max_lookahead_m": spec["lookahead_m"], "min_lookahead_m": min(0.15, spec["lookahead_m"])}
                             if "lookahead_m" in spec else {})))),
 }
+
+#: the controllers whose NLP CasADi builds symbolically, once a run, and the longest horizon they
+#: take (at N = 200 the build takes 11 s, at 1000 it did not end; the condensed QPs of the others
+#: take N = 1000 in a second or two a step)
+CASADI_CONTROLLERS = ("nmpc-ms", "nmpc-ss")
+MAX_CASADI_HORIZON = 200
 
 
 def build_controller(spec: dict, robot: RobotParams, dt_s: float) -> Controller:

@@ -83,7 +83,6 @@ class StageWeights:
             if arr.shape != (horizon, cols) or not _nonnegative_and_finite(np.ascontiguousarray(arr)):
                 raise ValueError(f"controller.weights.{name}: must be ({horizon}, {cols}) finite values >= 0")
 
-
     def is_contiguous(self, horizon: int) -> bool:
         """Are the three C-contiguous float64 arrays of the shapes for ``horizon`` (what a
         controller keeps as they are)?"""

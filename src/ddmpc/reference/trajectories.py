@@ -95,8 +95,10 @@ class PathTable:
 
     def __post_init__(self) -> None:
         xy = np.asarray(self.xy_m, dtype=float)
-        object.__setattr__(self, "x_m", np.ascontiguousarray(xy[:, 0]) if xy.ndim == 2 and xy.shape[1:] == (2,) else xy)
-        object.__setattr__(self, "y_m", np.ascontiguousarray(xy[:, 1]) if xy.ndim == 2 and xy.shape[1:] == (2,) else xy)
+        # (a table of another shape keeps it whole: the columns are for the window kernels only)
+        x, y = (xy[:, 0], xy[:, 1]) if xy.ndim == 2 and xy.shape[1] == 2 else (xy, xy)
+        object.__setattr__(self, "x_m", np.ascontiguousarray(x))
+        object.__setattr__(self, "y_m", np.ascontiguousarray(y))
 
     @property
     def length_m(self) -> float:
@@ -111,6 +113,12 @@ class PathTable:
         th = np.interp(s, self.s_m, self.theta_rad)
         k = np.interp(s, self.s_m, self.curvature_inv_m)
         return np.stack([x, y], axis=1), th, k
+
+
+#: the most samples a reference's path table may hold (10 km at the default 5 mm spacing)
+MAX_PATH_SAMPLES = 2_000_000
+#: the default spacing (m) of a reference's path table
+PATH_SPACING_M = 0.005
 
 
 class Reference(ABC):
@@ -137,7 +145,7 @@ class Reference(ABC):
         twist = np.column_stack([speed, omega])
         return states, twist
 
-    def to_path(self, spacing_m: float = 0.005) -> PathTable:
+    def to_path(self, spacing_m: float = PATH_SPACING_M) -> PathTable:
         """The geometric path of the whole reference, resampled every ``spacing_m``."""
         # Both sample counts are bounded: a file may set a length or duration that would
         # otherwise ask for terabytes (an amplitude of 1e12 m once tried 633 TiB).
@@ -159,8 +167,6 @@ class Reference(ABC):
         return PathTable(s_new, xy, np.interp(s_new, s, states[:, 2]), np.interp(s_new, s, curvature))
 
 
-#: the most samples a reference's path table may hold (10 km at the default 5 mm spacing)
-MAX_PATH_SAMPLES = 2_000_000
 #: a CSV reference's size (100 000 rows of t, x, y, theta)
 MAX_CSV_BYTES = 10_000_000
 
@@ -295,11 +301,11 @@ class WaypointReference(_SplineReference):
             raise ValueError("reference.points: consecutive points must differ")
         self.speed_mps = _positive("speed_mps", speed_mps)
         u = np.concatenate([[0.0], np.cumsum(chord)])
-        if u[-1] > MAX_PATH_SAMPLES * 0.005:
+        if u[-1] > MAX_PATH_SAMPLES * PATH_SPACING_M:
             # the path is at least as long as its chords: refused before its 1 cm samples are made
             # (points 2800 km apart asked for 4.5 GB)
             raise ValueError(f"reference.points: the path is at least {u[-1]:.3g} m long; at most "
-                             f"{MAX_PATH_SAMPLES * 0.005:g} m")
+                             f"{MAX_PATH_SAMPLES * PATH_SPACING_M:g} m")
         from scipy.interpolate import CubicSpline  # here: scipy.interpolate takes 0.4 s to import
 
         sx = CubicSpline(u, pts[:, 0], bc_type="natural")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import gc
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -210,8 +211,6 @@ def _check_outputs(args) -> None:
     """Every output option of ``args`` (``--plot``, ``--animate``, ``--render``, ``--bag``,
     ``--json``, ``--out``) checked before the command runs, not after a long run: a suffix of its
     kind, not a directory, and a folder that is (or can be made) writable. ConfigError naming the option."""
-    import os
-
     for name in ("plot", "animate", "render", "bag", "json", "out"):
         value = getattr(args, name, None)
         if not isinstance(value, str) or value == "-":
