@@ -28,7 +28,7 @@ def live_run(barn_file: Path, world: int, timeout_s: float = 60.0) -> dict:
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry
 
-    from ddmpc.adapters.ros2.runtime import end_process
+    from ddmpc.adapters.ros2.runtime import end_processes
     from ddmpc.planning import load_barn
 
     b = load_barn(barn_file, world)
@@ -83,8 +83,7 @@ def live_run(barn_file: Path, world: int, timeout_s: float = 60.0) -> dict:
     finally:
         node.destroy_node()
         rclpy.shutdown(context=context)
-        for p in procs:
-            end_process(p)
+        end_processes(procs)
     return out
 
 

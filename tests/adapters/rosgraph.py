@@ -59,7 +59,7 @@ def ros_graph(tmp_path, monkeypatch, probe_factory, salt: int = 7):
     afterwards every process is ended by its own handle and the context shut down."""
     import rclpy
 
-    from ddmpc.adapters.ros2.runtime import end_process
+    from ddmpc.adapters.ros2.runtime import end_processes
 
     domain = private_domain(salt)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
@@ -84,8 +84,8 @@ def ros_graph(tmp_path, monkeypatch, probe_factory, salt: int = 7):
     finally:
         destroy_node(probe)
         rclpy.shutdown(context=context)
-        for proc, log in procs:
-            end_process(proc)
+        end_processes([proc for proc, _ in procs])
+        for _, log in procs:
             log.close()
 
 

@@ -900,9 +900,11 @@ class ControllerCore:
             self.follow_path = None
         super().destroy_node()
 
-    def stop(self) -> None:
+    def stop(self) -> bool:
         """Publish a zero command and close the bag (called on shutdown, SIGINT and SIGTERM
-        included; a lifecycle node that was never configured has nothing to stop)."""
+        included; a lifecycle node that was never configured has nothing to stop). Returns
+        whether it aborted a FollowPath goal (whose result the executor must still send)."""
+        ended = False
         try:
             if self.timer is not None:          # no tick after this one's zero
                 self.destroy_timer(self.timer)
@@ -910,13 +912,14 @@ class ControllerCore:
             if getattr(self, "navigator", None) is not None:
                 self.navigator.cancel()
             if getattr(self, "follow_path", None) is not None:      # Nav2 aborts running goals
-                self.follow_path.finish("abort", 0, "the controller is shutting down")
+                ended = self.follow_path.finish("abort", 0, "the controller is shutting down")
             if getattr(self, "pub_cmd", None) is not None:
                 self._send_stop()
         finally:
             if getattr(self, "bag", None) is not None:
                 self.bag.close()
                 self.bag = None
+        return ended
 
 
 class ControllerNode(ControllerCore, Node):

@@ -203,10 +203,13 @@ class FollowPathServer:
             self._scans = (count, t_s)
         return t_s - self._scans[1]
 
-    def finish(self, outcome: str, code: int, message: str = "") -> None:
-        """End the running goal: ``outcome`` 'succeed', 'abort' or 'cancel'."""
+    def finish(self, outcome: str, code: int, message: str = "") -> bool:
+        """End the running goal: ``outcome`` 'succeed', 'abort' or 'cancel'. Returns whether
+        there was one (its result is then still to be sent)."""
         if self.goal is not None and not self.goal.done.done():
             self.goal.done.set_result((outcome, code, message))
+            return True
+        return False
 
     def tick(self, pose, v_mps: float, pose_problem: str = "", fallback: bool = False, waiting: bool = False) -> None:
         """After the node's control step: feedback, and the goal's end when it has one.

@@ -17,19 +17,21 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ["run_node"]
+__all__ = ["end_processes", "run_node"]
 
 #: how often the spin loop looks at the stop flag (s): the longest a signal waits
 _SPIN_PERIOD_S = 0.05
-#: after stop(): how long the executor runs on to send what stop() ended (an action's result),
-#: in spins of _FLUSH_SPIN_S (a spin with nothing to do waits that long)
+#: after a stop() that ended a goal: how long the executor runs on to send the goal's result, in
+#: spins of _FLUSH_SPIN_S (a spin with nothing to do waits that long). A stop() that ended nothing
+#: is not waited on: the second it cost every node's exit was most of a graph test's teardown
 _FLUSH_S = 1.0
 _FLUSH_SPIN_S = 0.02
 
 
 def run_node(factory, program: str, argv=None) -> int:
     """Build the node with ``factory()``, spin it until SIGINT/SIGTERM or shutdown, then call
-    its ``stop()`` (if any) before destroying it. A ``ValueError`` while building (a bad
+    its ``stop()`` (if any; it returns True when it ended a goal whose result is still to go out)
+    before destroying it. A ``ValueError`` while building (a bad
     parameter) is one line on stderr and exit code 2; once it runs, an exception out of a
     callback goes to the node's ``_callback_failed`` (reported, the robot stopped) and the
     node goes on."""
@@ -63,12 +65,9 @@ def run_node(factory, program: str, argv=None) -> int:
     finally:
         if node is not None:
             stop = getattr(node, "stop", None)
-            if stop is not None and rclpy.ok():
-                stop()
+            if stop is not None and rclpy.ok() and stop() and executor is not None:
                 # a goal that stop() ended still owes its client a result: let it go out
                 for _ in range(int(_FLUSH_S / _FLUSH_SPIN_S)):
-                    if executor is None:
-                        break
                     executor.spin_once(timeout_sec=_FLUSH_SPIN_S)
             node.destroy_node()
         if rclpy.ok():
@@ -78,16 +77,23 @@ def run_node(factory, program: str, argv=None) -> int:
     return code
 
 
-def end_process(proc, timeout_s: float = 10.0) -> int:
-    """End a node started as a subprocess by its own handle: SIGINT (the node publishes its
-    zero command and exits 0), then a kill if it has not gone within ``timeout_s``. Returns its
-    exit status."""
+def end_processes(procs, timeout_s: float = 10.0) -> list[int]:
+    """End nodes started as subprocesses, each by its own handle: SIGINT (a node publishes its
+    zero command and exits 0), then a kill for one not gone within ``timeout_s``. Every one is
+    signalled before any is waited for (one after the other, a graph of three took three exits'
+    time). Returns their exit statuses."""
     import subprocess
+    import time
 
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
+    codes = []
+    for proc in procs:
         try:
-            return proc.wait(timeout=timeout_s)
+            codes.append(proc.wait(timeout=max(0.0, deadline - time.monotonic())))
         except subprocess.TimeoutExpired:
             proc.kill()
-    return proc.wait(timeout=timeout_s)
+            codes.append(proc.wait(timeout=timeout_s))
+    return codes
