@@ -125,6 +125,9 @@ def test_binary_junk_exits_2(tmp_path, capsys):
     (["worlds", "--count", "3"], "--out"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--max-turn-rate", "0"], "--max-turn-rate: must be"),
     (["navigate", "--map", "examples/maps/rooms.txt", "--max-turn-rate", "1e9"], "--max-turn-rate: must be in"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--max-reverse-speed", "0"], "--max-reverse-speed: must be"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--max-reverse-speed", "1e9"], "--max-reverse-speed: must be in"),
+    (["navigate", "--map", "examples/maps/rooms.txt", "--max-reverse-speed", "nan"], "--max-reverse-speed: must be"),
 ])
 def test_bad_options_exit_2(argv, expected, capsys):
     with pytest.raises(SystemExit) as exc:

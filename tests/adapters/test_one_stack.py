@@ -176,9 +176,11 @@ def test_the_node_takes_the_task_presets_defaults():
         node.destroy_node()
         node = ControllerNode(context=context, parameter_overrides=[Parameter("command_delay_s", value=0.04),
                                                                     Parameter("mover_lookahead_s", value=1.5),
-                                                                    Parameter("max_turn_rate_radps", value=1.5)])
+                                                                    Parameter("max_turn_rate_radps", value=1.5),
+                                                                    Parameter("max_reverse_speed_mps", value=0.1)])
         assert node.navigator.command_delay_s() == 0.04      # a drive's delay, stated
         assert node.navigator.model.max_angular_speed_radps == 1.5     # the controller's turn-rate bound
+        assert node.navigator.model.linear_speed_range_mps == (-0.1, 0.22)   # and its bound backwards
         assert node.navigator.cfg.mover_lookahead_s == 1.5   # the stack's speed cap for movers, set
         node._publish(0.5, 0.0)                              # a command the node sends is what the wheels have
         np.testing.assert_allclose(node.navigator._sent[-1][1], [0.5, 0.5])

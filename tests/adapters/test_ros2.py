@@ -210,6 +210,7 @@ def test_a_signal_stops_the_robot_with_a_zero_command_and_exit_0(graph, sig):
     ("initial_pose_timeout_s:=1e9", "initial_pose_timeout_s"), ("initial_pose_timeout_s:=-1.0", "initial_pose_timeout_s"),
     ("max_turn_rate_radps:=-1.0", "max_turn_rate_radps"), ("max_turn_rate_radps:=1e9", "max_turn_rate_radps"),
     ("max_turn_rate_radps:=0.005", "max_turn_rate_radps"),
+    ("max_reverse_speed_mps:=-1.0", "max_reverse_speed_mps"), ("max_reverse_speed_mps:=0.005", "max_reverse_speed_mps"),
 ])
 def test_bad_parameters_at_start_up_are_one_line_and_exit_2(tmp_path, param, field):
     _assert_refused("controller", param, field)

@@ -407,3 +407,35 @@ def test_the_qp_itself_keeps_a_turn_rate_bound_tighter_than_the_wheels(kind, com
         fastest[bound] = float(np.abs(wheels_to_twist(plan, robot.wheel_base_m)[:, 1]).max())
     assert fastest[0.5] <= 0.5 + 1e-6, fastest
     assert fastest[None] > 1.0, fastest
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("kind", ["lmpc", "nmpc-rti"])
+def test_the_qp_itself_keeps_a_reverse_speed_bound_tighter_than_forward(kind, compiled):
+    """A reference backing straight at 1.5 m/s and a model whose reverse bound is 0.4 m/s (the
+    navigator's ``max_reverse_speed_mps``): the plan the QP returns (``planned``, before the
+    command's clip) never backs faster than 0.4 m/s; forward it still may reach 2; with the
+    robot's own bound it backs at the reference's speed."""
+    import dataclasses
+
+    from ddmpc.control.rti import RealTimeNmpc
+    from ddmpc.model import wheels_to_twist
+
+    jackal = preset("jackal")
+    cls = RealTimeNmpc if kind == "nmpc-rti" else LinearMpc
+    n, dt = 20, 0.05
+    slowest = {}
+    for bound in (None, 0.4):
+        robot = jackal if bound is None else dataclasses.replace(jackal, max_reverse_speed_mps=bound)
+        assert robot.linear_speed_range_mps == (-(bound or 2.0), 2.0)
+        for speed in (-1.5, 1.9):        # from rest: the acceleration bound reaches it in 8 of the 20 stages
+            c = cls(robot, LmpcConfig(horizon=n, dt_s=dt, qp_solver="daqp", compiled_step=compiled))
+            t = dt * np.arange(n + 1)
+            window = RefWindow(np.column_stack([speed * t, 0 * t, 0 * t]), np.full((n, 2), speed))
+            _, record = c.step(np.array([0.0, 0.0, 0.0]), window)
+            assert record.status == SolveStatus.OK, record
+            plan_v = wheels_to_twist(np.vstack([record.planned, c._plan]), robot.wheel_base_m)[:, 0]
+            slowest[bound, speed] = float(plan_v.min() if speed < 0 else plan_v.max())
+    assert slowest[0.4, -1.5] >= -0.4 - 1e-6, slowest
+    assert slowest[None, -1.5] < -1.3, slowest
+    assert slowest[0.4, 1.9] > 1.7 and slowest[None, 1.9] > 1.7, slowest

@@ -175,3 +175,23 @@ def test_real_time_nmpc_keeps_the_converged_accuracy_from_far_off(task):
                                              duration).run())
     for key in ("rms_cross_track_error_m", "rms_tracking_error_m"):
         assert m["nmpc-rti"][key] <= 1.02 * m["nmpc-ms"][key], (key, m["nmpc-rti"][key], m["nmpc-ms"][key])
+
+
+@pytest.mark.slow
+def test_the_solver_itself_keeps_a_reverse_speed_bound():
+    """A goal 2 m straight behind the Jackal is approached backwards (at 1.2 m/s); with a reverse
+    bound of 0.3 m/s in the model, IPOPT's own plan (``run.planned``, before the clip) never
+    backs faster, and the goal is still reached; with the robot's own bound it backs faster."""
+    import dataclasses
+
+    jackal = preset("jackal")
+    fastest_back = {}
+    for bound in (None, 0.3):
+        robot = jackal if bound is None else dataclasses.replace(jackal, max_reverse_speed_mps=bound)
+        c = NonlinearMpc(robot, NmpcConfig(horizon=20, dt_s=0.1, weights=W))
+        tracking = PointTracking.for_robot([-2.0, 0.0, 0.0], robot)
+        run = ClosedLoop(robot, c, tracking, [0.0, 0.0, 0.0], 12.0).run()
+        fastest_back[bound] = float(wheels_to_twist(run.planned, robot.wheel_base_m)[:, 0].min())
+        assert np.hypot(*run.states[-1, :2] - [-2.0, 0.0]) < 0.05, run.states[-1]
+    assert fastest_back[0.3] >= -0.3 - 1e-6, fastest_back
+    assert fastest_back[None] < -0.8, fastest_back

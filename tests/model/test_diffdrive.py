@@ -142,13 +142,16 @@ def test_clip_wheels_of_one_command_is_the_array_form_bit_for_bit():
 
     rng = np.random.default_rng(4)
     slow = dataclasses.replace(preset("jackal"), max_linear_speed_mps=0.5)     # v's bound binds first
-    for robot in [*(preset(name) for name in PRESETS), slow]:
+    back = dataclasses.replace(preset("jackal"), max_reverse_speed_mps=0.3)    # backwards only
+    assert back.twist_limits_tighter and back.linear_speed_range_mps == (-0.3, 2.0)
+    for robot in [*(preset(name) for name in PRESETS), slow, back]:
         for u in [*rng.uniform(-3, 3, size=(300, 2)), np.array([np.nan, 0.1]), np.array([0.1, np.nan]), np.array([-0.0, 0.0])]:
             w = robot.max_wheel_speed_mps
             expect = np.asarray(u, dtype=float).clip(-w, w)
             if robot.twist_limits_tighter:
                 v, omega = wheels_to_twist(expect, robot.wheel_base_m)
-                expect = twist_to_wheels([float(np.clip(v, -robot.max_linear_speed_mps, robot.max_linear_speed_mps)),
+                lowest = -min(robot.max_linear_speed_mps, robot.max_reverse_speed_mps)
+                expect = twist_to_wheels([float(np.clip(v, lowest, robot.max_linear_speed_mps)),
                                           float(np.clip(omega, -robot.max_angular_speed_radps,
                                                         robot.max_angular_speed_radps))], robot.wheel_base_m)
             got = clip_wheels(u, robot)

@@ -20,6 +20,8 @@ REFUSED = [
     ("mover_lookahead_s", -1.0), ("mover_lookahead_s", 11.0), ("mover_lookahead_s", math.nan), ("mover_lookahead_s", True),
     ("model_max_turn_rate_radps", 0.0), ("model_max_turn_rate_radps", math.nan), ("model_max_turn_rate_radps", 1e3),
     ("model_max_turn_rate_radps", True),
+    ("max_reverse_speed_mps", 0.0), ("max_reverse_speed_mps", math.nan), ("max_reverse_speed_mps", 1e3),
+    ("max_reverse_speed_mps", True),
 ]
 
 

@@ -114,7 +114,7 @@ def replay(lib: ctypes.CDLL, recorder: Recorder) -> dict:
                   q=stack(4, (f, 3)), r=stack(5, (f, 2)), rd=stack(6, (f, 2)))
     offsets = np.ascontiguousarray(offsets, dtype=float)
     twist_rows = np.ascontiguousarray(np.asarray(twist_rows, dtype=float).reshape(n_twist, n))
-    twist_limits = np.ascontiguousarray(twist_limits, dtype=float)
+    twist_limits = np.ascontiguousarray(np.asarray(twist_limits, dtype=float).reshape(n_twist, 2))
     params = np.ascontiguousarray(params, dtype=float)
     iparams = np.ascontiguousarray(iparams, dtype=np.int64)
     fns = np.ascontiguousarray(compiled.fns, dtype=np.int64)

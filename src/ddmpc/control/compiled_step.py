@@ -306,8 +306,8 @@ def _solve_about(x0, xl, ul, xr, ur, last_u, q, r, rd, obstacles, offsets, twist
         lin = 0.0
         for c in range(n):
             lin += twist_rows[j, c] * ul[c // 2, c % 2]
-        upper[2 * n + j] = twist_limits[j] - lin
-        lower[2 * n + j] = -twist_limits[j] - lin
+        upper[2 * n + j] = twist_limits[j, 1] - lin
+        lower[2 * n + j] = twist_limits[j, 0] - lin
     if n_soft:
         m_hard = n + n_twist
         obstacle_rows_into(xl, offsets, obstacles, p_mat, b2, d_vec, f_vec, reach, a_all[m_hard:],

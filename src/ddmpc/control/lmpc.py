@@ -251,18 +251,20 @@ class LinearMpc(Controller):
     @staticmethod
     def _twist_constraint_rows(robot: RobotParams, v: int) -> tuple[np.ndarray, np.ndarray]:
         """Rows bounding v and omega over the control horizon, where they are tighter than the
-        wheel bound (otherwise they could never be active), and their limits."""
+        wheel bound (otherwise they could never be active), and their limits ``(rows, 2)``
+        ``[lowest, highest]``."""
         rows, limits = [], []
         wheel = robot.max_wheel_speed_mps
-        if robot.max_linear_speed_mps < wheel:
+        v_low, v_high = robot.linear_speed_range_mps
+        if min(-v_low, v_high) < wheel:
             rows.append([0.5, 0.5])
-            limits.append(robot.max_linear_speed_mps)
+            limits.append([v_low, v_high])
         if robot.max_angular_speed_radps * robot.wheel_base_m < 2 * wheel:
             rows.append([-1.0 / robot.wheel_base_m, 1.0 / robot.wheel_base_m])
-            limits.append(robot.max_angular_speed_radps)
+            limits.append([-robot.max_angular_speed_radps, robot.max_angular_speed_radps])
         if not rows:
-            return np.zeros((0, 2 * v)), np.zeros(0)
-        return np.kron(np.eye(v), np.array(rows)), np.tile(limits, v)
+            return np.zeros((0, 2 * v)), np.zeros((0, 2))
+        return np.kron(np.eye(v), np.array(rows)), np.tile(np.array(limits), (v, 1))
 
     def set_weights(self, weights: MpcWeights | StageWeights) -> None:
         """Change the weights from the next step on (adaptive weights): they enter the
@@ -370,8 +372,8 @@ class LinearMpc(Controller):
         else:
             if len(self._twist_rows):
                 twist_lin = self._twist_rows @ ul[:v].reshape(-1)
-                lba = np.concatenate([lba, -self._twist_limits - twist_lin])
-                uba = np.concatenate([uba, self._twist_limits - twist_lin])
+                lba = np.concatenate([lba, self._twist_limits[:, 0] - twist_lin])
+                uba = np.concatenate([uba, self._twist_limits[:, 1] - twist_lin])
             if self.config.obstacle_rows:
                 soft_a, soft_lb = self._obstacle_rows(xl)
                 res = self.qp.solve(h, g, lba, uba, lbz, ubz, soft_a, soft_lb)

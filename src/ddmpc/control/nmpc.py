@@ -178,8 +178,9 @@ class NonlinearMpc(Controller):
             ubg += [rate] * 2
             if robot.twist_limits_tighter:
                 g.append(ca.vertcat(0.5 * (uk[0] + uk[1]), (uk[1] - uk[0]) / robot.wheel_base_m))
-                lbg += [-robot.max_linear_speed_mps, -robot.max_angular_speed_radps]
-                ubg += [robot.max_linear_speed_mps, robot.max_angular_speed_radps]
+                v_low, v_high = robot.linear_speed_range_mps
+                lbg += [v_low, -robot.max_angular_speed_radps]
+                ubg += [v_high, robot.max_angular_speed_radps]
             xk = states[k + 1]
             t_ahead = (k + 1) * cfg.dt_s
             for j in range(n_obs):

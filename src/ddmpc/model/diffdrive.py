@@ -49,6 +49,9 @@ class RobotParams:
     max_wheel_speed_mps : bound on |v_left| and |v_right| (m/s), > 0.
     max_wheel_accel_mps2 : bound on |d v_wheel / dt| (m/s^2), > 0.
     max_linear_speed_mps : optional bound on |v| (m/s); ``inf`` means only the wheel bound.
+    max_reverse_speed_mps : optional, tighter bound on -v (m/s), backwards: a laser that sees the
+        front 270 degrees does not see where the robot backs into (Nav2's ``vx_min``); ``inf``
+        means the bound on |v|.
     max_angular_speed_radps : optional bound on |omega| (rad/s); ``inf`` means none.
     footprint_radius_m : radius of a circle covering the robot (m), used for collision checks.
     laser : the name of its own laser's preset (``ddmpc.perception.LASER_PRESETS``: its range,
@@ -64,11 +67,12 @@ class RobotParams:
     max_angular_speed_radps: float = math.inf
     footprint_radius_m: float = 0.1
     laser: str | None = None
+    max_reverse_speed_mps: float = math.inf
 
     def __post_init__(self) -> None:
         for field in ("wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps",
                       "max_wheel_accel_mps2", "max_linear_speed_mps",
-                      "max_angular_speed_radps", "footprint_radius_m"):
+                      "max_angular_speed_radps", "footprint_radius_m", "max_reverse_speed_mps"):
             value = getattr(self, field)
             if not isinstance(value, (int, float)) or math.isnan(value) or value <= 0:
                 raise ValueError(f"robot.{field}: must be a number > 0, got {value!r}")
@@ -83,10 +87,15 @@ class RobotParams:
         return self.max_wheel_speed_mps / self.wheel_radius_m
 
     @property
+    def linear_speed_range_mps(self) -> tuple[float, float]:
+        """The bounds on v (m/s), ``(lowest, highest)``: backwards at most the reverse bound."""
+        return -min(self.max_linear_speed_mps, self.max_reverse_speed_mps), self.max_linear_speed_mps
+
+    @property
     def twist_limits_tighter(self) -> bool:
-        """True when the v or omega bound can bind before the wheel bound does."""
+        """True when a v or omega bound can bind before the wheel bound does."""
         wheel = self.max_wheel_speed_mps
-        return (self.max_linear_speed_mps < wheel
+        return (min(self.max_linear_speed_mps, self.max_reverse_speed_mps) < wheel
                 or self.max_angular_speed_radps * self.wheel_base_m < 2.0 * wheel)
 
     def scaled(self, wheel_base_scale: float = 1.0, wheel_radius_scale: float = 1.0) -> RobotParams:
@@ -170,7 +179,8 @@ def clip_wheels(u, robot: RobotParams) -> np.ndarray:
             return np.array([left, right])
         v = 0.5 * (left + right)
         omega = (right - left) / robot.wheel_base_m
-        v = min(max(v, -robot.max_linear_speed_mps), robot.max_linear_speed_mps)
+        v_low, v_high = robot.linear_speed_range_mps
+        v = min(max(v, v_low), v_high)
         omega = min(max(omega, -robot.max_angular_speed_radps), robot.max_angular_speed_radps)
         half = 0.5 * robot.wheel_base_m * omega
         return np.array([v - half, v + half])
@@ -178,7 +188,7 @@ def clip_wheels(u, robot: RobotParams) -> np.ndarray:
     if not robot.twist_limits_tighter:
         return u
     twist = wheels_to_twist(u, robot.wheel_base_m)
-    twist[..., 0] = twist[..., 0].clip(-robot.max_linear_speed_mps, robot.max_linear_speed_mps)
+    twist[..., 0] = twist[..., 0].clip(*robot.linear_speed_range_mps)
     twist[..., 1] = twist[..., 1].clip(-robot.max_angular_speed_radps, robot.max_angular_speed_radps)
     return twist_to_wheels(twist, robot.wheel_base_m)
 

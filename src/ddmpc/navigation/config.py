@@ -131,6 +131,10 @@ class NavConfig:
     #: robot's. A skid-steer's wheels scrub sideways in every turn and slip more the faster it
     #: turns, and its odometry counts what they turned (:data:`SKID_STEER_TURN_RATE_RADPS`)
     model_max_turn_rate_radps: float | None = None
+    #: the controller's bound on driving backwards (m/s), at most the robot's; None: the robot's.
+    #: The MPC backs away from what comes at it, and a laser that sees the front 270 degrees does
+    #: not see where it backs into (Nav2's MPPI defaults to 0.35 m/s back against 0.5 forward)
+    max_reverse_speed_mps: float | None = None
     #: delay compensation (s): a command acts only after the tick's computation (and the drive's
     #: own delay), so the controller plans from where the robot will be then, driven meanwhile by
     #: the command it already has (as Autoware's MPC does); 0: plan from the measured pose; None:
@@ -194,6 +198,10 @@ class NavConfig:
         if self.model_wheel_accel_mps2 is not None and not (0.01 <= self.model_wheel_accel_mps2 <= 100.0):
             raise ValueError("navigation.model_wheel_accel_mps2: must be in [0.01, 100] m/s^2, "
                              f"got {self.model_wheel_accel_mps2!r}")
+        back = self.max_reverse_speed_mps
+        if back is not None and (isinstance(back, bool) or not isinstance(back, (int, float))
+                                 or not 0.01 <= back <= 50.0):
+            raise ValueError(f"navigation.max_reverse_speed_mps: must be in [0.01, 50] m/s, got {back!r}")
         turn = self.model_max_turn_rate_radps
         if turn is not None and (isinstance(turn, bool) or not isinstance(turn, (int, float))
                                  or not 0.01 <= turn <= 100.0):

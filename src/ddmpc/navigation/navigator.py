@@ -144,7 +144,8 @@ class Navigator:
         self.model = dataclasses.replace(
             robot, wheel_base_m=cfg.model_wheel_base_m or robot.wheel_base_m,
             max_wheel_accel_mps2=cfg.model_wheel_accel_mps2 or robot.max_wheel_accel_mps2,
-            max_angular_speed_radps=min(robot.max_angular_speed_radps, cfg.model_max_turn_rate_radps or math.inf))
+            max_angular_speed_radps=min(robot.max_angular_speed_radps, cfg.model_max_turn_rate_radps or math.inf),
+            max_reverse_speed_mps=min(robot.max_reverse_speed_mps, cfg.max_reverse_speed_mps or math.inf))
         self.controller = build_controller(controller_spec(cfg, self.footprint), self.model, cfg.dt_s)
         #: the commands sent, ``(stamp_s, wheels_mps)`` in order: each acts from its stamp + the delay
         self._sent: deque = deque(maxlen=COMMANDS_KEPT)

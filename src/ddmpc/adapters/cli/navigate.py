@@ -78,6 +78,9 @@ def add_parser(sub) -> None:
                      help="hold the controller's turn rate to this (rad/s), below the robot's own; with --plant "
                           "mujoco a skid-steer turns at most 2 whatever this says (its wheels slip more the faster "
                           "it turns)")
+    nav.add_argument("--max-reverse-speed", type=_float_in(0.01, 50.0), metavar="M_S",
+                     help="hold the controller's speed backwards to this (m/s), below the robot's own: the laser does "
+                          "not see behind")
     nav.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
                      help="the pose the robot navigates on: odometry (wheel encoders and a gyro, drifting, as a real "
                           "robot's; default) or truth (the simulator's pose, which no robot has)")
@@ -149,6 +152,8 @@ def run(args) -> int:
         fields["mover_lookahead_s"] = args.mover_lookahead
     if args.max_turn_rate is not None:
         fields["model_max_turn_rate_radps"] = args.max_turn_rate
+    if args.max_reverse_speed is not None:
+        fields["max_reverse_speed_mps"] = args.max_reverse_speed
     if args.dt:
         fields["dt_s"] = args.dt
     if args.horizon is not None:        # else the task's (NavConfig's) default, not a second copy of it

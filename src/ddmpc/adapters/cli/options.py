@@ -256,6 +256,7 @@ _FLAGS = {
     "navigation.command_delay_s": "--command-delay",
     "navigation.mover_lookahead_s": "--mover-lookahead",
     "navigation.model_max_turn_rate_radps": "--max-turn-rate",
+    "navigation.max_reverse_speed_mps": "--max-reverse-speed",
     # worlds
     "worlds.count": "--count", "worlds.seed": "--seed",
     # sweep, tune, study

@@ -205,6 +205,10 @@ class ControllerCore:
                  "the wheels: the physics plant holds the Jackal to 2", lo=0.0, hi=100.0, read_only=True)
         if 0.0 < turn < 0.01:
             raise ValueError(f"max_turn_rate_radps: must be 0 (the robot's) or in [0.01, 100] rad/s, got {turn!r}")
+        back = p("max_reverse_speed_mps", 0.0, "the controller's bound on driving backwards, below the robot's own "
+                 "(m/s; 0: the robot's): the laser does not see behind", lo=0.0, hi=50.0, read_only=True)
+        if 0.0 < back < 0.01:
+            raise ValueError(f"max_reverse_speed_mps: must be 0 (the robot's) or in [0.01, 50] m/s, got {back!r}")
         lookahead = p("mover_lookahead_s", base.mover_lookahead_s, "with tracking: the reference speed is capped "
                       "so that the route stays clear of the tracked movers' predicted paths this far ahead (s); 0: "
                       "no cap", lo=0.0, hi=10.0, read_only=True)
@@ -293,6 +297,7 @@ class ControllerCore:
             obstacle_avoidance=avoid, map_localisation=bool(map_localisation),
             command_delay_s=None if delay < 0 else delay, mover_lookahead_s=lookahead,
             model_max_turn_rate_radps=turn or base.model_max_turn_rate_radps,
+            max_reverse_speed_mps=back or base.max_reverse_speed_mps,
             sensing=dataclasses.replace(base.sensing, mode=sensing, replan_interval_s=replan_interval,
                                         map_margin_m=map_margin, tracking=bool(tracking),
                                         laser=own_laser or base.sensing.laser or LaserConfig()))

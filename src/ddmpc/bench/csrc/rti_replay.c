@@ -427,8 +427,8 @@ static int solve_about(Step *s, const double *x0, const double *xl, const double
     for (int j = 0; j < n_twist; j++) {
         double lin = 0.0;
         for (int c = 0; c < n; c++) lin += twist_rows[j * n + c] * ul[c];
-        s->upper[2 * n + j] = twist_limits[j] - lin;
-        s->lower[2 * n + j] = -twist_limits[j] - lin;
+        s->upper[2 * n + j] = twist_limits[2 * j + 1] - lin;   /* (n_twist, 2): [lowest, highest] */
+        s->lower[2 * n + j] = twist_limits[2 * j] - lin;
     }
     if (n_soft) {
         int m_hard = n + n_twist;
