@@ -56,6 +56,8 @@ BAD_FILES = {
     "short state": ("initial_state: [0, 0]\nreference: {type: sine}\n", "initial_state: must have 3 numbers"),
     "bad robot": ("robot: roomba\nreference: {type: sine}\n", "robot: unknown preset 'roomba'"),
     "negative wheel base": ("robot: {wheel_base_m: -0.1}\nreference: {type: sine}\n", "robot.wheel_base_m: must be >= 0.01"),
+    "no reverse at all": ("robot: {max_reverse_speed_mps: 0}\nreference: {type: sine}\n",
+                          "robot.max_reverse_speed_mps: must be >= 0.001"),
     "bad weights": ("controller: {weights: {q: [1, 2]}}\nreference: {type: sine}\n", "controller.weights.q: must have 3 numbers"),
     "bad controller": ("controller: {type: magic}\nreference: {type: sine}\n", "controller.type: must be one of"),
     "bad plant": ("plant: {delay_steps: -2}\nreference: {type: sine}\n", "plant.delay_steps: must be >= 0"),

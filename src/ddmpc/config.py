@@ -110,12 +110,13 @@ TRACKING_MODES = ("trajectory", "path", "point")
 _TOP_KEYS = {"name", "description", "robot", "dt_s", "duration_s", "initial_state", "reference",
              "tracking", "controller", "plant", "seed"}
 _ROBOT_KEYS = {"preset", "wheel_base_m", "wheel_radius_m", "max_wheel_speed_mps", "max_wheel_accel_mps2",
-               "max_linear_speed_mps", "max_angular_speed_radps", "footprint_radius_m"}
+               "max_linear_speed_mps", "max_angular_speed_radps", "footprint_radius_m", "max_reverse_speed_mps"}
 #: each robot field's range: from a toy's to a truck's (1e-300 m wheels broke the physics scene,
 #: 1e300 m ones every metric)
 ROBOT_BOUNDS = {"wheel_base_m": (0.01, 10.0), "wheel_radius_m": (0.005, 2.0), "max_wheel_speed_mps": (0.001, 50.0),
                 "max_wheel_accel_mps2": (0.001, 100.0), "max_linear_speed_mps": (0.001, 50.0),
-                "max_angular_speed_radps": (0.001, 100.0), "footprint_radius_m": (0.005, 10.0)}
+                "max_angular_speed_radps": (0.001, 100.0), "footprint_radius_m": (0.005, 10.0),
+                "max_reverse_speed_mps": (0.001, 50.0)}
 _TRACKING_KEYS = {"mode", "speed_mps", "goal", "position_tolerance_m", "heading_tolerance_rad"}
 _CONTROLLER_KEYS = {"type", "horizon", "control_horizon", "weights", "qp_solver", "integrator",
                     "time_budget_s", "lookahead_m", "max_iter", "warm_start", "delay_compensation_steps",
