@@ -79,8 +79,8 @@ def add_parser(sub) -> None:
                           "mujoco a skid-steer turns at most 2 whatever this says (its wheels slip more the faster "
                           "it turns)")
     nav.add_argument("--max-reverse-speed", type=_float_in(0.01, 50.0), metavar="M_S",
-                     help="hold the controller's speed backwards to this (m/s), below the robot's own: the laser does "
-                          "not see behind")
+                     help="hold the controller's speed backwards to this (m/s), below the robot's own (where its laser does "
+                          "not see behind it)")
     nav.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
                      help="the pose the robot navigates on: odometry (wheel encoders and a gyro, drifting, as a real "
                           "robot's; default) or truth (the simulator's pose, which no robot has)")

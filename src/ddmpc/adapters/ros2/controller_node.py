@@ -206,7 +206,7 @@ class ControllerCore:
         if 0.0 < turn < 0.01:
             raise ValueError(f"max_turn_rate_radps: must be 0 (the robot's) or in [0.01, 100] rad/s, got {turn!r}")
         back = p("max_reverse_speed_mps", 0.0, "the controller's bound on driving backwards, below the robot's own "
-                 "(m/s; 0: the robot's): the laser does not see behind", lo=0.0, hi=50.0, read_only=True)
+                 "(m/s; 0: the robot's), where its laser does not see behind it", lo=0.0, hi=50.0, read_only=True)
         if 0.0 < back < 0.01:
             raise ValueError(f"max_reverse_speed_mps: must be 0 (the robot's) or in [0.01, 50] m/s, got {back!r}")
         lookahead = p("mover_lookahead_s", base.mover_lookahead_s, "with tracking: the reference speed is capped "
