@@ -5,6 +5,8 @@ mean score. docs/results/dynabarn.md quotes it.
 
     python examples/dynabarn_seeds.py ../shared/datasets/dynabarn/dynabarn_dev.json 340-349 0,1
     python examples/dynabarn_seeds.py ../shared/datasets/dynabarn/dynabarn_dev.json 300-309,320-329 0 out/dyn.json
+    # a variant: NavConfig fields after the output file (numbers, or none)
+    python examples/dynabarn_seeds.py DYNABARN.json 340-349 0,1 out/b.json max_reverse_speed_mps=0.5
 
 Two worker processes."""
 
@@ -25,9 +27,18 @@ def parse_index_list(text: str) -> list[int]:
     return out
 
 
+def parse_fields(texts: list[str]) -> dict:
+    """``name=value`` pairs: NavConfig fields, each a number or ``none``."""
+    out = {}
+    for text in texts:
+        name, _, value = text.partition("=")
+        out[name] = None if value == "none" else float(value)
+    return out
+
+
 def one(job):
-    path, world, seed = job
-    r = dynabarn_world_row(path, world, tracking=True, seed=seed, latency="fixed", latency_s=0.01)
+    path, world, seed, fields = job
+    r = dynabarn_world_row(path, world, tracking=True, seed=seed, latency="fixed", latency_s=0.01, overrides=fields)
     return {"world": world, "seed": seed, "level": r["level"], "success": r["success"], "collided": r["collided"],
             "timed_out": r["timed_out"], "contact_time_s": r.get("movers_contact_time_s"),
             "contact": r.get("movers_contact_obstacle"), "robot_at_fault": r.get("movers_contact_robot_at_fault"),
@@ -36,9 +47,10 @@ def one(job):
 
 def main() -> None:
     path, worlds, seeds = sys.argv[1], parse_index_list(sys.argv[2]), [int(s) for s in sys.argv[3].split(",")]
+    fields = parse_fields(sys.argv[5:])
     start = time.perf_counter()
     with get_context("spawn").Pool(2) as pool:
-        rows = pool.map(one, [(path, w, s) for s in seeds for w in worlds], chunksize=1)
+        rows = pool.map(one, [(path, w, s, fields) for s in seeds for w in worlds], chunksize=1)
     for r in rows:
         if not r["success"]:
             print(r)

@@ -202,17 +202,18 @@ def dynabarn_config(tracking: bool = True, controller: str = "nmpc-rti", plant: 
 
 def dynabarn_world_row(dynabarn_file: str, world: int, controller: str = "nmpc-rti", tracking: bool = True,
                        seed: int = 0, latency: str = "measured", latency_s: float = 0.0,
-                       localisation: str = "odometry") -> dict:
+                       localisation: str = "odometry", overrides: dict | None = None) -> dict:
     """One DynaBARN world as the challenge runs it (goal only, the laser, 1 m arrival, 100 s,
     any contact a collision, scored against 20 m): a flat row of the navigation metrics, with
-    ``level`` (easy, medium, hard) and the tracker's errors; a job of the batch engine."""
+    ``level`` (easy, medium, hard) and the tracker's errors; a job of the batch engine.
+    ``overrides``: other :class:`NavConfig` fields (a variant's)."""
     from ddmpc.navigation.simulate import navigate
     from ddmpc.planning.movers import DYNABARN_PATH_M, dynabarn_level, load_dynabarn
 
     w = load_dynabarn(dynabarn_file, int(world))
     robot = preset("jackal")
     cfg = dynabarn_config(tracking, controller, goal_tolerance_m=w.goal_tolerance_m, time_limit_s=w.time_limit_s,
-                          latency=LatencyConfig(latency, latency_s), localisation=localisation)
+                          latency=LatencyConfig(latency, latency_s), localisation=localisation, **(overrides or {}))
     m = navigate(w.grid, w.start_pose, w.goal_xy, robot, cfg, seed=seed, optimal_path_m=DYNABARN_PATH_M,
                  movers=w.movers).metrics
     return {"level": dynabarn_level(int(world)), **flat_metrics(m)}
