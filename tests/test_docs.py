@@ -96,7 +96,9 @@ def test_a_results_page_is_rendered_from_its_committed_run():
     text = hook.on_page_markdown("x\n<!-- ddmpc-results: results/data/bench-dynabarn.json -->\ny",
                                  None, {"docs_dir": str(ROOT / "docs")}, None)
     easy = data["dynabarn"]["tracked"]["levels"]["easy"]
-    assert f"| tracked, predicted | easy | {easy['worlds']} | {easy['success_rate']:.0%} | {easy['collisions']} |" in text
+    lo, hi = hook.success_interval(round(easy["success_rate"] * easy["worlds"]), easy["worlds"])    # a run a world
+    assert (f"| tracked, predicted | easy | {easy['worlds']} | {easy['success_rate']:.0%} ({lo:.0%}-{hi:.0%}) | "
+            f"{easy['collisions']} |") in text
     assert data["meta"]["command"] in text and data["meta"]["date"] in text
     assert "<!-- ddmpc-results" not in text
 

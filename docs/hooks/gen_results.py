@@ -12,6 +12,8 @@ import math
 import re
 from pathlib import Path
 
+from ddmpc.bench.tables import success_interval
+
 PATTERN = re.compile(r"<!-- ddmpc-results: (\S+) -->")
 
 
@@ -31,11 +33,14 @@ def dynabarn_tables(data: dict) -> str:
     """The per-level table of both runs (tracked, ablation), the tracker's errors, the cost."""
     d = data["dynabarn"]
     lines = [f"Run: {_meta(data.get('meta', {}))}.", "",
-             "| movers | level | worlds | success | collisions | timeouts | mean score (max 0.5) | mean time (s) |",
+             "| movers | level | runs | success (95 % interval) | collisions | timeouts | mean score (max 0.5) "
+             "| mean time (s) |",
              "|---|---|---|---|---|---|---|---|"]
     for key, label in (("tracked", "tracked, predicted"), ("static", "static returns (ablation)")):
         for level, r in d[key]["levels"].items():
-            lines.append(f"| {label} | {level} | {r['worlds']} | {r['success_rate']:.0%} | {r['collisions']} | "
+            runs = r.get("runs", r["worlds"])          # output before seeds: a run per world
+            lo, hi = success_interval(round(r["success_rate"] * runs), runs)
+            lines.append(f"| {label} | {level} | {runs} | {r['success_rate']:.0%} ({lo:.0%}-{hi:.0%}) | {r['collisions']} | "
                          f"{r['timeouts']} | {r['mean_score']:.3f} | {_num(r['mean_time_s'], '.1f')} |")
     t = d["tracker"]
     lines += ["", "Tracker against the true movers (medians over the worlds of each run's median and p95): "

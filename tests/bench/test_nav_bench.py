@@ -48,18 +48,35 @@ def test_dynabarn_suite_on_one_world_runs_both_arms(tmp_path, capsys):
              "movers": [{"radius_m": 0.3, "period_s": 40.0, "keyframes": [[0.0, 8.0, -5.0], [40.0, 8.0, 35.0]]}]}
     path = tmp_path / "dyna.json"
     path.write_text(json.dumps({"worlds": [world]}))
-    out = nav.bench_dynabarn(worlds=[300], dynabarn_file=path, latency=NONE)["dynabarn"]
+    out = nav.bench_dynabarn(worlds=[300], dynabarn_file=path, latency=NONE, seeds=(0, 1))["dynabarn"]
     for arm in ("tracked", "static"):
-        (row,) = out[arm]["runs"]
-        assert row["level"] == "easy" and row["success"], row
-        assert out[arm]["levels"]["easy"]["success_rate"] == 1.0 and out[arm]["levels"]["easy"]["worlds"] == 1
+        first, second = out[arm]["runs"]           # the world once per seed
+        assert (first["seed"], second["seed"]) == (0, 1) and first["world"] == second["world"] == 300
+        assert first["level"] == "easy" and first["success"] and second["success"], out[arm]["runs"]
+        easy = out[arm]["levels"]["easy"]
+        assert easy["success_rate"] == 1.0 and easy["worlds"] == 1 and easy["runs"] == 2
+        assert easy["success_interval"] == pytest.approx([0.342, 1.0], abs=1e-3)     # two in two says little
+    # the seed is the laser's noise and the gyro's: the two runs are two drives
+    assert out["tracked"]["runs"][0]["odometry_drift_m"] != out["tracked"]["runs"][1]["odometry_drift_m"]
     assert out["tracked"]["runs"][0]["movers_tracking"] and not out["static"]["runs"][0]["movers_tracking"]
     tr = out["tracker"]
     assert tr["sensing_tick_ratio"] == pytest.approx(tr["map_update_ms_tracked"] / tr["map_update_ms_static"])
     # on the same scans: the whole update over the fold alone, which the tracker's time is out of
-    row = out["tracked"]["runs"][0]
-    assert 0.0 < row["map_fold_time_ms_median"] < row["map_update_time_ms_median"]
-    assert tr["sensing_tick_ratio_same_scans"] == pytest.approx(row["map_update_time_ms_median"] / row["map_fold_time_ms_median"])
+    ratios = []
+    for row in out["tracked"]["runs"]:
+        assert 0.0 < row["map_fold_time_ms_median"] < row["map_update_time_ms_median"]
+        ratios.append(row["map_update_time_ms_median"] / row["map_fold_time_ms_median"])
+    assert tr["sensing_tick_ratio_same_scans"] == pytest.approx(sum(ratios) / 2)     # the median of two
     static_row = out["static"]["runs"][0]
     assert static_row["map_fold_time_ms_median"] <= static_row["map_update_time_ms_median"]
-    assert "tracked, predicted | easy | 1 | 100%" in capsys.readouterr().out
+    assert "tracked, predicted | easy | 2 | 100% (34%-100%)" in capsys.readouterr().out
+
+
+def test_the_success_interval_is_wilsons_and_shrinks_with_the_runs():
+    from ddmpc.bench.tables import success_interval
+
+    assert success_interval(11, 20) == pytest.approx((0.342, 0.742), abs=1e-3)     # the bench's 20 hard runs
+    lo, hi = success_interval(110, 200)
+    assert 0.342 < lo < 0.55 < hi < 0.742                                        # ten times the runs
+    assert success_interval(0, 10)[0] == 0.0 and success_interval(10, 10)[1] == 1.0
+    assert success_interval(0, 0) == (0.0, 1.0)

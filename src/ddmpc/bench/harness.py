@@ -416,12 +416,12 @@ def bench_ipopt(task: str = "sine", horizon: int = 20, duration_s: float | None 
 
 
 def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = "kinematic", latency=None,
-              worlds=None, nav_suite: str = "barn", localisation: str = "odometry", barn_file=None) -> dict:
+              worlds=None, nav_suite: str = "barn", localisation: str = "odometry", barn_file=None, seeds=(0,)) -> dict:
     """Run the named suite (tracking, lmpc, ipopt, soak, physics, loop, startup, nav, batch or step), print its
     tables, return the results. ``latency`` (a :class:`~ddmpc.sim.LatencyConfig`) and
     ``worlds`` (BARN world indices, default all), ``nav_suite`` ('barn' or 'dynabarn') and
     ``localisation`` (odometry or truth), ``barn_file`` (a BARN-format file in place of the
-    development worlds): the nav suite's."""
+    development worlds): the nav suite's; ``seeds``: the DynaBARN suite's (each world once per seed)."""
     start = time.perf_counter()
     info = machine_info()
     print(f"machine: {info['cpu']}, Python {info['python']}, numpy {info['numpy']}, CasADi {info['casadi']}")
@@ -446,7 +446,7 @@ def run_bench(suite: str, sensing: str = "none", workers: int = 1, plant: str = 
     elif suite == "nav" and nav_suite == "dynabarn":
         from ddmpc.bench.nav import bench_dynabarn
 
-        results = bench_dynabarn(worlds=worlds, workers=workers, latency=latency, localisation=localisation)
+        results = bench_dynabarn(worlds=worlds, workers=workers, latency=latency, localisation=localisation, seeds=seeds)
     elif suite == "nav":
         from ddmpc.bench.nav import run_nav_bench
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ddmpc.bench.tables import success_interval
 from ddmpc.model import preset
 from ddmpc.navigation import HACKS, navigate
 from ddmpc.navigation.config import RESOLUTION_FORMS
@@ -307,12 +308,13 @@ DYNABARN_JOB = "ddmpc.navigation.tasks:dynabarn_world_row"
 
 
 def bench_dynabarn(controller: str = "nmpc-rti", worlds=None, dynabarn_file: Path | None = None, workers: int = 1,
-                   latency: LatencyConfig | None = None, localisation: str = "odometry") -> dict:
+                   latency: LatencyConfig | None = None, localisation: str = "odometry", seeds=(0,)) -> dict:
     """The DynaBARN worlds (moving cylinders; the challenge's rules), the Jackal with its laser,
     twice in one run: with the movers tracked and predicted in the MPC, and the ablation with
-    tracking off (every return static, as in a static world). Per difficulty level: success,
-    collisions, timeouts, mean score; the tracker's errors against the true movers; the
-    sensing tick (map update, with the tracker in it) of both."""
+    tracking off (every return static, as in a static world), each world once per seed of
+    ``seeds`` (the laser's noise and the gyro's). Per difficulty level: success with its 95 %
+    interval, collisions, timeouts, mean score; the tracker's errors against the true movers;
+    the sensing tick (map update, with the tracker in it) of both."""
     from ddmpc.navigation.tasks import default_dynabarn_file, dynabarn_world_row
 
     latency = latency or LatencyConfig("measured")
@@ -325,6 +327,8 @@ def bench_dynabarn(controller: str = "nmpc-rti", worlds=None, dynabarn_file: Pat
 
         worlds = [w["index"] for w in json.loads(Path(path).read_text(encoding="utf-8"))["worlds"]]
     indices = list(worlds)
+    seeds = list(seeds)
+    runs = [(w, s) for s in seeds for w in indices]
     out: dict = {}
     for tracking in (True, False):
         kw = {"controller": controller, "tracking": tracking, "latency": latency.mode, "latency_s": latency.fixed_s,
@@ -333,22 +337,24 @@ def bench_dynabarn(controller: str = "nmpc-rti", worlds=None, dynabarn_file: Pat
         if workers > 1:
             from ddmpc.evaluation.batch import BatchConfig, Job, run_batch
 
-            jobs = [Job({"world": w}, DYNABARN_JOB, {"dynabarn_file": str(path), "world": w, **kw}) for w in indices]
+            jobs = [Job({"world": w, "seed": s}, DYNABARN_JOB, {"dynabarn_file": str(path), "world": w, "seed": s, **kw})
+                    for w, s in runs]
             rows, batch = run_batch(jobs, None, BatchConfig(workers=workers, progress=False))
             if batch.failed or batch.interrupted:
                 raise RuntimeError(f"DynaBARN: {batch.failed} runs failed: {[r for r in rows if r['status'] != 'ok'][:1]}")
         else:
-            rows = [{"world": w, **dynabarn_world_row(str(path), w, **kw)} for w in indices]
+            rows = [{"world": w, "seed": s, **dynabarn_world_row(str(path), w, seed=s, **kw)} for w, s in runs]
         key = "tracked" if tracking else "static"
         out[key] = {"runs": rows, "levels": _dynabarn_levels(rows), "wall_time_s": time.perf_counter() - start}
-    print(f"\n### DynaBARN: {len(indices)} worlds, Jackal with its laser, no map, {controller}, dt 0.05 s, "
-          f"latency {latency.mode}\n")
-    print("| movers | level | worlds | success | collisions | timeouts | mean score (max 0.5) | mean time (s) |")
+    print(f"\n### DynaBARN: {len(indices)} worlds x {len(seeds)} seed(s), Jackal with its laser, no map, {controller}, "
+          f"dt 0.05 s, latency {latency.mode}\n")
+    print("| movers | level | runs | success (95 % interval) | collisions | timeouts | mean score (max 0.5) | mean time (s) |")
     print("|---|---|---|---|---|---|---|---|")
     for key, label in (("tracked", "tracked, predicted"), ("static", "static returns (ablation)")):
         for level, r in out[key]["levels"].items():
-            print(f"| {label} | {level} | {r['worlds']} | {r['success_rate']:.0%} | {r['collisions']} | {r['timeouts']} | "
-                  f"{r['mean_score']:.3f} | {r['mean_time_s']:.1f} |")
+            lo, hi = r["success_interval"]
+            print(f"| {label} | {level} | {r['runs']} | {r['success_rate']:.0%} ({lo:.0%}-{hi:.0%}) | {r['collisions']} | "
+                  f"{r['timeouts']} | {r['mean_score']:.3f} | {r['mean_time_s']:.1f} |")
     t = out["tracked"]["runs"]
     pos = [r["movers_position_error_m_median"] for r in t if r.get("movers_position_error_m_median") is not None]
     pos95 = [r["movers_position_error_m_p95"] for r in t if r.get("movers_position_error_m_p95") is not None]
@@ -378,21 +384,23 @@ def bench_dynabarn(controller: str = "nmpc-rti", worlds=None, dynabarn_file: Pat
               f"tracked runs): {summary['sensing_tick_ratio_same_scans']:.2f}x")
     print(f"sensing tick (map update, median of the runs' medians): tracked {tick_t:.2f} ms, static returns' runs "
           f"{tick_s:.2f} ms ({summary['sensing_tick_ratio']:.2f}x; other drives)")
-    failed = [r["world"] for r in t if not r["success"]]
+    failed = [r["world"] if len(seeds) == 1 else f"{r['world']} (seed {r['seed']})" for r in t if not r["success"]]
     if failed:
-        print(f"\nfailed worlds (tracked): {failed}")
+        print(f"\nfailed runs (tracked): {', '.join(map(str, failed))}")
     return {"dynabarn": out}
 
 
 def _dynabarn_levels(rows: list[dict]) -> dict:
-    """Success, collisions, timeouts and the mean score of ``rows`` per level, and over all."""
+    """Success (with its 95 % interval), collisions, timeouts and the mean score of ``rows`` per
+    level, and over all; ``worlds`` the distinct worlds, ``runs`` the runs (a world per seed)."""
     out = {}
     for level in ("easy", "medium", "hard", "all"):
         sel = [r for r in rows if level == "all" or r["level"] == level]
         if not sel:
             continue
         ok = [r for r in sel if r["success"]]
-        out[level] = {"worlds": len(sel), "success_rate": len(ok) / len(sel),
+        out[level] = {"worlds": len({r["world"] for r in sel}), "runs": len(sel), "success_rate": len(ok) / len(sel),
+                      "success_interval": list(success_interval(len(ok), len(sel))),
                       "collisions": sum(bool(r["collided"]) for r in sel), "timeouts": sum(bool(r["timed_out"]) for r in sel),
                       "mean_score": float(np.mean([r["barn_score"] for r in sel])),
                       "mean_time_s": float(np.mean([r["time_to_goal_s"] for r in ok])) if ok else float("nan")}

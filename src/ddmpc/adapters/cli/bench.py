@@ -30,6 +30,10 @@ def add_parser(sub) -> None:
     bench.add_argument("--map", metavar="FILE",
                        help="nav: a BARN-format file in place of the development worlds (ddmpc worlds writes "
                             "BARN-like ones); no Sood ablation")
+    bench.add_argument("--seeds", type=_seeds, metavar="LIST",
+                       help="nav --suite dynabarn: run each world once per seed (the laser's noise and the gyro's), a "
+                            "comma list of at most 100 seeds in [0, 2^31) such as 0,1,2 (default 0); success is "
+                            "printed with its 95 %% interval")
     _latency_options(bench, "measured")
     bench.add_argument("--localisation", default="odometry", choices=["odometry", "truth"],
                        help="nav: the pose the robot navigates on, its odometry (default) or the simulator's truth "
@@ -51,6 +55,25 @@ def _worlds(text: str) -> list[int]:
             raise argparse.ArgumentTypeError(f"a range must run upwards within [0, 9999], got {part!r}")
         out.extend(range(a, b + 1))
     return sorted(set(out))
+
+
+#: the most seeds one bench run takes (each multiplies the DynaBARN suite's runs)
+MAX_SEEDS = 100
+
+
+def _seeds(text: str) -> list[int]:
+    """``0,1,2``: distinct seeds, in order."""
+    import argparse
+
+    try:
+        seeds = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be whole numbers like 0,1,2, got {text!r}") from None
+    if not 1 <= len(seeds) <= MAX_SEEDS or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"must be 1 to {MAX_SEEDS} distinct seeds, got {text!r}")
+    if not all(0 <= s < 2 ** 31 for s in seeds):
+        raise argparse.ArgumentTypeError(f"each seed must be in [0, 2^31), got {text!r}")
+    return seeds
 
 
 def check_barn_file(path: str, worlds: list[int] | None) -> None:
@@ -79,6 +102,8 @@ def run(args) -> int:
     if args.suite != "nav" and (args.worlds is not None or args.latency != "measured" or args.latency_s is not None
                                 or args.nav_suite != "barn" or args.localisation != "odometry" or args.map):
         raise ConfigError("--worlds, --latency, --suite, --localisation, --map: only the nav suite has them")
+    if args.seeds is not None and (args.suite != "nav" or args.nav_suite != "dynabarn"):
+        raise ConfigError("--seeds: only the dynabarn suite repeats its worlds over seeds")
     if args.map and args.nav_suite != "barn":
         raise ConfigError("--map: only the barn suite takes a file of worlds")
     if args.map:
@@ -93,7 +118,7 @@ def run(args) -> int:
             raise ConfigError("--plant: mujoco needs the 'mujoco' extra (pip install 'ddmpc[mujoco]')")
     results = run_bench(args.suite, sensing=args.sensing, workers=args.workers, plant=args.plant,
                         latency=latency, worlds=args.worlds, nav_suite=args.nav_suite, localisation=args.localisation,
-                        barn_file=args.map)
+                        barn_file=args.map, seeds=args.seeds or (0,))
     if args.json:
         import sys
 
