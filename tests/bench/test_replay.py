@@ -69,3 +69,28 @@ def test_the_replay_refuses_what_it_cannot_replay():
     recorder.calls[2] = (tuple(args), before)
     with pytest.raises(ValueError, match="changed between the recorded steps"):
         replay_in_scratch(recorder)
+
+
+def test_the_replay_keeps_an_asymmetric_twist_row_as_the_compiled_step_does():
+    """A Jackal bounded at 0.4 m/s backwards (its v row [-0.4, 2.0], not symmetric) driven by a
+    reference backing at 1.5 m/s: the bound is active in the plans, and the C replay's plans are
+    the compiled step's (a replay that took the row's limits as +-highest backs at 1.5)."""
+    import dataclasses
+
+    from ddmpc.model import wheels_to_twist
+    from ddmpc.reference import RefWindow
+
+    robot = dataclasses.replace(JACKAL, max_reverse_speed_mps=0.4)
+    horizon, dt = 12, 0.1
+    c = RealTimeNmpc(robot, LmpcConfig(horizon=horizon, dt_s=dt, qp_solver="daqp", compiled_step=True))
+    recorder = Recorder(c._compiled)
+    x = np.zeros(3)
+    for k in range(30):
+        t = dt * np.arange(horizon + 1)
+        window = RefWindow(np.column_stack([x[0] - 1.5 * t, 0 * t, 0 * t]), np.full((horizon, 2), -1.5))
+        u, _ = c.step(x, window)
+        x = rollout(x, u[None], dt, robot.wheel_base_m)[1]
+    v = wheels_to_twist(np.stack(recorder.plans).reshape(-1, 2), robot.wheel_base_m)[:, 0]
+    assert v.min() == pytest.approx(-0.4, abs=1e-6)            # the lower bound binds
+    out = replay_in_scratch(recorder)
+    assert out["statuses_agree"] and out["max_plan_difference_mps"] < 1e-9, out["max_plan_difference_mps"]
