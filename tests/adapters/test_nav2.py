@@ -410,3 +410,49 @@ def test_the_colcon_wrapper_installs_what_ros2_run_and_the_launch_file_need():
         assert (root / "src/ddmpc/adapters/ros2/params" / f"nav2_{robot}.yaml").is_file()
     setup = (wrapper / "setup.py").read_text()
     assert 'glob("launch/*.launch.py")' in setup and "controller_server = ddmpc_ros.controller_server:main" in setup
+
+
+def test_a_goal_ended_just_before_shutdown_still_gets_its_result():
+    """A goal that ended on the tick before a shutdown (it succeeded; its execute callback has not
+    run on yet) is owed its result: ``stop()`` says so, so ``run_node`` spins on until it has gone
+    (a stop() that owes nothing is not waited on). In one process: nothing runs unless spun."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ddmpc.adapters.ros2.controller_node import LifecycleControllerNode
+    from tests.adapters.rosgraph import destroy_node
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=in_process_domain("test_nav2"))
+    executor = SingleThreadedExecutor(context=context)
+    node = client_node = None
+    try:
+        node = LifecycleControllerNode(context=context)
+        assert node.trigger_configure().name == "SUCCESS" and node.trigger_activate().name == "SUCCESS"
+        client_node = rclpy.create_node("owed_result_client", context=context)
+        client = ActionClient(client_node, FollowPath, "follow_path")
+        for n in (node, client_node):
+            executor.add_node(n)
+
+        def spin_until(predicate, what, timeout_s=20.0):
+            deadline = time.monotonic() + timeout_s
+            while not predicate():
+                assert time.monotonic() < deadline, f"timed out waiting for {what}"
+                executor.spin_once(timeout_sec=0.05)
+
+        spin_until(client.server_is_ready, "the server")
+        assert not node.follow_path.owes_result()              # no goal: nothing owed
+        sent = client.send_goal_async(FollowPath.Goal(path=straight(0.0, 1.0)))
+        spin_until(sent.done, "the goal's answer")
+        result = sent.result().get_result_async()
+        spin_until(lambda: node.follow_path.goal is not None and node.follow_path.goal.started, "the goal to start")
+        node.follow_path.finish("succeed", FollowPath.Result.NONE)     # as a tick at the goal does
+        assert node.follow_path.owes_result() and node.stop()         # ended, its result not yet sent
+        spin_until(result.done, "the result")
+        assert result.result().status == STATUS_OK and not node.follow_path.owes_result()
+    finally:
+        if client_node is not None:
+            destroy_node(client_node)                  # its action client first
+        if node is not None:
+            node.destroy_node()                        # which destroys its own action server
+        executor.shutdown()
+        rclpy.shutdown(context=context)

@@ -908,8 +908,8 @@ class ControllerCore:
     def stop(self) -> bool:
         """Publish a zero command and close the bag (called on shutdown, SIGINT and SIGTERM
         included; a lifecycle node that was never configured has nothing to stop). Returns
-        whether it aborted a FollowPath goal (whose result the executor must still send)."""
-        ended = False
+        whether a FollowPath goal's result is still to be sent (the executor must run on)."""
+        owed = False
         try:
             if self.timer is not None:          # no tick after this one's zero
                 self.destroy_timer(self.timer)
@@ -917,14 +917,15 @@ class ControllerCore:
             if getattr(self, "navigator", None) is not None:
                 self.navigator.cancel()
             if getattr(self, "follow_path", None) is not None:      # Nav2 aborts running goals
-                ended = self.follow_path.finish("abort", 0, "the controller is shutting down")
+                self.follow_path.finish("abort", 0, "the controller is shutting down")
+                owed = self.follow_path.owes_result()
             if getattr(self, "pub_cmd", None) is not None:
                 self._send_stop()
         finally:
             if getattr(self, "bag", None) is not None:
                 self.bag.close()
                 self.bag = None
-        return ended
+        return owed
 
 
 class ControllerNode(ControllerCore, Node):

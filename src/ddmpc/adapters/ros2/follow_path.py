@@ -74,6 +74,7 @@ class _Goal:
         self.started = False
         self.failing_since_s: float | None = None
         self.waited = False                 # it waited for the node's first pose (a driver started late)
+        self.returned = False               # its execute callback has returned: the result has gone out
 
 
 class FollowPathServer:
@@ -147,6 +148,7 @@ class FollowPathServer:
         else:
             handle.abort()
         self.node.get_logger().info(f"follow_path: {outcome} ({code}{': ' + message if message else ''})")
+        goal.returned = True
         return result
 
     def _start(self, request):
@@ -203,13 +205,15 @@ class FollowPathServer:
             self._scans = (count, t_s)
         return t_s - self._scans[1]
 
-    def finish(self, outcome: str, code: int, message: str = "") -> bool:
-        """End the running goal: ``outcome`` 'succeed', 'abort' or 'cancel'. Returns whether
-        there was one (its result is then still to be sent)."""
+    def finish(self, outcome: str, code: int, message: str = "") -> None:
+        """End the running goal: ``outcome`` 'succeed', 'abort' or 'cancel'."""
         if self.goal is not None and not self.goal.done.done():
             self.goal.done.set_result((outcome, code, message))
-            return True
-        return False
+
+    def owes_result(self) -> bool:
+        """Whether a goal has ended (or been ended) without its result sent yet: its execute
+        callback has still to run on (a goal that succeeded on the tick before a shutdown too)."""
+        return self.goal is not None and self.goal.done.done() and not self.goal.returned
 
     def tick(self, pose, v_mps: float, pose_problem: str = "", fallback: bool = False, waiting: bool = False) -> None:
         """After the node's control step: feedback, and the goal's end when it has one.

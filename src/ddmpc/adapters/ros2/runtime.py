@@ -21,8 +21,8 @@ __all__ = ["end_processes", "run_node"]
 
 #: how often the spin loop looks at the stop flag (s): the longest a signal waits
 _SPIN_PERIOD_S = 0.05
-#: after a stop() that ended a goal: how long the executor runs on to send the goal's result, in
-#: spins of _FLUSH_SPIN_S (a spin with nothing to do waits that long). A stop() that ended nothing
+#: after a stop() that owes a goal's result: how long the executor runs on to send it, in
+#: spins of _FLUSH_SPIN_S (a spin with nothing to do waits that long). A stop() that owes nothing
 #: is not waited on: the second it cost every node's exit was most of a graph test's teardown
 _FLUSH_S = 1.0
 _FLUSH_SPIN_S = 0.02
@@ -30,7 +30,7 @@ _FLUSH_SPIN_S = 0.02
 
 def run_node(factory, program: str, argv=None) -> int:
     """Build the node with ``factory()``, spin it until SIGINT/SIGTERM or shutdown, then call
-    its ``stop()`` (if any; it returns True when it ended a goal whose result is still to go out)
+    its ``stop()`` (if any; it returns True when a goal's result is still to go out)
     before destroying it. A ``ValueError`` while building (a bad
     parameter) is one line on stderr and exit code 2; once it runs, an exception out of a
     callback goes to the node's ``_callback_failed`` (reported, the robot stopped) and the
