@@ -27,12 +27,33 @@ def parse_index_list(text: str) -> list[int]:
     return out
 
 
+def fail(message: str) -> None:
+    print(f"dynabarn_seeds: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def parse_fields(texts: list[str]) -> dict:
-    """``name=value`` pairs: NavConfig fields, each a number or ``none``."""
+    """``name=value`` pairs: NavConfig fields, each a whole number, a number or ``none``; checked
+    against NavConfig here, before any run (one line naming the field, exit 2)."""
+    import dataclasses
+
+    from ddmpc.navigation import NavConfig
+    from ddmpc.navigation.tasks import dynabarn_config
+
+    names = {f.name for f in dataclasses.fields(NavConfig)}
     out = {}
     for text in texts:
-        name, _, value = text.partition("=")
-        out[name] = None if value == "none" else float(value)
+        name, eq, value = text.partition("=")
+        if not eq or name not in names:
+            fail(f"{text!r}: expected name=value with a NavConfig field's name")
+        try:
+            out[name] = None if value == "none" else int(value) if value.lstrip("-").isdigit() else float(value)
+        except ValueError:
+            fail(f"{name}: not a number: {value!r}")
+    try:
+        dataclasses.replace(dynabarn_config(), **out)
+    except (TypeError, ValueError) as exc:
+        fail(str(exc))
     return out
 
 

@@ -144,6 +144,27 @@ def test_bad_options_exit_2(argv, expected, capsys):
     assert expected in capsys.readouterr().err
 
 
+def test_navigate_hands_the_reverse_bound_to_the_stack(monkeypatch):
+    """``--max-reverse-speed`` reaches the NavConfig the run is given (what the stack does with it
+    is tests/control's and tests/adapters/test_one_stack's); without it the robot's own."""
+    import ddmpc.navigation
+
+    class Stop(BaseException):      # past the CLI's own error handling
+        pass
+
+    given = []
+
+    def spy(grid, start, goal, robot, cfg, **kw):
+        given.append(cfg)
+        raise Stop
+
+    monkeypatch.setattr(ddmpc.navigation, "navigate", spy)
+    for extra in (["--max-reverse-speed", "0.05"], []):
+        with pytest.raises(Stop):
+            main(["navigate", "--map", "examples/maps/rooms.txt", "--quiet", *extra])
+    assert [c.max_reverse_speed_mps for c in given] == [0.05, None]
+
+
 def test_navigate_takes_the_turn_rate_bound(tmp_path):
     """``--max-turn-rate``: the controller turns no faster (the burger's own bound is 2.84 rad/s),
     so the corner takes longer; an out-of-range value is refused above."""

@@ -101,6 +101,12 @@ def test_a_results_page_is_rendered_from_its_committed_run():
             f"{easy['collisions']} |") in text
     assert data["meta"]["command"] in text and data["meta"]["date"] in text
     assert "<!-- ddmpc-results" not in text
+    # a run over seeds: its runs, not its worlds, and the interval it stored
+    level = {"worlds": 10, "runs": 20, "success_rate": 0.55, "success_interval": [0.342, 0.742], "collisions": 9,
+             "timeouts": 0, "mean_score": 0.2, "mean_time_s": 30.0}
+    seeded = {"dynabarn": {**data["dynabarn"], "tracked": {**data["dynabarn"]["tracked"], "levels": {"hard": level}}},
+              "meta": data["meta"]}
+    assert "| tracked, predicted | hard | 20 | 55% (34%-74%) | 9 |" in hook.dynabarn_tables(seeded)
 
 
 def test_the_navigation_tutorials_example_arrives(capsys):

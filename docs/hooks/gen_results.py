@@ -39,7 +39,7 @@ def dynabarn_tables(data: dict) -> str:
     for key, label in (("tracked", "tracked, predicted"), ("static", "static returns (ablation)")):
         for level, r in d[key]["levels"].items():
             runs = r.get("runs", r["worlds"])          # output before seeds: a run per world
-            lo, hi = success_interval(round(r["success_rate"] * runs), runs)
+            lo, hi = r.get("success_interval") or success_interval(round(r["success_rate"] * runs), runs)
             lines.append(f"| {label} | {level} | {runs} | {r['success_rate']:.0%} ({lo:.0%}-{hi:.0%}) | {r['collisions']} | "
                          f"{r['timeouts']} | {r['mean_score']:.3f} | {_num(r['mean_time_s'], '.1f')} |")
     t = d["tracker"]

@@ -1,8 +1,9 @@
 """Ending a graph's processes (``ddmpc.adapters.ros2.runtime.end_processes``): every one is
-signalled before any is waited for, and one that ignores the signal is killed."""
+signalled before any is waited for, and those that ignore the signal are killed at one deadline."""
 
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -49,12 +50,20 @@ def test_every_process_is_signalled_before_any_is_waited_for(tmp_path):
     assert max(float(e["signal"]) for e in events) < min(float(e["exit"]) for e in events), events
 
 
-def test_a_process_that_ignores_the_signal_is_killed_after_the_timeout():
-    stubborn = _start("import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); print('ready', flush=True); "
-                      "time.sleep(60)")
+_STUBBORN = "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); print('ready', flush=True); time.sleep(60)"
+
+
+def test_processes_that_ignore_the_signal_are_killed_at_one_deadline():
+    """Two that ignore SIGINT are both killed once ``timeout_s`` has passed from the signals:
+    the whole call takes one timeout, not one per process (a graph of hung nodes would hold a
+    test for each)."""
+    stubborn = [_start(_STUBBORN) for _ in range(2)]
     try:
-        assert end_processes([stubborn], timeout_s=0.5) == [-9]
+        t0 = time.monotonic()
+        assert end_processes(stubborn, timeout_s=2.0) == [-9, -9]
+        assert time.monotonic() - t0 < 3.5              # one timeout (2 s) and the kills; two would be 4 s
     finally:
-        if stubborn.poll() is None:
-            stubborn.kill()
-        stubborn.stdout.close()
+        for proc in stubborn:
+            if proc.poll() is None:
+                proc.kill()
+            proc.stdout.close()

@@ -40,14 +40,36 @@ def test_the_plants_comparison_orders_the_drops_and_names_their_cause():
     assert drops[0]["drop"] == pytest.approx(0.5) and drops[2]["drop"] == pytest.approx(0.1)
 
 
-def test_dynabarn_suite_on_one_world_runs_both_arms(tmp_path, capsys):
-    """World 300 of a tiny DynaBARN file (a wall behind the start, one slow mover far off):
-    both arms (tracked, static returns) reach the goal; the levels' table is the rows'."""
+def _one_world_dynabarn_file(tmp_path):
+    """World 300 alone: a wall behind the start, one slow mover far off."""
     world = {"index": 300, "start": [0.0, 0.0, 0.0], "goal": [4.0, 0.0],
              "walls": [{"center": [-1.0, 0.0], "size": [0.2, 4.0]}],
              "movers": [{"radius_m": 0.3, "period_s": 40.0, "keyframes": [[0.0, 8.0, -5.0], [40.0, 8.0, 35.0]]}]}
     path = tmp_path / "dyna.json"
     path.write_text(json.dumps({"worlds": [world]}))
+    return path
+
+
+def test_dynabarn_suite_on_the_batch_engine_runs_each_seed():
+    """``--workers 2`` (the batch engine's jobs): each seed's run is its own drive, as in this
+    process; the rows are the serial rows."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = _one_world_dynabarn_file(Path(folder))
+        batch = nav.bench_dynabarn(worlds=[300], dynabarn_file=path, latency=NONE, seeds=(0, 1), workers=2)["dynabarn"]
+        serial = nav.bench_dynabarn(worlds=[300], dynabarn_file=path, latency=NONE, seeds=(0, 1))["dynabarn"]
+    rows = sorted(batch["tracked"]["runs"], key=lambda r: r["seed"])
+    assert [r["seed"] for r in rows] == [0, 1]
+    assert [r["odometry_drift_m"] for r in rows] == [r["odometry_drift_m"] for r in serial["tracked"]["runs"]]
+    assert rows[0]["odometry_drift_m"] != rows[1]["odometry_drift_m"]
+
+
+def test_dynabarn_suite_on_one_world_runs_both_arms(tmp_path, capsys):
+    """World 300 of a tiny DynaBARN file (a wall behind the start, one slow mover far off):
+    both arms (tracked, static returns) reach the goal; the levels' table is the rows'."""
+    path = _one_world_dynabarn_file(tmp_path)
     out = nav.bench_dynabarn(worlds=[300], dynabarn_file=path, latency=NONE, seeds=(0, 1))["dynabarn"]
     for arm in ("tracked", "static"):
         first, second = out[arm]["runs"]           # the world once per seed
@@ -80,3 +102,13 @@ def test_the_success_interval_is_wilsons_and_shrinks_with_the_runs():
     assert 0.342 < lo < 0.55 < hi < 0.742                                        # ten times the runs
     assert success_interval(0, 10)[0] == 0.0 and success_interval(10, 10)[1] == 1.0
     assert success_interval(0, 0) == (0.0, 1.0)
+
+
+def test_a_dynabarn_row_takes_a_variants_fields_over_the_worlds(tmp_path):
+    """``dynabarn_world_row(overrides=)``: a field the world also sets (its time limit) is the
+    variant's (the two clashed: a TypeError)."""
+    from ddmpc.navigation.tasks import dynabarn_world_row
+
+    path = str(_one_world_dynabarn_file(tmp_path))
+    short = dynabarn_world_row(path, 300, latency="none", overrides={"time_limit_s": 1.0})
+    assert short["timed_out"] and not short["success"]

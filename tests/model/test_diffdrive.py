@@ -144,7 +144,12 @@ def test_clip_wheels_of_one_command_is_the_array_form_bit_for_bit():
     slow = dataclasses.replace(preset("jackal"), max_linear_speed_mps=0.5)     # v's bound binds first
     back = dataclasses.replace(preset("jackal"), max_reverse_speed_mps=0.3)    # backwards only
     assert back.twist_limits_tighter and back.linear_speed_range_mps == (-0.3, 2.0)
-    for robot in [*(preset(name) for name in PRESETS), slow, back]:
+    # the burger's own v and omega bounds never bind before its wheels': the reverse bound alone does
+    burger_back = dataclasses.replace(preset("burger"), max_reverse_speed_mps=0.1)
+    assert not preset("burger").twist_limits_tighter and burger_back.twist_limits_tighter
+    np.testing.assert_allclose(clip_wheels(np.array([-0.2, -0.2]), burger_back), [-0.1, -0.1])
+    np.testing.assert_allclose(clip_wheels(np.array([[-0.2, -0.2]]), burger_back), [[-0.1, -0.1]])
+    for robot in [*(preset(name) for name in PRESETS), slow, back, burger_back]:
         for u in [*rng.uniform(-3, 3, size=(300, 2)), np.array([np.nan, 0.1]), np.array([0.1, np.nan]), np.array([-0.0, 0.0])]:
             w = robot.max_wheel_speed_mps
             expect = np.asarray(u, dtype=float).clip(-w, w)

@@ -206,14 +206,15 @@ def dynabarn_world_row(dynabarn_file: str, world: int, controller: str = "nmpc-r
     """One DynaBARN world as the challenge runs it (goal only, the laser, 1 m arrival, 100 s,
     any contact a collision, scored against 20 m): a flat row of the navigation metrics, with
     ``level`` (easy, medium, hard) and the tracker's errors; a job of the batch engine.
-    ``overrides``: other :class:`NavConfig` fields (a variant's)."""
+    ``overrides``: :class:`NavConfig` fields (a variant's), over the world's and the arguments'."""
     from ddmpc.navigation.simulate import navigate
     from ddmpc.planning.movers import DYNABARN_PATH_M, dynabarn_level, load_dynabarn
 
     w = load_dynabarn(dynabarn_file, int(world))
     robot = preset("jackal")
-    cfg = dynabarn_config(tracking, controller, goal_tolerance_m=w.goal_tolerance_m, time_limit_s=w.time_limit_s,
-                          latency=LatencyConfig(latency, latency_s), localisation=localisation, **(overrides or {}))
+    fields = {"goal_tolerance_m": w.goal_tolerance_m, "time_limit_s": w.time_limit_s,
+              "latency": LatencyConfig(latency, latency_s), "localisation": localisation, **(overrides or {})}
+    cfg = dynabarn_config(tracking, controller, **fields)
     m = navigate(w.grid, w.start_pose, w.goal_xy, robot, cfg, seed=seed, optimal_path_m=DYNABARN_PATH_M,
                  movers=w.movers).metrics
     return {"level": dynabarn_level(int(world)), **flat_metrics(m)}
