@@ -1,7 +1,9 @@
 """DynaBARN worlds with the movers tracked and predicted (the bench's tracked arm only), over
 several seeds (the laser's noise and the gyro's bias), with a stated 10 ms latency so that the
-runs do not depend on the machine's load: one line per failed run, then the success count and
-mean score. docs/results/dynabarn.md quotes it.
+runs do not depend on the machine's load: one line per failed run, then each level's success
+count with its 95 % interval and mean score. docs/results/dynabarn.md quotes it. ``ddmpc bench
+nav --suite dynabarn --seeds`` runs the same with the ablation beside it; this script runs the
+tracked arm alone and takes a variant's NavConfig fields.
 
     python examples/dynabarn_seeds.py ../shared/datasets/dynabarn/dynabarn_dev.json 340-349 0,1
     python examples/dynabarn_seeds.py ../shared/datasets/dynabarn/dynabarn_dev.json 300-309,320-329 0 out/dyn.json
@@ -15,6 +17,7 @@ import sys
 import time
 from multiprocessing import get_context
 
+from ddmpc.bench.tables import success_interval
 from ddmpc.navigation.tasks import dynabarn_world_row
 
 
@@ -78,7 +81,9 @@ def main() -> None:
     for level in ("easy", "medium", "hard"):
         mine = [r for r in rows if r["level"] == level]
         if mine:
-            print(f"{level}: {sum(r['success'] for r in mine)}/{len(mine)}, mean score "
+            ok = sum(r["success"] for r in mine)
+            lo, hi = success_interval(ok, len(mine))       # as the bench prints it
+            print(f"{level}: {ok}/{len(mine)} (95 % interval {lo:.0%}-{hi:.0%}), mean score "
                   f"{sum(r['score'] for r in mine) / len(mine):.3f}")
     print(f"({time.perf_counter() - start:.0f} s)")
     if len(sys.argv) > 4:

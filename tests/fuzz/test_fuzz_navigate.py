@@ -216,7 +216,7 @@ OPTION_VALUES = ["-1", "0", "1e9", "nan", "inf", "abc", "1,2", "3", "tcp://", "n
                                                 "--localisation", "--latency", "--latency-s", "--tracking",
                                                 "--add-mover", "--suite", "--command-delay", "--mover-lookahead",
                                                 "--scheduler-timeout", "--values", "--seeds", "--plant", "--render",
-                                                "--max-turn-rate", "--map", "--count"]),
+                                                "--max-turn-rate", "--max-reverse-speed", "--map", "--count"]),
                                st.sampled_from(OPTION_VALUES), st.text(string.printable, max_size=5)), max_size=5),
        command=st.sampled_from(["sweep", "tune", "bench", "navigate", "study", "worlds"]))
 def test_batch_and_navigate_options(tmp_path_factory, argv, command):
